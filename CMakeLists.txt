@@ -1,0 +1,38 @@
+cmake_minimum_required(VERSION 3.25)
+project(envgrid VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(ENVGRID_SANITIZE "Build with ASan + UBSan" OFF)
+option(ENVGRID_BUILD_TESTS "Build the unit tests" ON)
+
+add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)
+if(ENVGRID_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+find_package(embree 3 CONFIG REQUIRED)
+find_package(TinyGLTF CONFIG REQUIRED)
+find_package(nlohmann_json CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+
+add_definitions(-DENVGRID_VERSION="${PROJECT_VERSION}")
+
+add_subdirectory(common)
+add_subdirectory(worker)
+if(ENVGRID_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,96 @@
+#include "common/env/environment_map.h"
+
+#include <OpenImageIO/imageio.h>
+
+#include <cmath>
+#include <filesystem>
+#include <stdexcept>
+
+#include "common/util/log.h"
+
+namespace envgrid {
+
+EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, float rotation_degrees,
+                               float intensity)
+    : width_(width), height_(height), texels_(std::move(texels)), rotation_degrees_(rotation_degrees),
+      intensity_(intensity) {
+  if (width <= 0 || height <= 0 || texels_.size() != size_t(width) * size_t(height))
+    throw std::invalid_argument("environment map: texel count does not match " + std::to_string(width) + "x" +
+                                std::to_string(height));
+  if (!std::isfinite(intensity) || intensity < 0)
+    throw std::invalid_argument("environment map: intensity must be finite and >= 0, got " + std::to_string(intensity));
+  double r = double(rotation_degrees) * kPiD / 180.0;
+  cos_r_ = float(std::cos(r));
+  sin_r_ = float(std::sin(r));
+
+  for (Vec3& t : texels_) {
+    bool bad = false;
+    for (int c = 0; c < 3; ++c)
+      if (!std::isfinite(t[c]) || t[c] < 0) { t[c] = 0; bad = true; }
+    sanitized_ += bad;
+  }
+
+  row_cos_.resize(height_ + 1);
+  for (int j = 0; j <= height_; ++j) row_cos_[j] = float(std::cos(kPiD * j / height_));
+  row_cos_[0] = 1.0f;
+  row_cos_[height_] = -1.0f;
+  row_solid_angle_.resize(height_);
+  for (int j = 0; j < height_; ++j)
+    row_solid_angle_[j] = (2.0 * kPiD / width_) * (std::cos(kPiD * j / height_) - std::cos(kPiD * (j + 1) / height_));
+
+  std::vector<double> weights(texels_.size());
+  for (int j = 0; j < height_; ++j)
+    for (int i = 0; i < width_; ++i) {
+      size_t k = size_t(j) * width_ + i;
+      weights[k] = double(luminance(texels_[k])) * row_solid_angle_[j];
+    }
+  sat_.build(weights, width_, height_);
+}
+
+EnvironmentMap EnvironmentMap::load(const std::string& path, float rotation_degrees, float intensity) {
+  if (!std::filesystem::exists(path)) throw std::runtime_error(path + ": environment map file not found");
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw std::runtime_error(path + ": cannot read as an image (" + OIIO::geterror() + ")");
+  const OIIO::ImageSpec& spec = in->spec();
+  const int w = spec.width, h = spec.height, nc = spec.nchannels;
+  if (w <= 0 || h <= 0) throw std::runtime_error(path + ": image has no pixels");
+  if (size_t(w) * size_t(h) > (size_t(1) << 31))
+    throw std::runtime_error(path + ": image of " + std::to_string(w) + "x" + std::to_string(h) + " texels is too large");
+  std::vector<float> pixels(size_t(w) * h * nc);
+  if (!in->read_image(0, 0, 0, nc, OIIO::TypeDesc::FLOAT, pixels.data()))
+    throw std::runtime_error(path + ": failed to decode (" + in->geterror() + ")");
+  in->close();
+  std::vector<Vec3> texels(size_t(w) * h);
+  for (size_t k = 0; k < texels.size(); ++k) {
+    const float* p = &pixels[k * nc];
+    texels[k] = nc >= 3 ? Vec3(p[0], p[1], p[2]) : Vec3(p[0]);
+  }
+  EnvironmentMap map(w, h, std::move(texels), rotation_degrees, intensity);
+  if (map.sanitized_texels() > 0)
+    log_warn("environment map has non-finite or negative texels, set to 0",
+             {{"file", path}, {"texels", std::to_string(map.sanitized_texels())}});
+  return map;
+}
+
+void EnvironmentMap::texel_of(Vec3 world_dir, int& x, int& y) const {
+  Vec3 d = to_map(world_dir);
+  float s = 0.5f + std::atan2(d.z, d.x) * (0.5f * kInvPi);
+  float t = std::acos(std::clamp(d.y, -1.0f, 1.0f)) * kInvPi;
+  x = int(s * width_);
+  y = int(t * height_);
+  x = x < 0 ? 0 : (x >= width_ ? (x % width_) : x);  // s == 1 wraps to column 0
+  y = std::clamp(y, 0, height_ - 1);
+}
+
+Vec3 EnvironmentMap::direction_in_texel(int x, int y, float u1, float u2) const {
+  float s = (float(x) + u1) / float(width_);
+  // Uniform in cos(theta) over the row = uniform in solid angle.
+  float cos_theta = row_cos_[y] + (row_cos_[y + 1] - row_cos_[y]) * u2;
+  cos_theta = std::clamp(cos_theta, -1.0f, 1.0f);
+  float sin_theta = std::sqrt(std::max(0.0f, 1.0f - cos_theta * cos_theta));
+  float alpha = 2.0f * kPi * (s - 0.5f);
+  Vec3 d(sin_theta * std::cos(alpha), cos_theta, sin_theta * std::sin(alpha));
+  return to_world(d);
+}
+
+}  // namespace envgrid

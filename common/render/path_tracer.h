@@ -1,0 +1,118 @@
+// Unidirectional path tracing with next-event estimation on the environment: at every diffuse or glossy
+// vertex one environment sample and one BSDF sample, combined by the power heuristic; emissive surfaces
+// count when hit; Russian roulette after a few bounces; no clamping. max_depth counts bounces as Blender's
+// "max bounces" does: 0 = direct lighting only (the camera vertex scatters once more only to find light).
+//
+// Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls.
+#pragma once
+#include <atomic>
+#include <cstdint>
+
+#include <limits>
+
+#include "common/env/environment_map.h"
+#include "common/material/bsdf.h"
+#include "common/math/vec.h"
+#include "common/sampling/rng.h"
+#include "common/scene/scene.h"
+
+namespace envgrid {
+
+struct PathSettings {
+  int max_depth = 8;
+  int russian_roulette_from = 3;  // bounces before roulette starts
+};
+
+struct RayCounters {
+  uint64_t camera = 0, bounce = 0, shadow = 0;
+  uint64_t invalid_samples = 0;  // non-finite path values, dropped (counted, never hidden)
+  uint64_t total() const { return camera + bounce + shadow; }
+};
+
+inline float power_heuristic(float a, float b) {
+  if (a <= 0) return 0;
+  float a2 = a * a, b2 = b * b;
+  if (!std::isfinite(a2)) return 1;  // huge pdf: this strategy dominates
+  return a2 / (a2 + b2);
+}
+
+// Shading data of a hit: textures applied, normals facing the incoming ray.
+struct ShadingPoint {
+  Vec3 position, geometric_normal, shading_normal;
+  bool front_face = true;
+  Vec3 emission;
+  BsdfParams bsdf;
+};
+ShadingPoint shade(const Scene& scene, const SurfaceHit& hit, Vec3 ray_direction);
+
+template <class EnvLight>
+Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& light, const PathSettings& settings,
+                Vec3 origin, Vec3 direction, PixelRng& rng, RayCounters& counters) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  Vec3 radiance(0), throughput(1);
+  bool previous_delta = true;  // the camera ray: no MIS on what it sees
+  float previous_bsdf_pdf = 0;
+  Vec3 previous_position = origin;
+  int bounces = 0;
+  ++counters.camera;
+  for (;;) {
+    RayHit hit;
+    if (!scene.intersect(origin, direction, kInf, hit)) {
+      Vec3 le = env.eval(direction);
+      float weight = 1;
+      if (!previous_delta) weight = power_heuristic(previous_bsdf_pdf, light.pdf_direction(previous_position, direction));
+      radiance += throughput * le * weight;
+      break;
+    }
+    ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
+    radiance += throughput * sp.emission;
+    if (bounces > settings.max_depth) break;
+
+    const Vec3 wo = -direction;
+    Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
+    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal);
+
+    // Next-event estimation (dimensions drawn always, so later dimensions do not shift).
+    uint64_t light_bits = rng.next_u64();
+    float lu1 = rng.next_float(), lu2 = rng.next_float();
+    if (bsdf.has_non_delta()) {
+      EnvSample ls;
+      if (light.sample_direction(sp.position, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
+        Vec3 f = bsdf.eval(wo, ls.direction);
+        if (!is_black(f) && !is_black(ls.radiance)) {
+          ++counters.shadow;
+          if (!scene.occluded(above, ls.direction, kInf)) {
+            float w = power_heuristic(ls.pdf, bsdf.pdf(wo, ls.direction));
+            radiance += throughput * f * ls.radiance * (w / ls.pdf);
+          }
+        }
+      }
+    }
+
+    BsdfSample bs;
+    float bu0 = rng.next_float(), bu1 = rng.next_float(), bu2 = rng.next_float();
+    if (!bsdf.sample(wo, bu0, bu1, bu2, bs)) break;
+    throughput *= bs.weight;
+    if (!is_finite(throughput) || is_black(throughput)) break;
+    previous_delta = bs.delta;
+    previous_bsdf_pdf = bs.pdf;
+    previous_position = sp.position;
+    ++bounces;
+    float rr = rng.next_float();
+    if (bounces > settings.russian_roulette_from) {
+      float survive = std::min(1.0f, max_component(throughput));
+      if (rr >= survive) break;
+      throughput = throughput / survive;
+    }
+    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal);
+    direction = bs.wi;
+    ++counters.bounce;
+  }
+  if (!is_finite(radiance)) {
+    ++counters.invalid_samples;
+    return Vec3(0);
+  }
+  return radiance;
+}
+
+}  // namespace envgrid

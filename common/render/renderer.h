@@ -1,0 +1,58 @@
+// The unit of farm work: render one rectangle of a frame (a bucket) for a scene, camera, environment
+// sampler, sample count and seed. A whole frame is a loop over buckets on a pool of threads. Pixels
+// depend only on (seed, pixel, sample), so any tiling, bucket order or thread count gives the same bits.
+#pragma once
+#include <atomic>
+#include <functional>
+#include <string>
+
+#include "common/env/classic_env_sampler.h"
+#include "common/image/image.h"
+#include "common/render/path_tracer.h"
+#include "common/scene/scene.h"
+
+namespace envgrid {
+
+enum class SamplerKind { classic, adaptive };
+const char* sampler_name(SamplerKind k);
+
+class AdaptiveEnvSampler;  // the light grid (adaptive sampling issue)
+
+struct RenderJob {
+  const Scene* scene = nullptr;
+  Camera camera;
+  const EnvironmentMap* env = nullptr;
+  const ClassicEnvSampler* classic = nullptr;
+  const AdaptiveEnvSampler* adaptive = nullptr;  // used when sampler == adaptive
+  SamplerKind sampler = SamplerKind::classic;
+  int width = 640, height = 480;
+  int spp = 16;
+  uint64_t seed = 0;
+  PathSettings path;
+};
+
+// Primary ray through a point of the image plane (pixel coordinates, y down).
+void camera_ray(const Camera& camera, int width, int height, float px, float py, Vec3& origin, Vec3& direction);
+
+struct BucketStats {
+  RayCounters rays;
+  uint64_t samples = 0;
+};
+
+// Renders bucket `rect` of the frame: returns rect.width() x rect.height() RGBA floats (A = 1).
+std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats = nullptr);
+
+// Splits a frame into bucket_size x bucket_size rectangles, row by row.
+std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size);
+
+struct FrameStats {
+  double seconds = 0;
+  uint64_t samples = 0, rays = 0, invalid_samples = 0;
+};
+
+// progress(done_buckets, total_buckets) is called from the calling thread, at most ~10 times a second.
+using ProgressFn = std::function<void(size_t, size_t)>;
+Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStats* stats = nullptr,
+                   const ProgressFn& progress = {});
+
+}  // namespace envgrid

@@ -1,0 +1,20 @@
+// glTF 2.0 (.gltf / .glb) -> Scene, through tinygltf. Loads what the shared scenes use and no more:
+// triangle primitives (lists, strips, fans; any index type or none), node hierarchy (matrix or TRS),
+// perspective cameras, metallic-roughness materials with the extensions in material.h, textures.
+// Every failure throws std::runtime_error naming the file and the problem.
+#pragma once
+#include <memory>
+#include <string>
+
+#include "common/scene/scene.h"
+
+namespace envgrid {
+
+struct SceneLoadStats {
+  size_t skipped_primitives = 0;  // non-triangle primitives
+  size_t instances = 0, prototypes = 0;
+};
+
+std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats = nullptr);
+
+}  // namespace envgrid

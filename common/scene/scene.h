@@ -1,0 +1,113 @@
+// The render scene: triangle meshes as Embree prototypes, placed by instances (a mesh used by several
+// glTF nodes is one prototype and several instances), materials, textures and cameras.
+// Hot-path queries (intersect, occluded, surface interaction) read plain arrays only.
+#pragma once
+#include <embree3/rtcore.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/material/material.h"
+#include "common/math/vec.h"
+#include "common/scene/texture.h"
+
+namespace envgrid {
+
+class Scene;
+
+struct Primitive {
+  std::vector<Vec3> positions;  // object space; one extra element of padding for Embree
+  std::vector<Vec3> normals;    // empty: flat shading
+  std::vector<Vec2> uvs;        // empty: all (0, 0)
+  std::vector<Vec3> tangents;   // only when the material has a normal map
+  std::vector<float> tangent_signs;
+  std::vector<uint32_t> indices;  // triangle list
+  int material = -1;              // -1: glTF default material
+  const Scene* scene = nullptr;   // for the alpha filter callbacks
+  size_t triangle_count() const { return indices.size() / 3; }
+};
+
+struct MeshPrototype {
+  std::string name;
+  std::vector<Primitive> primitives;
+  RTCScene rtc = nullptr;
+};
+
+struct Instance {
+  int mesh = -1;
+  Mat4 to_world;
+  Mat4 normal_to_world;
+};
+
+struct Camera {
+  std::string name;
+  Vec3 position;
+  Vec3 forward{0, 0, -1}, up{0, 1, 0}, right{1, 0, 0};  // orthonormal
+  float yfov = 0.8f;                                   // radians, vertical
+  static Camera look_at(Vec3 from, Vec3 to, float yfov_radians, Vec3 world_up = {0, 1, 0});
+};
+
+struct Bounds {
+  Vec3 lo{1e30f, 1e30f, 1e30f}, hi{-1e30f, -1e30f, -1e30f};
+  bool empty() const { return lo.x > hi.x; }
+  void extend(Vec3 p) {
+    lo = vmin(lo, p);
+    hi = vmax(hi, p);
+  }
+};
+
+// What a ray hit, resolved into shading data.
+struct SurfaceHit {
+  Vec3 position;
+  Vec3 geometric_normal;  // unit, world space, as the triangle winds (not flipped)
+  Vec3 shading_normal;    // unit, interpolated (or = geometric), normal map applied
+  Vec2 uv;
+  int material = -1;
+  float error_scale = 0;  // magnitude of the position, for the ray offset
+};
+
+struct RayHit {
+  float t = 0;
+  float u = 0, v = 0;
+  unsigned instance = RTC_INVALID_GEOMETRY_ID, primitive_index = 0, triangle = 0;
+};
+
+class Scene {
+ public:
+  Scene();
+  ~Scene();
+  Scene(const Scene&) = delete;
+  Scene& operator=(const Scene&) = delete;
+
+  // Builds the Embree scenes after meshes/instances/materials/textures are filled in.
+  void commit();
+
+  bool intersect(Vec3 origin, Vec3 direction, float tmax, RayHit& hit) const;
+  bool occluded(Vec3 origin, Vec3 direction, float tmax) const;
+  SurfaceHit surface(const RayHit& hit, Vec3 direction) const;
+  const Material& material(int index) const { return index < 0 ? default_material_ : materials[index]; }
+  // Coverage in [0, 1] of a primitive's material at a triangle point (alpha mode applied by callers).
+  float alpha_at(const Primitive& prim, unsigned triangle, float u, float v) const;
+
+  std::vector<MeshPrototype> meshes;
+  std::vector<Instance> instances;
+  std::vector<Material> materials;
+  std::vector<Texture> textures;
+  std::vector<Camera> cameras;
+  Bounds bounds;  // world space
+  std::string source_path;
+  std::string digest;  // SHA-256 of the scene file and every file it references, in order
+  size_t triangle_count = 0;
+
+ private:
+  RTCDevice device_ = nullptr;
+  RTCScene top_ = nullptr;
+  Material default_material_;
+};
+
+// Robust ray origin off a surface (Waechter & Binder, "A Fast and Robust Method for Avoiding
+// Self-Intersection", Ray Tracing Gems, 2019): integer ulp offsets along the normal, scale-free.
+Vec3 offset_ray_origin(Vec3 p, Vec3 n);
+
+}  // namespace envgrid

@@ -1,0 +1,8 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB ENVGRID_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
+add_executable(envgrid-unit-tests ${ENVGRID_UNIT_TESTS})
+target_link_libraries(envgrid-unit-tests PRIVATE envgrid_common GTest::gtest GTest::gtest_main)
+target_compile_definitions(envgrid-unit-tests PRIVATE ENVGRID_WORKER_BIN="$<TARGET_FILE:envgrid-worker>")
+add_dependencies(envgrid-unit-tests envgrid-worker)
+gtest_discover_tests(envgrid-unit-tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

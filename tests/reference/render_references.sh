@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Renders the Cycles reference images of tests/reference/cycles/ (see README.md).
+# usage: tests/reference/render_references.sh [PYTHON] [TOOLS_DIR]
+#   PYTHON    a python with bpy 5.0, numpy<2, OpenEXR (default /work/venv-cycles/bin/python)
+#   TOOLS_DIR folder with render_cycles.py + common.py (default: shared/tools beside the repo)
+# Single-threaded on purpose (--threads 1): timings in README.md are for one thread.
+set -euo pipefail
+HERE="$(cd "$(dirname "$0")" && pwd)"
+PY="${1:-/work/venv-cycles/bin/python}"
+TOOLS="${2:-$HERE/../../../shared/tools}"
+SC="$HERE/scenes"
+OUT="$HERE/cycles"
+mkdir -p "$OUT"
+"$PY" "$HERE/make_reference_scenes.py" "$SC"
+LOG="$OUT/render_log.txt"
+: > "$LOG"
+# scene env depth spp
+CASES="room sky 0 4096
+room sky 3 4096
+room sky 8 4096
+open sky 0 4096
+open sky 3 4096
+room soft 3 2048
+open soft 3 2048"
+while read -r scene env depth spp; do
+  for seed in 1 2; do
+    name="${scene}_${env}_d${depth}_seed${seed}"
+    res=$("$PY" "$TOOLS/render_cycles.py" --scene "$SC/$scene.gltf" --env "$SC/$env.exr" \
+          --width 96 --height 72 --spp "$spp" --max-depth "$depth" --seed "$seed" --threads 1 \
+          --material diffuse --out "$OUT/$name.exr" --quiet | grep -E "^(RENDER_SECONDS|WALL_SECONDS|SAMPLES) " | tr '\n' ' ')
+    echo "$name spp=$spp $res" | tee -a "$LOG"
+  done
+done <<< "$CASES"

@@ -1,0 +1,26 @@
+// `envgrid-worker render`: one frame on this machine, from files to an EXR.
+#pragma once
+#include <optional>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+namespace envgrid {
+
+struct RenderOptions {
+  std::string scene, env, output, preview;
+  int width = 640, height = 480, spp = 16, max_depth = 8, threads = 0, bucket = 32;
+  uint64_t seed = 0;
+  std::string camera;  // name or index
+  float env_rotation = 0, env_intensity = 1, preview_exposure = 0, fov = 50;
+  std::string sampler = "classic";
+  std::string look_from, look_at;
+  bool half = false, quiet = false;
+};
+
+void add_render_options(CLI::App& cmd, RenderOptions& o);
+// Returns the process exit code; prints errors itself.
+int run_render(const RenderOptions& o);
+int run_make_demo(const std::string& dir);
+
+}  // namespace envgrid
