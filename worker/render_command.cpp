@@ -113,7 +113,8 @@ int run_render(const RenderOptions& o) {
     job.seed = o.seed;
     job.path.max_depth = o.max_depth;
 
-    ProgressBar bar("render", !o.quiet && isatty(STDERR_FILENO));
+    ProgressBar bar("render", o.quiet ? ProgressBar::Mode::silent
+                                       : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log);
     FrameStats stats;
     Image image = render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();

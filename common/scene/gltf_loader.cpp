@@ -38,8 +38,9 @@ class Loader {
       fail(what + ": accessor " + std::to_string(accessor_index) + " has " +
            std::to_string(tinygltf::GetNumComponentsInType(acc.type)) + " components, expected " +
            std::to_string(components));
-    std::vector<float> out(acc.count * components);
-    for_each_element(acc, accessor_index, what, [&](size_t i, const unsigned char* src) {
+    const ElementRange range = elements(acc, accessor_index, what);
+    std::vector<float> out(range.count * components);
+    for_each_element(range, [&](size_t i, const unsigned char* src) {
       for (int c = 0; c < components; ++c) out[i * components + c] = component_as_float(acc, src, c);
     });
     return out;
@@ -48,8 +49,9 @@ class Loader {
   std::vector<uint32_t> read_indices(int accessor_index, const std::string& what) const {
     const auto& acc = accessor(accessor_index, what);
     if (acc.type != TINYGLTF_TYPE_SCALAR) fail(what + ": index accessor is not SCALAR");
-    std::vector<uint32_t> out(acc.count);
-    for_each_element(acc, accessor_index, what, [&](size_t i, const unsigned char* src) {
+    const ElementRange range = elements(acc, accessor_index, what);
+    std::vector<uint32_t> out(range.count);
+    for_each_element(range, [&](size_t i, const unsigned char* src) {
       switch (acc.componentType) {
         case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: out[i] = *src; break;
         case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: { uint16_t v; std::memcpy(&v, src, 2); out[i] = v; break; }
@@ -86,9 +88,15 @@ class Loader {
     return acc;
   }
 
-  template <class F>
-  void for_each_element(const tinygltf::Accessor& acc, int index, const std::string& what, F&& f) const {
-    if (acc.count == 0) return;
+  struct ElementRange {
+    const unsigned char* base = nullptr;
+    size_t stride = 0, count = 0;
+  };
+
+  // Checks that the accessor's elements lie inside its buffer view and buffer, before anything is
+  // allocated for them (a header may claim any count).
+  ElementRange elements(const tinygltf::Accessor& acc, int index, const std::string& what) const {
+    if (acc.count == 0) return {};
     if (acc.bufferView < 0) fail(what + ": accessor " + std::to_string(index) + " has no bufferView");
     if (acc.bufferView >= int(model_.bufferViews.size()))
       fail(what + ": accessor " + std::to_string(index) + " names bufferView " + std::to_string(acc.bufferView) +
@@ -102,15 +110,19 @@ class Loader {
     if (comp_size <= 0 || ncomp <= 0) fail(what + ": accessor " + std::to_string(index) + " has an invalid type");
     const size_t elem_size = size_t(comp_size) * ncomp;
     const size_t stride = view.byteStride ? view.byteStride : elem_size;
-    const size_t begin = size_t(view.byteOffset) + acc.byteOffset;
-    const size_t needed = (acc.count - 1) * stride + elem_size;  // count >= 1 here
-    if (view.byteOffset + view.byteLength > buffer.data.size() || acc.byteOffset + needed > view.byteLength ||
-        acc.count > (size_t(1) << 32))
+    const bool fits = acc.count < (size_t(1) << 32) && view.byteOffset <= buffer.data.size() &&
+                      view.byteLength <= buffer.data.size() - view.byteOffset && acc.byteOffset <= view.byteLength &&
+                      (acc.count - 1) * stride + elem_size <= view.byteLength - acc.byteOffset;
+    if (!fits)
       fail(what + ": accessor " + std::to_string(index) + " (" + std::to_string(acc.count) +
            " elements) reads past the end of bufferView " + std::to_string(acc.bufferView) + " / buffer " +
            std::to_string(view.buffer) + " (" + std::to_string(buffer.data.size()) + " bytes)");
-    const unsigned char* base = buffer.data.data() + begin;
-    for (size_t i = 0; i < acc.count; ++i) f(i, base + i * stride);
+    return {buffer.data.data() + view.byteOffset + acc.byteOffset, stride, acc.count};
+  }
+
+  template <class F>
+  void for_each_element(const ElementRange& range, F&& f) const {
+    for (size_t i = 0; i < range.count; ++i) f(i, range.base + i * range.stride);
   }
 
   static float component_as_float(const tinygltf::Accessor& acc, const unsigned char* src, int c) {
@@ -414,6 +426,18 @@ std::vector<std::string> referenced_files(const std::string& path, const tinyglt
   return files;
 }
 
+// tinygltf's decoder (stb_image) with the image's file name added to its error.
+bool decode_image_naming_it(tinygltf::Image* image, const int index, std::string* err, std::string* warn, int req_w,
+                            int req_h, const unsigned char* bytes, int size, void* user) {
+  std::string local_err;
+  bool ok = tinygltf::LoadImageData(image, index, &local_err, warn, req_w, req_h, bytes, size, user);
+  if (!ok && err) {
+    while (!local_err.empty() && local_err.back() == '\n') local_err.pop_back();
+    *err += "image " + std::to_string(index) + (image->uri.empty() ? "" : " '" + image->uri + "'") + ": " + local_err + "\n";
+  }
+  return ok;
+}
+
 }  // namespace
 
 std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats) {
@@ -424,6 +448,7 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   if (ext != ".gltf" && ext != ".glb") throw std::runtime_error(path + ": not a .gltf or .glb file");
 
   tinygltf::TinyGLTF loader;
+  loader.SetImageLoader(decode_image_naming_it, nullptr);
   tinygltf::Model model;
   std::string err, warn;
   bool ok = ext == ".glb" ? loader.LoadBinaryFromFile(&model, &err, &warn, path)

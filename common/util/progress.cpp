@@ -6,17 +6,17 @@
 
 namespace envgrid {
 
-ProgressBar::ProgressBar(std::string label, bool interactive)
-    : label_(std::move(label)), interactive_(interactive), start_(std::chrono::steady_clock::now()) {}
+ProgressBar::ProgressBar(std::string label, Mode mode)
+    : label_(std::move(label)), mode_(mode), start_(std::chrono::steady_clock::now()) {}
 
 void ProgressBar::update(size_t done, size_t total) {
-  if (finished_ || total == 0) return;
+  if (finished_ || total == 0 || mode_ == Mode::silent) return;
   last_done_ = done;
   last_total_ = total;
   double frac = double(done) / double(total);
   double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   double eta = done > 0 ? elapsed * (1 - frac) / frac : 0;
-  if (interactive_) {
+  if (mode_ == Mode::bar) {
     const int width = 40;
     int filled = int(frac * width);
     std::string bar(size_t(filled), '#');
@@ -37,7 +37,7 @@ void ProgressBar::update(size_t done, size_t total) {
 void ProgressBar::finish() {
   if (finished_) return;
   finished_ = true;
-  if (interactive_) std::fprintf(stderr, "\n");
+  if (mode_ == Mode::bar) std::fprintf(stderr, "\n");
 }
 
 }  // namespace envgrid

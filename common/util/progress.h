@@ -7,13 +7,14 @@ namespace envgrid {
 
 class ProgressBar {
  public:
-  ProgressBar(std::string label, bool interactive);
+  enum class Mode { bar, log, silent };
+  ProgressBar(std::string label, Mode mode);
   void update(size_t done, size_t total);
   void finish();
 
  private:
   std::string label_;
-  bool interactive_;
+  Mode mode_;
   bool finished_ = false;
   int last_logged_decile_ = -1;
   size_t last_done_ = 0, last_total_ = 0;

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Sets up and runs every test: install, build, ctest in parallel.
+# deploy/test.sh --sanitize   builds build-asan/ with ASan + UBSan and runs the unit tests there.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs=$(nproc)
+if [ "${1:-}" = "--sanitize" ]; then
+  BUILD_DIR=build-asan BUILD_TYPE=RelWithDebInfo deploy/build.sh -DENVGRID_SANITIZE=ON
+  export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+  ctest --test-dir build-asan --output-on-failure -j "$jobs"
+else
+  deploy/build.sh
+  ctest --test-dir build --output-on-failure -j "$jobs"
+fi

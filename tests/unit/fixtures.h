@@ -1,0 +1,50 @@
+// Scenes and maps the tests build in code, written to a fresh temporary folder.
+#pragma once
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "common/env/classic_env_sampler.h"
+#include "common/render/renderer.h"
+#include "common/scene/gltf_loader.h"
+#include "common/scene/gltf_writer.h"
+
+namespace envgrid::test {
+
+inline std::filesystem::path temp_dir(const std::string& name) {
+  auto base = std::filesystem::temp_directory_path() / ("envgrid-test-" + std::to_string(::getpid()));
+  auto d = base / name;
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+inline EnvironmentMap constant_map(Vec3 value, int w = 8, int h = 4) {
+  return EnvironmentMap(w, h, std::vector<Vec3>(size_t(w) * h, value));
+}
+
+inline void check_no_nan(const Image& img) {
+  for (float v : img.rgba)
+    if (!std::isfinite(v)) throw std::runtime_error("image has a non-finite pixel");
+}
+
+// Renders a loaded scene with the classic sampler; every test render is checked for NaN/Inf.
+inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap& env, int w, int h, int spp, int depth,
+                    uint64_t seed = 1, int bucket = 16, int threads = 2) {
+  ClassicEnvSampler classic(env);
+  RenderJob job;
+  job.scene = &scene;
+  job.camera = cam;
+  job.env = &env;
+  job.classic = &classic;
+  job.width = w;
+  job.height = h;
+  job.spp = spp;
+  job.seed = seed;
+  job.path.max_depth = depth;
+  Image img = render_frame(job, bucket, threads);
+  check_no_nan(img);
+  return img;
+}
+
+}  // namespace envgrid::test

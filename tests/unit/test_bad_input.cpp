@@ -1,0 +1,180 @@
+// Bad input through the real command line: a clear error naming the file and the problem, a non-zero
+// exit code, no crash.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "common/scene/demo_scene.h"
+#include "tests/unit/fixtures.h"
+
+using namespace envgrid;
+using namespace envgrid::test;
+
+namespace {
+
+struct RunResult {
+  int exit_code = -1;
+  bool crashed = false;
+  std::string output;
+};
+
+RunResult run_worker(const std::string& args) {
+  std::string cmd = std::string(ENVGRID_WORKER_BIN) + " " + args + " 2>&1";
+  RunResult r;
+  FILE* p = popen(cmd.c_str(), "r");
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
+  int status = pclose(p);
+  r.crashed = WIFSIGNALED(status);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+void write_file(const std::filesystem::path& p, const std::string& bytes) {
+  std::ofstream f(p, std::ios::binary);
+  f << bytes;
+}
+
+std::string read_file(const std::filesystem::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// A .glb from a .gltf whose single buffer is a sibling .bin file.
+std::string make_glb(const std::filesystem::path& gltf_path) {
+  auto doc = nlohmann::json::parse(read_file(gltf_path));
+  std::string bin = read_file(gltf_path.parent_path() / doc["buffers"][0]["uri"].get<std::string>());
+  doc["buffers"][0].erase("uri");
+  std::string json = doc.dump();
+  while (json.size() % 4) json += ' ';
+  while (bin.size() % 4) bin += '\0';
+  auto u32 = [](uint32_t v) { return std::string(reinterpret_cast<const char*>(&v), 4); };
+  uint32_t total = 12 + 8 + uint32_t(json.size()) + 8 + uint32_t(bin.size());
+  return "glTF" + u32(2) + u32(total) + u32(uint32_t(json.size())) + "JSON" + json + u32(uint32_t(bin.size())) + "BIN" +
+         std::string(1, '\0') + bin;
+}
+
+void expect_clear_error(const RunResult& r, const std::string& must_name, const std::string& problem) {
+  EXPECT_FALSE(r.crashed) << r.output;
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(must_name), std::string::npos) << "error does not name " << must_name << ": " << r.output;
+  EXPECT_NE(r.output.find(problem), std::string::npos) << "error does not say '" << problem << "': " << r.output;
+}
+
+class BadInput : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir = temp_dir("bad_input");
+    gltf = write_demo_scene(dir.string());
+    env = (dir / "sky.exr").string();
+  }
+  std::string render_args(const std::string& scene, const std::string& map) {
+    return "render " + scene + " --env " + map + " -o " + (dir / "out.exr").string() + " --width 8 --height 8 --spp 1 -q";
+  }
+  std::filesystem::path dir;
+  std::string gltf, env;
+};
+
+}  // namespace
+
+TEST_F(BadInput, GoodInputRendersAndExitsZero) {
+  // The baseline the other cases differ from: the same command line succeeds.
+  auto r = run_worker(render_args(gltf, env));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("samples/s"), std::string::npos) << r.output;
+}
+
+TEST_F(BadInput, GlbRoundTripLoads) {
+  write_file(dir / "room.glb", make_glb(gltf));
+  auto scene = load_gltf_scene((dir / "room.glb").string());
+  EXPECT_GT(scene->triangle_count, 100u);
+  EXPECT_EQ(scene->cameras.size(), 1u);
+}
+
+TEST_F(BadInput, MissingSceneFile) {
+  expect_clear_error(run_worker(render_args((dir / "nope.gltf").string(), env)), "nope.gltf", "not found");
+}
+
+TEST_F(BadInput, MissingEnvironmentMap) {
+  expect_clear_error(run_worker(render_args(gltf, (dir / "nope.exr").string())), "nope.exr", "not found");
+}
+
+TEST_F(BadInput, TruncatedGlb) {
+  std::string glb = make_glb(gltf);
+  write_file(dir / "truncated.glb", glb.substr(0, glb.size() / 2));
+  auto r = run_worker(render_args((dir / "truncated.glb").string(), env));
+  expect_clear_error(r, "truncated.glb", "cannot load glTF");
+}
+
+TEST_F(BadInput, MalformedJson) {
+  write_file(dir / "broken.gltf", "{ \"asset\": {\"version\": \"2.0\"}, \"nodes\": [ {\"mesh\": 0 ");
+  expect_clear_error(run_worker(render_args((dir / "broken.gltf").string(), env)), "broken.gltf", "cannot load glTF");
+}
+
+TEST_F(BadInput, TextureThatDoesNotExist) {
+  GltfWriter w;
+  int m = w.add_material({.name = "textured", .base_color_texture_uri = "missing_texture.png"});
+  int mesh = w.add_mesh(make_quad({-1, -1, 0}, {2, 0, 0}, {0, 2, 0}), m);
+  w.add_node({.mesh = mesh});
+  w.write((dir / "missing_tex.gltf").string());
+  expect_clear_error(run_worker(render_args((dir / "missing_tex.gltf").string(), env)), "missing_texture.png", "");
+}
+
+TEST_F(BadInput, TextureThatIsNotAnImage) {
+  write_file(dir / "fake.png", "this is not a PNG file at all");
+  GltfWriter w;
+  int m = w.add_material({.name = "textured", .base_color_texture_uri = "fake.png"});
+  int mesh = w.add_mesh(make_quad({-1, -1, 0}, {2, 0, 0}, {0, 2, 0}), m);
+  w.add_node({.mesh = mesh});
+  w.write((dir / "fake_tex.gltf").string());
+  expect_clear_error(run_worker(render_args((dir / "fake_tex.gltf").string(), env)), "fake.png", "");
+}
+
+TEST_F(BadInput, EnvironmentMapThatIsNotAnImage) {
+  write_file(dir / "fake.hdr", "#?RADIANCE\nthis is garbage\n");
+  expect_clear_error(run_worker(render_args(gltf, (dir / "fake.hdr").string())), "fake.hdr", "");
+}
+
+TEST_F(BadInput, UnsupportedRequiredExtension) {
+  write_file(dir / "ext.gltf",
+             R"({"asset":{"version":"2.0"},"extensionsUsed":["KHR_draco_mesh_compression"],)"
+             R"("extensionsRequired":["KHR_draco_mesh_compression"],"scenes":[{"nodes":[]}]})");
+  expect_clear_error(run_worker(render_args((dir / "ext.gltf").string(), env)), "KHR_draco_mesh_compression",
+                     "not supported");
+}
+
+TEST_F(BadInput, AccessorCountPastItsBuffer) {
+  std::string json = read_file(gltf);
+  // An accessor that claims 4e8 elements in a small buffer must be refused, not read or allocated.
+  auto pos = json.find("\"count\": 4,");
+  ASSERT_NE(pos, std::string::npos);
+  json.replace(pos, std::string("\"count\": 4,").size(), "\"count\": 400000000,");
+  write_file(dir / "room.gltf", json);
+  expect_clear_error(run_worker(render_args(gltf, env)), "room.gltf", "reads past the end");
+}
+
+TEST_F(BadInput, IndexPastTheVertexCount) {
+  auto doc = nlohmann::json::parse(read_file(gltf));
+  // Point one primitive's indices at a bogus accessor built from its own positions' data: the values are
+  // float bits, far past the vertex count.
+  auto& prim = doc["meshes"][0]["primitives"][0];
+  auto acc = doc["accessors"][prim["attributes"]["POSITION"].get<int>()];
+  acc["componentType"] = 5125;
+  acc["type"] = "SCALAR";
+  acc.erase("min");
+  acc.erase("max");
+  doc["accessors"].push_back(acc);
+  prim["indices"] = int(doc["accessors"].size()) - 1;
+  write_file(dir / "room.gltf", doc.dump());
+  expect_clear_error(run_worker(render_args(gltf, env)), "room.gltf", "past the vertex count");
+}
+
+TEST_F(BadInput, UnknownCameraIsAnErrorListingTheCameras) {
+  auto r = run_worker(render_args(gltf, env) + " --camera nosuchcam");
+  expect_clear_error(r, "nosuchcam", "main");
+}
