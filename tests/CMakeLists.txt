@@ -8,3 +8,8 @@ target_compile_definitions(envgrid-unit-tests PRIVATE ENVGRID_WORKER_BIN="$<TARG
   ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(envgrid-unit-tests envgrid-worker)
 gtest_discover_tests(envgrid-unit-tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Benchmarks: built, never run by ctest.
+add_executable(envgrid-bench-core bench/bench_core.cpp)
+target_link_libraries(envgrid-bench-core PRIVATE envgrid_common CLI11::CLI11)
+target_compile_definitions(envgrid-bench-core PRIVATE ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
