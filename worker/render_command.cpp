@@ -8,6 +8,8 @@
 #include <sstream>
 
 #include "common/env/classic_env_sampler.h"
+#include "common/lightgrid/adaptive_light.h"
+#include "common/render/camera_choice.h"
 #include "common/render/renderer.h"
 #include "common/scene/demo_scene.h"
 #include "common/scene/gltf_loader.h"
@@ -36,7 +38,22 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
       ->capture_default_str()->check(CLI::Range(0.01, 179.0));
   cmd.add_option("--env-rotation", o.env_rotation, "Rotate the environment by DEG about +Y (right-handed)")->capture_default_str();
   cmd.add_option("--env-intensity", o.env_intensity, "Environment radiance multiplier")->capture_default_str()->check(CLI::Range(0.0, 1e30));
-  cmd.add_option("--sampler", o.sampler, "Environment sampler")->capture_default_str()->check(CLI::IsMember({"classic"}));
+  cmd.add_option("--sampler", o.sampler, "Environment sampler: classic (whole-map SAT) or adaptive (learned light grid)")
+      ->capture_default_str()->check(CLI::IsMember({"classic", "adaptive"}));
+  cmd.add_option("--tiles", o.tiles, "Environment tiles UxV: U across the azimuth (map columns), V in elevation (rows)")
+      ->capture_default_str();
+  cmd.add_option("--grid", o.grid, "Light grid cells XxY: X in azimuth around the camera, Y in polar angle")->capture_default_str();
+  cmd.add_option("--learn-paths", o.learn_paths,
+                 "Learning camera paths (default 1e6)")->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+  cmd.add_option("--learn-contribution", o.learn_contribution, "What a learning sample adds: radiance, cosine or bsdf")
+      ->capture_default_str()->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));
+  cmd.add_option("--learn-classic-fraction", o.learn_classic_fraction,
+                 "Share of learning samples from the classic sampler (the rest: cosine around the normal)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  cmd.add_option("--learn-mix", o.learn_mix, "Defensive share of the classic tile distribution in every learned cell")
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  cmd.add_option("--save-grid", o.save_grid, "Write the learned light-grid blob to FILE (its SHA-256 is printed)");
+  cmd.add_option("--load-grid", o.load_grid, "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
   cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str();
   cmd.add_flag("--half", o.half, "Write half-float EXR channels (default: float)");
@@ -45,43 +62,64 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
 
 namespace {
 
-Vec3 parse_vec3(const std::string& text, const char* option) {
-  Vec3 v;
-  char extra;
-  if (std::sscanf(text.c_str(), "%f,%f,%f%c", &v.x, &v.y, &v.z, &extra) != 3 || !is_finite(v))
-    throw std::runtime_error(std::string(option) + ": expected X,Y,Z, got '" + text + "'");
-  return v;
+// Parses "AxB" into two positive integers.
+std::pair<int, int> parse_pair(const std::string& text, const char* option) {
+  int a = 0, b = 0;
+  char x, extra;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &a, &x, &b, &extra) != 3 || (x != 'x' && x != 'X') || a <= 0 || b <= 0)
+    throw std::runtime_error(std::string(option) + ": expected AxB with positive integers, got '" + text + "'");
+  return {a, b};
 }
 
-Camera choose_camera(const Scene& scene, const RenderOptions& o) {
-  const float fov = o.fov * kPi / 180.0f;
-  if (!o.look_from.empty()) {
-    Vec3 from = parse_vec3(o.look_from, "--look-from");
-    Vec3 to = o.look_at.empty() ? (scene.bounds.empty() ? from + Vec3(0, 0, -1) : (scene.bounds.lo + scene.bounds.hi) * 0.5f)
-                                : parse_vec3(o.look_at, "--look-at");
-    if (length(to - from) <= 0) throw std::runtime_error("--look-at: the target equals the camera position");
-    return Camera::look_at(from, to, fov);
+LearnSettings learn_settings_from(const RenderOptions& o) {
+  auto [tu, tv] = parse_pair(o.tiles, "--tiles");
+  auto [gx, gy] = parse_pair(o.grid, "--grid");
+  LearnSettings ls;
+  ls.paths = o.learn_paths > 0 ? uint64_t(o.learn_paths) : default_learn_paths(o.width, o.height);
+  ls.max_depth = o.max_depth;
+  ls.seed = o.seed;
+  ls.contribution = parse_contribution(o.learn_contribution);
+  ls.classic_fraction = o.learn_classic_fraction;
+  ls.defensive_mix = o.learn_mix;
+  ls.grid = {gx, gy};
+  ls.tiles_u = tu;
+  ls.tiles_v = tv;
+  return ls;
+}
+
+AdaptiveLight prepare_adaptive(const RenderOptions& o, const Scene& scene, const Camera& camera,
+                               const EnvironmentMap& env, const ClassicEnvSampler& classic,
+                               const std::string& env_digest, ImageMetadata& meta) {
+  LearnSettings ls = learn_settings_from(o);
+  AdaptiveLight light;
+  if (!o.load_grid.empty()) {
+    GridProvenance expected = make_provenance(ls, env, o.width, o.height, scene.digest, env_digest, camera);
+    light = AdaptiveLight::from_blob(read_file_bytes(o.load_grid), expected, env, camera, o.load_grid);
+    log_info("loaded light grid", {{"file", o.load_grid}, {"sha256", light.blob_digest}});
+  } else {
+    ProgressBar bar("learn", o.quiet ? ProgressBar::Mode::silent
+                                     : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log);
+    light = AdaptiveLight::learn(scene, camera, o.width, o.height, env, classic, env_digest, ls, o.threads,
+                                 [&](size_t d, size_t t) { bar.update(d, t); });
+    bar.finish();
+    const LearnStats& st = light.stats;
+    log_info("learned light grid", {{"paths", std::to_string(ls.paths)}, {"seconds", std::to_string(st.seconds)},
+                                    {"learned_cells", std::to_string(st.learned_cells) + "/" + std::to_string(ls.grid.cells())},
+                                    {"shadow_rays", std::to_string(st.shadow_rays)},
+                                    {"saturated", std::to_string(st.saturated)},
+                                    {"grid_bytes", std::to_string(light.grid->memory_bytes())}});
+    if (!o.save_grid.empty()) {
+      write_file_bytes(o.save_grid, light.blob);
+      std::printf("light grid: %s (%zu bytes, sha256 %s)\n", o.save_grid.c_str(), light.blob.size(),
+                  light.blob_digest.c_str());
+    }
   }
-  if (!o.camera.empty()) {
-    for (const auto& c : scene.cameras)
-      if (c.name == o.camera) return c;
-    char* end = nullptr;
-    long idx = std::strtol(o.camera.c_str(), &end, 10);
-    if (end && *end == 0 && idx >= 0 && idx < long(scene.cameras.size())) return scene.cameras[idx];
-    std::string names;
-    for (size_t i = 0; i < scene.cameras.size(); ++i) names += (i ? ", " : "") + std::to_string(i) + ":" + scene.cameras[i].name;
-    throw std::runtime_error("--camera: no camera '" + o.camera + "' in " + scene.source_path +
-                             " (cameras: " + (names.empty() ? "none" : names) + ")");
-  }
-  if (!scene.cameras.empty()) return scene.cameras[0];
-  if (scene.bounds.empty()) return Camera::look_at({0, 0, 0}, {0, 0, -1}, fov);
-  // Automatic framing: the bounding sphere fills the vertical field of view, seen from the front-up-right.
-  Vec3 center = (scene.bounds.lo + scene.bounds.hi) * 0.5f;
-  float radius = 0.5f * length(scene.bounds.hi - scene.bounds.lo);
-  float distance = radius / std::sin(0.5f * fov) * 1.05f;
-  Vec3 dir = normalize(Vec3(0.35f, 0.3f, 1.0f));
-  log_info("no camera in the scene: framing its bounds", {{"distance", std::to_string(distance)}});
-  return Camera::look_at(center + dir * distance, center, fov);
+  meta.push_back({"tiles", std::to_string(light.provenance.tiles_u) + "x" + std::to_string(light.provenance.tiles_v)});
+  meta.push_back({"grid", std::to_string(light.provenance.grid.x) + "x" + std::to_string(light.provenance.grid.y)});
+  meta.push_back({"learnPaths", std::to_string(light.provenance.learn_paths)});
+  meta.push_back({"learnSeconds", std::to_string(light.stats.seconds)});
+  meta.push_back({"gridDigest", light.blob_digest});
+  return light;
 }
 
 }  // namespace
@@ -103,10 +141,16 @@ int run_render(const RenderOptions& o) {
 
     RenderJob job;
     job.scene = scene.get();
-    job.camera = choose_camera(*scene, o);
+    job.camera = choose_camera(*scene, {o.camera, o.look_from, o.look_at, o.fov});
     job.env = &env;
     job.classic = &classic;
-    job.sampler = SamplerKind::classic;
+    job.sampler = o.sampler == "adaptive" ? SamplerKind::adaptive : SamplerKind::classic;
+    AdaptiveLight adaptive;
+    ImageMetadata extra_meta;
+    if (job.sampler == SamplerKind::adaptive) {
+      adaptive = prepare_adaptive(o, *scene, job.camera, env, classic, env_digest, extra_meta);
+      job.adaptive = adaptive.sampler.get();
+    }
     job.width = o.width;
     job.height = o.height;
     job.spp = o.spp;
@@ -129,6 +173,7 @@ int run_render(const RenderOptions& o) {
                           {"envDigest", env_digest},
                           {"envRotation", std::to_string(o.env_rotation)},
                           {"envIntensity", std::to_string(o.env_intensity)}};
+    meta.insert(meta.end(), extra_meta.begin(), extra_meta.end());
     write_exr(o.output, image, meta, o.half);
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);

@@ -13,7 +13,12 @@ struct RenderOptions {
   uint64_t seed = 0;
   std::string camera;  // name or index
   float env_rotation = 0, env_intensity = 1, preview_exposure = 0, fov = 50;
-  std::string sampler = "classic";
+  std::string sampler = "adaptive";
+  std::string tiles = "32x16", grid = "100x50";  // tiles: azimuth x elevation; grid: azimuth x polar
+  int64_t learn_paths = -1;                        // -1: the documented default (see README)
+  std::string learn_contribution = "bsdf";
+  float learn_classic_fraction = 0.5f, learn_mix = 0.0f;
+  std::string save_grid, load_grid;
   std::string look_from, look_at;
   bool half = false, quiet = false;
 };

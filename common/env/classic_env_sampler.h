@@ -32,10 +32,12 @@ class ClassicEnvSampler {
   Vec3 eval(Vec3 world_dir) const { return map_->eval(world_dir); }
 
   // The integrator's light interface: the classic sampler does not depend on the shading point.
-  bool sample_direction(Vec3 /*position*/, uint64_t texel_bits, float u1, float u2, EnvSample& out) const {
+  struct Context {};
+  Context context(Vec3 /*position*/) const { return {}; }
+  bool sample_direction(Context, uint64_t texel_bits, float u1, float u2, EnvSample& out) const {
     return sample_direction(texel_bits, u1, u2, out);
   }
-  float pdf_direction(Vec3 /*position*/, Vec3 world_dir) const { return pdf_direction(world_dir); }
+  float pdf_direction(Context, Vec3 world_dir) const { return pdf_direction(world_dir); }
 
   float texel_pdf(int x, int y) const {
     if (total_ == 0) return 0.0f;

@@ -3,7 +3,9 @@
 // count when hit; Russian roulette after a few bounces; no clamping. max_depth counts bounces as Blender's
 // "max bounces" does: 0 = direct lighting only (the camera vertex scatters once more only to find light).
 //
-// Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls.
+// Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls. The light
+// provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&) and
+// pdf_direction(context, direction).
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -52,7 +54,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
   Vec3 radiance(0), throughput(1);
   bool previous_delta = true;  // the camera ray: no MIS on what it sees
   float previous_bsdf_pdf = 0;
-  Vec3 previous_position = origin;
+  typename EnvLight::Context previous_context{};
   int bounces = 0;
   ++counters.camera;
   for (;;) {
@@ -60,7 +62,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     if (!scene.intersect(origin, direction, kInf, hit)) {
       Vec3 le = env.eval(direction);
       float weight = 1;
-      if (!previous_delta) weight = power_heuristic(previous_bsdf_pdf, light.pdf_direction(previous_position, direction));
+      if (!previous_delta) weight = power_heuristic(previous_bsdf_pdf, light.pdf_direction(previous_context, direction));
       radiance += throughput * le * weight;
       break;
     }
@@ -73,11 +75,14 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal);
 
     // Next-event estimation (dimensions drawn always, so later dimensions do not shift).
+    // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
+    // light sample here and the MIS weight of the BSDF sample that leaves from here.
+    const typename EnvLight::Context context = light.context(sp.position);
     uint64_t light_bits = rng.next_u64();
     float lu1 = rng.next_float(), lu2 = rng.next_float();
     if (bsdf.has_non_delta()) {
       EnvSample ls;
-      if (light.sample_direction(sp.position, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
+      if (light.sample_direction(context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
         Vec3 f = bsdf.eval(wo, ls.direction);
         if (!is_black(f) && !is_black(ls.radiance)) {
           ++counters.shadow;
@@ -96,7 +101,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     if (!is_finite(throughput) || is_black(throughput)) break;
     previous_delta = bs.delta;
     previous_bsdf_pdf = bs.pdf;
-    previous_position = sp.position;
+    previous_context = context;
     ++bounces;
     float rr = rng.next_float();
     if (bounces > settings.russian_roulette_from) {

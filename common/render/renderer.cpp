@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "common/lightgrid/light_grid.h"
 #include "common/util/log.h"
 
 namespace envgrid {
@@ -56,7 +57,8 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
   if (job.sampler == SamplerKind::classic) {
     render_bucket_with(job, *job.classic, rect, out, local);
   } else {
-    throw std::invalid_argument("render_bucket: the adaptive sampler is not available in this build");
+    if (!job.adaptive) throw std::invalid_argument("render_bucket: the adaptive sampler needs a learned light grid");
+    render_bucket_with(job, *job.adaptive, rect, out, local);
   }
   if (stats) {
     stats->samples += local.samples;

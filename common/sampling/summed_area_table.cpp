@@ -1,5 +1,7 @@
 #include "common/sampling/summed_area_table.h"
 
+#include "common/sampling/quantize.h"
+
 #include <cmath>
 #include <stdexcept>
 
@@ -11,23 +13,15 @@ void SummedAreaTable::build(const std::vector<double>& weights, int width, int h
                                 std::to_string(height));
   width_ = width;
   height_ = height;
-  const double count = double(weights.size());
   double sum = 0;
   for (double w : weights) sum += w;
-  // Room for the per-texel round-up to 1: sum(q) <= budget + count < 2^32.
-  const double budget = 4294967295.0 - count;
-  if (budget < 1) throw std::invalid_argument("SummedAreaTable: too many texels for a 32-bit table");
+  if (weights.size() >= (size_t(1) << 30)) throw std::invalid_argument("SummedAreaTable: too many texels for a 32-bit table");
+  const double scale = quantization_scale(sum, weights.size());
   table_.assign(size_t(width + 1) * size_t(height + 1), 0u);
   for (int y = 0; y < height; ++y) {
     uint32_t row_prefix = 0;
     for (int x = 0; x < width; ++x) {
-      double w = weights[size_t(y) * width + x];
-      uint32_t q = 0;
-      if (w > 0 && sum > 0) {
-        double scaled = std::floor((w / sum) * budget);
-        q = scaled < 1.0 ? 1u : uint32_t(scaled);
-      }
-      row_prefix += q;
+      row_prefix += quantize_weight(weights[size_t(y) * width + x], scale);
       table_[size_t(y + 1) * (width + 1) + (x + 1)] = table_[size_t(y) * (width + 1) + (x + 1)] + row_prefix;
     }
   }
@@ -36,8 +30,7 @@ void SummedAreaTable::build(const std::vector<double>& weights, int width, int h
 bool SummedAreaTable::sample(const TexelRect& r, uint64_t random_bits, int& x, int& y) const {
   const uint32_t total = rect_sum(r);
   if (total == 0) return false;
-  // target uniform in [0, total): the high 64 bits of a 64 x 32-bit product (bias below 2^-32).
-  uint32_t target = uint32_t((static_cast<unsigned __int128>(random_bits) * total) >> 64);
+  uint32_t target = uniform_below(random_bits, total);
 
   // Column: the last c in [x0, x1) whose prefix over [x0, c) x [y0, y1) is <= target.
   const uint32_t corner = at(r.x0, r.y1) - at(r.x0, r.y0);

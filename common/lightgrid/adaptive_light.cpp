@@ -1,0 +1,57 @@
+#include "common/lightgrid/adaptive_light.h"
+
+#include "common/util/sha256.h"
+
+namespace envgrid {
+
+GridProvenance make_provenance(const LearnSettings& ls, const EnvironmentMap& env, int width, int height,
+                               const std::string& scene_digest, const std::string& env_digest, const Camera& camera) {
+  GridProvenance p;
+  p.grid = ls.grid;
+  p.tiles_u = ls.tiles_u;
+  p.tiles_v = ls.tiles_v;
+  p.env_width = env.width();
+  p.env_height = env.height();
+  p.image_width = width;
+  p.image_height = height;
+  p.learn_paths = ls.paths;
+  p.learn_max_depth = ls.max_depth;
+  p.contribution = ls.contribution;
+  p.learn_seed = ls.seed;
+  p.classic_fraction = ls.classic_fraction;
+  p.defensive_mix = ls.defensive_mix;
+  p.env_rotation_degrees = env.rotation_degrees();
+  p.scene_digest = scene_digest;
+  p.env_digest = env_digest;
+  p.camera_digest = camera_digest(camera, width, height);
+  return p;
+}
+
+AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int width, int height,
+                                   const EnvironmentMap& env, const ClassicEnvSampler& classic,
+                                   const std::string& env_digest, const LearnSettings& ls, int threads,
+                                   const std::function<void(size_t, size_t)>& progress) {
+  AdaptiveLight a;
+  a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
+  a.grid = std::make_unique<LightGrid>(
+      learn_light_grid(scene, camera, width, height, env, classic, *a.tiles, ls, threads, &a.stats, progress));
+  a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
+  a.provenance = make_provenance(ls, env, width, height, scene.digest, env_digest, camera);
+  a.blob = serialize_grid_blob(*a.grid, a.provenance);
+  a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
+  return a;
+}
+
+AdaptiveLight AdaptiveLight::from_blob(std::vector<uint8_t> blob, const GridProvenance& expected,
+                                       const EnvironmentMap& env, const Camera& camera, const std::string& name) {
+  AdaptiveLight a;
+  a.grid = std::make_unique<LightGrid>(parse_grid_blob(blob, &a.provenance, name));
+  check_provenance(a.provenance, expected, name);
+  a.tiles = std::make_unique<EnvTiles>(env, a.provenance.tiles_u, a.provenance.tiles_v);
+  a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
+  a.blob_digest = sha256_hex(blob.data(), blob.size());
+  a.blob = std::move(blob);
+  return a;
+}
+
+}  // namespace envgrid

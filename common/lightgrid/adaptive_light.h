@@ -1,0 +1,36 @@
+// Everything the adaptive sampler needs for one frame, built by learning or from a stored blob:
+// the map's tiles, the light grid, the sampler, and the provenance that names what it was learned for.
+#pragma once
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/lightgrid/grid_blob.h"
+#include "common/lightgrid/learning.h"
+#include "common/lightgrid/light_grid.h"
+
+namespace envgrid {
+
+GridProvenance make_provenance(const LearnSettings& settings, const EnvironmentMap& env, int width, int height,
+                               const std::string& scene_digest, const std::string& env_digest, const Camera& camera);
+
+struct AdaptiveLight {
+  std::unique_ptr<EnvTiles> tiles;
+  std::unique_ptr<LightGrid> grid;
+  std::unique_ptr<AdaptiveEnvSampler> sampler;
+  GridProvenance provenance;
+  LearnStats stats;            // zero when loaded from a blob
+  std::vector<uint8_t> blob;   // the serialised grid
+  std::string blob_digest;     // SHA-256 of blob
+
+  static AdaptiveLight learn(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                             const ClassicEnvSampler& classic, const std::string& env_digest,
+                             const LearnSettings& settings, int threads,
+                             const std::function<void(size_t, size_t)>& progress = {});
+  // Refuses (std::runtime_error) a blob that is malformed or was learned for something else.
+  static AdaptiveLight from_blob(std::vector<uint8_t> blob, const GridProvenance& expected, const EnvironmentMap& env,
+                                 const Camera& camera, const std::string& name);
+};
+
+}  // namespace envgrid

@@ -1,0 +1,190 @@
+#include "common/lightgrid/grid_blob.h"
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include "common/util/sha256.h"
+
+namespace envgrid {
+namespace {
+
+constexpr char kMagic[8] = {'E', 'N', 'V', 'G', 'R', 'I', 'D', 'B'};
+
+// Little-endian writers/readers at fixed offsets (x86 and ARM are little-endian; memcpy keeps it portable
+// across alignment).
+template <class T>
+void put(std::vector<uint8_t>& b, size_t off, T v) {
+  std::memcpy(b.data() + off, &v, sizeof v);
+}
+template <class T>
+T get(const std::vector<uint8_t>& b, size_t off) {
+  T v;
+  std::memcpy(&v, b.data() + off, sizeof v);
+  return v;
+}
+
+void put_digest(std::vector<uint8_t>& b, size_t off, const std::string& hex) {
+  if (hex.size() != 64) throw std::invalid_argument("digest '" + hex + "' is not 64 hex characters");
+  for (int i = 0; i < 32; ++i) b[off + i] = uint8_t(std::stoi(hex.substr(2 * i, 2), nullptr, 16));
+}
+std::string get_digest(const std::vector<uint8_t>& b, size_t off) {
+  static const char* d = "0123456789abcdef";
+  std::string s;
+  for (int i = 0; i < 32; ++i) {
+    s += d[b[off + i] >> 4];
+    s += d[b[off + i] & 15];
+  }
+  return s;
+}
+
+// Header offsets (see proto/lightgrid_blob.md).
+enum : size_t {
+  kOffMagic = 0, kOffVersion = 8, kOffHeaderBytes = 12, kOffGridX = 16, kOffGridY = 20, kOffTilesU = 24,
+  kOffTilesV = 28, kOffEnvW = 32, kOffEnvH = 36, kOffImageW = 40, kOffImageH = 44, kOffPaths = 48,
+  kOffDepth = 56, kOffContribution = 60, kOffSeed = 64, kOffClassicFraction = 72, kOffMix = 80,
+  kOffRotation = 88, kOffSceneDigest = 96, kOffEnvDigest = 128, kOffCameraDigest = 160, kOffPayloadBytes = 192,
+  kOffPayloadDigest = 200
+};
+
+}  // namespace
+
+std::string camera_digest(const Camera& c, int width, int height) {
+  char text[512];
+  std::snprintf(text, sizeof text,
+                "pos=%.9g,%.9g,%.9g fwd=%.9g,%.9g,%.9g up=%.9g,%.9g,%.9g right=%.9g,%.9g,%.9g yfov=%.9g size=%dx%d",
+                c.position.x, c.position.y, c.position.z, c.forward.x, c.forward.y, c.forward.z, c.up.x, c.up.y, c.up.z,
+                c.right.x, c.right.y, c.right.z, c.yfov, width, height);
+  return sha256_hex(text, std::strlen(text));
+}
+
+std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProvenance& p) {
+  const size_t cells = size_t(grid.grid().cells()), tiles = size_t(grid.tiles());
+  const size_t payload = cells * tiles * 4 + cells;
+  std::vector<uint8_t> b(kGridBlobHeaderBytes + payload, 0);
+  std::memcpy(b.data() + kOffMagic, kMagic, 8);
+  put<uint32_t>(b, kOffVersion, kGridBlobVersion);
+  put<uint32_t>(b, kOffHeaderBytes, uint32_t(kGridBlobHeaderBytes));
+  put<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
+  put<uint32_t>(b, kOffGridY, uint32_t(grid.grid().y));
+  put<uint32_t>(b, kOffTilesU, uint32_t(p.tiles_u));
+  put<uint32_t>(b, kOffTilesV, uint32_t(p.tiles_v));
+  put<uint32_t>(b, kOffEnvW, uint32_t(p.env_width));
+  put<uint32_t>(b, kOffEnvH, uint32_t(p.env_height));
+  put<uint32_t>(b, kOffImageW, uint32_t(p.image_width));
+  put<uint32_t>(b, kOffImageH, uint32_t(p.image_height));
+  put<uint64_t>(b, kOffPaths, p.learn_paths);
+  put<uint32_t>(b, kOffDepth, uint32_t(p.learn_max_depth));
+  put<uint32_t>(b, kOffContribution, uint32_t(p.contribution));
+  put<uint64_t>(b, kOffSeed, p.learn_seed);
+  put<double>(b, kOffClassicFraction, p.classic_fraction);
+  put<double>(b, kOffMix, p.defensive_mix);
+  put<double>(b, kOffRotation, p.env_rotation_degrees);
+  put_digest(b, kOffSceneDigest, p.scene_digest);
+  put_digest(b, kOffEnvDigest, p.env_digest);
+  put_digest(b, kOffCameraDigest, p.camera_digest);
+  put<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
+  std::memcpy(b.data() + kGridBlobHeaderBytes, grid.cdf().data(), cells * tiles * 4);
+  std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4, grid.learned().data(), cells);
+  put_digest(b, kOffPayloadDigest, sha256_hex(b.data() + kGridBlobHeaderBytes, payload));
+  return b;
+}
+
+LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, const std::string& name) {
+  auto fail = [&](const std::string& why) -> void { throw std::runtime_error(name + ": light-grid blob refused: " + why); };
+  if (b.size() < kGridBlobHeaderBytes)
+    fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " + std::to_string(kGridBlobHeaderBytes) + ")");
+  if (std::memcmp(b.data(), kMagic, 8) != 0) fail("bad magic (not an envgrid light-grid blob)");
+  const uint32_t version = get<uint32_t>(b, kOffVersion);
+  if (version != kGridBlobVersion)
+    fail("format version " + std::to_string(version) + " is not supported (this build reads " + std::to_string(kGridBlobVersion) + ")");
+  if (get<uint32_t>(b, kOffHeaderBytes) != kGridBlobHeaderBytes) fail("unexpected header size");
+  GridProvenance p;
+  p.grid = {int(get<uint32_t>(b, kOffGridX)), int(get<uint32_t>(b, kOffGridY))};
+  p.tiles_u = int(get<uint32_t>(b, kOffTilesU));
+  p.tiles_v = int(get<uint32_t>(b, kOffTilesV));
+  if (p.grid.x <= 0 || p.grid.y <= 0 || p.grid.x > 4096 || p.grid.y > 4096 || p.tiles_u <= 0 || p.tiles_v <= 0 ||
+      p.tiles_u > 4096 || p.tiles_v > 4096)
+    fail("grid or tile counts out of range");
+  const uint64_t cells = uint64_t(p.grid.cells()), tiles = uint64_t(p.tiles_u) * uint64_t(p.tiles_v);
+  const uint64_t payload = cells * tiles * 4 + cells;
+  if (get<uint64_t>(b, kOffPayloadBytes) != payload) fail("payload size does not match the grid and tile counts");
+  if (b.size() != kGridBlobHeaderBytes + payload)
+    fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " + std::to_string(kGridBlobHeaderBytes + payload));
+  if (sha256_hex(b.data() + kGridBlobHeaderBytes, payload) != get_digest(b, kOffPayloadDigest))
+    fail("payload checksum mismatch (corrupted)");
+  p.env_width = int(get<uint32_t>(b, kOffEnvW));
+  p.env_height = int(get<uint32_t>(b, kOffEnvH));
+  p.image_width = int(get<uint32_t>(b, kOffImageW));
+  p.image_height = int(get<uint32_t>(b, kOffImageH));
+  p.learn_paths = get<uint64_t>(b, kOffPaths);
+  p.learn_max_depth = int(get<uint32_t>(b, kOffDepth));
+  uint32_t contribution = get<uint32_t>(b, kOffContribution);
+  if (contribution > 2) fail("unknown contribution mode " + std::to_string(contribution));
+  p.contribution = LearnContribution(contribution);
+  p.learn_seed = get<uint64_t>(b, kOffSeed);
+  p.classic_fraction = get<double>(b, kOffClassicFraction);
+  p.defensive_mix = get<double>(b, kOffMix);
+  p.env_rotation_degrees = get<double>(b, kOffRotation);
+  p.scene_digest = get_digest(b, kOffSceneDigest);
+  p.env_digest = get_digest(b, kOffEnvDigest);
+  p.camera_digest = get_digest(b, kOffCameraDigest);
+  std::vector<uint32_t> cdf(cells * tiles);
+  std::memcpy(cdf.data(), b.data() + kGridBlobHeaderBytes, cells * tiles * 4);
+  std::vector<uint8_t> learned(b.begin() + kGridBlobHeaderBytes + cells * tiles * 4, b.end());
+  if (out) *out = p;
+  try {
+    return LightGrid(p.grid, int(tiles), std::move(cdf), std::move(learned));
+  } catch (const std::exception& e) {
+    fail(e.what());
+  }
+  throw std::logic_error("unreachable");
+}
+
+void check_provenance(const GridProvenance& b, const GridProvenance& e, const std::string& name) {
+  auto differ = [&](const std::string& field, const std::string& blob_value, const std::string& render_value) {
+    throw std::runtime_error(name + ": light-grid blob refused: it was learned for " + field + " " + blob_value +
+                             ", this render has " + render_value);
+  };
+  auto num = [](auto v) { return std::to_string(v); };
+  if (b.scene_digest != e.scene_digest) differ("scene", b.scene_digest, e.scene_digest);
+  if (b.env_digest != e.env_digest) differ("environment map", b.env_digest, e.env_digest);
+  if (b.camera_digest != e.camera_digest) differ("camera (placement, fov, image size)", b.camera_digest, e.camera_digest);
+  if (b.env_rotation_degrees != e.env_rotation_degrees) differ("env rotation", num(b.env_rotation_degrees), num(e.env_rotation_degrees));
+  if (b.grid.x != e.grid.x || b.grid.y != e.grid.y)
+    differ("grid", num(b.grid.x) + "x" + num(b.grid.y), num(e.grid.x) + "x" + num(e.grid.y));
+  if (b.tiles_u != e.tiles_u || b.tiles_v != e.tiles_v)
+    differ("tiles", num(b.tiles_u) + "x" + num(b.tiles_v), num(e.tiles_u) + "x" + num(e.tiles_v));
+  if (b.env_width != e.env_width || b.env_height != e.env_height)
+    differ("map size", num(b.env_width) + "x" + num(b.env_height), num(e.env_width) + "x" + num(e.env_height));
+  if (b.image_width != e.image_width || b.image_height != e.image_height)
+    differ("image size", num(b.image_width) + "x" + num(b.image_height), num(e.image_width) + "x" + num(e.image_height));
+  if (b.learn_max_depth != e.learn_max_depth) differ("max depth", num(b.learn_max_depth), num(e.learn_max_depth));
+}
+
+void write_file_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {
+  // Write to a temporary name and rename, so that a crash never leaves a half-written blob under the name.
+  std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
+    if (!f) throw std::runtime_error(path + ": write failed");
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+std::vector<uint8_t> read_file_bytes(const std::string& path, size_t max_bytes) {
+  std::error_code ec;
+  auto size = std::filesystem::file_size(path, ec);
+  if (ec) throw std::runtime_error(path + ": cannot read (" + ec.message() + ")");
+  if (size > max_bytes) throw std::runtime_error(path + ": file of " + std::to_string(size) + " bytes is too large");
+  std::vector<uint8_t> b(size);
+  std::ifstream f(path, std::ios::binary);
+  f.read(reinterpret_cast<char*>(b.data()), std::streamsize(size));
+  if (!f) throw std::runtime_error(path + ": read failed");
+  return b;
+}
+
+}  // namespace envgrid

@@ -1,0 +1,216 @@
+#include "common/lightgrid/learning.h"
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include "common/render/path_tracer.h"
+#include "common/render/renderer.h"
+#include "common/sampling/rng.h"
+
+namespace envgrid {
+
+const char* contribution_name(LearnContribution c) {
+  switch (c) {
+    case LearnContribution::radiance: return "radiance";
+    case LearnContribution::cosine: return "cosine";
+    default: return "bsdf";
+  }
+}
+
+LearnContribution parse_contribution(const std::string& name) {
+  if (name == "radiance") return LearnContribution::radiance;
+  if (name == "cosine") return LearnContribution::cosine;
+  if (name == "bsdf") return LearnContribution::bsdf;
+  throw std::invalid_argument("learning contribution '" + name + "' is not one of radiance, cosine, bsdf");
+}
+
+namespace {
+
+constexpr uint64_t kLearnSalt = 0x4c6561726e47726bULL;  // keeps learning paths apart from render paths
+
+struct Accumulator {
+  std::vector<uint64_t> values;  // cells x tiles fixed point
+  uint64_t cap;
+  std::atomic<uint64_t> saturated{0};
+  void add(size_t index, double value_fixed) {
+    uint64_t v;
+    if (value_fixed >= double(cap)) {
+      v = cap;
+      saturated.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      v = uint64_t(value_fixed);
+    }
+    if (v) std::atomic_ref<uint64_t>(values[index]).fetch_add(v, std::memory_order_relaxed);
+  }
+};
+
+struct PathCounters {
+  uint64_t vertices = 0, shadow = 0, rays = 0;
+};
+
+void learn_path(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                const ClassicEnvSampler& classic, const EnvTiles& tiles, const CellMapper& cells,
+                const LearnSettings& s, double inv_energy, uint64_t path_index, Accumulator& acc, PathCounters& pc) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  const uint64_t pixels = uint64_t(width) * uint64_t(height);
+  const uint64_t pixel = path_index % pixels;
+  PixelRng rng(s.seed ^ kLearnSalt, uint32_t(pixel % width), uint32_t(pixel / width), uint32_t(path_index / pixels));
+  Vec3 origin, direction;
+  float jx = rng.next_float(), jy = rng.next_float();
+  camera_ray(camera, width, height, float(pixel % width) + jx, float(pixel / width) + jy, origin, direction);
+  Vec3 throughput(1);
+  const int tile_count = tiles.count();
+  for (int bounce = 0; bounce <= s.max_depth; ++bounce) {
+    RayHit hit;
+    ++pc.rays;
+    if (!scene.intersect(origin, direction, kInf, hit)) return;
+    ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
+    const Vec3 wo = -direction;
+    Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
+    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal);
+    uint64_t bits = rng.next_u64();
+    float pick = rng.next_float(), u1 = rng.next_float(), u2 = rng.next_float();
+    if (bsdf.has_non_delta()) {
+      ++pc.vertices;
+      // One sample from the mixture of the classic sampler and a cosine lobe around the shading normal.
+      Vec3 d;
+      bool have = false;
+      if (pick < s.classic_fraction) {
+        EnvSample es;
+        if (classic.sample_direction(bits, u1, u2, es)) { d = es.direction; have = true; }
+      } else {
+        float r = std::sqrt(u1), phi = 2 * kPi * u2;
+        Frame f = Frame::from_normal(sp.shading_normal);
+        d = f.to_world(Vec3(r * std::cos(phi), r * std::sin(phi), std::sqrt(std::max(0.0f, 1 - u1))));
+        have = true;
+      }
+      if (have) {
+        const float cos_s = dot(d, sp.shading_normal);
+        const double p_mix = s.classic_fraction * double(classic.pdf_direction(d)) +
+                             (1 - s.classic_fraction) * std::max(0.0, double(cos_s)) * kInvPi;
+        int tx, ty;
+        env.texel_of(d, tx, ty);
+        const double le = luminance(env.texel(tx, ty));
+        double g = 0;
+        switch (s.contribution) {
+          case LearnContribution::radiance: g = 1; break;
+          case LearnContribution::cosine: g = dot(d, sp.geometric_normal) > 0 ? std::max(0.0f, cos_s) : 0.0; break;
+          case LearnContribution::bsdf: g = luminance(bsdf.eval(wo, d)); break;
+        }
+        if (le > 0 && g > 0 && p_mix > 0) {
+          ++pc.shadow;
+          ++pc.rays;
+          if (!scene.occluded(above, d, kInf)) {
+            int cell = cells.cell_of(sp.position);
+            acc.add(size_t(cell) * tile_count + tiles.tile_of_texel(tx, ty),
+                    le * g / p_mix * inv_energy * kLearnFixedPointScale);
+          }
+        }
+      }
+    }
+    BsdfSample bs;
+    float b0 = rng.next_float(), b1 = rng.next_float(), b2 = rng.next_float();
+    if (!bsdf.sample(wo, b0, b1, b2, bs)) return;
+    throughput *= bs.weight;
+    if (!is_finite(throughput) || is_black(throughput)) return;
+    float rr = rng.next_float();
+    if (bounce + 1 > 3) {
+      float survive = std::min(1.0f, max_component(throughput));
+      if (rr >= survive) return;
+      throughput = throughput / survive;
+    }
+    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal);
+    direction = bs.wi;
+  }
+}
+
+}  // namespace
+
+LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
+                           LearnStats* stats, const std::function<void(size_t, size_t)>& progress) {
+  auto start = std::chrono::steady_clock::now();
+  if (s.grid.x <= 0 || s.grid.y <= 0 || s.grid.x > 4096 || s.grid.y > 4096)
+    throw std::invalid_argument("grid: " + std::to_string(s.grid.x) + "x" + std::to_string(s.grid.y) + " is out of range");
+  if (size_t(s.grid.cells()) * size_t(tiles.count()) > (size_t(1) << 28))
+    throw std::invalid_argument("grid x tiles: too many cells x tiles (" + std::to_string(s.grid.cells()) + " x " +
+                                std::to_string(tiles.count()) + ")");
+  if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1)) throw std::invalid_argument("classic fraction must be in [0, 1]");
+  if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1)) throw std::invalid_argument("defensive mix must be in [0, 1]");
+  const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
+  const CellMapper mapper(camera, s.grid);
+
+  // Luminance integral of the map: contributions are stored relative to it.
+  double energy = 0;
+  for (int y = 0; y < env.height(); ++y) {
+    double row = 0;
+    for (int x = 0; x < env.width(); ++x) row += luminance(env.texel(x, y));
+    energy += row * env.texel_solid_angle(y);
+  }
+  Accumulator acc;
+  acc.values.assign(cells * T, 0);
+  const double max_samples = std::max(1.0, double(s.paths) * double(s.max_depth + 1));
+  acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
+  const double inv_energy = energy > 0 ? 1.0 / energy : 0.0;
+
+  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+  constexpr uint64_t kChunk = 2048;
+  const uint64_t chunks = (s.paths + kChunk - 1) / kChunk;
+  std::atomic<uint64_t> next{0}, done{0};
+  std::mutex merge;
+  PathCounters total;
+  std::exception_ptr failure;
+  auto work = [&] {
+    PathCounters mine;
+    try {
+      for (uint64_t c; (c = next.fetch_add(1)) < chunks;) {
+        const uint64_t end = std::min(s.paths, (c + 1) * kChunk);
+        for (uint64_t p = c * kChunk; p < end; ++p)
+          learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, p, acc, mine);
+        done.fetch_add(1);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(merge);
+      failure = std::current_exception();
+      next.store(chunks);
+    }
+    std::lock_guard<std::mutex> lock(merge);
+    total.vertices += mine.vertices;
+    total.shadow += mine.shadow;
+    total.rays += mine.rays;
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(work);
+  if (progress)
+    while (done.load() < chunks && next.load() <= chunks) {
+      progress(done.load(), chunks);
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (done.load() >= chunks) break;
+    }
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+  if (progress) progress(chunks, chunks);
+
+  std::vector<double> weights(cells * T);
+  for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(acc.values[i]);
+  std::vector<double> fallback(T);
+  for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
+  LightGrid grid = LightGrid::from_weights(s.grid, int(T), weights, fallback, s.defensive_mix);
+  if (stats) {
+    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stats->vertices = total.vertices;
+    stats->shadow_rays = total.shadow;
+    stats->rays = total.rays;
+    stats->saturated = acc.saturated.load();
+    stats->learned_cells = 0;
+    for (uint8_t l : grid.learned()) stats->learned_cells += l;
+  }
+  return grid;
+}
+
+}  // namespace envgrid

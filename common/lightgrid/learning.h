@@ -1,0 +1,52 @@
+// The learning phase (ALGORITHM.md §4): camera paths traced before rendering; at every non-delta path
+// vertex one environment sample and its shadow ray; the sample's contribution is added to (cell of the
+// vertex, tile of the sample) in 64-bit fixed point with integer atomics, so the learned grid is
+// bit-identical for any thread count or schedule. Then per cell a quantised CDF over tiles.
+#pragma once
+#include <algorithm>
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "common/env/classic_env_sampler.h"
+#include "common/lightgrid/light_grid.h"
+#include "common/scene/scene.h"
+
+namespace envgrid {
+
+enum class LearnContribution : uint32_t { radiance = 0, cosine = 1, bsdf = 2 };
+const char* contribution_name(LearnContribution c);
+LearnContribution parse_contribution(const std::string& name);  // throws on an unknown name
+
+struct LearnSettings {
+  uint64_t paths = 1000000;
+  int max_depth = 8;               // bounces of a learning path (the render's max depth)
+  uint64_t seed = 0;
+  LearnContribution contribution = LearnContribution::bsdf;
+  float classic_fraction = 0.5f;   // share of learning samples drawn by the classic sampler; the rest by cosine
+  double defensive_mix = 0.0;      // share of the classic tile distribution mixed into every learned cell
+  GridSize grid;
+  int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
+};
+
+struct LearnStats {
+  double seconds = 0;
+  uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
+  int learned_cells = 0;
+};
+
+// Default number of learning paths: 1e6 [paper] at every image size. Measured (README): fewer paths for
+// small images did cost quality (grey_white_room 128x72: relMSE 1.5x higher with 147k paths).
+inline uint64_t default_learn_paths(int /*width*/, int /*height*/) { return 1000000; }
+
+// Fixed point: contributions are measured in units of the map's luminance integral E = sum(lum dOmega),
+// times 2^28. One sample saturates at cap = (2^64 - 1) / (paths * (max_depth + 1)) so that no cell
+// accumulator can overflow whatever the map; saturated samples are counted in LearnStats::saturated.
+constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
+
+LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,
+                           int threads, LearnStats* stats = nullptr,
+                           const std::function<void(size_t, size_t)>& progress = {});
+
+}  // namespace envgrid

@@ -1,0 +1,354 @@
+// The adaptive sampler (ALGORITHM.md §3-6): per-cell chi-square and pdf normalisation, zero-probability
+// tiles, unbiasedness against the classic sampler, determinism of learning, the blob.
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "common/lightgrid/adaptive_light.h"
+#include "common/sampling/rng.h"
+#include "common/scene/demo_scene.h"
+#include "common/util/sha256.h"
+#include "tests/unit/fixtures.h"
+#include "tests/unit/stats.h"
+
+using namespace envgrid;
+using namespace envgrid::test;
+
+namespace {
+
+EnvironmentMap test_map(float rotation = 0) {
+  const int W = 48, H = 24;
+  std::vector<Vec3> t(W * H);
+  for (int j = 0; j < H; ++j)
+    for (int i = 0; i < W; ++i) t[j * W + i] = Vec3(0.2f + 0.05f * (i % 7), 0.3f + 0.02f * j, 0.5f);
+  t[5 * W + 30] = Vec3(5e3f);  // a sun
+  for (int i = 0; i < W; ++i) t[(H - 1) * W + i] = Vec3(0);  // a black bottom row
+  return EnvironmentMap(W, H, std::move(t), rotation);
+}
+
+// Four cells: one-hot, empty (falls back to classic), partial (every other tile zero), full.
+LightGrid four_cell_grid(const EnvTiles& tiles) {
+  const int T = tiles.count();
+  std::vector<double> w(4 * T, 0.0), fallback(T);
+  for (int t = 0; t < T; ++t) fallback[t] = tiles.sum(t);
+  w[0 * T + 37] = 1.0;
+  for (int t = 0; t < T; t += 2) w[2 * T + t] = 1.0 + t % 5;
+  PixelRng rng(11, 0, 0, 0);
+  for (int t = 0; t < T; ++t) w[3 * T + t] = 0.01 + rng.next_float();
+  return LightGrid::from_weights({2, 2}, T, w, fallback, 0.0);
+}
+
+void chi_square_cell(const EnvironmentMap& map, const EnvTiles& tiles, const LightGrid& grid,
+                     const AdaptiveEnvSampler& s, int cell, int n, const char* label) {
+  const int W = map.width(), H = map.height();
+  std::vector<double> obs(W * H, 0), exp(W * H, 0);
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      int t = tiles.tile_of_texel(x, y);
+      double p_tile = double(grid.tile_count(cell, t)) / grid.cell_total(cell);
+      exp[y * W + x] = tiles.sum(t) ? n * p_tile * map.sat().texel(x, y) / tiles.sum(t) : 0;
+    }
+  PixelRng rng(5, uint32_t(cell), 0, 0);
+  int pdf_mismatch = 0;
+  for (int k = 0; k < n; ++k) {
+    EnvSample es;
+    uint64_t bits = rng.next_u64();
+    float u1 = rng.next_float(), u2 = rng.next_float();
+    ASSERT_TRUE(s.sample_in_cell(cell, bits, u1, u2, es)) << label;
+    ASSERT_TRUE(es.pdf > 0 && std::isfinite(es.pdf)) << label;
+    // Rounding can move a direction across a texel edge (rotated map): allow a handful of such cases.
+    if (std::abs(s.pdf_in_cell(cell, es.direction) - es.pdf) > 1e-4f * es.pdf) ++pdf_mismatch;
+    int x, y;
+    map.texel_of(es.direction, x, y);
+    obs[y * W + x] += 1;
+  }
+  EXPECT_LT(pdf_mismatch, n / 10000 + 2) << label;
+  auto r = chi_square(obs, exp);
+  EXPECT_EQ(r.outside_mass, 0) << label << ": samples where the pdf is zero";
+  EXPECT_GT(r.p_value, 1e-3) << label << " " << r.summary();
+}
+
+// Exact quadrature of the cell's pdf over texel-aligned sub-cells (the pdf is constant per texel).
+double integrate_cell_pdf(const EnvironmentMap& map, const AdaptiveEnvSampler& s, int cell) {
+  const int W = map.width(), H = map.height(), k = 3;
+  double sum = 0;
+  for (int j = 0; j < H * k; ++j) {
+    double row = j / k, sub = j % k;
+    double z0 = std::cos(M_PI * row / H), z1 = std::cos(M_PI * (row + 1) / H);
+    double za = z0 + (z1 - z0) * sub / k, zb = z0 + (z1 - z0) * (sub + 1) / k;
+    double z = 0.5 * (za + zb), r = std::sqrt(std::max(0.0, 1 - z * z));
+    for (int i = 0; i < W * k; ++i) {
+      double alpha = 2 * M_PI * ((i + 0.5) / (W * k) - 0.5);
+      Vec3 map_dir(float(r * std::cos(alpha)), float(z), float(r * std::sin(alpha)));
+      sum += s.pdf_in_cell(cell, map.to_world(map_dir)) * (2 * M_PI / (W * k)) * (za - zb);
+    }
+  }
+  return sum;
+}
+
+struct RoomFixture {
+  std::filesystem::path dir;
+  std::unique_ptr<Scene> scene;
+  std::unique_ptr<EnvironmentMap> env;
+  std::unique_ptr<ClassicEnvSampler> classic;
+  std::string env_digest;
+  explicit RoomFixture(const std::string& name) {
+    dir = temp_dir(name);
+    scene = load_gltf_scene(write_demo_scene(dir.string()));
+    // A smaller map keeps the tests fast; same analytic sun and sky.
+    write_env_exr((dir / "sky_small.exr").string(), 256, 128, make_sun_sky_texels(256, 128));
+    env = std::make_unique<EnvironmentMap>(EnvironmentMap::load((dir / "sky_small.exr").string()));
+    classic = std::make_unique<ClassicEnvSampler>(*env);
+    env_digest = sha256_file((dir / "sky_small.exr").string());
+  }
+  LearnSettings settings(uint64_t paths, int depth) const {
+    LearnSettings ls;
+    ls.paths = paths;
+    ls.max_depth = depth;
+    ls.grid = {20, 10};
+    return ls;
+  }
+  RenderJob job(int w, int h, int spp, int depth, uint64_t seed) const {
+    RenderJob j;
+    j.scene = scene.get();
+    j.camera = scene->cameras[0];
+    j.env = env.get();
+    j.classic = classic.get();
+    j.width = w;
+    j.height = h;
+    j.spp = spp;
+    j.seed = seed;
+    j.path.max_depth = depth;
+    return j;
+  }
+};
+
+}  // namespace
+
+TEST(EnvTiles, PartitionEveryTexelOnceForSizesTheCountsDoNotDivide) {
+  for (auto [w, h] : {std::pair{15, 7}, std::pair{48, 24}, std::pair{1, 1}, std::pair{100, 3}}) {
+    std::vector<Vec3> t(w * h, Vec3(1));
+    EnvironmentMap map(w, h, t);
+    EnvTiles tiles(map, 32, 16);
+    std::vector<int> covered(w * h, 0);
+    uint64_t sum = 0;
+    for (int k = 0; k < tiles.count(); ++k) {
+      const TexelRect& r = tiles.rect(k);
+      for (int y = r.y0; y < r.y1; ++y)
+        for (int x = r.x0; x < r.x1; ++x) {
+          covered[y * w + x]++;
+          ASSERT_EQ(tiles.tile_of_texel(x, y), k);
+        }
+      sum += tiles.sum(k);
+    }
+    for (int c : covered) ASSERT_EQ(c, 1) << w << "x" << h;
+    EXPECT_EQ(sum, tiles.total());
+  }
+}
+
+TEST(AdaptiveSampler, ChiSquarePerCell) {
+  auto map = test_map(25.0f);
+  EnvTiles tiles(map, 16, 8);
+  LightGrid grid = four_cell_grid(tiles);
+  EXPECT_TRUE(grid.learned()[0]);
+  EXPECT_FALSE(grid.learned()[1]);
+  AdaptiveEnvSampler s(map, tiles, grid, CellMapper());
+  chi_square_cell(map, tiles, grid, s, 0, 200000, "one-hot cell");
+  chi_square_cell(map, tiles, grid, s, 1, 300000, "empty cell (classic fallback)");
+  chi_square_cell(map, tiles, grid, s, 2, 300000, "cell with zero tiles");
+  chi_square_cell(map, tiles, grid, s, 3, 300000, "full cell");
+}
+
+TEST(AdaptiveSampler, PdfIntegratesToOnePerCell) {
+  auto map = test_map(25.0f);
+  EnvTiles tiles(map, 16, 8);
+  LightGrid grid = four_cell_grid(tiles);
+  AdaptiveEnvSampler s(map, tiles, grid, CellMapper());
+  for (int cell = 0; cell < 4; ++cell) EXPECT_NEAR(integrate_cell_pdf(map, s, cell), 1.0, 1e-5) << "cell " << cell;
+}
+
+TEST(AdaptiveSampler, ZeroProbabilityTileHasPdfExactlyZeroAndBsdfTakesFullWeight) {
+  auto map = test_map();
+  EnvTiles tiles(map, 16, 8);
+  LightGrid grid = four_cell_grid(tiles);
+  AdaptiveEnvSampler s(map, tiles, grid, CellMapper());
+  // Cell 0 knows only tile 37: a direction in tile 36 (which has energy in the map) has pdf 0.
+  const TexelRect& r = tiles.rect(36);
+  ASSERT_GT(tiles.sum(36), 0u);
+  Vec3 d = map.direction_in_texel(r.x0, r.y0, 0.5f, 0.5f);
+  EXPECT_EQ(s.pdf_in_cell(0, d), 0.0f);
+  EXPECT_GT(ClassicEnvSampler(map).pdf_direction(d), 0.0f);
+  EXPECT_EQ(power_heuristic(0.7f, s.pdf_in_cell(0, d)), 1.0f);
+  // The black bottom row has pdf 0 in every cell, the fallback included.
+  Vec3 down = map.direction_in_texel(3, map.height() - 1, 0.5f, 0.5f);
+  for (int c = 0; c < 4; ++c) EXPECT_EQ(s.pdf_in_cell(c, down), 0.0f);
+}
+
+TEST(AdaptiveSampler, FurnaceAgreesWithClassic) {
+  auto dir = temp_dir("adaptive_furnace");
+  GltfWriter w;
+  int m = w.add_material({.name = "white", .base_color = Vec3(1), .specular = 0.0f});
+  w.add_node({.mesh = w.add_mesh(make_sphere({0, 0, 0}, 1, 32, 64), m)});
+  w.add_camera_node(w.add_camera(0.7f), {0, 0, 4}, {0, 0, 0});
+  w.write((dir / "f.gltf").string());
+  auto scene = load_gltf_scene((dir / "f.gltf").string());
+  std::vector<Vec3> t(32 * 16, Vec3(1));
+  EnvironmentMap env(32, 16, t);
+  ClassicEnvSampler classic(env);
+  LearnSettings ls;
+  ls.paths = 20000;
+  ls.max_depth = 2;
+  ls.grid = {10, 5};
+  ls.tiles_u = 8;
+  ls.tiles_v = 4;
+  auto light = AdaptiveLight::learn(*scene, scene->cameras[0], 32, 32, env, classic, std::string(64, '0'), ls, 2);
+  RenderJob job;
+  job.scene = scene.get();
+  job.camera = scene->cameras[0];
+  job.env = &env;
+  job.classic = &classic;
+  job.adaptive = light.sampler.get();
+  job.sampler = SamplerKind::adaptive;
+  job.width = job.height = 32;
+  job.spp = 16;
+  job.path.max_depth = 2;
+  Image img = render_frame(job, 16, 2);
+  check_no_nan(img);
+  std::vector<double> v;
+  for (size_t i = 0; i < img.rgba.size(); i += 4) v.push_back(img.rgba[i]);
+  auto mean = mean_of(v);
+  EXPECT_NEAR(mean.mean, 1.0, 4 * mean.standard_error + 1e-6);
+}
+
+TEST(AdaptiveSampler, UnbiasedAgainstClassicInAnOccludedRoom) {
+  RoomFixture f("unbiased");
+  const int W = 40, H = 30, spp = 128, depth = 2;
+  auto light = AdaptiveLight::learn(*f.scene, f.scene->cameras[0], W, H, *f.env, *f.classic, f.env_digest,
+                                    f.settings(100000, depth), 2);
+  auto render_two = [&](SamplerKind kind, uint64_t seed_base, float intensity_scale) {
+    std::pair<Image, Image> out;
+    for (int k = 0; k < 2; ++k) {
+      RenderJob j = f.job(W, H, spp, depth, seed_base + k);
+      j.sampler = kind;
+      j.adaptive = light.sampler.get();
+      Image img = render_frame(j, 16, 2);
+      check_no_nan(img);
+      for (float& x : img.rgba) x *= intensity_scale;
+      (k == 0 ? out.first : out.second) = std::move(img);
+    }
+    return out;
+  };
+  // Region means of the average of two renders, with the noise variance estimated from their difference.
+  auto regions = [&](const std::pair<Image, Image>& p, std::vector<double>& mean, std::vector<double>& var) {
+    const int cols = 4, rows = 3;
+    mean.assign(cols * rows + 1, 0);
+    var.assign(cols * rows + 1, 0);
+    std::vector<double> count(cols * rows + 1, 0);
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        double a = luminance(Vec3(p.first.pixel(x, y)[0], p.first.pixel(x, y)[1], p.first.pixel(x, y)[2]));
+        double b = luminance(Vec3(p.second.pixel(x, y)[0], p.second.pixel(x, y)[1], p.second.pixel(x, y)[2]));
+        for (int r : {(y * rows / H) * cols + x * cols / W, cols * rows}) {
+          mean[r] += 0.5 * (a + b);
+          var[r] += (a - b) * (a - b) / 4;  // variance of the pixel's average of two
+          count[r] += 1;
+        }
+      }
+    for (size_t r = 0; r < mean.size(); ++r) {
+      mean[r] /= count[r];
+      var[r] /= count[r] * count[r];
+    }
+  };
+  std::vector<double> mc, vc, ma, va;
+  regions(render_two(SamplerKind::classic, 100, 1.0f), mc, vc);
+  regions(render_two(SamplerKind::adaptive, 200, 1.0f), ma, va);
+  double max_z = 0;
+  for (size_t r = 0; r < mc.size(); ++r) {
+    double z = (ma[r] - mc[r]) / std::sqrt(va[r] + vc[r]);
+    max_z = std::max(max_z, std::abs(z));
+    EXPECT_LT(std::abs(z), 4.5) << "region " << r << ": adaptive " << ma[r] << " classic " << mc[r];
+  }
+  // Power: a 3 % energy error in the adaptive image must be detected by the same bound.
+  std::vector<double> mb, vb;
+  regions(render_two(SamplerKind::adaptive, 200, 1.03f), mb, vb);
+  double z_all = (mb.back() - mc.back()) / std::sqrt(vb.back() + vc.back());
+  EXPECT_GT(std::abs(z_all), 4.5) << "the test cannot see a 3% bias (max |z| unbiased " << max_z << ")";
+}
+
+TEST(AdaptiveSampler, LearnedGridIsBitIdenticalForOneAndTwoThreads) {
+  RoomFixture f("learn_threads");
+  auto ls = f.settings(30000, 3);
+  auto a = AdaptiveLight::learn(*f.scene, f.scene->cameras[0], 32, 24, *f.env, *f.classic, f.env_digest, ls, 1);
+  auto b = AdaptiveLight::learn(*f.scene, f.scene->cameras[0], 32, 24, *f.env, *f.classic, f.env_digest, ls, 2);
+  ASSERT_EQ(a.blob.size(), b.blob.size());
+  EXPECT_EQ(0, std::memcmp(a.blob.data(), b.blob.data(), a.blob.size()));
+  EXPECT_EQ(a.blob_digest, b.blob_digest);
+  EXPECT_GT(a.stats.learned_cells, 10);
+}
+
+TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
+  RoomFixture f("blob_roundtrip");
+  auto ls = f.settings(30000, 2);
+  const Camera& cam = f.scene->cameras[0];
+  auto learned = AdaptiveLight::learn(*f.scene, cam, 24, 18, *f.env, *f.classic, f.env_digest, ls, 2);
+  const std::string path = (f.dir / "grid.bin").string();
+  write_file_bytes(path, learned.blob);
+  GridProvenance expected = make_provenance(ls, *f.env, 24, 18, f.scene->digest, f.env_digest, cam);
+  auto loaded = AdaptiveLight::from_blob(read_file_bytes(path), expected, *f.env, cam, path);
+  EXPECT_EQ(loaded.blob_digest, learned.blob_digest);
+  RenderJob j = f.job(24, 18, 4, 2, 3);
+  j.sampler = SamplerKind::adaptive;
+  j.adaptive = learned.sampler.get();
+  Image a = render_frame(j, 8, 2);
+  j.adaptive = loaded.sampler.get();
+  Image b = render_frame(j, 8, 2);
+  EXPECT_EQ(0, std::memcmp(a.rgba.data(), b.rgba.data(), a.rgba.size() * sizeof(float)));
+  // Default sizes: 100 x 50 cells x 512 tiles x 4 bytes + one flag per cell + the header.
+  EXPECT_EQ(serialize_grid_blob(LightGrid::from_weights({100, 50}, 512, std::vector<double>(5000 * 512, 1.0),
+                                                        std::vector<double>(512, 1.0), 0),
+                                expected)
+                .size(),
+            kGridBlobHeaderBytes + 5000u * 512u * 4u + 5000u);
+}
+
+TEST(GridBlob, CorruptedTruncatedOrMismatchedBlobIsRefused) {
+  RoomFixture f("blob_refuse");
+  auto ls = f.settings(5000, 1);
+  const Camera& cam = f.scene->cameras[0];
+  auto learned = AdaptiveLight::learn(*f.scene, cam, 16, 12, *f.env, *f.classic, f.env_digest, ls, 2);
+  GridProvenance expected = make_provenance(ls, *f.env, 16, 12, f.scene->digest, f.env_digest, cam);
+  auto refused = [&](std::vector<uint8_t> bytes, const GridProvenance& exp, const std::string& why) {
+    try {
+      AdaptiveLight::from_blob(std::move(bytes), exp, *f.env, cam, "test.blob");
+      ADD_FAILURE() << "accepted a blob that should be refused for: " << why;
+    } catch (const std::runtime_error& e) {
+      std::string msg = e.what();
+      EXPECT_NE(msg.find("test.blob"), std::string::npos) << msg;
+      EXPECT_NE(msg.find(why), std::string::npos) << msg;
+    }
+  };
+  auto corrupt = learned.blob;
+  corrupt[kGridBlobHeaderBytes + 1234] ^= 0x40;
+  refused(corrupt, expected, "checksum");
+  refused(std::vector<uint8_t>(learned.blob.begin(), learned.blob.end() - 100), expected, "truncated");
+  refused(std::vector<uint8_t>(learned.blob.begin(), learned.blob.begin() + 100), expected, "truncated");
+  auto bad_magic = learned.blob;
+  bad_magic[0] = 'X';
+  refused(bad_magic, expected, "magic");
+  auto other_scene = expected;
+  other_scene.scene_digest = std::string(64, 'a');
+  refused(learned.blob, other_scene, "scene");
+  auto other_grid = expected;
+  other_grid.grid = {30, 10};
+  refused(learned.blob, other_grid, "grid");
+  auto other_camera = expected;
+  Camera moved = cam;
+  moved.position.x += 0.01f;
+  other_camera.camera_digest = camera_digest(moved, 16, 12);
+  refused(learned.blob, other_camera, "camera");
+  auto other_map = expected;
+  other_map.env_digest = std::string(64, 'b');
+  refused(learned.blob, other_map, "environment map");
+  // The untouched blob is accepted.
+  EXPECT_NO_THROW(AdaptiveLight::from_blob(learned.blob, expected, *f.env, cam, "test.blob"));
+}
