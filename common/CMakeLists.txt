@@ -2,4 +2,4 @@ file(GLOB_RECURSE ENVGRID_COMMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURC
 add_library(envgrid_common STATIC ${ENVGRID_COMMON_SOURCES})
 target_include_directories(envgrid_common PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(envgrid_common PUBLIC embree TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json
-  PkgConfig::OIIO OpenSSL::Crypto Threads::Threads)
+  PkgConfig::OIIO OpenSSL::Crypto CURL::libcurl Threads::Threads)

@@ -3,13 +3,16 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
 
 #include "common/env/classic_env_sampler.h"
+#include "common/farm/frame.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
+#include "common/farm/frame_params.h"
 #include "common/render/renderer.h"
 #include "common/scene/demo_scene.h"
 #include "common/scene/gltf_loader.h"
@@ -60,121 +63,68 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_flag("-q,--quiet", o.quiet, "No progress bar");
 }
 
-namespace {
-
-// Parses "AxB" into two positive integers.
-std::pair<int, int> parse_pair(const std::string& text, const char* option) {
-  int a = 0, b = 0;
-  char x, extra;
-  if (std::sscanf(text.c_str(), "%d%c%d%c", &a, &x, &b, &extra) != 3 || (x != 'x' && x != 'X') || a <= 0 || b <= 0)
-    throw std::runtime_error(std::string(option) + ": expected AxB with positive integers, got '" + text + "'");
-  return {a, b};
+FrameParams frame_params_from(const RenderOptions& o) {
+  FrameParams f;
+  f.camera = o.camera;
+  if (!o.look_from.empty()) f.look_from = parse_vec3(o.look_from, "--look-from");
+  if (!o.look_at.empty()) f.look_at = parse_vec3(o.look_at, "--look-at");
+  f.fov = o.fov;
+  f.width = o.width;
+  f.height = o.height;
+  f.spp = o.spp;
+  f.max_depth = o.max_depth;
+  f.seed = o.seed;
+  f.sampler = o.sampler;
+  std::tie(f.tiles_u, f.tiles_v) = parse_size_pair(o.tiles, "--tiles");
+  std::tie(f.grid_x, f.grid_y) = parse_size_pair(o.grid, "--grid");
+  f.learn_paths = o.learn_paths > 0 ? uint64_t(o.learn_paths) : default_learn_paths(o.width, o.height);
+  f.learn_contribution = o.learn_contribution;
+  f.learn_classic_fraction = o.learn_classic_fraction;
+  f.learn_mix = o.learn_mix;
+  f.env_rotation = o.env_rotation;
+  f.env_intensity = o.env_intensity;
+  f.bucket = o.bucket;
+  return f;
 }
-
-LearnSettings learn_settings_from(const RenderOptions& o) {
-  auto [tu, tv] = parse_pair(o.tiles, "--tiles");
-  auto [gx, gy] = parse_pair(o.grid, "--grid");
-  LearnSettings ls;
-  ls.paths = o.learn_paths > 0 ? uint64_t(o.learn_paths) : default_learn_paths(o.width, o.height);
-  ls.max_depth = o.max_depth;
-  ls.seed = o.seed;
-  ls.contribution = parse_contribution(o.learn_contribution);
-  ls.classic_fraction = o.learn_classic_fraction;
-  ls.defensive_mix = o.learn_mix;
-  ls.grid = {gx, gy};
-  ls.tiles_u = tu;
-  ls.tiles_v = tv;
-  return ls;
-}
-
-AdaptiveLight prepare_adaptive(const RenderOptions& o, const Scene& scene, const Camera& camera,
-                               const EnvironmentMap& env, const ClassicEnvSampler& classic,
-                               const std::string& env_digest, ImageMetadata& meta) {
-  LearnSettings ls = learn_settings_from(o);
-  AdaptiveLight light;
-  if (!o.load_grid.empty()) {
-    GridProvenance expected = make_provenance(ls, env, o.width, o.height, scene.digest, env_digest, camera);
-    light = AdaptiveLight::from_blob(read_file_bytes(o.load_grid), expected, env, camera, o.load_grid);
-    log_info("loaded light grid", {{"file", o.load_grid}, {"sha256", light.blob_digest}});
-  } else {
-    ProgressBar bar("learn", o.quiet ? ProgressBar::Mode::silent
-                                     : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log);
-    light = AdaptiveLight::learn(scene, camera, o.width, o.height, env, classic, env_digest, ls, o.threads,
-                                 [&](size_t d, size_t t) { bar.update(d, t); });
-    bar.finish();
-    const LearnStats& st = light.stats;
-    log_info("learned light grid", {{"paths", std::to_string(ls.paths)}, {"seconds", std::to_string(st.seconds)},
-                                    {"learned_cells", std::to_string(st.learned_cells) + "/" + std::to_string(ls.grid.cells())},
-                                    {"shadow_rays", std::to_string(st.shadow_rays)},
-                                    {"saturated", std::to_string(st.saturated)},
-                                    {"grid_bytes", std::to_string(light.grid->memory_bytes())}});
-    if (!o.save_grid.empty()) {
-      write_file_bytes(o.save_grid, light.blob);
-      std::printf("light grid: %s (%zu bytes, sha256 %s)\n", o.save_grid.c_str(), light.blob.size(),
-                  light.blob_digest.c_str());
-    }
-  }
-  meta.push_back({"tiles", std::to_string(light.provenance.tiles_u) + "x" + std::to_string(light.provenance.tiles_v)});
-  meta.push_back({"grid", std::to_string(light.provenance.grid.x) + "x" + std::to_string(light.provenance.grid.y)});
-  meta.push_back({"learnPaths", std::to_string(light.provenance.learn_paths)});
-  meta.push_back({"learnSeconds", std::to_string(light.stats.seconds)});
-  meta.push_back({"gridDigest", light.blob_digest});
-  return light;
-}
-
-}  // namespace
 
 int run_render(const RenderOptions& o) {
   try {
     auto t0 = std::chrono::steady_clock::now();
-    SceneLoadStats load_stats;
-    auto scene = load_gltf_scene(o.scene, &load_stats);
-    EnvironmentMap env = EnvironmentMap::load(o.env, o.env_rotation, o.env_intensity);
-    ClassicEnvSampler classic(env);
-    const std::string env_digest = sha256_file(o.env);
+    LoadedFrame frame = LoadedFrame::load(o.scene, o.env, frame_params_from(o));
     double load_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    log_info("loaded", {{"scene", o.scene}, {"triangles", std::to_string(scene->triangle_count)},
-                        {"instances", std::to_string(load_stats.instances)},
-                        {"prototypes", std::to_string(load_stats.prototypes)},
-                        {"env", o.env}, {"env_size", std::to_string(env.width()) + "x" + std::to_string(env.height())},
+    log_info("loaded", {{"scene", o.scene}, {"triangles", std::to_string(frame.scene->triangle_count)},
+                        {"instances", std::to_string(frame.load_stats.instances)},
+                        {"prototypes", std::to_string(frame.load_stats.prototypes)}, {"env", o.env},
+                        {"env_size", std::to_string(frame.env->width()) + "x" + std::to_string(frame.env->height())},
                         {"seconds", std::to_string(load_seconds)}});
-
-    RenderJob job;
-    job.scene = scene.get();
-    job.camera = choose_camera(*scene, {o.camera, o.look_from, o.look_at, o.fov});
-    job.env = &env;
-    job.classic = &classic;
-    job.sampler = o.sampler == "adaptive" ? SamplerKind::adaptive : SamplerKind::classic;
-    AdaptiveLight adaptive;
-    ImageMetadata extra_meta;
-    if (job.sampler == SamplerKind::adaptive) {
-      adaptive = prepare_adaptive(o, *scene, job.camera, env, classic, env_digest, extra_meta);
-      job.adaptive = adaptive.sampler.get();
+    const auto mode = o.quiet ? ProgressBar::Mode::silent : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log;
+    if (frame.adaptive()) {
+      if (!o.load_grid.empty()) {
+        frame.use_blob(read_file_bytes(o.load_grid), o.load_grid);
+        log_info("loaded light grid", {{"file", o.load_grid}, {"sha256", frame.light.blob_digest}});
+      } else {
+        ProgressBar bar("learn", mode);
+        frame.learn(o.threads, [&](size_t d, size_t t) { bar.update(d, t); });
+        bar.finish();
+        const LearnStats& st = frame.light.stats;
+        log_info("learned light grid",
+                 {{"paths", std::to_string(frame.params.learn_paths)}, {"seconds", std::to_string(st.seconds)},
+                  {"learned_cells", std::to_string(st.learned_cells) + "/" + std::to_string(frame.params.grid_x * frame.params.grid_y)},
+                  {"shadow_rays", std::to_string(st.shadow_rays)}, {"saturated", std::to_string(st.saturated)},
+                  {"grid_bytes", std::to_string(frame.light.grid->memory_bytes())}});
+        if (!o.save_grid.empty()) {
+          write_file_bytes(o.save_grid, frame.light.blob);
+          std::printf("light grid: %s (%zu bytes, sha256 %s)\n", o.save_grid.c_str(), frame.light.blob.size(),
+                      frame.light.blob_digest.c_str());
+        }
+      }
     }
-    job.width = o.width;
-    job.height = o.height;
-    job.spp = o.spp;
-    job.seed = o.seed;
-    job.path.max_depth = o.max_depth;
-
-    ProgressBar bar("render", o.quiet ? ProgressBar::Mode::silent
-                                       : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log);
+    RenderJob job = frame.job();
+    ProgressBar bar("render", mode);
     FrameStats stats;
     Image image = render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
-
-    ImageMetadata meta = {{"spp", std::to_string(o.spp)},
-                          {"seed", std::to_string(o.seed)},
-                          {"sampler", sampler_name(job.sampler)},
-                          {"maxDepth", std::to_string(o.max_depth)},
-                          {"renderSeconds", std::to_string(stats.seconds)},
-                          {"rendererVersion", ENVGRID_VERSION},
-                          {"sceneDigest", scene->digest},
-                          {"envDigest", env_digest},
-                          {"envRotation", std::to_string(o.env_rotation)},
-                          {"envIntensity", std::to_string(o.env_intensity)}};
-    meta.insert(meta.end(), extra_meta.begin(), extra_meta.end());
-    write_exr(o.output, image, meta, o.half);
+    write_exr(o.output, image, frame.metadata(stats.seconds), o.half);
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
     std::printf("render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays) -> %s\n", stats.seconds, sps, rps,
@@ -184,6 +134,27 @@ int run_render(const RenderOptions& o) {
     log_error(e.what());
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;
+  }
+}
+
+int run_image_diff(const std::string& a, const std::string& b) {
+  try {
+    Image ia = read_image(a), ib = read_image(b);
+    if (ia.width != ib.width || ia.height != ib.height) {
+      std::printf("differ: sizes %dx%d and %dx%d\n", ia.width, ia.height, ib.width, ib.height);
+      return 1;
+    }
+    size_t differing = 0;
+    for (size_t i = 0; i < ia.rgba.size(); ++i) differing += std::memcmp(&ia.rgba[i], &ib.rgba[i], sizeof(float)) != 0;
+    if (differing) {
+      std::printf("differ: %zu of %zu values\n", differing, ia.rgba.size());
+      return 1;
+    }
+    std::printf("identical: %dx%d\n", ia.width, ia.height);
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 2;
   }
 }
 

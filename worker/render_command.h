@@ -17,7 +17,7 @@ struct RenderOptions {
   std::string tiles = "32x16", grid = "100x50";  // tiles: azimuth x elevation; grid: azimuth x polar
   int64_t learn_paths = -1;                        // -1: the documented default (see README)
   std::string learn_contribution = "bsdf";
-  float learn_classic_fraction = 0.5f, learn_mix = 0.0f;
+  float learn_classic_fraction = 0.5f, learn_mix = 0.3f;
   std::string save_grid, load_grid;
   std::string look_from, look_at;
   bool half = false, quiet = false;
@@ -27,5 +27,9 @@ void add_render_options(CLI::App& cmd, RenderOptions& o);
 // Returns the process exit code; prints errors itself.
 int run_render(const RenderOptions& o);
 int run_make_demo(const std::string& dir);
+int run_image_diff(const std::string& a, const std::string& b);
+struct FrameParams;
+// The frame the options describe (shared with `envgrid-server submit`, so both mean the same render).
+FrameParams frame_params_from(const RenderOptions& o);
 
 }  // namespace envgrid

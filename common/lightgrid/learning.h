@@ -24,7 +24,7 @@ struct LearnSettings {
   uint64_t seed = 0;
   LearnContribution contribution = LearnContribution::bsdf;
   float classic_fraction = 0.5f;   // share of learning samples drawn by the classic sampler; the rest by cosine
-  double defensive_mix = 0.0;      // share of the classic tile distribution mixed into every learned cell
+  double defensive_mix = 0.3;      // share of the classic tile distribution mixed into every learned cell (measured, README)
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
 };

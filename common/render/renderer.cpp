@@ -70,6 +70,48 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
   return out;
 }
 
+std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats) {
+  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+  auto parts = split_into_buckets(rect.width(), rect.height(), 16);
+  Image local(rect.width(), rect.height());
+  std::atomic<size_t> next{0};
+  std::mutex merge;
+  std::exception_ptr failure;
+  BucketStats total;
+  auto work = [&] {
+    BucketStats mine;
+    try {
+      for (size_t i; (i = next.fetch_add(1)) < parts.size();) {
+        PixelRect p = parts[i];
+        PixelRect abs{rect.x0 + p.x0, rect.y0 + p.y0, rect.x0 + p.x1, rect.y0 + p.y1};
+        local.paste(p, render_bucket(job, abs, &mine));
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(merge);
+      failure = std::current_exception();
+      next.store(parts.size());
+    }
+    std::lock_guard<std::mutex> lock(merge);
+    total.samples += mine.samples;
+    total.rays.camera += mine.rays.camera;
+    total.rays.bounce += mine.rays.bounce;
+    total.rays.shadow += mine.rays.shadow;
+    total.rays.invalid_samples += mine.rays.invalid_samples;
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(work);
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+  if (stats) {
+    stats->samples += total.samples;
+    stats->rays.camera += total.rays.camera;
+    stats->rays.bounce += total.rays.bounce;
+    stats->rays.shadow += total.rays.shadow;
+    stats->rays.invalid_samples += total.rays.invalid_samples;
+  }
+  return std::move(local.rgba);
+}
+
 std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size) {
   if (bucket_size <= 0) throw std::invalid_argument("bucket size must be positive");
   std::vector<PixelRect> out;

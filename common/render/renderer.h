@@ -42,6 +42,10 @@ struct BucketStats {
 // Renders bucket `rect` of the frame: returns rect.width() x rect.height() RGBA floats (A = 1).
 std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats = nullptr);
 
+// One rectangle rendered by `threads` threads (over 16 x 16 sub-rectangles): the same pixels as
+// render_bucket, faster. A farm worker renders its tile this way.
+std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats = nullptr);
+
 // Splits a frame into bucket_size x bucket_size rectangles, row by row.
 std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size);
 

@@ -5,7 +5,9 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <map>
 #include <set>
 #include <stdexcept>
@@ -440,13 +442,59 @@ bool decode_image_naming_it(tinygltf::Image* image, const int index, std::string
 
 }  // namespace
 
-std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats) {
+// Checks the URIs of buffers and images before tinygltf opens anything.
+void check_uris(const std::string& path, const std::string& json_text, const SceneLoadOptions& options) {
+  nlohmann::json j = nlohmann::json::parse(json_text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return;  // tinygltf reports the syntax error
+  for (const char* key : {"buffers", "images"}) {
+    if (!j.contains(key) || !j[key].is_array()) continue;
+    for (size_t i = 0; i < j[key].size(); ++i) {
+      const auto& e = j[key][i];
+      if (!e.is_object() || !e.contains("uri") || !e["uri"].is_string()) continue;
+      std::string uri = e["uri"].get<std::string>();
+      std::string what = std::string(key) + "[" + std::to_string(i) + "].uri";
+      if (uri.rfind("data:", 0) == 0) {
+        if (uri.size() > options.max_data_uri_bytes * 4 / 3 + 64)
+          throw std::runtime_error(path + ": " + what + ": data URI larger than the limit of " +
+                                   std::to_string(options.max_data_uri_bytes) + " bytes");
+        continue;
+      }
+      if (!options.confine_to_folder) continue;
+      bool bad = uri.empty() || uri[0] == '/' || uri.find(':') != std::string::npos || uri.find('\\') != std::string::npos;
+      for (size_t s = 0; !bad && s <= uri.size();) {
+        size_t e2 = uri.find('/', s);
+        if (e2 == std::string::npos) e2 = uri.size();
+        std::string part = uri.substr(s, e2 - s);
+        if (part == ".." || part.find("%2e%2e") != std::string::npos || part.find("%2E%2E") != std::string::npos) bad = true;
+        s = e2 + 1;
+      }
+      if (bad) throw std::runtime_error(path + ": " + what + " '" + uri + "' refers outside the scene's bundle (refused)");
+    }
+  }
+}
+
+std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats, const SceneLoadOptions& options) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": scene file not found");
   if (fs::is_directory(path)) throw std::runtime_error(path + ": is a directory, not a scene file");
   std::string ext = fs::path(path).extension().string();
   for (auto& c : ext) c = char(std::tolower(c));
   if (ext != ".gltf" && ext != ".glb") throw std::runtime_error(path + ": not a .gltf or .glb file");
 
+  {
+    // The JSON part (all of a .gltf, the first chunk of a .glb) is checked before tinygltf reads files.
+    std::ifstream in(path, std::ios::binary);
+    std::string head((std::istreambuf_iterator<char>(in)), {});
+    if (ext == ".glb") {
+      if (head.size() >= 20 && head.compare(0, 4, "glTF") == 0) {
+        uint32_t len;
+        std::memcpy(&len, head.data() + 12, 4);
+        head = head.size() >= 20 + size_t(len) ? head.substr(20, len) : std::string();
+      } else {
+        head.clear();
+      }
+    }
+    check_uris(path, head, options);
+  }
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(decode_image_naming_it, nullptr);
   tinygltf::Model model;

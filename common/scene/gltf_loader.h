@@ -15,6 +15,14 @@ struct SceneLoadStats {
   size_t instances = 0, prototypes = 0;
 };
 
-std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats = nullptr);
+// Farm scenes are untrusted: every URI must stay inside the scene's folder (no absolute paths, no '..',
+// no URLs) and data URIs are size-limited.
+struct SceneLoadOptions {
+  bool confine_to_folder = false;
+  size_t max_data_uri_bytes = size_t(64) << 20;
+};
+
+std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats = nullptr,
+                                       const SceneLoadOptions& options = {});
 
 }  // namespace envgrid

@@ -1,0 +1,85 @@
+#include "common/farm/frame.h"
+
+#include <stdexcept>
+
+#include "common/render/camera_choice.h"
+#include "common/util/sha256.h"
+
+namespace envgrid {
+
+LoadedFrame LoadedFrame::load(const std::string& scene_path, const std::string& env_path, const FrameParams& p,
+                              const SceneLoadOptions& options) {
+  LoadedFrame f;
+  f.params = p;
+  f.scene = load_gltf_scene(scene_path, &f.load_stats, options);
+  f.env = std::make_unique<EnvironmentMap>(EnvironmentMap::load(env_path, p.env_rotation, p.env_intensity));
+  f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
+  f.env_digest = sha256_file(env_path);
+  CameraRequest req;
+  req.camera = p.camera;
+  char buf[128];
+  if (p.look_from) {
+    std::snprintf(buf, sizeof buf, "%.9g,%.9g,%.9g", p.look_from->x, p.look_from->y, p.look_from->z);
+    req.look_from = buf;
+  }
+  if (p.look_at) {
+    std::snprintf(buf, sizeof buf, "%.9g,%.9g,%.9g", p.look_at->x, p.look_at->y, p.look_at->z);
+    req.look_at = buf;
+  }
+  req.fov_degrees = p.fov;
+  f.camera = choose_camera(*f.scene, req);
+  return f;
+}
+
+GridProvenance LoadedFrame::expected_provenance() const {
+  return make_provenance(params.learn_settings(), *env, params.width, params.height, scene->digest, env_digest, camera);
+}
+
+void LoadedFrame::learn(int threads, const std::function<void(size_t, size_t)>& progress) {
+  light = AdaptiveLight::learn(*scene, camera, params.width, params.height, *env, *classic, env_digest,
+                               params.learn_settings(), threads, progress);
+}
+
+void LoadedFrame::use_blob(std::vector<uint8_t> blob, const std::string& name) {
+  light = AdaptiveLight::from_blob(std::move(blob), expected_provenance(), *env, camera, name);
+}
+
+RenderJob LoadedFrame::job() const {
+  RenderJob j;
+  j.scene = scene.get();
+  j.camera = camera;
+  j.env = env.get();
+  j.classic = classic.get();
+  j.sampler = adaptive() ? SamplerKind::adaptive : SamplerKind::classic;
+  j.adaptive = light.sampler.get();
+  if (adaptive() && !j.adaptive) throw std::logic_error("adaptive frame without a light grid");
+  j.width = params.width;
+  j.height = params.height;
+  j.spp = params.spp;
+  j.seed = params.seed;
+  j.path.max_depth = params.max_depth;
+  return j;
+}
+
+ImageMetadata LoadedFrame::metadata(double render_seconds) const {
+  ImageMetadata m = {{"spp", std::to_string(params.spp)},
+                     {"seed", std::to_string(params.seed)},
+                     {"sampler", params.sampler},
+                     {"maxDepth", std::to_string(params.max_depth)},
+                     {"renderSeconds", std::to_string(render_seconds)},
+                     {"rendererVersion", ENVGRID_VERSION},
+                     {"sceneDigest", scene->digest},
+                     {"envDigest", env_digest},
+                     {"envRotation", std::to_string(params.env_rotation)},
+                     {"envIntensity", std::to_string(params.env_intensity)}};
+  if (adaptive()) {
+    m.push_back({"tiles", std::to_string(params.tiles_u) + "x" + std::to_string(params.tiles_v)});
+    m.push_back({"grid", std::to_string(params.grid_x) + "x" + std::to_string(params.grid_y)});
+    m.push_back({"learnPaths", std::to_string(params.learn_paths)});
+    m.push_back({"learnSeconds", std::to_string(light.stats.seconds)});
+    m.push_back({"gridDigest", light.blob_digest});
+  }
+  return m;
+}
+
+}  // namespace envgrid

@@ -1,0 +1,39 @@
+// One frame ready to render: scene, map, camera, samplers, from files and FrameParams. The render command
+// and the farm worker both build frames this way, so a tile rendered on the farm has the same bits as the
+// same pixels rendered by `envgrid-worker render`.
+#pragma once
+#include <memory>
+#include <string>
+
+#include "common/env/classic_env_sampler.h"
+#include "common/farm/frame_params.h"
+#include "common/image/image.h"
+#include "common/lightgrid/adaptive_light.h"
+#include "common/render/renderer.h"
+#include "common/scene/gltf_loader.h"
+
+namespace envgrid {
+
+struct LoadedFrame {
+  FrameParams params;
+  std::unique_ptr<Scene> scene;
+  std::unique_ptr<EnvironmentMap> env;
+  std::unique_ptr<ClassicEnvSampler> classic;
+  std::string env_digest;
+  Camera camera;
+  AdaptiveLight light;  // empty until learn() or use_blob()
+  SceneLoadStats load_stats;
+
+  static LoadedFrame load(const std::string& scene_path, const std::string& env_path, const FrameParams& params,
+                          const SceneLoadOptions& options = {});
+  bool adaptive() const { return params.sampler == "adaptive"; }
+  GridProvenance expected_provenance() const;
+  void learn(int threads, const std::function<void(size_t, size_t)>& progress = {});
+  // Refuses (std::runtime_error) a blob that does not match this frame.
+  void use_blob(std::vector<uint8_t> blob, const std::string& name);
+  RenderJob job() const;  // needs learn() or use_blob() first when adaptive
+  // Metadata for the EXR (spp, seed, sampler, digests, grid...).
+  ImageMetadata metadata(double render_seconds) const;
+};
+
+}  // namespace envgrid

@@ -1,0 +1,204 @@
+#include "common/farm/frame_params.h"
+
+#include <cstdio>
+#include <set>
+#include <stdexcept>
+
+namespace envgrid {
+
+using json = nlohmann::json;
+
+LearnSettings FrameParams::learn_settings() const {
+  LearnSettings ls;
+  ls.paths = learn_paths;
+  ls.max_depth = max_depth;
+  ls.seed = seed;
+  ls.contribution = parse_contribution(learn_contribution);
+  ls.classic_fraction = float(learn_classic_fraction);
+  ls.defensive_mix = learn_mix;
+  ls.grid = {grid_x, grid_y};
+  ls.tiles_u = tiles_u;
+  ls.tiles_v = tiles_v;
+  return ls;
+}
+
+bool is_sha256_hex(const std::string& s) {
+  if (s.size() != 64) return false;
+  for (char c : s)
+    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
+  return true;
+}
+
+bool is_safe_bundle_path(const std::string& p) {
+  if (p.empty() || p.size() > 1024 || p[0] == '/' || p.find('\\') != std::string::npos || p.find(':') != std::string::npos)
+    return false;
+  size_t start = 0;
+  while (start <= p.size()) {
+    size_t end = p.find('/', start);
+    if (end == std::string::npos) end = p.size();
+    std::string part = p.substr(start, end - start);
+    if (part.empty() || part == "." || part == "..") return false;
+    start = end + 1;
+  }
+  for (unsigned char c : p)
+    if (c < 0x20) return false;
+  return true;
+}
+
+std::pair<int, int> parse_size_pair(const std::string& text, const std::string& field) {
+  int a = 0, b = 0;
+  char x = 0, extra;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &a, &x, &b, &extra) != 3 || (x != 'x' && x != 'X') || a <= 0 || b <= 0 ||
+      a > 4096 || b > 4096)
+    throw std::invalid_argument(field + ": expected AxB with integers in [1, 4096], got '" + text + "'");
+  return {a, b};
+}
+
+namespace {
+
+[[noreturn]] void bad(const std::string& field, const std::string& why) { throw std::invalid_argument(field + ": " + why); }
+
+void only_fields(const json& j, const std::string& where, const std::set<std::string>& allowed) {
+  if (!j.is_object()) bad(where.empty() ? "request" : where, "must be a JSON object");
+  for (const auto& [k, v] : j.items())
+    if (!allowed.count(k)) bad((where.empty() ? "" : where + ".") + k, "unknown field");
+}
+
+template <class T>
+T integer(const json& j, const std::string& key, T lo, T hi, T fallback) {
+  if (!j.contains(key)) return fallback;
+  const json& v = j[key];
+  if (!v.is_number_integer()) bad(key, "must be an integer, got " + v.dump());
+  if (v.is_number_unsigned()) {
+    uint64_t u = v.get<uint64_t>();
+    if (u > uint64_t(hi)) bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
+    return T(u);
+  }
+  int64_t x = v.get<int64_t>();
+  if (x < int64_t(lo) || (hi >= 0 && x > int64_t(hi)))
+    bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
+  return T(x);
+}
+
+double number(const json& j, const std::string& key, double lo, double hi, double fallback) {
+  if (!j.contains(key)) return fallback;
+  const json& v = j[key];
+  if (!v.is_number()) bad(key, "must be a number, got " + v.dump());
+  double x = v.get<double>();
+  if (!(x >= lo && x <= hi)) bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
+  return x;
+}
+
+std::string text(const json& j, const std::string& key, const std::string& fallback, size_t max_len = 256) {
+  if (!j.contains(key)) return fallback;
+  const json& v = j[key];
+  if (!v.is_string()) bad(key, "must be a string, got " + v.dump());
+  std::string s = v.get<std::string>();
+  if (s.size() > max_len) bad(key, "longer than " + std::to_string(max_len) + " characters");
+  return s;
+}
+
+std::string one_of(const json& j, const std::string& key, const std::set<std::string>& values, const std::string& fallback) {
+  std::string s = text(j, key, fallback);
+  if (!values.count(s)) {
+    std::string list;
+    for (const auto& v : values) list += (list.empty() ? "" : ", ") + v;
+    bad(key, "must be one of " + list + ", got '" + s + "'");
+  }
+  return s;
+}
+
+std::optional<Vec3> vec3(const json& j, const std::string& key) {
+  if (!j.contains(key)) return std::nullopt;
+  const json& v = j[key];
+  if (!v.is_array() || v.size() != 3) bad(key, "must be an array of 3 numbers");
+  Vec3 out;
+  for (int i = 0; i < 3; ++i) {
+    if (!v[i].is_number()) bad(key, "must be an array of 3 numbers");
+    out[i] = v[i].get<float>();
+  }
+  if (!is_finite(out)) bad(key, "must be finite");
+  return out;
+}
+
+}  // namespace
+
+JobRequest job_request_from_json(const json& j) {
+  only_fields(j, "", {"scene", "env", "env_name", "camera", "look_from", "look_at", "fov", "width", "height", "spp",
+                      "max_depth", "seed", "sampler", "tiles", "grid", "learn_paths", "learn_contribution",
+                      "learn_classic_fraction", "learn_mix", "env_rotation", "env_intensity", "bucket", "priority"});
+  JobRequest r;
+  if (!j.contains("scene")) bad("scene", "required");
+  const json& sc = j["scene"];
+  only_fields(sc, "scene", {"main", "files"});
+  if (!sc.contains("main") || !sc["main"].is_string()) bad("scene.main", "required string");
+  r.scene.main = sc["main"].get<std::string>();
+  if (!sc.contains("files") || !sc["files"].is_object() || sc["files"].empty() || sc["files"].size() > 10000)
+    bad("scene.files", "required object of 1 to 10000 path -> sha256 entries");
+  for (const auto& [path, digest] : sc["files"].items()) {
+    if (!is_safe_bundle_path(path)) bad("scene.files", "path '" + path + "' leaves the bundle (absolute, '..', or a URL)");
+    if (!digest.is_string() || !is_sha256_hex(digest.get<std::string>()))
+      bad("scene.files." + path, "must be a 64-character lowercase hex SHA-256");
+    r.scene.files[path] = digest.get<std::string>();
+  }
+  if (!r.scene.files.count(r.scene.main)) bad("scene.main", "'" + r.scene.main + "' is not one of scene.files");
+  std::string ext = r.scene.main.size() > 5 ? r.scene.main.substr(r.scene.main.find_last_of('.') + 1) : "";
+  if (ext != "gltf" && ext != "glb") bad("scene.main", "must name a .gltf or .glb file");
+  if (!j.contains("env")) bad("env", "required");
+  r.env = text(j, "env", "");
+  if (!is_sha256_hex(r.env)) bad("env", "must be a 64-character lowercase hex SHA-256");
+  r.env_name = text(j, "env_name", "env.exr");
+  if (!is_safe_bundle_path(r.env_name) || r.env_name.find('/') != std::string::npos) bad("env_name", "must be a plain file name");
+  FrameParams& f = r.frame;
+  f.camera = text(j, "camera", "");
+  f.look_from = vec3(j, "look_from");
+  f.look_at = vec3(j, "look_at");
+  f.fov = float(number(j, "fov", 0.01, 179, 50));
+  f.width = integer<int>(j, "width", 1, 16384, 640);
+  f.height = integer<int>(j, "height", 1, 16384, 480);
+  f.spp = integer<int>(j, "spp", 1, 1 << 20, 16);
+  f.max_depth = integer<int>(j, "max_depth", 0, 1024, 8);
+  f.seed = integer<uint64_t>(j, "seed", 0, UINT64_MAX, 0);
+  f.sampler = one_of(j, "sampler", {"classic", "adaptive"}, "adaptive");
+  std::tie(f.tiles_u, f.tiles_v) = parse_size_pair(text(j, "tiles", "32x16"), "tiles");
+  std::tie(f.grid_x, f.grid_y) = parse_size_pair(text(j, "grid", "100x50"), "grid");
+  f.learn_paths = integer<uint64_t>(j, "learn_paths", 1, 10000000000ULL, 1000000);
+  f.learn_contribution = one_of(j, "learn_contribution", {"radiance", "cosine", "bsdf"}, "bsdf");
+  f.learn_classic_fraction = number(j, "learn_classic_fraction", 0, 1, 0.5);
+  f.learn_mix = number(j, "learn_mix", 0, 1, 0.3);
+  f.env_rotation = float(number(j, "env_rotation", -1e6, 1e6, 0));
+  f.env_intensity = float(number(j, "env_intensity", 0, 1e30, 1));
+  f.bucket = integer<int>(j, "bucket", 8, 4096, 64);
+  r.priority = integer<int>(j, "priority", -100, 100, 0);
+  return r;
+}
+
+json to_json(const JobRequest& r) {
+  const FrameParams& f = r.frame;
+  json j = {{"scene", {{"main", r.scene.main}, {"files", r.scene.files}}},
+            {"env", r.env},
+            {"env_name", r.env_name},
+            {"fov", f.fov},
+            {"width", f.width},
+            {"height", f.height},
+            {"spp", f.spp},
+            {"max_depth", f.max_depth},
+            {"seed", f.seed},
+            {"sampler", f.sampler},
+            {"tiles", std::to_string(f.tiles_u) + "x" + std::to_string(f.tiles_v)},
+            {"grid", std::to_string(f.grid_x) + "x" + std::to_string(f.grid_y)},
+            {"learn_paths", f.learn_paths},
+            {"learn_contribution", f.learn_contribution},
+            {"learn_classic_fraction", f.learn_classic_fraction},
+            {"learn_mix", f.learn_mix},
+            {"env_rotation", f.env_rotation},
+            {"env_intensity", f.env_intensity},
+            {"bucket", f.bucket},
+            {"priority", r.priority}};
+  if (!f.camera.empty()) j["camera"] = f.camera;
+  if (f.look_from) j["look_from"] = {f.look_from->x, f.look_from->y, f.look_from->z};
+  if (f.look_at) j["look_at"] = {f.look_at->x, f.look_at->y, f.look_at->z};
+  return j;
+}
+
+}  // namespace envgrid

@@ -1,0 +1,51 @@
+// A small blocking HTTP client on libcurl for workers and the submit command: bearer auth, bodies in
+// memory, retries with backoff on connection failures (a server restart is ridden out).
+#pragma once
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace envgrid {
+
+struct HttpResponse {
+  long status = 0;          // 0 = no response (connection failed)
+  std::string body;
+  std::string error;        // curl's message when status == 0
+};
+
+class HttpClient {
+ public:
+  HttpClient(std::string base_url, std::string token);
+  HttpResponse get(const std::string& path) const;
+  HttpResponse head(const std::string& path) const;
+  HttpResponse post_json(const std::string& path, const std::string& json) const;
+  HttpResponse put_bytes(const std::string& path, const void* data, size_t size) const;
+  // Retries while there is no response or a 5xx, with exponential backoff up to max_wait_s between tries,
+  // until `give_up_after_s` (0 = forever) or *stop is set.
+  template <class F>
+  HttpResponse with_retries(F&& call, double give_up_after_s = 0, const std::atomic<bool>* stop = nullptr) const;
+  const std::string& base_url() const { return base_; }
+
+ private:
+  HttpResponse request(const std::string& method, const std::string& path, const void* body, size_t size,
+                       const char* content_type) const;
+  std::string base_, token_;
+};
+
+void sleep_seconds(double s);
+double monotonic_seconds();
+
+template <class F>
+HttpResponse HttpClient::with_retries(F&& call, double give_up_after_s, const std::atomic<bool>* stop) const {
+  double start = monotonic_seconds(), wait = 0.2;
+  for (;;) {
+    HttpResponse r = call();
+    if (r.status != 0 && r.status < 500) return r;
+    if ((give_up_after_s > 0 && monotonic_seconds() - start > give_up_after_s) || (stop && stop->load())) return r;
+    sleep_seconds(wait);
+    wait = std::min(wait * 2, 5.0);
+  }
+}
+
+}  // namespace envgrid

@@ -1,0 +1,1006 @@
+openapi: 3.0.3
+info:
+  title: envgrid-server HTTP API
+  version: "1"
+  description: |
+    Render-farm API of envgrid-server. Bodies are JSON unless stated. Digests are SHA-256 values
+    written as 64 lowercase hex characters. Errors are JSON `{"error": "..."}`; the message names the
+    field or problem.
+
+    Tokens: `adminToken` (client/admin scope, read from DIR/admin.token) and `workerToken` (worker
+    scope, read from DIR/worker.token), sent as `Authorization: Bearer <token>`.
+
+    Lease rules: a lease lasts 60 s by default and is renewed by heartbeats, sent every 10 s. An
+    expired lease returns the task to the queue. A task that fails on 3 different workers fails (the
+    messages are kept in `Job.errors`). A worker that failed 3 tasks of a job is not leased that job's
+    tasks again.
+servers:
+  - url: http://localhost:8080
+    description: envgrid-server (address is configurable)
+tags:
+  - name: health
+  - name: assets
+  - name: jobs
+  - name: workers
+  - name: tasks
+
+paths:
+  /healthz:
+    get:
+      tags: [health]
+      operationId: healthz
+      summary: Liveness.
+      security: []
+      responses:
+        "200":
+          description: The process is alive.
+          content:
+            text/plain:
+              schema:
+                type: string
+                enum: [ok]
+
+  /readyz:
+    get:
+      tags: [health]
+      operationId: readyz
+      summary: Readiness.
+      security: []
+      responses:
+        "200":
+          description: Ready to serve.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Ready"
+        "503":
+          description: Not ready; `reason` says why.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Ready"
+
+  /metrics:
+    get:
+      tags: [health]
+      operationId: metrics
+      summary: Prometheus metrics.
+      description: |
+        Prometheus text exposition format. Series: `envgrid_jobs{state}`, `envgrid_tasks{state}`,
+        `envgrid_workers`, `envgrid_lease_expiries_total`, `envgrid_bytes_served_total`,
+        `envgrid_grid_cache_hits_total`.
+      security: []
+      responses:
+        "200":
+          description: Metrics.
+          content:
+            text/plain:
+              schema:
+                type: string
+
+  /v1/assets/{digest}:
+    parameters:
+      - $ref: "#/components/parameters/DigestPath"
+    head:
+      tags: [assets]
+      operationId: headAsset
+      summary: Whether an asset is stored, and its size.
+      security:
+        - adminToken: []
+        - workerToken: []
+      responses:
+        "200":
+          description: Stored.
+          headers:
+            Content-Length:
+              description: Asset size in bytes.
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          description: Not stored (no body).
+    get:
+      tags: [assets]
+      operationId: getAsset
+      summary: Download an asset.
+      security:
+        - adminToken: []
+        - workerToken: []
+      responses:
+        "200":
+          description: The asset bytes.
+          headers:
+            ETag:
+              description: The asset digest.
+              schema:
+                type: string
+            Content-Length:
+              schema:
+                type: integer
+                format: int64
+                minimum: 0
+          content:
+            application/octet-stream:
+              schema:
+                type: string
+                format: binary
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+    put:
+      tags: [assets]
+      operationId: putAsset
+      summary: Upload an asset under its digest.
+      description: |
+        Content-addressed and idempotent: the SHA-256 of the body must equal the path digest.
+        Maximum body size is configurable (default 1 GiB).
+      security:
+        - adminToken: []
+        - workerToken: []
+      requestBody:
+        required: true
+        content:
+          application/octet-stream:
+            schema:
+              type: string
+              format: binary
+      responses:
+        "201":
+          description: Stored.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/AssetPut"
+        "200":
+          description: Already present; nothing changed.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/AssetPut"
+        "400":
+          description: Malformed path digest, or the body digest differs from the path digest.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "413":
+          description: Body larger than the configured maximum.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs:
+    post:
+      tags: [jobs]
+      operationId: createJob
+      summary: Submit a render job.
+      security:
+        - adminToken: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/JobRequest"
+      responses:
+        "201":
+          description: Job created (state `queued`).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Job"
+        "400":
+          description: Invalid request; the message names the field (unknown field, wrong type, out of range).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "422":
+          description: |
+            Scene bundle refused, e.g. the .gltf references a file outside the bundle, a path with
+            `..`, an absolute path or a URL.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+    get:
+      tags: [jobs]
+      operationId: listJobs
+      summary: List jobs.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: All jobs.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/JobList"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+
+  /v1/jobs/{id}:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: Get one job.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: The job.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Job"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+
+  /v1/jobs/{id}/cancel:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    post:
+      tags: [jobs]
+      operationId: cancelJob
+      summary: Cancel a job.
+      description: Leased tasks of the job get 410 on their next heartbeat.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: The job, now `canceled`.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Job"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: Already finished (completed, failed or canceled).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs/{id}/image.exr:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJobImage
+      summary: The assembled image.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: OpenEXR, float RGBA.
+          content:
+            image/x-exr:
+              schema:
+                type: string
+                format: binary
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: The job has not completed.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs/{id}/preview.png:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: getJobPreview
+      summary: Preview of the tiles received so far.
+      security:
+        - adminToken: []
+      parameters:
+        - name: exposure
+          in: query
+          required: false
+          description: Exposure adjustment in stops.
+          schema:
+            type: number
+            default: 0
+      responses:
+        "200":
+          description: PNG; grows as tiles arrive.
+          content:
+            image/png:
+              schema:
+                type: string
+                format: binary
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+
+  /v1/workers/register:
+    post:
+      tags: [workers]
+      operationId: registerWorker
+      summary: Register a worker.
+      security:
+        - workerToken: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/RegisterRequest"
+      responses:
+        "200":
+          description: Registered.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/RegisterResponse"
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+
+  /v1/workers/{id}/lease:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Worker id from registration.
+        schema:
+          type: string
+          minLength: 1
+    post:
+      tags: [workers]
+      operationId: leaseTask
+      summary: Lease the next task.
+      description: |
+        The lease lasts `lease_seconds` (60 s by default) and is renewed by heartbeats every 10 s; an
+        expired lease returns the task to the queue. A worker that failed 3 tasks of a job is not
+        leased that job's tasks again.
+      security:
+        - workerToken: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/LeaseRequest"
+      responses:
+        "200":
+          description: A task.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Task"
+        "204":
+          description: No work.
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "403":
+          description: Worker unknown.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/tasks/{id}/heartbeat:
+    parameters:
+      - $ref: "#/components/parameters/TaskId"
+    post:
+      tags: [tasks]
+      operationId: heartbeatTask
+      summary: Renew a lease and report progress.
+      description: Send every 10 s; each heartbeat renews the lease for `lease_seconds`.
+      security:
+        - workerToken: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/HeartbeatRequest"
+      responses:
+        "200":
+          description: Lease renewed.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/HeartbeatResponse"
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: Lease lost (it expired and the task was re-leased); stop work.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+        "410":
+          description: The job was canceled; stop work.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/tasks/{id}/complete:
+    parameters:
+      - $ref: "#/components/parameters/TaskId"
+    post:
+      tags: [tasks]
+      operationId: completeTask
+      summary: Report a task's result.
+      description: |
+        `result` is the digest of an uploaded asset: a tile result (proto/tile_result.md) for `tile`
+        tasks, a light-grid blob (proto/lightgrid_blob.md) for `learn` tasks. Completing again with
+        the stored result, on a stale lease or not, is 200 and changes nothing.
+      security:
+        - workerToken: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/CompleteRequest"
+      responses:
+        "200":
+          description: Accepted, or a duplicate of the stored result (no change).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Ack"
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: Stale lease and a result different from the stored one (logged as nondeterminism).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+        "422":
+          description: Result not uploaded, or malformed (fails format validation).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/tasks/{id}/fail:
+    parameters:
+      - $ref: "#/components/parameters/TaskId"
+    post:
+      tags: [tasks]
+      operationId: failTask
+      summary: Report that a task failed on this worker.
+      description: |
+        The task returns to the queue. A task that fails on 3 different workers fails, with the
+        messages kept in `Job.errors`; a worker that failed 3 tasks of a job is not leased that
+        job's tasks again.
+      security:
+        - workerToken: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: "#/components/schemas/FailRequest"
+      responses:
+        "200":
+          description: Recorded.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Ack"
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+
+components:
+  securitySchemes:
+    adminToken:
+      type: http
+      scheme: bearer
+      description: Client/admin scope; the token in DIR/admin.token.
+    workerToken:
+      type: http
+      scheme: bearer
+      description: Worker scope; the token in DIR/worker.token.
+
+  parameters:
+    DigestPath:
+      name: digest
+      in: path
+      required: true
+      description: SHA-256 of the asset, 64 lowercase hex.
+      schema:
+        $ref: "#/components/schemas/Digest"
+    JobId:
+      name: id
+      in: path
+      required: true
+      description: Job id.
+      schema:
+        type: string
+        minLength: 1
+    TaskId:
+      name: id
+      in: path
+      required: true
+      description: Task id.
+      schema:
+        type: string
+        minLength: 1
+
+  responses:
+    BadRequest:
+      description: Invalid request; the message names the field or problem.
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/Error"
+    Unauthorized:
+      description: Missing or invalid bearer token, or a token of the wrong scope.
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/Error"
+    NotFound:
+      description: Not found.
+      content:
+        application/json:
+          schema:
+            $ref: "#/components/schemas/Error"
+
+  schemas:
+    Error:
+      type: object
+      required: [error]
+      properties:
+        error:
+          type: string
+          description: Message naming the field or problem.
+
+    Digest:
+      type: string
+      description: SHA-256, 64 lowercase hex characters.
+      pattern: "^[0-9a-f]{64}$"
+      minLength: 64
+      maxLength: 64
+
+    NullableDigest:
+      type: string
+      nullable: true
+      description: SHA-256, 64 lowercase hex characters, or null.
+      pattern: "^[0-9a-f]{64}$"
+      minLength: 64
+      maxLength: 64
+
+    Ready:
+      type: object
+      required: [ready]
+      properties:
+        ready:
+          type: boolean
+        reason:
+          type: string
+          description: Why not ready (present when `ready` is false).
+
+    AssetPut:
+      type: object
+      required: [stored]
+      properties:
+        digest:
+          $ref: "#/components/schemas/Digest"
+        size:
+          type: integer
+          format: int64
+          minimum: 0
+          description: Size in bytes.
+        stored:
+          type: boolean
+          description: true when this request stored the asset (201), false when it was already present (200).
+
+    Ack:
+      type: object
+      description: Acknowledgement; clients rely only on the status code.
+
+    Vec3:
+      type: array
+      minItems: 3
+      maxItems: 3
+      items:
+        type: number
+
+    Scene:
+      type: object
+      additionalProperties: false
+      required: [main, files]
+      properties:
+        main:
+          type: string
+          minLength: 1
+          description: File name of the .gltf/.glb inside the bundle (a key of `files`).
+        files:
+          type: object
+          description: Relative path inside the bundle -> asset digest.
+          minProperties: 1
+          maxProperties: 10000
+          additionalProperties:
+            $ref: "#/components/schemas/Digest"
+
+    JobRequest:
+      type: object
+      additionalProperties: false
+      required: [scene, env]
+      properties:
+        scene:
+          $ref: "#/components/schemas/Scene"
+        env:
+          $ref: "#/components/schemas/Digest"
+        env_name:
+          type: string
+          description: Display name of the environment map.
+        camera:
+          description: Camera of the scene, by name or index.
+          oneOf:
+            - type: string
+              minLength: 1
+            - type: integer
+              minimum: 0
+        look_from:
+          $ref: "#/components/schemas/Vec3"
+        look_at:
+          $ref: "#/components/schemas/Vec3"
+        fov:
+          type: number
+          minimum: 0.01
+          maximum: 179
+          default: 50
+          description: Vertical field of view in degrees.
+        width:
+          type: integer
+          minimum: 1
+          maximum: 16384
+          default: 640
+        height:
+          type: integer
+          minimum: 1
+          maximum: 16384
+          default: 480
+        spp:
+          type: integer
+          minimum: 1
+          maximum: 1048576
+          default: 16
+          description: Samples per pixel.
+        max_depth:
+          type: integer
+          minimum: 0
+          maximum: 1024
+          default: 8
+        seed:
+          type: integer
+          format: int64
+          minimum: 0
+          default: 0
+        sampler:
+          type: string
+          enum: [classic, adaptive]
+          default: adaptive
+        tiles:
+          type: string
+          pattern: "^[1-9][0-9]*x[1-9][0-9]*$"
+          default: 32x16
+          description: Environment tiles, "UxV", each count 1..4096.
+        grid:
+          type: string
+          pattern: "^[1-9][0-9]*x[1-9][0-9]*$"
+          default: 100x50
+          description: Light-grid cells, "XxY", each count 1..4096.
+        learn_paths:
+          type: integer
+          format: int64
+          minimum: 1
+          maximum: 10000000000
+          default: 1000000
+        learn_contribution:
+          type: string
+          enum: [radiance, cosine, bsdf]
+          default: bsdf
+        learn_classic_fraction:
+          type: number
+          minimum: 0
+          maximum: 1
+          default: 0.5
+        learn_mix:
+          type: number
+          minimum: 0
+          maximum: 1
+          default: 0
+        env_rotation:
+          type: number
+          default: 0
+          description: Environment rotation in degrees.
+        env_intensity:
+          type: number
+          minimum: 0
+          default: 1
+        bucket:
+          type: integer
+          minimum: 8
+          maximum: 4096
+          default: 64
+          description: Render tile (bucket) edge in pixels.
+        priority:
+          type: integer
+          minimum: -100
+          maximum: 100
+          default: 0
+
+    JobState:
+      type: string
+      enum: [queued, learning, rendering, assembling, completed, failed, canceled]
+
+    JobError:
+      type: object
+      required: [task, worker, message]
+      properties:
+        task:
+          type: string
+        worker:
+          type: string
+        message:
+          type: string
+
+    JobGrid:
+      type: object
+      required: [digest, cache_hit]
+      properties:
+        digest:
+          $ref: "#/components/schemas/NullableDigest"
+        cache_hit:
+          type: boolean
+
+    Job:
+      type: object
+      required:
+        - id
+        - state
+        - created_at
+        - started_at
+        - finished_at
+        - tiles_total
+        - tiles_done
+        - samples_per_second
+        - eta_seconds
+        - learn_seconds
+        - grid
+        - workers
+        - errors
+        - image_digest
+        - request
+      properties:
+        id:
+          type: string
+        state:
+          $ref: "#/components/schemas/JobState"
+        created_at:
+          type: string
+          format: date-time
+        started_at:
+          type: string
+          format: date-time
+          nullable: true
+        finished_at:
+          type: string
+          format: date-time
+          nullable: true
+        tiles_total:
+          type: integer
+          minimum: 0
+        tiles_done:
+          type: integer
+          minimum: 0
+        samples_per_second:
+          type: number
+          minimum: 0
+        eta_seconds:
+          type: number
+          minimum: 0
+          nullable: true
+        learn_seconds:
+          type: number
+          minimum: 0
+          nullable: true
+        grid:
+          $ref: "#/components/schemas/JobGrid"
+        workers:
+          type: array
+          items:
+            type: string
+        errors:
+          type: array
+          items:
+            $ref: "#/components/schemas/JobError"
+        image_digest:
+          $ref: "#/components/schemas/NullableDigest"
+        request:
+          $ref: "#/components/schemas/JobRequest"
+
+    JobList:
+      type: object
+      required: [jobs]
+      properties:
+        jobs:
+          type: array
+          items:
+            $ref: "#/components/schemas/Job"
+
+    RegisterRequest:
+      type: object
+      additionalProperties: false
+      required: [name, threads]
+      properties:
+        name:
+          type: string
+          minLength: 1
+          maxLength: 128
+        threads:
+          type: integer
+          minimum: 1
+          maximum: 1024
+
+    RegisterResponse:
+      type: object
+      required: [worker_id]
+      properties:
+        worker_id:
+          type: string
+
+    LeaseRequest:
+      type: object
+      additionalProperties: false
+      description: Empty object.
+      properties: {}
+
+    Rect:
+      type: object
+      description: Half-open pixel rectangle [x0, x1) x [y0, y1) in frame pixels.
+      required: [x0, y0, x1, y1]
+      properties:
+        x0:
+          type: integer
+          minimum: 0
+        y0:
+          type: integer
+          minimum: 0
+        x1:
+          type: integer
+          minimum: 1
+        y1:
+          type: integer
+          minimum: 1
+
+    Task:
+      type: object
+      description: |
+        A leased task. `rect` is present for `tile` tasks only. `grid_digest` is the learned light-grid
+        blob to use for tile tasks of adaptive jobs, otherwise null.
+      required: [task_id, lease_id, lease_seconds, kind, job_id, job]
+      properties:
+        task_id:
+          type: string
+        lease_id:
+          type: string
+        lease_seconds:
+          type: integer
+          minimum: 1
+          description: Lease length (60 by default); renewed by each heartbeat.
+        kind:
+          type: string
+          enum: [learn, tile]
+        job_id:
+          type: string
+        job:
+          $ref: "#/components/schemas/JobRequest"
+        rect:
+          $ref: "#/components/schemas/Rect"
+        grid_digest:
+          $ref: "#/components/schemas/NullableDigest"
+
+    HeartbeatRequest:
+      type: object
+      additionalProperties: false
+      required: [worker_id, lease_id, progress]
+      properties:
+        worker_id:
+          type: string
+          minLength: 1
+        lease_id:
+          type: string
+          minLength: 1
+        progress:
+          type: number
+          minimum: 0
+          maximum: 1
+
+    HeartbeatResponse:
+      type: object
+      required: [continue]
+      properties:
+        continue:
+          type: boolean
+          enum: [true]
+
+    CompleteRequest:
+      type: object
+      additionalProperties: false
+      required: [worker_id, lease_id, result, seconds, samples]
+      properties:
+        worker_id:
+          type: string
+          minLength: 1
+        lease_id:
+          type: string
+          minLength: 1
+        result:
+          $ref: "#/components/schemas/Digest"
+        seconds:
+          type: number
+          minimum: 0
+          description: Wall time spent on the task.
+        samples:
+          type: integer
+          format: int64
+          minimum: 0
+          description: Samples (tile) or paths (learn) computed.
+
+    FailRequest:
+      type: object
+      additionalProperties: false
+      required: [worker_id, lease_id, message]
+      properties:
+        worker_id:
+          type: string
+          minLength: 1
+        lease_id:
+          type: string
+          minLength: 1
+        message:
+          type: string

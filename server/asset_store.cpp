@@ -1,0 +1,102 @@
+#include "server/asset_store.h"
+
+#include <fcntl.h>
+#include <openssl/evp.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include "common/farm/frame_params.h"
+#include "common/util/sha256.h"
+
+namespace envgrid {
+namespace fs = std::filesystem;
+
+AssetStore::AssetStore(std::string dir) : dir_(std::move(dir)) { fs::create_directories(fs::path(dir_) / "tmp"); }
+
+std::string AssetStore::path(const std::string& d) const { return (fs::path(dir_) / d.substr(0, 2) / d).string(); }
+
+bool AssetStore::has(const std::string& d) const { return is_sha256_hex(d) && fs::exists(path(d)); }
+
+std::optional<uint64_t> AssetStore::size(const std::string& d) const {
+  if (!has(d)) return std::nullopt;
+  std::error_code ec;
+  auto s = fs::file_size(path(d), ec);
+  if (ec) return std::nullopt;
+  return s;
+}
+
+bool AssetStore::writable() const {
+  std::string probe = (fs::path(dir_) / "tmp" / ".probe").string();
+  int fd = ::open(probe.c_str(), O_CREAT | O_WRONLY | O_TRUNC, 0600);
+  if (fd < 0) return false;
+  ::close(fd);
+  ::unlink(probe.c_str());
+  return true;
+}
+
+AssetStore::PutResult AssetStore::put_stream(const std::string& digest, uint64_t max_bytes,
+                                             const std::function<bool(const std::function<bool(const char*, size_t)>&)>& read) {
+  static std::atomic<uint64_t> counter{0};
+  if (!is_sha256_hex(digest)) return PutResult::digest_mismatch;
+  std::string tmp = (fs::path(dir_) / "tmp" / (digest + "." + std::to_string(::getpid()) + "." + std::to_string(counter++))).string();
+  int fd = ::open(tmp.c_str(), O_CREAT | O_WRONLY | O_TRUNC, 0600);
+  if (fd < 0) return PutResult::io_error;
+  EVP_MD_CTX* ctx = EVP_MD_CTX_new();
+  EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
+  uint64_t total = 0;
+  bool too_large = false, io_ok = true;
+  bool ok = read([&](const char* data, size_t len) {
+    total += len;
+    if (total > max_bytes) { too_large = true; return false; }
+    EVP_DigestUpdate(ctx, data, len);
+    size_t off = 0;
+    while (off < len) {
+      ssize_t w = ::write(fd, data + off, len - off);
+      if (w <= 0) { io_ok = false; return false; }
+      off += size_t(w);
+    }
+    return true;
+  });
+  unsigned char md[32];
+  unsigned int mdlen = 0;
+  EVP_DigestFinal_ex(ctx, md, &mdlen);
+  EVP_MD_CTX_free(ctx);
+  bool synced = ::fsync(fd) == 0;
+  ::close(fd);
+  auto cleanup = [&] { ::unlink(tmp.c_str()); };
+  if (too_large) { cleanup(); return PutResult::too_large; }
+  if (!ok || !io_ok || !synced) { cleanup(); return PutResult::io_error; }
+  static const char* hex = "0123456789abcdef";
+  std::string got;
+  for (unsigned i = 0; i < mdlen; ++i) { got += hex[md[i] >> 4]; got += hex[md[i] & 15]; }
+  if (got != digest) { cleanup(); return PutResult::digest_mismatch; }
+  if (has(digest)) { cleanup(); return PutResult::already_present; }
+  fs::create_directories(fs::path(path(digest)).parent_path());
+  std::error_code ec;
+  fs::rename(tmp, path(digest), ec);
+  if (ec) { cleanup(); return PutResult::io_error; }
+  return PutResult::stored;
+}
+
+AssetStore::PutResult AssetStore::put_bytes(const std::string& digest, const void* data, size_t size) {
+  return put_stream(digest, UINT64_MAX, [&](const std::function<bool(const char*, size_t)>& sink) {
+    return sink(static_cast<const char*>(data), size);
+  });
+}
+
+std::vector<uint8_t> AssetStore::read(const std::string& digest, uint64_t max_bytes) const {
+  auto s = size(digest);
+  if (!s) throw std::runtime_error("asset " + digest + " is not stored");
+  if (*s > max_bytes) throw std::runtime_error("asset " + digest + " is too large");
+  std::vector<uint8_t> b(*s);
+  std::ifstream f(path(digest), std::ios::binary);
+  f.read(reinterpret_cast<char*>(b.data()), std::streamsize(b.size()));
+  if (!f) throw std::runtime_error("asset " + digest + ": read failed");
+  return b;
+}
+
+}  // namespace envgrid

@@ -1,0 +1,506 @@
+#include "server/http_api.h"
+
+#include <httplib.h>
+#include <sys/stat.h>
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "common/farm/tile_result.h"
+#include "common/lightgrid/grid_blob.h"
+#include "common/util/log.h"
+#include "common/util/sha256.h"
+
+namespace envgrid {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+std::string load_or_create_token(const std::string& dir, const std::string& name) {
+  fs::path p = fs::path(dir) / name;
+  if (fs::exists(p)) {
+    std::ifstream f(p);
+    std::string t;
+    std::getline(f, t);
+    if (t.size() < 16) throw std::runtime_error(p.string() + ": token shorter than 16 characters");
+    return t;
+  }
+  std::string t = random_hex(24);
+  {
+    std::ofstream f(p);
+    f << t << "\n";
+    if (!f) throw std::runtime_error(p.string() + ": cannot write token");
+  }
+  ::chmod(p.c_str(), 0600);
+  return t;
+}
+
+namespace {
+
+bool constant_time_equal(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char d = 0;
+  for (size_t i = 0; i < a.size(); ++i) d |= (unsigned char)(a[i] ^ b[i]);
+  return d == 0;
+}
+
+void reply_json(httplib::Response& res, int status, const json& body) {
+  res.status = status;
+  res.set_content(body.dump(), "application/json");
+}
+void reply_error(httplib::Response& res, int status, const std::string& message) {
+  reply_json(res, status, {{"error", message}});
+}
+
+// Files a .gltf or .glb names (buffers, images), read from its JSON.
+std::vector<std::string> referenced_uris(const std::vector<uint8_t>& bytes, bool glb) {
+  std::string text(bytes.begin(), bytes.end());
+  if (glb) {
+    if (text.size() < 20 || text.compare(0, 4, "glTF") != 0) throw std::runtime_error("not a binary glTF (bad magic)");
+    uint32_t len;
+    std::memcpy(&len, text.data() + 12, 4);
+    if (size_t(len) + 20 > text.size()) throw std::runtime_error("binary glTF truncated");
+    text = text.substr(20, len);
+  }
+  json j = json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw std::runtime_error("malformed glTF JSON");
+  std::vector<std::string> out;
+  for (const char* key : {"buffers", "images"})
+    if (j.contains(key) && j[key].is_array())
+      for (const auto& e : j[key])
+        if (e.is_object() && e.contains("uri") && e["uri"].is_string()) out.push_back(e["uri"].get<std::string>());
+  return out;
+}
+
+std::string parent_of(const std::string& p) {
+  auto k = p.find_last_of('/');
+  return k == std::string::npos ? "" : p.substr(0, k + 1);
+}
+
+}  // namespace
+
+struct Server::Impl {
+  ServerConfig cfg;
+  std::unique_ptr<AssetStore> assets;
+  std::unique_ptr<JobStore> jobs;
+  httplib::Server http;
+  std::atomic<uint64_t> bytes_served{0};
+  std::atomic<bool> stopping{false};
+  std::thread reaper;
+  std::mutex assemble_mutex;
+
+  bool authorized(const httplib::Request& req, bool admin, bool worker) const {
+    std::string h = req.get_header_value("Authorization");
+    if (h.rfind("Bearer ", 0) != 0) return false;
+    std::string t = h.substr(7);
+    return (admin && constant_time_equal(t, cfg.admin_token)) || (worker && constant_time_equal(t, cfg.worker_token));
+  }
+
+  bool guard(const httplib::Request& req, httplib::Response& res, bool admin, bool worker) {
+    if (authorized(req, admin, worker)) return true;
+    reply_error(res, 401, req.has_header("Authorization") ? "invalid token for this endpoint" : "missing bearer token");
+    return false;
+  }
+
+  std::optional<json> body_json(const httplib::Request& req, httplib::Response& res) {
+    if (req.body.size() > cfg.max_json_bytes) {
+      reply_error(res, 413, "request body larger than " + std::to_string(cfg.max_json_bytes) + " bytes");
+      return std::nullopt;
+    }
+    json j = json::parse(req.body.empty() ? "{}" : req.body, nullptr, false);
+    if (j.is_discarded()) {
+      reply_error(res, 400, "body is not valid JSON");
+      return std::nullopt;
+    }
+    if (!j.is_object()) {
+      reply_error(res, 400, "body must be a JSON object");
+      return std::nullopt;
+    }
+    return j;
+  }
+
+  // Fields of a small worker request: strings and numbers with their types checked.
+  static std::string field_string(const json& j, const char* key, bool required = true) {
+    if (!j.contains(key)) {
+      if (required) throw std::invalid_argument(std::string(key) + ": required");
+      return "";
+    }
+    if (!j[key].is_string()) throw std::invalid_argument(std::string(key) + ": must be a string");
+    return j[key].get<std::string>();
+  }
+  static double field_number(const json& j, const char* key, double lo, double hi, double fallback) {
+    if (!j.contains(key)) return fallback;
+    if (!j[key].is_number()) throw std::invalid_argument(std::string(key) + ": must be a number");
+    double v = j[key].get<double>();
+    if (!(v >= lo && v <= hi)) throw std::invalid_argument(std::string(key) + ": out of range");
+    return v;
+  }
+  static void only(const json& j, const std::set<std::string>& allowed) {
+    for (const auto& [k, v] : j.items())
+      if (!allowed.count(k)) throw std::invalid_argument(k + ": unknown field");
+  }
+
+  // The bundle must be complete and closed: every file uploaded, every URI of the main file inside it.
+  std::string check_bundle(const JobRequest& r) {
+    for (const auto& [path, digest] : r.scene.files)
+      if (!assets->has(digest)) return "scene.files." + path + ": asset " + digest + " has not been uploaded";
+    if (!assets->has(r.env)) return "env: asset " + r.env + " has not been uploaded";
+    bool glb = r.scene.main.size() > 4 && r.scene.main.substr(r.scene.main.size() - 4) == ".glb";
+    std::vector<std::string> uris;
+    try {
+      uris = referenced_uris(assets->read(r.scene.files.at(r.scene.main), cfg.max_asset_bytes), glb);
+    } catch (const std::exception& e) {
+      return "scene.main " + r.scene.main + ": " + e.what();
+    }
+    const std::string base = parent_of(r.scene.main);
+    for (const auto& uri : uris) {
+      if (uri.rfind("data:", 0) == 0) {
+        if (uri.size() > cfg.max_data_uri_bytes * 4 / 3 + 64) return "scene " + r.scene.main + ": a data URI exceeds the size limit";
+        continue;
+      }
+      std::string full = base + uri;
+      if (!is_safe_bundle_path(uri) || !is_safe_bundle_path(full))
+        return "scene " + r.scene.main + " references '" + uri + "', which is outside its bundle (absolute, '..' or a URL): refused";
+      if (!r.scene.files.count(full)) return "scene " + r.scene.main + " references '" + uri + "', which is not in scene.files";
+    }
+    return "";
+  }
+
+  static std::string grid_key(const JobRequest& r) {
+    const FrameParams& f = r.frame;
+    json k = {{"scene", r.scene.files}, {"main", r.scene.main}, {"env", r.env}, {"camera", f.camera},
+              {"look_from", f.look_from ? json{f.look_from->x, f.look_from->y, f.look_from->z} : json(nullptr)},
+              {"look_at", f.look_at ? json{f.look_at->x, f.look_at->y, f.look_at->z} : json(nullptr)},
+              {"fov", f.fov}, {"width", f.width}, {"height", f.height}, {"max_depth", f.max_depth}, {"seed", f.seed},
+              {"rotation", f.env_rotation}, {"tiles", {f.tiles_u, f.tiles_v}}, {"grid", {f.grid_x, f.grid_y}},
+              {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}}};
+    std::string s = k.dump();
+    return sha256_hex(s.data(), s.size());
+  }
+
+  std::string validate_result(const std::string& kind, const json& request, const PixelRect& rect, const std::string& digest) {
+    if (!assets->has(digest)) return "result " + digest + " has not been uploaded";
+    try {
+      JobRequest r = job_request_from_json(request);
+      auto bytes = assets->read(digest, cfg.max_asset_bytes);
+      if (kind == "tile") {
+        TileResult t = parse_tile(bytes, "result " + digest);
+        if (t.rect.x0 != rect.x0 || t.rect.y0 != rect.y0 || t.rect.x1 != rect.x1 || t.rect.y1 != rect.y1)
+          return "tile result covers another rectangle than the task";
+        if (t.frame_width != r.frame.width || t.frame_height != r.frame.height || t.spp != r.frame.spp || t.seed != r.frame.seed)
+          return "tile result was rendered for other frame parameters";
+      } else {
+        GridProvenance p;
+        parse_grid_blob(bytes, &p, "result " + digest);
+        if (p.grid.x != r.frame.grid_x || p.grid.y != r.frame.grid_y || p.tiles_u != r.frame.tiles_u ||
+            p.tiles_v != r.frame.tiles_v || p.image_width != r.frame.width || p.image_height != r.frame.height ||
+            p.learn_max_depth != r.frame.max_depth)
+          return "light-grid blob was learned for other parameters";
+      }
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  }
+
+  Image assemble_image(const std::string& job_id, int width, int height) {
+    Image img(width, height);
+    for (const auto& t : jobs->finished_tiles(job_id)) {
+      TileResult tr = parse_tile(assets->read(t.result, cfg.max_asset_bytes), t.result);
+      img.paste(tr.rect, tr.rgba);
+    }
+    return img;
+  }
+
+  void assemble(const std::string& job_id) {
+    std::lock_guard<std::mutex> lock(assemble_mutex);
+    try {
+      auto j = jobs->job_json(job_id);
+      if (!j || (*j)["state"] != "assembling") return;
+      JobRequest r = job_request_from_json((*j)["request"]);
+      Image img = assemble_image(job_id, r.frame.width, r.frame.height);
+      std::string workers;
+      for (const auto& w : (*j)["workers"]) workers += (workers.empty() ? "" : ",") + w.get<std::string>();
+      ImageMetadata meta = {{"spp", std::to_string(r.frame.spp)},
+                            {"seed", std::to_string(r.frame.seed)},
+                            {"sampler", r.frame.sampler},
+                            {"maxDepth", std::to_string(r.frame.max_depth)},
+                            {"rendererVersion", ENVGRID_VERSION},
+                            {"sceneDigest", r.scene.files.at(r.scene.main)},
+                            {"envDigest", r.env},
+                            {"jobId", job_id},
+                            {"tileCount", std::to_string((*j)["tiles_total"].get<int64_t>())},
+                            {"workers", workers}};
+      if (!(*j)["grid"]["digest"].is_null()) meta.push_back({"gridDigest", (*j)["grid"]["digest"].get<std::string>()});
+      if (!(*j)["learn_seconds"].is_null()) meta.push_back({"learnSeconds", std::to_string((*j)["learn_seconds"].get<double>())});
+      fs::path tmp = fs::path(cfg.state_dir) / "tmp";
+      fs::create_directories(tmp);
+      std::string path = (tmp / (job_id + ".exr")).string();
+      write_exr(path, img, meta);
+      auto bytes = read_file_bytes(path);
+      std::string digest = sha256_hex(bytes.data(), bytes.size());
+      assets->put_bytes(digest, bytes.data(), bytes.size());
+      fs::remove(path);
+      jobs->set_assembled(job_id, digest);
+    } catch (const std::exception& e) {
+      jobs->set_job_failed(job_id, std::string("assembly failed: ") + e.what());
+    }
+  }
+
+  void routes();
+};
+
+void Server::Impl::routes() {
+  http.Get("/healthz", [](const httplib::Request&, httplib::Response& res) { res.set_content("ok\n", "text/plain"); });
+  http.Get("/readyz", [this](const httplib::Request&, httplib::Response& res) {
+    if (stopping) return reply_json(res, 503, {{"ready", false}, {"reason", "draining"}});
+    if (!assets->writable()) return reply_json(res, 503, {{"ready", false}, {"reason", "storage not writable"}});
+    try {
+      jobs->metrics();
+    } catch (const std::exception& e) {
+      return reply_json(res, 503, {{"ready", false}, {"reason", e.what()}});
+    }
+    reply_json(res, 200, {{"ready", true}});
+  });
+  http.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) {
+    json m = jobs->metrics();
+    std::string out = "# TYPE envgrid_jobs gauge\n";
+    for (const char* s : {"queued", "learning", "rendering", "assembling", "completed", "failed", "canceled"})
+      out += "envgrid_jobs{state=\"" + std::string(s) + "\"} " + std::to_string(m["jobs"].value(s, 0)) + "\n";
+    out += "# TYPE envgrid_tasks gauge\n";
+    for (const char* s : {"blocked", "queued", "leased", "done", "failed", "canceled"})
+      out += "envgrid_tasks{state=\"" + std::string(s) + "\"} " + std::to_string(m["tasks"].value(s, 0)) + "\n";
+    out += "# TYPE envgrid_workers gauge\nenvgrid_workers " + std::to_string(m["workers"].get<int64_t>()) + "\n";
+    out += "# TYPE envgrid_lease_expiries_total counter\nenvgrid_lease_expiries_total " +
+           std::to_string(m["counters"].value("lease_expiries", 0)) + "\n";
+    out += "# TYPE envgrid_grid_cache_hits_total counter\nenvgrid_grid_cache_hits_total " +
+           std::to_string(m["counters"].value("grid_cache_hits", 0)) + "\n";
+    out += "# TYPE envgrid_bytes_served_total counter\nenvgrid_bytes_served_total " + std::to_string(bytes_served.load()) + "\n";
+    res.set_content(out, "text/plain; version=0.0.4");
+  });
+
+  const std::string asset_re = R"(/v1/assets/([0-9a-f]{64}))";
+  http.Get(asset_re, [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, true)) return;
+    std::string d = req.matches[1];
+    auto size = assets->size(d);
+    if (!size) return reply_error(res, 404, "asset " + d + " not found");
+    auto file = std::make_shared<std::ifstream>(assets->path(d), std::ios::binary);
+    res.set_header("ETag", "\"" + d + "\"");
+    res.set_header("Cache-Control", "public, max-age=31536000, immutable");
+    res.set_content_provider(size_t(*size), "application/octet-stream",
+                             [this, file](size_t offset, size_t length, httplib::DataSink& sink) {
+                               std::vector<char> buf(std::min<size_t>(length, 1 << 20));
+                               file->seekg(std::streamoff(offset));
+                               file->read(buf.data(), std::streamsize(buf.size()));
+                               size_t n = size_t(file->gcount());
+                               if (n == 0) return false;
+                               sink.write(buf.data(), n);
+                               bytes_served += n;
+                               return true;
+                             });
+  });
+  http.Put(asset_re, [this](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
+    if (!guard(req, res, true, true)) return;
+    std::string d = req.matches[1];
+    auto result = assets->put_stream(d, cfg.max_asset_bytes, [&](const std::function<bool(const char*, size_t)>& sink) {
+      return reader([&](const char* data, size_t len) { return sink(data, len); });
+    });
+    switch (result) {
+      case AssetStore::PutResult::stored: return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
+      case AssetStore::PutResult::already_present: return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
+      case AssetStore::PutResult::digest_mismatch: return reply_error(res, 400, "body does not hash to " + d);
+      case AssetStore::PutResult::too_large: return reply_error(res, 413, "asset larger than " + std::to_string(cfg.max_asset_bytes) + " bytes");
+      default: return reply_error(res, 500, "storage error");
+    }
+  });
+
+  http.Post("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    auto body = body_json(req, res);
+    if (!body) return;
+    JobRequest r;
+    try {
+      r = job_request_from_json(*body);
+    } catch (const std::exception& e) {
+      return reply_error(res, 400, e.what());
+    }
+    std::string refused = check_bundle(r);
+    if (!refused.empty()) {
+      log_warn("job refused", {{"reason", refused}});
+      return reply_error(res, 422, refused);
+    }
+    std::string id = jobs->create_job(r, grid_key(r));
+    reply_json(res, 201, *jobs->job_json(id));
+  });
+  http.Get("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    reply_json(res, 200, jobs->jobs_json());
+  });
+  http.Get(R"(/v1/jobs/([\w-]+))", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    auto j = jobs->job_json(req.matches[1]);
+    if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
+    reply_json(res, 200, *j);
+  });
+  http.Post(R"(/v1/jobs/([\w-]+)/cancel)", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    int s = jobs->cancel_job(req.matches[1]);
+    if (s == 404) return reply_error(res, 404, "job not found");
+    if (s == 409) return reply_error(res, 409, "job already finished");
+    reply_json(res, 200, *jobs->job_json(req.matches[1]));
+  });
+  http.Get(R"(/v1/jobs/([\w-]+)/image\.exr)", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    auto j = jobs->job_json(req.matches[1]);
+    if (!j) return reply_error(res, 404, "job not found");
+    if ((*j)["state"] != "completed") return reply_error(res, 409, "job is " + (*j)["state"].get<std::string>() + ", not completed");
+    auto bytes = assets->read((*j)["image_digest"].get<std::string>(), cfg.max_asset_bytes);
+    bytes_served += bytes.size();
+    res.set_content(std::string(bytes.begin(), bytes.end()), "image/x-exr");
+  });
+  http.Get(R"(/v1/jobs/([\w-]+)/preview\.png)", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    auto j = jobs->job_json(req.matches[1]);
+    if (!j) return reply_error(res, 404, "job not found");
+    float exposure = req.has_param("exposure") ? std::strtof(req.get_param_value("exposure").c_str(), nullptr) : 0.0f;
+    try {
+      JobRequest r = job_request_from_json((*j)["request"]);
+      Image img = assemble_image(req.matches[1], r.frame.width, r.frame.height);
+      std::string path = (fs::path(cfg.state_dir) / "tmp" / (std::string(req.matches[1]) + "-" + random_hex(4) + ".png")).string();
+      write_preview_png(path, img, std::isfinite(exposure) ? exposure : 0.0f);
+      auto bytes = read_file_bytes(path);
+      fs::remove(path);
+      bytes_served += bytes.size();
+      res.set_content(std::string(bytes.begin(), bytes.end()), "image/png");
+    } catch (const std::exception& e) {
+      reply_error(res, 500, e.what());
+    }
+  });
+
+  http.Post("/v1/workers/register", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, false, true)) return;
+    auto body = body_json(req, res);
+    if (!body) return;
+    try {
+      only(*body, {"name", "threads"});
+      std::string name = field_string(*body, "name");
+      if (name.empty() || name.size() > 128) throw std::invalid_argument("name: 1 to 128 characters");
+      int threads = int(field_number(*body, "threads", 1, 1024, 1));
+      reply_json(res, 200, {{"worker_id", jobs->register_worker(name, threads)}});
+    } catch (const std::invalid_argument& e) {
+      reply_error(res, 400, e.what());
+    }
+  });
+  http.Post(R"(/v1/workers/([\w-]+)/lease)", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, false, true)) return;
+    std::string worker = req.matches[1];
+    if (!jobs->worker_exists(worker)) return reply_error(res, 403, "worker " + worker + " is not registered");
+    auto t = jobs->lease(worker);
+    if (!t) {
+      res.status = 204;
+      return;
+    }
+    json task = {{"task_id", t->task_id}, {"lease_id", t->lease_id}, {"lease_seconds", cfg.lease.lease_seconds},
+                 {"kind", t->kind}, {"job_id", t->job_id}, {"job", t->job},
+                 {"grid_digest", t->grid_digest.empty() ? json(nullptr) : json(t->grid_digest)}};
+    if (t->kind == "tile") task["rect"] = {{"x0", t->rect.x0}, {"y0", t->rect.y0}, {"x1", t->rect.x1}, {"y1", t->rect.y1}};
+    reply_json(res, 200, task);
+  });
+  http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, false, true)) return;
+    auto body = body_json(req, res);
+    if (!body) return;
+    const std::string task = req.matches[1], verb = req.matches[2];
+    try {
+      if (verb == "heartbeat") {
+        only(*body, {"worker_id", "lease_id", "progress"});
+        int s = jobs->heartbeat(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
+                                field_number(*body, "progress", 0, 1, 0));
+        if (s == 200) return reply_json(res, 200, {{"continue", true}});
+        return reply_error(res, s, s == 404 ? "unknown task" : s == 410 ? "job canceled" : "lease lost");
+      }
+      if (verb == "complete") {
+        only(*body, {"worker_id", "lease_id", "result", "seconds", "samples"});
+        std::string result = field_string(*body, "result");
+        if (!is_sha256_hex(result)) throw std::invalid_argument("result: must be a SHA-256 digest");
+        auto c = jobs->complete(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), result,
+                                field_number(*body, "seconds", 0, 1e9, 0), int64_t(field_number(*body, "samples", 0, 1e18, 0)),
+                                [this](const std::string& k, const json& r, const PixelRect& rect, const std::string& d) {
+                                  return validate_result(k, r, rect, d);
+                                });
+        if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble);
+        if (c.status == 200) return reply_json(res, 200, json::object());
+        return reply_error(res, c.status, c.message);
+      }
+      only(*body, {"worker_id", "lease_id", "message"});
+      int s = jobs->fail(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), field_string(*body, "message"));
+      if (s == 200) return reply_json(res, 200, json::object());
+      reply_error(res, s, s == 404 ? "unknown task" : "lease lost");
+    } catch (const std::invalid_argument& e) {
+      reply_error(res, 400, e.what());
+    }
+  });
+  http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+    try {
+      std::rethrow_exception(ep);
+    } catch (const std::exception& e) {
+      log_error("request failed", {{"error", e.what()}});
+      reply_error(res, 500, e.what());
+    } catch (...) {
+      reply_error(res, 500, "internal error");
+    }
+  });
+}
+
+Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(std::move(config)) {
+  fs::create_directories(config_.state_dir);
+  if (config_.admin_token.empty()) config_.admin_token = load_or_create_token(config_.state_dir, "admin.token");
+  if (config_.worker_token.empty()) config_.worker_token = load_or_create_token(config_.state_dir, "worker.token");
+  impl_->cfg = config_;
+  impl_->assets = std::make_unique<AssetStore>((fs::path(config_.state_dir) / "assets").string());
+  impl_->jobs = std::make_unique<JobStore>((fs::path(config_.state_dir) / "state.sqlite").string(), config_.lease);
+  impl_->http.new_task_queue = [n = config_.http_threads] { return new httplib::ThreadPool(size_t(n)); };
+  impl_->http.set_payload_max_length(size_t(config_.max_asset_bytes));
+  impl_->http.set_read_timeout(60, 0);
+  impl_->http.set_write_timeout(60, 0);
+  impl_->routes();
+  // A crash between the last tile and assembly leaves jobs in `assembling`: finish them now.
+  for (const auto& id : impl_->jobs->jobs_to_assemble()) impl_->assemble(id);
+  impl_->reaper = std::thread([this] {
+    while (!impl_->stopping) {
+      for (int i = 0; i < 20 && !impl_->stopping; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      try {
+        impl_->jobs->expire_leases();
+      } catch (const std::exception& e) {
+        log_error("lease reaper", {{"error", e.what()}});
+      }
+    }
+  });
+}
+
+Server::~Server() {
+  stop();
+  if (impl_->reaper.joinable()) impl_->reaper.join();
+}
+
+int Server::bind() {
+  if (config_.port == 0) return impl_->http.bind_to_any_port(config_.listen_host.c_str());
+  return impl_->http.bind_to_port(config_.listen_host.c_str(), config_.port) ? config_.port : -1;
+}
+
+void Server::serve_bound() { impl_->http.listen_after_bind(); }
+
+bool Server::listen() {
+  if (bind() < 0) return false;
+  serve_bound();
+  return true;
+}
+
+void Server::stop() {
+  impl_->stopping = true;
+  impl_->http.stop();
+}
+
+}  // namespace envgrid

@@ -1,0 +1,46 @@
+// The HTTP API of proto/openapi.yaml on cpp-httplib: assets, jobs, the worker protocol, health and
+// metrics. Requests are authenticated by bearer tokens of two scopes (admin, worker) and validated.
+#pragma once
+#include <atomic>
+#include <memory>
+#include <string>
+
+#include "server/asset_store.h"
+#include "server/job_store.h"
+
+namespace envgrid {
+
+struct ServerConfig {
+  std::string listen_host = "127.0.0.1";
+  int port = 8420;
+  std::string state_dir = "envgrid-state";
+  std::string admin_token, worker_token;  // empty: read or create DIR/admin.token, DIR/worker.token
+  uint64_t max_asset_bytes = uint64_t(1) << 30;
+  size_t max_json_bytes = size_t(4) << 20;
+  size_t max_data_uri_bytes = size_t(64) << 20;
+  LeasePolicy lease;
+  int http_threads = 16;
+};
+
+class Server {
+ public:
+  explicit Server(ServerConfig config);
+  ~Server();
+  // Binds and serves until stop(); returns false when the address cannot be bound.
+  bool listen();
+  // Binds only, so the caller can start local workers before serving.
+  int bind();
+  void serve_bound();
+  void stop();
+  const ServerConfig& config() const { return config_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  ServerConfig config_;
+};
+
+// Reads DIR/NAME, or creates it (mode 0600) with a fresh random token.
+std::string load_or_create_token(const std::string& dir, const std::string& name);
+
+}  // namespace envgrid

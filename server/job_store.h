@@ -1,0 +1,90 @@
+// Jobs -> tasks -> workers as explicit state machines, persisted in SQLite (WAL) before anything is
+// acknowledged. All methods are serialised by one mutex (SQLite has one writer anyway).
+//
+// Job:  queued -> learning -> rendering -> assembling -> completed;  any -> failed | canceled
+// Task: blocked (tile waiting for its frame's grid) -> queued -> leased -> done;  leased -> queued on
+//       expiry or a worker's failure; -> failed after failures on 3 different workers; -> canceled
+#pragma once
+#include <functional>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/farm/frame_params.h"
+#include "common/image/image.h"
+#include "server/sqlite_db.h"
+
+namespace envgrid {
+
+struct LeasePolicy {
+  double lease_seconds = 60;
+  int max_task_failures = 3;     // different workers
+  int max_worker_failures = 3;   // per job, before the worker is kept away from it
+};
+
+struct LeasedTask {
+  std::string task_id, lease_id, kind, job_id, grid_digest;
+  PixelRect rect;
+  nlohmann::json job;  // the JobRequest
+};
+
+struct TileRecord {
+  PixelRect rect;
+  std::string result;
+};
+
+class JobStore {
+ public:
+  JobStore(const std::string& db_path, LeasePolicy policy);
+
+  // Creates the job with one learning task (adaptive, no cached grid) and its tile tasks.
+  std::string create_job(const JobRequest& request, const std::string& grid_key);
+  std::optional<nlohmann::json> job_json(const std::string& id);
+  nlohmann::json jobs_json();
+  // 200 canceled, 404 unknown, 409 already finished.
+  int cancel_job(const std::string& id);
+
+  std::string register_worker(const std::string& name, int threads);
+  bool worker_exists(const std::string& id);
+  std::optional<LeasedTask> lease(const std::string& worker_id);
+  // 200 continue, 404 unknown task, 409 lease lost, 410 job canceled.
+  int heartbeat(const std::string& task_id, const std::string& worker_id, const std::string& lease_id, double progress);
+
+  struct Completion {
+    int status = 200;
+    std::string message;
+    std::string job_ready_to_assemble;  // set when this completion finished the last tile
+  };
+  // validate(kind, job request json, rect, result digest) returns an empty string or the reason to refuse.
+  Completion complete(const std::string& task_id, const std::string& worker_id, const std::string& lease_id,
+                      const std::string& result, double seconds, int64_t samples,
+                      const std::function<std::string(const std::string&, const nlohmann::json&, const PixelRect&,
+                                                      const std::string&)>& validate);
+  int fail(const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& message);
+
+  std::vector<TileRecord> finished_tiles(const std::string& job_id);
+  void set_assembled(const std::string& job_id, const std::string& image_digest);
+  void set_job_failed(const std::string& job_id, const std::string& message);
+  // Jobs left in `assembling` by a crash, to assemble again at start-up.
+  std::vector<std::string> jobs_to_assemble();
+  std::optional<std::string> cached_grid(const std::string& key);
+  int expire_leases();
+
+  nlohmann::json metrics();
+  uint64_t lease_expiries_total();
+
+ private:
+  int expire_leases_locked();
+  void refresh_job_state_locked(const std::string& job_id);
+  SqliteDb db_;
+  LeasePolicy policy_;
+  std::mutex mutex_;
+};
+
+double now_seconds();
+std::string random_hex(size_t bytes);
+std::string rfc3339(double unix_seconds);
+
+}  // namespace envgrid

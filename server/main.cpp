@@ -1,0 +1,101 @@
+// envgrid-server: `serve` runs the job server (optionally with local workers); `submit` sends a job.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <thread>
+#include <vector>
+
+#include "common/util/log.h"
+#include "server/http_api.h"
+#include "server/submit.h"
+
+namespace {
+envgrid::Server* g_server = nullptr;
+void on_signal(int) {
+  if (g_server) g_server->stop();
+}
+
+// Starts `count` envgrid-worker processes (from the folder of this binary) against the server.
+std::vector<pid_t> start_local_workers(int count, const std::string& url, const std::string& state_dir, int threads) {
+  std::string self = std::filesystem::read_symlink("/proc/self/exe").parent_path() / "envgrid-worker";
+  std::vector<pid_t> pids;
+  for (int i = 0; i < count; ++i) {
+    std::string cache = (std::filesystem::path(state_dir) / ("worker-cache-" + std::to_string(i))).string();
+    std::string token = (std::filesystem::path(state_dir) / "worker.token").string();
+    std::string name = "local-" + std::to_string(i), th = std::to_string(threads);
+    pid_t pid = fork();
+    if (pid == 0) {
+      execl(self.c_str(), self.c_str(), "work", "--server", url.c_str(), "--token-file", token.c_str(), "--cache-dir",
+            cache.c_str(), "--name", name.c_str(), "--threads", th.c_str(), (char*)nullptr);
+      std::perror("exec envgrid-worker");
+      _exit(127);
+    }
+    if (pid > 0) pids.push_back(pid);
+  }
+  return pids;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"envgrid render-farm job server"};
+  app.require_subcommand(1);
+  envgrid::ServerConfig cfg;
+  std::string listen = "127.0.0.1:8420";
+  int local_workers = 0, worker_threads = 0;
+  auto* serve = app.add_subcommand("serve", "Run the job server");
+  serve->add_option("--listen", listen, "HOST:PORT to listen on (port 0 = any free port)")->capture_default_str();
+  serve->add_option("--state-dir", cfg.state_dir, "Database, assets and tokens")->capture_default_str();
+  serve->add_option("--local-workers", local_workers, "Start N worker processes on this machine")->capture_default_str();
+  serve->add_option("--worker-threads", worker_threads, "Threads per local worker (0 = cores / N)")->capture_default_str();
+  serve->add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")->capture_default_str()->check(CLI::Range(1.0, 86400.0));
+  serve->add_option("--admin-token", cfg.admin_token, "Admin token (default: DIR/admin.token, created on first start)");
+  serve->add_option("--worker-token", cfg.worker_token, "Worker token (default: DIR/worker.token)");
+  serve->add_option("--max-asset-bytes", cfg.max_asset_bytes, "Largest accepted upload")->capture_default_str();
+  envgrid::SubmitOptions submit;
+  auto* submit_cmd = app.add_subcommand("submit", "Upload a scene and map, submit a job, wait and download the EXR");
+  envgrid::add_submit_options(*submit_cmd, submit);
+  CLI11_PARSE(app, argc, argv);
+
+  if (*submit_cmd) return envgrid::run_submit(submit);
+
+  auto colon = listen.rfind(':');
+  if (colon == std::string::npos) {
+    std::fprintf(stderr, "error: --listen: expected HOST:PORT, got '%s'\n", listen.c_str());
+    return 2;
+  }
+  cfg.listen_host = listen.substr(0, colon);
+  cfg.port = std::atoi(listen.c_str() + colon + 1);
+  try {
+    envgrid::Server server(cfg);
+    int port = server.bind();
+    if (port < 0) {
+      std::fprintf(stderr, "error: cannot listen on %s\n", listen.c_str());
+      return 2;
+    }
+    g_server = &server;
+    signal(SIGINT, on_signal);
+    signal(SIGTERM, on_signal);
+    std::string url = "http://" + cfg.listen_host + ":" + std::to_string(port);
+    envgrid::log_info("serving", {{"url", url}, {"state_dir", cfg.state_dir}});
+    std::printf("listening on %s\n", url.c_str());
+    std::fflush(stdout);
+    std::vector<pid_t> workers;
+    if (local_workers > 0) {
+      int threads = worker_threads > 0 ? worker_threads
+                                       : std::max(1, int(std::thread::hardware_concurrency()) / local_workers);
+      workers = start_local_workers(local_workers, url, cfg.state_dir, threads);
+    }
+    server.serve_bound();
+    for (pid_t p : workers) kill(p, SIGTERM);
+    for (pid_t p : workers) waitpid(p, nullptr, 0);
+    envgrid::log_info("stopped");
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,61 @@
+#include "server/sqlite_db.h"
+
+namespace envgrid {
+
+SqliteDb::SqliteDb(const std::string& path) {
+  if (sqlite3_open(path.c_str(), &db_) != SQLITE_OK)
+    throw std::runtime_error(path + ": cannot open database: " + (db_ ? sqlite3_errmsg(db_) : "out of memory"));
+  sqlite3_busy_timeout(db_, 20000);
+  exec("PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL; PRAGMA foreign_keys=ON;");
+}
+
+SqliteDb::~SqliteDb() {
+  if (db_) sqlite3_close(db_);
+}
+
+void SqliteDb::exec(const std::string& sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err) != SQLITE_OK) {
+    std::string msg = err ? err : "unknown error";
+    sqlite3_free(err);
+    throw std::runtime_error("sqlite: " + msg);
+  }
+}
+
+std::vector<SqlRow> SqliteDb::query(const std::string& sql, const std::vector<SqlValue>& params) {
+  sqlite3_stmt* st = nullptr;
+  if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &st, nullptr) != SQLITE_OK)
+    throw std::runtime_error("sqlite: " + std::string(sqlite3_errmsg(db_)) + " in: " + sql);
+  for (size_t i = 0; i < params.size(); ++i) {
+    int k = int(i) + 1;
+    const SqlValue& v = params[i];
+    if (std::holds_alternative<std::nullptr_t>(v)) sqlite3_bind_null(st, k);
+    else if (std::holds_alternative<int64_t>(v)) sqlite3_bind_int64(st, k, std::get<int64_t>(v));
+    else if (std::holds_alternative<double>(v)) sqlite3_bind_double(st, k, std::get<double>(v));
+    else sqlite3_bind_text(st, k, std::get<std::string>(v).c_str(), -1, SQLITE_TRANSIENT);
+  }
+  std::vector<SqlRow> rows;
+  for (;;) {
+    int rc = sqlite3_step(st);
+    if (rc == SQLITE_DONE) break;
+    if (rc != SQLITE_ROW) {
+      std::string msg = sqlite3_errmsg(db_);
+      sqlite3_finalize(st);
+      throw std::runtime_error("sqlite: " + msg);
+    }
+    SqlRow row;
+    for (int c = 0; c < sqlite3_column_count(st); ++c) {
+      switch (sqlite3_column_type(st, c)) {
+        case SQLITE_INTEGER: row.emplace_back(int64_t(sqlite3_column_int64(st, c))); break;
+        case SQLITE_FLOAT: row.emplace_back(sqlite3_column_double(st, c)); break;
+        case SQLITE_NULL: row.emplace_back(nullptr); break;
+        default: row.emplace_back(std::string(reinterpret_cast<const char*>(sqlite3_column_text(st, c)))); break;
+      }
+    }
+    rows.push_back(std::move(row));
+  }
+  sqlite3_finalize(st);
+  return rows;
+}
+
+}  // namespace envgrid

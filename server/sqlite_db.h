@@ -1,0 +1,40 @@
+// A thin RAII layer over the SQLite C API: one connection, prepared statements with bound values.
+#pragma once
+#include <sqlite3.h>
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <variant>
+#include <vector>
+
+namespace envgrid {
+
+using SqlValue = std::variant<std::nullptr_t, int64_t, double, std::string>;
+using SqlRow = std::vector<SqlValue>;
+
+class SqliteDb {
+ public:
+  explicit SqliteDb(const std::string& path);
+  ~SqliteDb();
+  SqliteDb(const SqliteDb&) = delete;
+  SqliteDb& operator=(const SqliteDb&) = delete;
+
+  void exec(const std::string& sql);
+  // Runs one statement with bound parameters; returns all result rows.
+  std::vector<SqlRow> query(const std::string& sql, const std::vector<SqlValue>& params = {});
+  int64_t changes() const { return sqlite3_changes(db_); }
+
+  static int64_t as_int(const SqlValue& v) { return std::holds_alternative<int64_t>(v) ? std::get<int64_t>(v) : 0; }
+  static double as_real(const SqlValue& v) {
+    return std::holds_alternative<double>(v) ? std::get<double>(v)
+           : std::holds_alternative<int64_t>(v) ? double(std::get<int64_t>(v)) : 0.0;
+  }
+  static std::string as_text(const SqlValue& v) { return std::holds_alternative<std::string>(v) ? std::get<std::string>(v) : ""; }
+  static bool is_null(const SqlValue& v) { return std::holds_alternative<std::nullptr_t>(v); }
+
+ private:
+  sqlite3* db_ = nullptr;
+};
+
+}  // namespace envgrid

@@ -1,0 +1,146 @@
+#include "server/submit.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "common/farm/frame_params.h"
+#include "common/farm/http_client.h"
+#include "common/lightgrid/grid_blob.h"
+#include "common/util/log.h"
+#include "common/util/progress.h"
+#include "common/util/sha256.h"
+
+namespace envgrid {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+void add_submit_options(CLI::App& cmd, SubmitOptions& o) {
+  cmd.add_option("--server", o.server, "Server URL")->capture_default_str();
+  cmd.add_option("--token-file", o.token_file, "File holding the admin token (DIR/admin.token)")->required();
+  cmd.add_option("--priority", o.priority, "Job priority (-100..100)")->capture_default_str();
+  cmd.add_flag("--no-wait", o.no_wait, "Print the job id and exit without waiting");
+  add_render_options(cmd, o.render);
+}
+
+namespace {
+
+std::string read_token(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error(path + ": cannot read the token file");
+  std::string t;
+  std::getline(f, t);
+  if (t.empty()) throw std::runtime_error(path + ": token file is empty");
+  return t;
+}
+
+// The scene file and the files it references (relative to it), as bundle paths.
+std::map<std::string, std::string> bundle_files(const std::string& scene, std::string& main_name) {
+  fs::path p(scene);
+  main_name = p.filename().string();
+  std::map<std::string, std::string> files;  // bundle path -> local path
+  files[main_name] = p.string();
+  auto bytes = read_file_bytes(scene);
+  std::string text(bytes.begin(), bytes.end());
+  if (p.extension() == ".glb") {
+    if (text.size() < 20) return files;
+    uint32_t len;
+    std::memcpy(&len, text.data() + 12, 4);
+    text = text.substr(20, std::min<size_t>(len, text.size() - 20));
+  }
+  json j = json::parse(text, nullptr, false);
+  if (j.is_discarded()) return files;  // the server refuses it with a message
+  for (const char* key : {"buffers", "images"})
+    if (j.contains(key) && j[key].is_array())
+      for (const auto& e : j[key])
+        if (e.is_object() && e.contains("uri") && e["uri"].is_string()) {
+          std::string uri = e["uri"].get<std::string>();
+          if (uri.rfind("data:", 0) == 0) continue;
+          files[uri] = (p.parent_path() / uri).string();  // the server checks that uri stays in the bundle
+        }
+  return files;
+}
+
+void upload(const HttpClient& http, const std::string& local, std::string& digest_out) {
+  auto bytes = read_file_bytes(local);
+  std::string d = sha256_hex(bytes.data(), bytes.size());
+  digest_out = d;
+  auto head = http.with_retries([&] { return http.head("/v1/assets/" + d); });
+  if (head.status == 200) return;
+  auto r = http.with_retries([&] { return http.put_bytes("/v1/assets/" + d, bytes.data(), bytes.size()); });
+  if (r.status != 200 && r.status != 201) throw std::runtime_error(local + ": upload refused (" + std::to_string(r.status) + "): " + r.body);
+  log_info("uploaded", {{"file", local}, {"sha256", d}, {"bytes", std::to_string(bytes.size())}});
+}
+
+}  // namespace
+
+int run_submit(const SubmitOptions& o) {
+  try {
+    HttpClient http(o.server, read_token(o.token_file));
+    std::string main_name;
+    JobRequest req;
+    for (const auto& [bundle_path, local] : bundle_files(o.render.scene, main_name)) {
+      // A path outside the bundle is not uploaded: the server sees it in the scene and refuses the job.
+      if (!is_safe_bundle_path(bundle_path)) continue;
+      if (!fs::exists(local)) throw std::runtime_error(o.render.scene + ": references " + bundle_path + ", which does not exist");
+      std::string d;
+      upload(http, local, d);
+      req.scene.files[bundle_path] = d;
+    }
+    req.scene.main = main_name;
+    upload(http, o.render.env, req.env);
+    req.env_name = fs::path(o.render.env).filename().string();
+    req.frame = frame_params_from(o.render);
+    req.priority = o.priority;
+    auto r = http.with_retries([&] { return http.post_json("/v1/jobs", to_json(req).dump()); });
+    if (r.status != 201) {
+      std::string msg = r.body;
+      json e = json::parse(r.body, nullptr, false);
+      if (!e.is_discarded() && e.contains("error")) msg = e["error"].get<std::string>();
+      std::fprintf(stderr, "error: job refused (%ld): %s\n", r.status, msg.c_str());
+      return 3;
+    }
+    json job = json::parse(r.body);
+    const std::string id = job["id"];
+    std::printf("job %s submitted (grid cache %s)\n", id.c_str(), job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
+    std::fflush(stdout);
+    if (o.no_wait) return 0;
+    ProgressBar bar("job " + id, o.render.quiet ? ProgressBar::Mode::silent
+                                                : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log);
+    for (;;) {
+      auto s = http.with_retries([&] { return http.get("/v1/jobs/" + id); });
+      if (s.status != 200) throw std::runtime_error("job " + id + ": status request failed (" + std::to_string(s.status) + ")");
+      job = json::parse(s.body);
+      std::string state = job["state"];
+      bar.update(size_t(job["tiles_done"].get<int64_t>()), size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
+      if (state == "completed") break;
+      if (state == "failed" || state == "canceled") {
+        bar.finish();
+        std::fprintf(stderr, "error: job %s %s\n", id.c_str(), state.c_str());
+        for (const auto& e : job["errors"])
+          std::fprintf(stderr, "  %s %s: %s\n", e["task"].get<std::string>().c_str(), e["worker"].get<std::string>().c_str(),
+                       e["message"].get<std::string>().c_str());
+        return 4;
+      }
+      sleep_seconds(0.3);
+    }
+    bar.finish();
+    auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
+    if (img.status != 200) throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
+    write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+    std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s -> %s\n", id.c_str(),
+                (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
+                job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
+                job["grid"]["digest"].is_null() ? "-" : job["grid"]["digest"].get<std::string>().substr(0, 12).c_str(),
+                job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", o.render.output.c_str());
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}
+
+}  // namespace envgrid
