@@ -16,3 +16,14 @@ target_compile_definitions(envgrid-bench-core PRIVATE ENVGRID_SOURCE_DIR="${CMAK
 add_executable(envgrid-bench bench/bench_speed_error.cpp)
 target_link_libraries(envgrid-bench PRIVATE envgrid_common CLI11::CLI11)
 target_compile_definitions(envgrid-bench PRIVATE ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+# Integration tests of the render service: real server and worker processes on loopback.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+  foreach(t two_workers_bit_identical_to_local_render worker_killed_mid_tile server_killed_and_restarted
+            uploads_auth_and_hostile_scene duplicate_and_late_results_change_nothing)
+    add_test(NAME Farm.${t} COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_farm.py
+             ${CMAKE_BINARY_DIR}/bin FarmTest.test_${t})
+    set_tests_properties(Farm.${t} PROPERTIES TIMEOUT 600)
+  endforeach()
+endif()

@@ -71,7 +71,7 @@ T integer(const json& j, const std::string& key, T lo, T hi, T fallback) {
   if (!v.is_number_integer()) bad(key, "must be an integer, got " + v.dump());
   if (v.is_number_unsigned()) {
     uint64_t u = v.get<uint64_t>();
-    if (u > uint64_t(hi)) bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
+    if (u > uint64_t(hi) || (lo > 0 && u < uint64_t(lo))) bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
     return T(u);
   }
   int64_t x = v.get<int64_t>();

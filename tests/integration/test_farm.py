@@ -1,0 +1,326 @@
+#!/usr/bin/env python3
+"""Integration tests of the render service: real envgrid-server and envgrid-worker processes on loopback.
+
+usage: test_farm.py BIN_DIR [unittest args]   (python3 standard library only)
+"""
+import hashlib, json, os, re, shutil, signal, socket, subprocess, sys, tempfile, time, unittest
+import urllib.error, urllib.request
+
+BIN = None
+
+
+def free_port():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class Http:
+    def __init__(self, url, token):
+        self.url, self.token = url, token
+
+    def call(self, method, path, body=None, token=None, content_type="application/json"):
+        data = body if isinstance(body, (bytes, type(None))) else json.dumps(body).encode()
+        req = urllib.request.Request(self.url + path, data=data, method=method)
+        tok = self.token if token is None else token
+        if tok:
+            req.add_header("Authorization", "Bearer " + tok)
+        if data is not None:
+            req.add_header("Content-Type", content_type)
+        try:
+            with urllib.request.urlopen(req, timeout=30) as r:
+                return r.status, r.read()
+        except urllib.error.HTTPError as e:
+            return e.code, e.read()
+
+    def json(self, method, path, body=None, token=None):
+        status, raw = self.call(method, path, body, token)
+        return status, (json.loads(raw) if raw else None)
+
+    def upload(self, data):
+        d = hashlib.sha256(data).hexdigest()
+        status, _ = self.call("PUT", "/v1/assets/" + d, data, content_type="application/octet-stream")
+        assert status in (200, 201), status
+        return d
+
+
+class Farm:
+    """A server (and optionally workers) in a temporary folder."""
+
+    def __init__(self, root, lease_seconds=60):
+        self.root, self.port, self.lease = root, free_port(), lease_seconds
+        self.state = os.path.join(root, "state")
+        self.url = "http://127.0.0.1:%d" % self.port
+        self.server, self.workers, self.logs = None, [], []
+        self.start_server()
+        self.http = Http(self.url, open(os.path.join(self.state, "admin.token")).read().strip())
+        self.worker_token = open(os.path.join(self.state, "worker.token")).read().strip()
+
+    def start_server(self):
+        log = open(os.path.join(self.root, "server-%d.log" % len(self.logs)), "w")
+        self.logs.append(log.name)
+        self.server = subprocess.Popen([os.path.join(BIN, "envgrid-server"), "serve", "--listen", "127.0.0.1:%d" % self.port,
+                                        "--state-dir", self.state, "--lease-seconds", str(self.lease)],
+                                       stdout=log, stderr=subprocess.STDOUT)
+        for _ in range(200):
+            try:
+                with urllib.request.urlopen(self.url + "/healthz", timeout=1) as r:
+                    if r.status == 200:
+                        return
+            except Exception:
+                time.sleep(0.05)
+        raise RuntimeError("server did not start")
+
+    def start_worker(self, name, threads=1):
+        log = os.path.join(self.root, "worker-%s.log" % name)
+        p = subprocess.Popen([os.path.join(BIN, "envgrid-worker"), "work", "--server", self.url, "--token-file",
+                              os.path.join(self.state, "worker.token"), "--cache-dir", os.path.join(self.root, "cache-" + name),
+                              "--name", name, "--threads", str(threads)], stdout=open(log, "w"), stderr=subprocess.STDOUT)
+        self.workers.append((p, log))
+        return p
+
+    def stop(self):
+        for p, _ in self.workers:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p, _ in self.workers:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        if self.server.poll() is None:
+            self.server.send_signal(signal.SIGTERM)
+            self.server.wait(timeout=30)
+
+    def wait_job(self, job_id, timeout=300):
+        end = time.time() + timeout
+        while time.time() < end:
+            status, job = self.http.json("GET", "/v1/jobs/" + job_id)
+            if status == 200 and job["state"] in ("completed", "failed", "canceled"):
+                return job
+            time.sleep(0.2)
+        raise AssertionError("job %s did not finish: %s" % (job_id, job))
+
+
+def run(*args, check=True):
+    r = subprocess.run(list(args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if check and r.returncode != 0:
+        raise AssertionError("%s failed (%d):\n%s" % (args, r.returncode, r.stdout))
+    return r
+
+
+class FarmTest(unittest.TestCase):
+    # Small frames; RENDER are the options shared by the farm job and the local reference render.
+    RENDER = {"--width": "64", "--height": "48", "--spp": "8", "--max-depth": "3", "--learn-paths": "40000",
+              "--bucket": "16", "--seed": "5"}
+
+    def render_args(self, extra):
+        opts = dict(self.RENDER)
+        opts.update(dict(zip(extra[::2], extra[1::2])))
+        return [x for kv in opts.items() for x in kv]
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="envgrid-farm-")
+        cls.scene_dir = os.path.join(cls.tmp, "scene")
+        run(os.path.join(BIN, "envgrid-worker"), "make-demo", cls.scene_dir)
+        cls.scene = os.path.join(cls.scene_dir, "room.gltf")
+        cls.env = os.path.join(cls.scene_dir, "sky.exr")
+        cls.local = {}
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def local_render(self, extra=()):
+        key = tuple(extra)
+        if key not in self.local:
+            out = os.path.join(self.tmp, "local-%d.exr" % len(self.local))
+            run(os.path.join(BIN, "envgrid-worker"), "render", self.scene, "--env", self.env, "-o", out, "-q",
+                *self.render_args(list(extra)))
+            self.local[key] = out
+        return self.local[key]
+
+    def submit(self, farm, out, extra=(), wait=True):
+        args = [os.path.join(BIN, "envgrid-server"), "submit", "--server", farm.url, "--token-file",
+                os.path.join(farm.state, "admin.token"), self.scene, "--env", self.env, "-o", out, "-q",
+                *self.render_args(list(extra))]
+        if not wait:
+            args.append("--no-wait")
+        r = run(*args)
+        return re.search(r"job (job-[0-9a-f]+) submitted", r.stdout).group(1), r.stdout
+
+    def assert_identical(self, a, b):
+        r = run(os.path.join(BIN, "envgrid-worker"), "image-diff", a, b, check=False)
+        self.assertEqual(r.returncode, 0, r.stdout)
+
+    def new_farm(self, name, **kw):
+        os.makedirs(os.path.join(self.tmp, name))
+        farm = Farm(os.path.join(self.tmp, name), **kw)
+        self.addCleanup(farm.stop)
+        return farm
+
+    def test_two_workers_bit_identical_to_local_render(self):
+        farm = self.new_farm("two")
+        farm.start_worker("a")
+        farm.start_worker("b")
+        out = os.path.join(farm.root, "farm.exr")
+        job_id, _ = self.submit(farm, out)
+        self.assert_identical(out, self.local_render())
+        status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
+        self.assertEqual(job["state"], "completed")
+        self.assertEqual(job["tiles_done"], job["tiles_total"])
+        self.assertFalse(job["grid"]["cache_hit"])
+        # The same learning inputs again: the stored blob is reused, no second learning task runs.
+        job2, text = self.submit(farm, os.path.join(farm.root, "farm2.exr"))
+        self.assertIn("grid cache hit", text)
+        self.assert_identical(os.path.join(farm.root, "farm2.exr"), out)
+        learned = sum(open(log).read().count('task=%s-learn' % j) for _, log in farm.workers for j in (job_id, job2))
+        self.assertGreaterEqual(learned, 1)
+        self.assertEqual(sum(open(log).read().count("%s-learn" % job2) for _, log in farm.workers), 0)
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertIn(b"envgrid_grid_cache_hits_total 1", metrics)
+        # The classic sampler through the farm matches too.
+        out3 = os.path.join(farm.root, "classic.exr")
+        self.submit(farm, out3, ["--sampler", "classic"])
+        self.assert_identical(out3, self.local_render(["--sampler", "classic"]))
+
+    def test_worker_killed_mid_tile(self):
+        farm = self.new_farm("killworker", lease_seconds=2)
+        heavy = ["--spp", "96"]
+        victim = farm.start_worker("victim")
+        farm.start_worker("survivor")
+        job_id, _ = self.submit(farm, os.path.join(farm.root, "x.exr"), heavy, wait=False)
+        # Kill the victim while it holds a lease on a tile.
+        end = time.time() + 60
+        while time.time() < end:
+            log = open(farm.workers[0][1]).read()
+            if "-tile-" in log or "learned" in log or "task done" in log:
+                break
+            time.sleep(0.05)
+        victim.send_signal(signal.SIGKILL)
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        # The victim died holding a lease: it expired and the task went back to the queue.
+        _, metrics = farm.http.call("GET", "/metrics")
+        expiries = int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1))
+        self.assertGreaterEqual(expiries, 1, metrics)
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 200)
+        out = os.path.join(farm.root, "after-kill.exr")
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(heavy))
+
+    def test_server_killed_and_restarted(self):
+        farm = self.new_farm("killserver")
+        heavy = ["--spp", "48"]
+        farm.start_worker("a")
+        farm.start_worker("b")
+        job_id, _ = self.submit(farm, os.path.join(farm.root, "x.exr"), heavy, wait=False)
+        end = time.time() + 120
+        while time.time() < end:
+            _, job = farm.http.json("GET", "/v1/jobs/" + job_id)
+            if job["tiles_done"] >= 2:
+                break
+            time.sleep(0.05)
+        farm.server.send_signal(signal.SIGKILL)
+        farm.server.wait()
+        time.sleep(0.5)
+        farm.start_server()
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        out = os.path.join(farm.root, "after-restart.exr")
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(heavy))
+        # No finished tile was rendered again: every tile task was completed exactly once.
+        logs = "".join(open(log).read() for _, log in farm.workers)
+        done = re.findall(r'msg="task done" task=(%s-tile-\d+)' % job_id, logs)
+        self.assertEqual(len(done), job["tiles_total"], "tiles rendered %d times for %d tiles" % (len(done), job["tiles_total"]))
+        self.assertEqual(len(set(done)), len(done))
+
+    def test_uploads_auth_and_hostile_scene(self):
+        farm = self.new_farm("api")
+        h = farm.http
+        data = b"some asset bytes"
+        d = hashlib.sha256(data).hexdigest()
+        self.assertEqual(h.call("PUT", "/v1/assets/" + d, data, content_type="application/octet-stream")[0], 201)
+        self.assertEqual(h.call("PUT", "/v1/assets/" + d, data, content_type="application/octet-stream")[0], 200)
+        wrong = hashlib.sha256(b"other").hexdigest()
+        status, body = h.call("PUT", "/v1/assets/" + wrong, data, content_type="application/octet-stream")
+        self.assertEqual(status, 400, body)
+        self.assertEqual(h.call("HEAD", "/v1/assets/" + wrong)[0], 404)
+        self.assertEqual(h.call("GET", "/v1/assets/" + d)[1], data)
+        # Tokens: none, wrong, and the worker's token on an admin endpoint.
+        self.assertEqual(h.call("GET", "/v1/jobs", token="")[0], 401)
+        self.assertEqual(h.call("GET", "/v1/jobs", token="not-a-token")[0], 401)
+        self.assertEqual(h.call("GET", "/v1/jobs", token=farm.worker_token)[0], 401)
+        self.assertEqual(h.call("POST", "/v1/workers/register", {"name": "x", "threads": 1})[0], 401)
+        # Validation names the field.
+        env = h.upload(open(self.env, "rb").read())
+        gltf = h.upload(open(self.scene, "rb").read())
+        base = {"scene": {"main": "room.gltf", "files": {"room.gltf": gltf}}, "env": env}
+        for bad, field in (({"spp": 0}, "spp"), ({"colour": 1}, "colour"), ({"width": "wide"}, "width"),
+                           ({"sampler": "magic"}, "sampler")):
+            status, err = h.json("POST", "/v1/jobs", {**base, **bad})
+            self.assertEqual(status, 400, err)
+            self.assertIn(field, err["error"])
+        # A .gltf that references ../../etc/passwd is refused, naming the problem; the server keeps serving.
+        hostile = json.load(open(self.scene))
+        hostile["buffers"][0]["uri"] = "../../etc/passwd"
+        hd = h.upload(json.dumps(hostile).encode())
+        status, err = h.json("POST", "/v1/jobs", {"scene": {"main": "evil.gltf", "files": {"evil.gltf": hd}}, "env": env})
+        self.assertEqual(status, 422, err)
+        self.assertIn("../../etc/passwd", err["error"])
+        self.assertIn("outside", err["error"])
+        status, err = h.json("POST", "/v1/jobs", {"scene": {"main": "a.gltf", "files": {"a.gltf": hd, "../x": hd}}, "env": env})
+        self.assertEqual(status, 400, err)
+        self.assertEqual(h.call("GET", "/healthz")[0], 200)
+        self.assertEqual(h.json("GET", "/readyz")[0], 200)
+
+    def test_duplicate_and_late_results_change_nothing(self):
+        farm = self.new_farm("dup", lease_seconds=3)
+        h = farm.http
+        wh = Http(farm.url, farm.worker_token)
+        _, reg = wh.json("POST", "/v1/workers/register", {"name": "manual", "threads": 1})
+        wid = reg["worker_id"]
+        job_id, _ = self.submit(farm, os.path.join(farm.root, "x.exr"), ["--sampler", "classic"], wait=False)
+        status, task = wh.json("POST", "/v1/workers/%s/lease" % wid, {})
+        self.assertEqual(status, 200)
+        self.assertEqual(task["kind"], "tile")
+        # Render the tile the way a worker does: through a real worker process is simpler, so start one and
+        # let it finish the job, then replay this lease's completion with the stored and with a foreign result.
+        farm.start_worker("real")
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed")
+        status, exr_before = h.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        foreign = wh.upload(b"ENVGTILE" + b"\0" * 100)
+        status, err = wh.json("POST", "/v1/tasks/%s/complete" % task["task_id"],
+                              {"worker_id": wid, "lease_id": task["lease_id"], "result": foreign, "seconds": 1, "samples": 1})
+        self.assertEqual(status, 409, err)
+        # The stored result of that tile (found in the server's asset store by its header), sent again late
+        # under the expired lease: accepted as a no-op.
+        import struct
+        stored = None
+        for dirpath, _, files in os.walk(os.path.join(farm.state, "assets")):
+            for f in files:
+                head = open(os.path.join(dirpath, f), "rb").read(32)
+                r = task["rect"]
+                if head[:8] == b"ENVGTILE" and struct.unpack("<4i", head[16:32]) == (r["x0"], r["y0"], r["x1"], r["y1"]):
+                    stored = f
+        self.assertIsNotNone(stored)
+        status, err = wh.json("POST", "/v1/tasks/%s/complete" % task["task_id"],
+                              {"worker_id": wid, "lease_id": task["lease_id"], "result": stored, "seconds": 1, "samples": 1})
+        self.assertEqual(status, 200, err)
+        status, exr_after = h.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(exr_before, exr_after)
+        _, job_after = h.json("GET", "/v1/jobs/" + job_id)
+        self.assertEqual(job_after["image_digest"], job["image_digest"])
+        self.assertEqual(job_after["state"], "completed")
+
+
+if __name__ == "__main__":
+    BIN = os.path.abspath(sys.argv[1])
+    unittest.main(argv=[sys.argv[0]] + sys.argv[2:], verbosity=2)
