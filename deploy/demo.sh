@@ -1,10 +1,20 @@
 #!/usr/bin/env bash
-# The main job on a fresh machine: install, build, write the demo scene (a room lit through a window
-# by an analytic sun and sky), render it to demo.exr with a PNG preview.
+# The main job on a fresh machine: install what is missing, build, write the demo scene (a room lit
+# through a window by an analytic sun and sky), start the job server with two local worker processes,
+# submit the frame over HTTP, wait (progress bar), download demo.exr and write demo.png, stop the server.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/build.sh
-build/bin/envgrid-worker make-demo demo
-build/bin/envgrid-worker render demo/room.gltf --env demo/sky.exr -o demo.exr --preview demo.png \
+bin=build/bin
+$bin/envgrid-worker make-demo demo >/dev/null
+state=${STATE_DIR:-demo-state}
+port=${PORT:-$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}
+$bin/envgrid-server serve --listen 127.0.0.1:$port --state-dir "$state" --local-workers ${WORKERS:-2} \
+  > "$state.log" 2>&1 &
+server=$!
+trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
+for _ in $(seq 100); do curl -fs http://127.0.0.1:$port/healthz >/dev/null 2>&1 && break; sleep 0.1; done
+$bin/envgrid-server submit --server http://127.0.0.1:$port --token-file "$state/admin.token" \
+  demo/room.gltf --env demo/sky.exr -o demo.exr --preview demo.png \
   --width ${WIDTH:-640} --height ${HEIGHT:-480} --spp ${SPP:-64} --max-depth 8 "$@"
-echo "demo: wrote $(pwd)/demo.exr and $(pwd)/demo.png"
+echo "demo: wrote $(pwd)/demo.exr and $(pwd)/demo.png (server log: $state.log)"

@@ -7,7 +7,8 @@ jobs=$(nproc)
 if [ "${1:-}" = "--sanitize" ]; then
   BUILD_DIR=build-asan BUILD_TYPE=RelWithDebInfo deploy/build.sh -DENVGRID_SANITIZE=ON
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  ctest --test-dir build-asan --output-on-failure -j "$jobs"
+  # The unit tests (the farm integration tests run real processes and stay in the main run).
+  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\."
 else
   deploy/build.sh
   ctest --test-dir build --output-on-failure -j "$jobs"

@@ -8,6 +8,7 @@
 
 #include "common/farm/frame_params.h"
 #include "common/farm/http_client.h"
+#include "common/image/image.h"
 #include "common/lightgrid/grid_blob.h"
 #include "common/util/log.h"
 #include "common/util/progress.h"
@@ -131,6 +132,7 @@ int run_submit(const SubmitOptions& o) {
     auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
     if (img.status != 200) throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
     write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+    if (!o.render.preview.empty()) write_preview_png(o.render.preview, read_image(o.render.output), o.render.preview_exposure);
     std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s -> %s\n", id.c_str(),
                 (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
                 job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
