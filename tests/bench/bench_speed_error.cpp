@@ -3,6 +3,7 @@
 // relMSE, learn_seconds), a log-log plot (through plot_speed_error.py when matplotlib is there) and the
 // effective speedup read off the curves, learning included.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -40,23 +41,6 @@ struct Point {
   double seconds, rel_mse, learn_seconds;
   int spp;
 };
-
-// Time the classic curve needs to reach `error`: log-log interpolation between measured points, or
-// extrapolation along the last two points' slope beyond them.
-double classic_time_for(const std::vector<Point>& classic, double error) {
-  std::vector<const Point*> c;
-  for (const auto& p : classic) c.push_back(&p);
-  if (c.size() < 2) return NAN;
-  for (size_t i = 0; i + 1 < c.size(); ++i) {
-    const Point &a = *c[i], &b = *c[i + 1];
-    if ((error <= a.rel_mse && error >= b.rel_mse) || i + 2 == c.size()) {
-      double slope = (std::log(b.seconds) - std::log(a.seconds)) / (std::log(b.rel_mse) - std::log(a.rel_mse));
-      if (!std::isfinite(slope)) return NAN;
-      return std::exp(std::log(a.seconds) + slope * (std::log(error) - std::log(a.rel_mse)));
-    }
-  }
-  return NAN;
-}
 
 std::vector<int> parse_list(const std::string& s) {
   std::vector<int> out;
@@ -194,21 +178,26 @@ int main(int argc, char** argv) {
       for (const auto& p : *set) csv << p.sampler << "," << p.seconds << "," << p.spp << "," << p.rel_mse << "," << p.learn_seconds << "\n";
     csv.close();
 
-    std::printf("effective speedup (classic time to reach adaptive's error / adaptive time incl. learning):\n");
-    double last = NAN;
-    for (const auto& a : adaptive_pts) {
-      double tc = classic_time_for(classic_pts, a.rel_mse);
-      last = tc / a.seconds;
-      std::printf("  spp %4d  relMSE %.4g  adaptive %.3f s  classic %.3f s  speedup %.2fx\n", a.spp, a.rel_mse, a.seconds, tc, last);
-    }
+    // Error constants C = median of relMSE x render seconds (relMSE ~ C / t for unbiased Monte Carlo; the
+    // median keeps one firefly-hit point from deciding). Speedup at the error classic reached with its
+    // largest budget, learning included, and asymptotic (learning amortised).
+    auto constant = [](const std::vector<Point>& pts) {
+      std::vector<double> c;
+      for (const auto& p : pts) c.push_back(p.rel_mse * (p.seconds - p.learn_seconds));
+      std::sort(c.begin(), c.end());
+      return c.size() % 2 ? c[c.size() / 2] : 0.5 * (c[c.size() / 2 - 1] + c[c.size() / 2]);
+    };
+    const double cc = constant(classic_pts), ca = constant(adaptive_pts);
+    const double final_error = classic_pts.back().rel_mse;
+    const double speedup = (cc / final_error) / (light.stats.seconds + ca / final_error);
+    std::vector<double> per_sample;
+    for (size_t i = 0; i < std::min(classic_pts.size(), adaptive_pts.size()); ++i)
+      per_sample.push_back((adaptive_pts[i].seconds - adaptive_pts[i].learn_seconds) / classic_pts[i].seconds);
+    std::sort(per_sample.begin(), per_sample.end());
     const Point& big = adaptive_pts.back();
-    const Point* same = nullptr;
-    for (const auto& c : classic_pts)
-      if (c.spp == big.spp) same = &c;
-    std::printf("SUMMARY %s: speedup %.2fx at spp %d; equal-spp relMSE ratio %.2fx; time per sample adaptive/classic %.3f; "
-                "learning %.3f s = %.1f%% of the adaptive render; grid %.2f MB\n",
-                label.c_str(), last, big.spp, same ? same->rel_mse / big.rel_mse : NAN,
-                same ? (big.seconds - big.learn_seconds) / same->seconds : NAN, light.stats.seconds,
+    std::printf("SUMMARY %s: speedup %.2fx at classic's final error (learning included), asymptotic %.2fx; "
+                "time per sample adaptive/classic %.2f; learning %.3f s = %.1f%% of the largest adaptive render; grid %.2f MB\n",
+                label.c_str(), speedup, cc / ca, per_sample[per_sample.size() / 2], light.stats.seconds,
                 100.0 * light.stats.seconds / big.seconds, light.grid->memory_bytes() / 1e6);
     std::string plot = (fs::path(ENVGRID_SOURCE_DIR) / "tests" / "bench" / "plot_speed_error.py").string();
     std::string png = (fs::path(out_dir) / (label + ".png")).string();

@@ -1,0 +1,82 @@
+// Wire formats of the farm: job requests (validation names the field), bundle paths, tile results.
+#include <gtest/gtest.h>
+
+#include "common/farm/frame_params.h"
+#include "common/farm/tile_result.h"
+
+using namespace envgrid;
+using json = nlohmann::json;
+
+namespace {
+json minimal() {
+  return {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}}, {"env", std::string(64, 'b')}};
+}
+std::string error_of(const json& j) {
+  try {
+    job_request_from_json(j);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(JobRequest, DefaultsAndRoundTrip) {
+  JobRequest r = job_request_from_json(minimal());
+  EXPECT_EQ(r.frame.sampler, "adaptive");
+  EXPECT_EQ(r.frame.grid_x, 100);
+  EXPECT_EQ(r.frame.tiles_u, 32);
+  JobRequest back = job_request_from_json(to_json(r));
+  EXPECT_EQ(to_json(back), to_json(r));
+}
+
+TEST(JobRequest, ValidationNamesTheField) {
+  auto with = [](const char* k, json v) {
+    json j = minimal();
+    j[k] = v;
+    return j;
+  };
+  EXPECT_NE(error_of(with("spp", 0)).find("spp"), std::string::npos);
+  EXPECT_NE(error_of(with("spp", -3)).find("spp"), std::string::npos);
+  EXPECT_NE(error_of(with("width", "wide")).find("width"), std::string::npos);
+  EXPECT_NE(error_of(with("colour", 1)).find("colour: unknown field"), std::string::npos);
+  EXPECT_NE(error_of(with("sampler", "magic")).find("sampler"), std::string::npos);
+  EXPECT_NE(error_of(with("tiles", "0x16")).find("tiles"), std::string::npos);
+  EXPECT_NE(error_of(with("look_at", json::array({1, 2}))).find("look_at"), std::string::npos);
+  EXPECT_NE(error_of(with("env", "nothex")).find("env"), std::string::npos);
+  json j = minimal();
+  j["scene"]["files"]["../escape.bin"] = std::string(64, 'c');
+  EXPECT_NE(error_of(j).find("leaves the bundle"), std::string::npos);
+  EXPECT_EQ(error_of(minimal()), "");
+}
+
+TEST(BundlePaths, OnlyRelativePathsInsideTheBundle) {
+  for (const char* ok : {"a.gltf", "textures/wood.png", "a/b/c.bin"}) EXPECT_TRUE(is_safe_bundle_path(ok)) << ok;
+  for (const char* bad : {"", "/etc/passwd", "../x", "a/../../x", "a//b", "./a", "http://x/y", "c:\\x", "a\\b"})
+    EXPECT_FALSE(is_safe_bundle_path(bad)) << bad;
+}
+
+TEST(TileResult, RoundTripAndRefusals) {
+  TileResult t;
+  t.rect = {16, 8, 20, 11};
+  t.frame_width = 64;
+  t.frame_height = 48;
+  t.spp = 7;
+  t.seed = 99;
+  for (int i = 0; i < 4 * 3 * 4; ++i) t.rgba.push_back(float(i) * 0.5f);
+  auto bytes = serialize_tile(t);
+  EXPECT_EQ(bytes.size(), kTileHeaderBytes + 48 * 4);
+  TileResult back = parse_tile(bytes);
+  EXPECT_EQ(back.rgba, t.rgba);
+  EXPECT_EQ(back.seed, 99u);
+  auto truncated = bytes;
+  truncated.pop_back();
+  EXPECT_THROW(parse_tile(truncated), std::runtime_error);
+  auto outside = t;
+  outside.rect.x1 = 65;
+  outside.rgba.resize(size_t(outside.rect.width() * 3 * 4));
+  EXPECT_THROW(parse_tile(serialize_tile(outside)), std::runtime_error);
+  auto magic = bytes;
+  magic[0] = 'X';
+  EXPECT_THROW(parse_tile(magic), std::runtime_error);
+}
