@@ -23,9 +23,9 @@ for n in 1 2; do
   for _ in $(seq 100); do curl -fs http://127.0.0.1:$port/healthz >/dev/null 2>&1 && break; sleep 0.1; done
   t0=$(date +%s.%N)
   out=$($bin/envgrid-server submit --server http://127.0.0.1:$port --token-file "$state/admin.token" \
-        "$tmp/demo/room.gltf" --env "$tmp/demo/sky.exr" -o "$tmp/farm$n.exr" -q "${opts[@]}")
+        "$tmp/demo/room.gltf" --env "$tmp/demo/sky.exr" -o "$tmp/farm$n.exr" -q "${opts[@]}" 2>/dev/null)
   t1=$(date +%s.%N)
-  grid=$(echo "$out" | grep -o 'grid [0-9a-f]*' | cut -d' ' -f2)
+  grid=$(echo "$out" | grep -o 'grid [0-9a-f]\{12\}' | cut -d' ' -f2)
   digest=$(ls "$state/assets/${grid:0:2}/" | grep "^$grid" | head -1)
   token=$(cat "$state/admin.token")
   ship=$(curl -fs -o /dev/null -w '%{time_total} %{size_download}' -H "Authorization: Bearer $token" \

@@ -1,0 +1,76 @@
+// Agreement with Blender Cycles (tests/reference: scenes, two 4096-spp Cycles renders per case with
+// different seeds, made by tests/reference/render_references.sh). Region means of our image and of the
+// reference must agree within their combined noise, estimated from seed pairs on both sides.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "common/farm/frame.h"
+#include "tests/unit/fixtures.h"
+
+using namespace envgrid;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Case {
+  const char* scene;
+  const char* env;
+  int depth;
+};
+
+void expect_agrees_with_cycles(const Case& c, const std::string& sampler) {
+  fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
+  std::string name = std::string(c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
+  Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
+  Image b = read_image((ref / "cycles" / (name + "_seed2.exr")).string());
+  FrameParams p;
+  p.width = a.width;
+  p.height = a.height;
+  p.spp = 128;
+  p.max_depth = c.depth;
+  p.sampler = sampler;
+  p.learn_paths = 100000;
+  LoadedFrame f = LoadedFrame::load((ref / "scenes" / (std::string(c.scene) + ".gltf")).string(),
+                                    (ref / "scenes" / (std::string(c.env) + ".exr")).string(), p);
+  if (f.adaptive()) f.learn(2);
+  Image o[2];
+  for (int k = 0; k < 2; ++k) {
+    RenderJob job = f.job();
+    job.seed = 100 + k;
+    o[k] = render_frame(job, 16, 2);
+    test::check_no_nan(o[k]);
+  }
+  const int cols = 4, rows = 3, R = cols * rows + 1;
+  for (int ch = 0; ch < 3; ++ch) {
+    std::vector<double> mo(R, 0), mr(R, 0), vo(R, 0), vr(R, 0), n(R, 0);
+    for (int y = 0; y < a.height; ++y)
+      for (int x = 0; x < a.width; ++x) {
+        double o1 = o[0].pixel(x, y)[ch], o2 = o[1].pixel(x, y)[ch];
+        double r1 = a.pixel(x, y)[ch], r2 = b.pixel(x, y)[ch];
+        for (int r : {(y * rows / a.height) * cols + x * cols / a.width, R - 1}) {
+          mo[r] += 0.5 * (o1 + o2);
+          mr[r] += 0.5 * (r1 + r2);
+          vo[r] += (o1 - o2) * (o1 - o2) / 4;
+          vr[r] += (r1 - r2) * (r1 - r2) / 4;
+          n[r] += 1;
+        }
+      }
+    for (int r = 0; r < R; ++r) {
+      mo[r] /= n[r];
+      mr[r] /= n[r];
+      // Floor of 0.5 % for the known tiny differences (Cycles looks the map up bilinearly, we nearest).
+      double sigma = std::sqrt(vo[r] / (n[r] * n[r]) + vr[r] / (n[r] * n[r]) + std::pow(0.005 * mr[r], 2));
+      double z = (mo[r] - mr[r]) / sigma;
+      EXPECT_LT(std::abs(z), 4.5) << name << " " << sampler << " channel " << ch << " region " << r << ": ours " << mo[r]
+                                  << " cycles " << mr[r];
+    }
+  }
+}
+
+}  // namespace
+
+TEST(CyclesReference, LambertRoomDirectLight) { expect_agrees_with_cycles({"room", "sky", 0}, "classic"); }
+TEST(CyclesReference, LambertRoomThreeBouncesAdaptive) { expect_agrees_with_cycles({"room", "sky", 3}, "adaptive"); }
+TEST(CyclesReference, OpenSphereThreeBouncesClassic) { expect_agrees_with_cycles({"open", "sky", 3}, "classic"); }
+TEST(CyclesReference, LambertRoomSoftSkyAdaptive) { expect_agrees_with_cycles({"room", "soft", 3}, "adaptive"); }
