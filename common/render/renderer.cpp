@@ -60,13 +60,7 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
     if (!job.adaptive) throw std::invalid_argument("render_bucket: the adaptive sampler needs a learned light grid");
     render_bucket_with(job, *job.adaptive, rect, out, local);
   }
-  if (stats) {
-    stats->samples += local.samples;
-    stats->rays.camera += local.rays.camera;
-    stats->rays.bounce += local.rays.bounce;
-    stats->rays.shadow += local.rays.shadow;
-    stats->rays.invalid_samples += local.rays.invalid_samples;
-  }
+  if (stats) stats->add(local);
   return out;
 }
 
@@ -92,23 +86,13 @@ std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& r
       next.store(parts.size());
     }
     std::lock_guard<std::mutex> lock(merge);
-    total.samples += mine.samples;
-    total.rays.camera += mine.rays.camera;
-    total.rays.bounce += mine.rays.bounce;
-    total.rays.shadow += mine.rays.shadow;
-    total.rays.invalid_samples += mine.rays.invalid_samples;
+    total.add(mine);
   };
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t) pool.emplace_back(work);
   for (auto& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
-  if (stats) {
-    stats->samples += total.samples;
-    stats->rays.camera += total.rays.camera;
-    stats->rays.bounce += total.rays.bounce;
-    stats->rays.shadow += total.rays.shadow;
-    stats->rays.invalid_samples += total.rays.invalid_samples;
-  }
+  if (stats) stats->add(total);
   return std::move(local.rgba);
 }
 
@@ -146,11 +130,7 @@ Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStat
       next.store(buckets.size());
     }
     std::lock_guard<std::mutex> lock(merge);
-    total.samples += mine.samples;
-    total.rays.camera += mine.rays.camera;
-    total.rays.bounce += mine.rays.bounce;
-    total.rays.shadow += mine.rays.shadow;
-    total.rays.invalid_samples += mine.rays.invalid_samples;
+    total.add(mine);
   };
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t) pool.emplace_back(worker);

@@ -37,6 +37,13 @@ void camera_ray(const Camera& camera, int width, int height, float px, float py,
 struct BucketStats {
   RayCounters rays;
   uint64_t samples = 0;
+  void add(const BucketStats& o) {
+    samples += o.samples;
+    rays.camera += o.rays.camera;
+    rays.bounce += o.rays.bounce;
+    rays.shadow += o.rays.shadow;
+    rays.invalid_samples += o.rays.invalid_samples;
+  }
 };
 
 // Renders bucket `rect` of the frame: returns rect.width() x rect.height() RGBA floats (A = 1).
