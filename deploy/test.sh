@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs=$(nproc)
 if [ "${1:-}" = "--sanitize" ]; then
-  BUILD_DIR=build-asan BUILD_TYPE=RelWithDebInfo deploy/build.sh -DENVGRID_SANITIZE=ON
+  BUILD_DIR=build-asan BUILD_TYPE=RelWithDebInfo TARGETS=envgrid-unit-tests deploy/build.sh -DENVGRID_SANITIZE=ON
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
   # The unit tests (the farm integration tests run real processes and stay in the main run).
   ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\."
