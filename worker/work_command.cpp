@@ -150,6 +150,8 @@ class Worker {
     const std::string job_id = task["job_id"];
     const double lease_seconds = task["lease_seconds"].get<double>();
     std::atomic<bool> lost{false}, done{false};
+    std::atomic<double> progress{0.0};
+    auto report = [&progress](size_t d, size_t t) { progress = t ? double(d) / double(t) : 0.0; };
     std::mutex m;
     std::condition_variable cv;
     std::thread beat([&] {
@@ -157,7 +159,7 @@ class Worker {
       std::unique_lock<std::mutex> lock(m);
       while (!done) {
         if (cv.wait_for(lock, std::chrono::duration<double>(every), [&] { return done.load(); })) break;
-        json hb = {{"worker_id", worker_id_}, {"lease_id", lease_id}, {"progress", 0.5}};
+        json hb = {{"worker_id", worker_id_}, {"lease_id", lease_id}, {"progress", std::clamp(progress.load(), 0.0, 1.0)}};
         auto r = http_.post_json("/v1/tasks/" + task_id + "/heartbeat", hb.dump());
         if (r.status == 409 || r.status == 410) lost = true;
       }
@@ -177,7 +179,7 @@ class Worker {
       std::vector<uint8_t> result;
       int64_t samples = 0;
       if (kind == "learn") {
-        frame.learn(threads_);
+        frame.learn(threads_, report);
         result = frame.light.blob;
         samples = int64_t(frame.params.learn_paths);
       } else {
@@ -194,7 +196,7 @@ class Worker {
         t.frame_height = r.frame.height;
         t.spp = r.frame.spp;
         t.seed = r.frame.seed;
-        t.rgba = render_rect_parallel(frame.job(), rect, threads_, &st);
+        t.rgba = render_rect_parallel(frame.job(), rect, threads_, &st, report);
         samples = int64_t(st.samples);
         result = serialize_tile(t);
       }

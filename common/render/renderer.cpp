@@ -64,11 +64,12 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
   return out;
 }
 
-std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats) {
+std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats,
+                                        const std::function<void(size_t, size_t)>& progress) {
   if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
   auto parts = split_into_buckets(rect.width(), rect.height(), 16);
   Image local(rect.width(), rect.height());
-  std::atomic<size_t> next{0};
+  std::atomic<size_t> next{0}, finished{0};
   std::mutex merge;
   std::exception_ptr failure;
   BucketStats total;
@@ -79,6 +80,8 @@ std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& r
         PixelRect p = parts[i];
         PixelRect abs{rect.x0 + p.x0, rect.y0 + p.y0, rect.x0 + p.x1, rect.y0 + p.y1};
         local.paste(p, render_bucket(job, abs, &mine));
+        size_t f = finished.fetch_add(1) + 1;
+        if (progress) progress(f, parts.size());
       }
     } catch (...) {
       std::lock_guard<std::mutex> lock(merge);

@@ -280,6 +280,33 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
         self.assertEqual(h.json("GET", "/readyz")[0], 200)
 
+    def test_failing_task_fails_the_job_with_the_workers_messages(self):
+        farm = self.new_farm("failing")
+        h = farm.http
+        # A bundle the server accepts (complete and closed) whose texture the workers cannot decode.
+        scene = json.load(open(self.scene))
+        scene["images"] = [{"uri": "fake.png"}]
+        scene["textures"] = [{"source": 0}]
+        scene["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+        files = {"room.gltf": h.upload(json.dumps(scene).encode()),
+                 "room.bin": h.upload(open(os.path.join(self.scene_dir, "room.bin"), "rb").read()),
+                 "fake.png": h.upload(b"this is not a PNG")}
+        env = h.upload(open(self.env, "rb").read())
+        farm.start_worker("a")
+        farm.start_worker("b")
+        end = time.time() + 30
+        while time.time() < end and not all("registered" in open(log).read() for _, log in farm.workers):
+            time.sleep(0.05)
+        status, job = h.json("POST", "/v1/jobs", {"scene": {"main": "room.gltf", "files": files}, "env": env,
+                                                 "width": 32, "height": 24, "spp": 1, "learn_paths": 1000})
+        self.assertEqual(status, 201, job)
+        job = farm.wait_job(job["id"], timeout=120)
+        self.assertEqual(job["state"], "failed", job)
+        workers = {e["worker"] for e in job["errors"] if e["worker"]}
+        self.assertEqual(len(workers), 2, job["errors"])
+        self.assertTrue(all("fake.png" in e["message"] for e in job["errors"] if e["worker"]), job["errors"])
+        self.assertEqual(h.call("GET", "/healthz")[0], 200)
+
     def test_duplicate_and_late_results_change_nothing(self):
         farm = self.new_farm("dup", lease_seconds=3)
         h = farm.http
