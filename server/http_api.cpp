@@ -221,7 +221,10 @@ struct Server::Impl {
       JobRequest r = job_request_from_json((*j)["request"]);
       Image img = assemble_image(job_id, r.frame.width, r.frame.height);
       std::string workers;
-      for (const auto& w : (*j)["workers"]) workers += (workers.empty() ? "" : ",") + w.get<std::string>();
+      for (const auto& w : (*j)["workers"]) {
+        if (!workers.empty()) workers += ",";
+        workers += w.get<std::string>();
+      }
       ImageMetadata meta = {{"spp", std::to_string(r.frame.spp)},
                             {"seed", std::to_string(r.frame.seed)},
                             {"sampler", r.frame.sampler},
