@@ -12,8 +12,13 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(ENVGRID_SANITIZE "Build with ASan + UBSan" OFF)
 option(ENVGRID_BUILD_TESTS "Build the unit tests" ON)
+option(ENVGRID_FUZZ "Build the libFuzzer targets (clang; ASan + UBSan + fuzzer instrumentation everywhere)" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-missing-field-initializers)
+if(ENVGRID_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(ENVGRID_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

@@ -1,0 +1,63 @@
+#!/usr/bin/env python3
+"""Writes the fuzzers' seed corpus (tests/fuzz/corpus/<target>/): one small valid input per format."""
+import base64, hashlib, json, os, struct
+
+here = os.path.dirname(os.path.abspath(__file__))
+
+
+def put(target, name, data):
+    d = os.path.join(here, "corpus", target)
+    os.makedirs(d, exist_ok=True)
+    open(os.path.join(d, name), "wb").write(data)
+
+
+# Light-grid blob (proto/lightgrid_blob.md): 1x1 cells, 2x1 tiles.
+payload = struct.pack("<2I", 3, 7) + b"\x01"
+h = bytearray(256)
+h[0:8] = b"ENVGRIDB"
+struct.pack_into("<3I", h, 8, 1, 256, 1)
+struct.pack_into("<9I", h, 20, 1, 2, 1, 4, 2, 8, 8, 0, 0)
+struct.pack_into("<Q", h, 48, 100)
+struct.pack_into("<II", h, 56, 1, 2)
+struct.pack_into("<Q3d", h, 64, 0, 0.5, 0.3, 0.0)
+for off in (96, 128, 160):
+    h[off:off + 32] = hashlib.sha256(bytes([off])).digest()
+struct.pack_into("<Q", h, 192, len(payload))
+h[200:232] = hashlib.sha256(payload).digest()
+put("grid_blob", "valid.blob", bytes(h) + payload)
+
+# Tile result (proto/tile_result.md): a 2x1 rectangle of a 4x4 frame.
+t = bytearray(64)
+t[0:8] = b"ENVGTILE"
+struct.pack_into("<II4i4IQ", t, 8, 1, 64, 1, 2, 3, 3, 4, 4, 16, 4, 5)
+put("tile_result", "valid.tile", bytes(t) + struct.pack("<8f", *[0.5] * 8))
+
+# Job request (proto/openapi.yaml, JobRequest).
+job = {"scene": {"main": "room.gltf", "files": {"room.gltf": "a" * 64, "room.bin": "b" * 64}}, "env": "c" * 64,
+       "width": 64, "height": 48, "spp": 4, "sampler": "adaptive", "tiles": "32x16", "grid": "100x50",
+       "look_from": [0, 1, 2], "look_at": [0, 0, 0], "learn_mix": 0.3}
+put("job_request", "valid.json", json.dumps(job).encode())
+
+# glTF: one indexed quad with an embedded buffer, a material and a camera.
+pos = struct.pack("<12f", -1, -1, 0, 1, -1, 0, 1, 1, 0, -1, 1, 0)
+idx = struct.pack("<6H", 0, 1, 2, 0, 2, 3)
+buf = pos + idx
+gltf = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1]}],
+        "nodes": [{"mesh": 0, "translation": [0, 0, -3]}, {"camera": 0}],
+        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.8, "znear": 0.01}}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0}]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1], "metallicFactor": 0}}],
+        "buffers": [{"byteLength": len(buf), "uri": "data:application/octet-stream;base64," + base64.b64encode(buf).decode()}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 12}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [-1, -1, 0], "max": [1, 1, 0]},
+                      {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}]}
+put("gltf", "quad.gltf", json.dumps(gltf).encode())
+# The same as a .glb (JSON chunk without the uri, BIN chunk with the buffer).
+g2 = json.loads(json.dumps(gltf))
+del g2["buffers"][0]["uri"]
+js = json.dumps(g2).encode()
+js += b" " * (-len(js) % 4)
+binc = buf + b"\0" * (-len(buf) % 4)
+glb = b"glTF" + struct.pack("<II", 2, 12 + 8 + len(js) + 8 + len(binc)) + struct.pack("<I", len(js)) + b"JSON" + js + \
+      struct.pack("<I", len(binc)) + b"BIN\0" + binc
+put("gltf", "quad.glb", glb)
