@@ -385,13 +385,6 @@ std::vector<std::string> JobStore::jobs_to_assemble() {
   return out;
 }
 
-std::optional<std::string> JobStore::cached_grid(const std::string& key) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto rows = db_.query("SELECT digest FROM grid_cache WHERE key=?", {key});
-  if (rows.empty()) return std::nullopt;
-  return SqliteDb::as_text(rows[0][0]);
-}
-
 json JobStore::metrics() {
   std::lock_guard<std::mutex> lock(mutex_);
   json m;

@@ -69,11 +69,9 @@ class JobStore {
   void set_job_failed(const std::string& job_id, const std::string& message);
   // Jobs left in `assembling` by a crash, to assemble again at start-up.
   std::vector<std::string> jobs_to_assemble();
-  std::optional<std::string> cached_grid(const std::string& key);
   int expire_leases();
 
   nlohmann::json metrics();
-  uint64_t lease_expiries_total();
 
  private:
   int expire_leases_locked();
