@@ -4,13 +4,12 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <mutex>
 #include <stdexcept>
-#include <thread>
 
 #include "common/render/path_tracer.h"
 #include "common/render/renderer.h"
 #include "common/sampling/rng.h"
+#include "common/util/parallel.h"
 
 namespace envgrid {
 
@@ -158,43 +157,25 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
   const double inv_energy = energy > 0 ? 1.0 / energy : 0.0;
 
-  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+  threads = resolve_threads(threads);
   constexpr uint64_t kChunk = 2048;
   const uint64_t chunks = (s.paths + kChunk - 1) / kChunk;
-  std::atomic<uint64_t> next{0}, done{0};
-  std::mutex merge;
-  PathCounters total;
-  std::exception_ptr failure;
-  auto work = [&] {
-    PathCounters mine;
-    try {
-      for (uint64_t c; (c = next.fetch_add(1)) < chunks;) {
+  std::vector<PathCounters> per_thread(static_cast<size_t>(threads));
+  parallel_for(
+      size_t(chunks), threads,
+      [&](size_t c, int thread) {
         const uint64_t end = std::min(s.paths, (c + 1) * kChunk);
         for (uint64_t p = c * kChunk; p < end; ++p)
-          learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, p, acc, mine);
-        done.fetch_add(1);
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(merge);
-      failure = std::current_exception();
-      next.store(chunks);
-    }
-    std::lock_guard<std::mutex> lock(merge);
-    total.vertices += mine.vertices;
-    total.shadow += mine.shadow;
-    total.rays += mine.rays;
-  };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(work);
-  if (progress)
-    while (done.load() < chunks && next.load() <= chunks) {
-      progress(done.load(), chunks);
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-      if (done.load() >= chunks) break;
-    }
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-  if (progress) progress(chunks, chunks);
+          learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, p, acc,
+                     per_thread[size_t(thread)]);
+      },
+      progress);
+  PathCounters total;
+  for (const auto& m : per_thread) {
+    total.vertices += m.vertices;
+    total.shadow += m.shadow;
+    total.rays += m.rays;
+  }
 
   std::vector<double> weights(cells * T);
   for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(acc.values[i]);

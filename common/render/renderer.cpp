@@ -1,12 +1,11 @@
 #include "common/render/renderer.h"
 
 #include <chrono>
-#include <mutex>
 #include <stdexcept>
-#include <thread>
 
 #include "common/lightgrid/light_grid.h"
 #include "common/util/log.h"
+#include "common/util/parallel.h"
 
 namespace envgrid {
 
@@ -66,36 +65,20 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
 
 std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats,
                                         const std::function<void(size_t, size_t)>& progress) {
-  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+  threads = resolve_threads(threads);
   auto parts = split_into_buckets(rect.width(), rect.height(), 16);
   Image local(rect.width(), rect.height());
-  std::atomic<size_t> next{0}, finished{0};
-  std::mutex merge;
-  std::exception_ptr failure;
-  BucketStats total;
-  auto work = [&] {
-    BucketStats mine;
-    try {
-      for (size_t i; (i = next.fetch_add(1)) < parts.size();) {
-        PixelRect p = parts[i];
-        PixelRect abs{rect.x0 + p.x0, rect.y0 + p.y0, rect.x0 + p.x1, rect.y0 + p.y1};
-        local.paste(p, render_bucket(job, abs, &mine));
-        size_t f = finished.fetch_add(1) + 1;
-        if (progress) progress(f, parts.size());
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(merge);
-      failure = std::current_exception();
-      next.store(parts.size());
-    }
-    std::lock_guard<std::mutex> lock(merge);
-    total.add(mine);
-  };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(work);
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-  if (stats) stats->add(total);
+  std::atomic<size_t> finished{0};
+  std::vector<BucketStats> per_thread(static_cast<size_t>(threads));
+  parallel_for(parts.size(), threads, [&](size_t i, int thread) {
+    PixelRect p = parts[i];
+    PixelRect abs{rect.x0 + p.x0, rect.y0 + p.y0, rect.x0 + p.x1, rect.y0 + p.y1};
+    local.paste(p, render_bucket(job, abs, &per_thread[size_t(thread)]));  // parts do not overlap
+    size_t f = finished.fetch_add(1) + 1;
+    if (progress) progress(f, parts.size());
+  });
+  if (stats)
+    for (const auto& s : per_thread) stats->add(s);
   return std::move(local.rgba);
 }
 
@@ -111,41 +94,17 @@ std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size
 Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStats* stats, const ProgressFn& progress) {
   auto start = std::chrono::steady_clock::now();
   const auto buckets = split_into_buckets(job.width, job.height, bucket_size);
-  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+  threads = resolve_threads(threads);
   Image image(job.width, job.height);
-  std::atomic<size_t> next{0}, done{0};
-  std::mutex merge;
+  std::vector<BucketStats> per_thread(static_cast<size_t>(threads));
+  parallel_for(
+      buckets.size(), threads,
+      [&](size_t i, int thread) {
+        image.paste(buckets[i], render_bucket(job, buckets[i], &per_thread[size_t(thread)]));  // no overlap
+      },
+      progress);
   BucketStats total;
-  std::exception_ptr failure;
-  std::atomic<bool> failed{false};
-  auto worker = [&] {
-    BucketStats mine;
-    try {
-      for (size_t i; (i = next.fetch_add(1)) < buckets.size();) {
-        auto px = render_bucket(job, buckets[i], &mine);
-        image.paste(buckets[i], px);  // buckets do not overlap: no lock needed
-        done.fetch_add(1);
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(merge);
-      failure = std::current_exception();
-      failed.store(true);
-      next.store(buckets.size());
-    }
-    std::lock_guard<std::mutex> lock(merge);
-    total.add(mine);
-  };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-  if (progress) {
-    while (done.load() < buckets.size() && !failed.load()) {
-      progress(done.load(), buckets.size());
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-  }
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-  if (progress) progress(buckets.size(), buckets.size());
+  for (const auto& s : per_thread) total.add(s);
   if (stats) {
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stats->samples = total.samples;
