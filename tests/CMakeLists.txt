@@ -22,7 +22,8 @@ find_package(Python3 COMPONENTS Interpreter)
 if(Python3_Interpreter_FOUND)
   foreach(t two_workers_bit_identical_to_local_render worker_killed_mid_tile server_killed_and_restarted
             uploads_auth_and_hostile_scene duplicate_and_late_results_change_nothing
-            failing_task_fails_the_job_with_the_workers_messages)
+            failing_task_fails_the_job_with_the_workers_messages
+            api_json_fuzzed_over_http)
     add_test(NAME Farm.${t} COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_farm.py
              ${CMAKE_BINARY_DIR}/bin FarmTest.test_${t})
     set_tests_properties(Farm.${t} PROPERTIES TIMEOUT 600)

@@ -347,6 +347,84 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(job_after["image_digest"], job["image_digest"])
         self.assertEqual(job_after["state"], "completed")
 
+    def test_api_json_fuzzed_over_http(self):
+        """Mutated JSON bodies on every POST endpoint: each answer is a 2xx/4xx with a JSON error, never a 5xx,
+        and the server still serves a valid job afterwards. Deterministic (seeded)."""
+        import random
+        farm = self.new_farm("fuzzapi")
+        h = farm.http
+        wh = Http(farm.url, farm.worker_token)
+        env = h.upload(open(self.env, "rb").read())
+        gltf = h.upload(open(self.scene, "rb").read())
+        binary = h.upload(open(os.path.join(self.scene_dir, "room.bin"), "rb").read())
+        job = {"scene": {"main": "room.gltf", "files": {"room.gltf": gltf, "room.bin": binary}}, "env": env,
+               "width": 16, "height": 8, "spp": 1, "learn_paths": 1000, "max_depth": 2, "sampler": "adaptive",
+               "tiles": "16x32", "grid": "100x50", "bucket": 8, "seed": 3, "env_rotation": 10, "env_intensity": 1}
+        _, reg = wh.json("POST", "/v1/workers/register", {"name": "fuzzer", "threads": 1})
+        wid = reg["worker_id"]
+        bodies = [("POST", "/v1/jobs", h, job),
+                  ("POST", "/v1/workers/register", wh, {"name": "w", "threads": 2}),
+                  ("POST", "/v1/workers/%s/lease" % wid, wh, {}),
+                  ("POST", "/v1/tasks/t-1/heartbeat", wh, {"worker_id": wid, "lease_id": "l", "progress": 0.5}),
+                  ("POST", "/v1/tasks/t-1/complete", wh, {"worker_id": wid, "lease_id": "l", "result": env,
+                                                           "seconds": 1, "samples": 1}),
+                  ("POST", "/v1/tasks/t-1/fail", wh, {"worker_id": wid, "lease_id": "l", "message": "x"})]
+        rng = random.Random(20261213)
+        odd_values = [None, True, False, 0, -1, 1 << 31, -(1 << 63), 1 << 64, 1e308, -1e308, 1e-320, 0.5, "", "x" * 5000,
+                      "../../etc/passwd", "\u0000", "\ud800", [], [[[[[[[[[[[]]]]]]]]]]], {}, {"a": {"b": {}}},
+                      "16x0", "0x0", "-4x8", "99999999x99999999", "NaN", "Infinity", env.upper(), env[:-1]]
+
+        def mutate(value, depth=0):
+            if isinstance(value, dict) and value and depth < 3:
+                v = dict(value)
+                key = rng.choice(list(v))
+                op = rng.randrange(5)
+                if op == 0:
+                    del v[key]
+                elif op == 1:
+                    v[key] = rng.choice(odd_values)
+                elif op == 2:
+                    v[key] = mutate(v[key], depth + 1)
+                elif op == 3:
+                    v[rng.choice(["extra", key.upper(), key + " ", ""])] = rng.choice(odd_values)
+                else:
+                    v[key] = [v[key]]
+                return v
+            return rng.choice(odd_values)
+
+        def raw_mutations(text):
+            b = bytearray(text.encode())
+            op = rng.randrange(4)
+            if op == 0 and b:
+                return bytes(b[:rng.randrange(len(b))])  # truncated
+            if op == 1 and b:
+                for _ in range(rng.randrange(1, 4)):
+                    b[rng.randrange(len(b))] = rng.randrange(256)
+                return bytes(b)
+            if op == 2:
+                return b"[" * 10000 + b"]" * 10000  # deep nesting
+            return text.encode().replace(b":", b":" + b"1" * rng.randrange(1, 400), 1)  # long number
+
+        sent = 0
+        for round_ in range(120):
+            for method, path, client, body in bodies:
+                v = body
+                for _ in range(rng.randrange(1, 4)):
+                    v = mutate(v)
+                payloads = [json.dumps(v).encode(), raw_mutations(json.dumps(body))]
+                for data in payloads:
+                    status, raw = client.call(method, path, data)
+                    sent += 1
+                    self.assertLess(status, 500, "%s %s %r -> %d %r" % (method, path, data[:300], status, raw[:300]))
+                    if status >= 400 and status != 401:
+                        err = json.loads(raw)
+                        self.assertTrue(isinstance(err.get("error"), str) and err["error"], raw)
+        self.assertGreater(sent, 1000)
+        self.assertEqual(h.call("GET", "/healthz")[0], 200)
+        status, created = h.json("POST", "/v1/jobs", job)
+        self.assertEqual(status, 201, created)
+        status, listing = h.json("GET", "/v1/jobs")
+        self.assertEqual(status, 200)
 
 if __name__ == "__main__":
     BIN = os.path.abspath(sys.argv[1])
