@@ -31,9 +31,12 @@ EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, 
   }
 
   row_cos_.resize(height_ + 1);
-  for (int j = 0; j <= height_; ++j) row_cos_[j] = float(std::cos(kPiD * j / height_));
-  row_cos_[0] = 1.0f;
-  row_cos_[height_] = -1.0f;
+  for (int j = 0; j <= height_; ++j) row_cos_[j] = std::cos(kPiD * j / height_);
+  row_cos_[0] = 1.0;
+  row_cos_[height_] = -1.0;
+  // 64 x the float rounding of an angle, in texel units (see direction_in_texel).
+  edge_margin_x_ = 64.0 * width_ / 16777216.0;
+  edge_margin_y_ = 64.0 * height_ / 16777216.0;
   row_solid_angle_.resize(height_);
   for (int j = 0; j < height_; ++j)
     row_solid_angle_[j] = (2.0 * kPiD / width_) * (std::cos(kPiD * j / height_) - std::cos(kPiD * (j + 1) / height_));
@@ -73,24 +76,41 @@ EnvironmentMap EnvironmentMap::load(const std::string& path, float rotation_degr
 }
 
 void EnvironmentMap::texel_of(Vec3 world_dir, int& x, int& y) const {
+  // atan2 for the polar angle: acos of a float y cannot tell the top rows of an 8k-high map apart (one
+  // float ulp below 1 is already 3.5e-4 rad from the pole, a whole texel).
   Vec3 d = to_map(world_dir);
-  float s = 0.5f + std::atan2(d.z, d.x) * (0.5f * kInvPi);
-  float t = std::acos(std::clamp(d.y, -1.0f, 1.0f)) * kInvPi;
-  x = int(s * width_);
-  y = int(t * height_);
-  x = x < 0 ? 0 : (x >= width_ ? (x % width_) : x);  // s == 1 wraps to column 0
-  y = std::clamp(y, 0, height_ - 1);
+  const float s = 0.5f + std::atan2(d.z, d.x) * (0.5f * kInvPi);
+  const float t = std::atan2(std::sqrt(d.x * d.x + d.z * d.z), d.y) * kInvPi;
+  const float fx = s * float(width_), fy = t * float(height_);
+  x = fx >= 0 && fx < float(width_) ? std::min(int(fx), width_ - 1) : 0;  // s == 1 wraps to column 0; NaN to 0
+  y = fy >= 0 ? std::min(int(fy), height_ - 1) : 0;
+}
+
+Vec3 EnvironmentMap::map_direction_in_texel(int x, int y, double u1, double u2) const {
+  // Uniform in cos(theta) over the row = uniform in solid angle. cos and sin(theta) in double: in float,
+  // the rows next to the poles of an 8k-high map collapse onto one cos value.
+  const double c = std::clamp(row_cos_[y] + (row_cos_[y + 1] - row_cos_[y]) * u2, -1.0, 1.0);
+  const float sin_theta = float(std::sqrt(std::max(0.0, (1.0 - c) * (1.0 + c))));
+  const float alpha = 2.0f * kPi * (float((double(x) + u1) / double(width_)) - 0.5f);
+  return Vec3(sin_theta * std::cos(alpha), float(c), sin_theta * std::sin(alpha));
 }
 
 Vec3 EnvironmentMap::direction_in_texel(int x, int y, float u1, float u2) const {
-  float s = (float(x) + u1) / float(width_);
-  // Uniform in cos(theta) over the row = uniform in solid angle.
-  float cos_theta = row_cos_[y] + (row_cos_[y + 1] - row_cos_[y]) * u2;
-  cos_theta = std::clamp(cos_theta, -1.0f, 1.0f);
-  float sin_theta = std::sqrt(std::max(0.0f, 1.0f - cos_theta * cos_theta));
-  float alpha = 2.0f * kPi * (s - 0.5f);
-  Vec3 d(sin_theta * std::cos(alpha), cos_theta, sin_theta * std::sin(alpha));
-  return to_world(d);
+  double a = u1, b = u2;
+  for (int attempt = 0;; ++attempt) {
+    Vec3 d = to_world(map_direction_in_texel(x, y, a, b));
+    // Float rounding (of s, the trigonometry and the rotation) moves a direction by a few ulps: only a
+    // point that close to an edge, or in the two rows at each pole, can land in the neighbour texel.
+    const bool near_edge = a < edge_margin_x_ || a > 1 - edge_margin_x_ || b < edge_margin_y_ ||
+                           b > 1 - edge_margin_y_ || y < 2 || y >= height_ - 2;
+    if (!near_edge || attempt == 4) return d;
+    int tx, ty;
+    texel_of(d, tx, ty);
+    if (tx == x && ty == y) return d;
+    // Pull the point towards the texel's centre so that the texel seen is the texel sampled.
+    a = 0.5 + (a - 0.5) * 0.98;
+    b = 0.5 + (b - 0.5) * 0.98;
+  }
 }
 
 }  // namespace envgrid

@@ -42,7 +42,8 @@ class EnvironmentMap {
     texel_of(world_dir, x, y);
     return texel(x, y) * intensity_;
   }
-  // A world direction uniformly distributed in solid angle over texel (x, y), from two uniforms.
+  // A world direction uniformly distributed in solid angle over texel (x, y), from two uniforms; it
+  // always maps back to (x, y) through texel_of (a point within rounding of an edge is moved inside).
   Vec3 direction_in_texel(int x, int y, float u1, float u2) const;
   double texel_solid_angle(int y) const { return row_solid_angle_[y]; }
 
@@ -50,7 +51,9 @@ class EnvironmentMap {
   int width_, height_;
   std::vector<Vec3> texels_;
   std::vector<double> row_solid_angle_;
-  std::vector<float> row_cos_;  // cos(pi j / H), j = 0..H
+  std::vector<double> row_cos_;  // cos(pi j / H), j = 0..H
+  double edge_margin_x_ = 0, edge_margin_y_ = 0;
+  Vec3 map_direction_in_texel(int x, int y, double u1, double u2) const;
   SummedAreaTable sat_;
   size_t sanitized_ = 0;
   float rotation_degrees_, intensity_;
