@@ -133,7 +133,9 @@ struct Server::Impl {
     if (!j.contains(key)) return fallback;
     if (!j[key].is_number()) throw std::invalid_argument(std::string(key) + ": must be a number");
     double v = j[key].get<double>();
-    if (!(v >= lo && v <= hi)) throw std::invalid_argument(std::string(key) + ": out of range");
+    if (!(v >= lo && v <= hi))
+      throw std::invalid_argument(std::string(key) + ": " + j[key].dump() + " is outside [" + json(lo).dump() + ", " +
+                                  json(hi).dump() + "]");
     return v;
   }
   static void only(const json& j, const std::set<std::string>& allowed) {
@@ -187,16 +189,18 @@ struct Server::Impl {
       if (kind == "tile") {
         TileResult t = parse_tile(bytes, "result " + digest);
         if (t.rect.x0 != rect.x0 || t.rect.y0 != rect.y0 || t.rect.x1 != rect.x1 || t.rect.y1 != rect.y1)
-          return "tile result covers another rectangle than the task";
+          return "tile result " + digest + " covers pixels [" + std::to_string(t.rect.x0) + "," + std::to_string(t.rect.y0) +
+                 ")-(" + std::to_string(t.rect.x1) + "," + std::to_string(t.rect.y1) + "), the task [" + std::to_string(rect.x0) +
+                 "," + std::to_string(rect.y0) + ")-(" + std::to_string(rect.x1) + "," + std::to_string(rect.y1) + ")";
         if (t.frame_width != r.frame.width || t.frame_height != r.frame.height || t.spp != r.frame.spp || t.seed != r.frame.seed)
-          return "tile result was rendered for other frame parameters";
+          return "tile result " + digest + " was rendered for other frame parameters (width, height, spp or seed)";
       } else {
         GridProvenance p;
         parse_grid_blob(bytes, &p, "result " + digest);
         if (p.grid.x != r.frame.grid_x || p.grid.y != r.frame.grid_y || p.tiles_u != r.frame.tiles_u ||
             p.tiles_v != r.frame.tiles_v || p.image_width != r.frame.width || p.image_height != r.frame.height ||
             p.learn_max_depth != r.frame.max_depth)
-          return "light-grid blob was learned for other parameters";
+          return "light-grid blob " + digest + " was learned for other parameters (grid, tiles, image size or max depth)";
       }
     } catch (const std::exception& e) {
       return e.what();
@@ -350,14 +354,14 @@ void Server::Impl::routes() {
   http.Post(R"(/v1/jobs/([\w-]+)/cancel)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     int s = jobs->cancel_job(req.matches[1]);
-    if (s == 404) return reply_error(res, 404, "job not found");
-    if (s == 409) return reply_error(res, 409, "job already finished");
+    if (s == 404) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
+    if (s == 409) return reply_error(res, 409, "job " + std::string(req.matches[1]) + " already finished");
     reply_json(res, 200, *jobs->job_json(req.matches[1]));
   });
   http.Get(R"(/v1/jobs/([\w-]+)/image\.exr)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     auto j = jobs->job_json(req.matches[1]);
-    if (!j) return reply_error(res, 404, "job not found");
+    if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
     if ((*j)["state"] != "completed") return reply_error(res, 409, "job is " + (*j)["state"].get<std::string>() + ", not completed");
     auto bytes = assets->read((*j)["image_digest"].get<std::string>(), cfg.max_asset_bytes);
     bytes_served += bytes.size();
@@ -366,7 +370,7 @@ void Server::Impl::routes() {
   http.Get(R"(/v1/jobs/([\w-]+)/preview\.png)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     auto j = jobs->job_json(req.matches[1]);
-    if (!j) return reply_error(res, 404, "job not found");
+    if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
     float exposure = req.has_param("exposure") ? std::strtof(req.get_param_value("exposure").c_str(), nullptr) : 0.0f;
     try {
       JobRequest r = job_request_from_json((*j)["request"]);
@@ -422,7 +426,7 @@ void Server::Impl::routes() {
         int s = jobs->heartbeat(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
                                 field_number(*body, "progress", 0, 1, 0));
         if (s == 200) return reply_json(res, 200, {{"continue", true}});
-        return reply_error(res, s, s == 404 ? "unknown task" : s == 410 ? "job canceled" : "lease lost");
+        return reply_error(res, s, (s == 404 ? "unknown task " : s == 410 ? "job canceled, task " : "lease lost on task ") + task);
       }
       if (verb == "complete") {
         only(*body, {"worker_id", "lease_id", "result", "seconds", "samples"});
@@ -440,7 +444,7 @@ void Server::Impl::routes() {
       only(*body, {"worker_id", "lease_id", "message"});
       int s = jobs->fail(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), field_string(*body, "message"));
       if (s == 200) return reply_json(res, 200, json::object());
-      reply_error(res, s, s == 404 ? "unknown task" : "lease lost");
+      reply_error(res, s, (s == 404 ? "unknown task " : "lease lost on task ") + task);
     } catch (const std::invalid_argument& e) {
       reply_error(res, 400, e.what());
     }

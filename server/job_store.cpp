@@ -295,7 +295,7 @@ JobStore::Completion JobStore::complete(
   auto again = db_.query("SELECT state, result FROM tasks WHERE id=?", {task_id});
   if (SqliteDb::as_text(again[0][0]) == "done")
     return SqliteDb::as_text(again[0][1]) == result ? Completion{200, "already done", ""}
-                                                     : Completion{409, "already done with a different result", ""};
+                                                     : Completion{409, "task " + task_id + " is already done with a different result", ""};
   db_.exec("BEGIN IMMEDIATE");
   try {
     db_.query("UPDATE tasks SET state='done', result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=?",

@@ -68,7 +68,16 @@ int main(int argc, char** argv) {
     return 2;
   }
   cfg.listen_host = listen.substr(0, colon);
-  cfg.port = std::atoi(listen.c_str() + colon + 1);
+  {
+    const std::string port_text = listen.substr(colon + 1);
+    char* end = nullptr;
+    long port = std::strtol(port_text.c_str(), &end, 10);
+    if (port_text.empty() || *end != '\0' || port < 0 || port > 65535) {
+      std::fprintf(stderr, "error: --listen: port must be a number in [0, 65535], got '%s'\n", port_text.c_str());
+      return 2;
+    }
+    cfg.port = int(port);
+  }
   try {
     envgrid::Server server(cfg);
     int port = server.bind();

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <cstdio>
 #include <filesystem>
@@ -22,6 +23,17 @@
 
 namespace envgrid {
 
+namespace {
+// CLI11's Range lets "nan" through (every comparison with NaN is false).
+const CLI::Validator kFinite(
+    [](std::string& text) {
+      char* end = nullptr;
+      double v = std::strtod(text.c_str(), &end);
+      return std::isfinite(v) && end && *end == '\0' ? std::string() : "must be a finite number, got '" + text + "'";
+    },
+    "FINITE");
+}  // namespace
+
 void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("scene", o.scene, "Scene file (.gltf or .glb)")->required();
   cmd.add_option("--env", o.env, "Equirectangular environment map (.hdr or .exr)")->required();
@@ -38,9 +50,9 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("--look-from", o.look_from, "Camera position X,Y,Z (overrides the scene camera)");
   cmd.add_option("--look-at", o.look_at, "Camera target X,Y,Z (with --look-from)");
   cmd.add_option("--fov", o.fov, "Vertical field of view in degrees (with --look-from or auto framing)")
-      ->capture_default_str()->check(CLI::Range(0.01, 179.0));
-  cmd.add_option("--env-rotation", o.env_rotation, "Rotate the environment by DEG about +Y (right-handed)")->capture_default_str();
-  cmd.add_option("--env-intensity", o.env_intensity, "Environment radiance multiplier")->capture_default_str()->check(CLI::Range(0.0, 1e30));
+      ->capture_default_str()->check(CLI::Range(0.01, 179.0))->check(kFinite);
+  cmd.add_option("--env-rotation", o.env_rotation, "Rotate the environment by DEG about +Y (right-handed)")->capture_default_str()->check(kFinite);
+  cmd.add_option("--env-intensity", o.env_intensity, "Environment radiance multiplier")->capture_default_str()->check(CLI::Range(0.0, 1e30))->check(kFinite);
   cmd.add_option("--sampler", o.sampler, "Environment sampler: classic (whole-map SAT) or adaptive (learned light grid)")
       ->capture_default_str()->check(CLI::IsMember({"classic", "adaptive"}));
   cmd.add_option("--tiles", o.tiles, "Environment tiles UxV: U across the azimuth (map columns), V in elevation (rows)")
@@ -52,13 +64,13 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
       ->capture_default_str()->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));
   cmd.add_option("--learn-classic-fraction", o.learn_classic_fraction,
                  "Share of learning samples from the classic sampler (the rest: cosine around the normal)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0))->check(kFinite);
   cmd.add_option("--learn-mix", o.learn_mix, "Defensive share of the classic tile distribution in every learned cell")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0))->check(kFinite);
   cmd.add_option("--save-grid", o.save_grid, "Write the learned light-grid blob to FILE (its SHA-256 is printed)");
   cmd.add_option("--load-grid", o.load_grid, "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
-  cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str();
+  cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str()->check(kFinite);
   cmd.add_flag("--half", o.half, "Write half-float EXR channels (default: float)");
   cmd.add_flag("-q,--quiet", o.quiet, "No progress bar");
 }

@@ -227,8 +227,29 @@ class Worker {
     }
     json c = {{"worker_id", worker_id_}, {"lease_id", lease_id}, {"result", digest}, {"seconds", seconds}, {"samples", samples}};
     auto r = http_.with_retries([&] { return http_.post_json("/v1/tasks/" + task_id + "/complete", c.dump()); }, give_up);
+    if (r.status == 422) {
+      // The server refused the result (it does not match the task): report it as this worker's failure so
+      // that the job's failure policy sees it, rather than letting the lease expire and the task loop.
+      std::string why = server_error_text(r);
+      log_error("result refused by the server", {{"task", task_id}, {"status", "422"}, {"error", why}});
+      json f = {{"worker_id", worker_id_}, {"lease_id", lease_id}, {"message", "result refused by the server: " + why}};
+      http_.with_retries([&] { return http_.post_json("/v1/tasks/" + task_id + "/fail", f.dump()); }, 60);
+      return;
+    }
+    if (r.status != 200) {
+      log_error("task completion not accepted", {{"task", task_id}, {"status", std::to_string(r.status)},
+                                                  {"error", server_error_text(r)}});
+      return;
+    }
     log_info("task done", {{"task", task_id}, {"status", std::to_string(r.status)}, {"seconds", std::to_string(seconds)},
                            {"result", digest.substr(0, 12)}});
+  }
+
+  static std::string server_error_text(const HttpResponse& r) {
+    if (r.status == 0) return r.error;
+    json j = json::parse(r.body, nullptr, false);
+    if (j.is_object() && j.contains("error") && j["error"].is_string()) return j["error"].get<std::string>();
+    return r.body.substr(0, 300);
   }
 
   const WorkOptions& o_;

@@ -18,7 +18,8 @@ EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, 
     throw std::invalid_argument("environment map: texel count does not match " + std::to_string(width) + "x" +
                                 std::to_string(height));
   if (!std::isfinite(intensity) || intensity < 0)
-    throw std::invalid_argument("environment map: intensity must be finite and >= 0, got " + std::to_string(intensity));
+    throw std::invalid_argument("environment map: intensity (--env-intensity / env_intensity) must be finite and >= 0, got " +
+                                std::to_string(intensity));
   double r = double(rotation_degrees) * kPiD / 180.0;
   cos_r_ = float(std::cos(r));
   sin_r_ = float(std::sin(r));
@@ -57,8 +58,8 @@ EnvironmentMap EnvironmentMap::load(const std::string& path, float rotation_degr
   const OIIO::ImageSpec& spec = in->spec();
   const int w = spec.width, h = spec.height, nc = spec.nchannels;
   if (w <= 0 || h <= 0) throw std::runtime_error(path + ": image has no pixels");
-  if (size_t(w) * size_t(h) > (size_t(1) << 31))
-    throw std::runtime_error(path + ": image of " + std::to_string(w) + "x" + std::to_string(h) + " texels is too large");
+  if (size_t(w) * size_t(h) > (size_t(1) << 30))  // the 32-bit SAT's limit (e.g. 32768 x 16384 + 1 row)
+    throw std::runtime_error(path + ": image of " + std::to_string(w) + "x" + std::to_string(h) + " texels is too large (the limit is 2^30 texels, e.g. 32768 x 16384)");
   std::vector<float> pixels(size_t(w) * h * nc);
   if (!in->read_image(0, 0, 0, nc, OIIO::TypeDesc::FLOAT, pixels.data()))
     throw std::runtime_error(path + ": failed to decode (" + in->geterror() + ")");

@@ -142,7 +142,8 @@ JobRequest job_request_from_json(const json& j) {
     r.scene.files[path] = digest.get<std::string>();
   }
   if (!r.scene.files.count(r.scene.main)) bad("scene.main", "'" + r.scene.main + "' is not one of scene.files");
-  std::string ext = r.scene.main.size() > 5 ? r.scene.main.substr(r.scene.main.find_last_of('.') + 1) : "";
+  const size_t dot = r.scene.main.find_last_of('.');
+  std::string ext = dot == std::string::npos || dot == 0 ? "" : r.scene.main.substr(dot + 1);
   if (ext != "gltf" && ext != "glb") bad("scene.main", "must name a .gltf or .glb file");
   if (!j.contains("env")) bad("env", "required");
   r.env = text(j, "env", "");

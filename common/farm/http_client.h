@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "common/util/log.h"
+
 namespace envgrid {
 
 struct HttpResponse {
@@ -38,11 +40,18 @@ double monotonic_seconds();
 
 template <class F>
 HttpResponse HttpClient::with_retries(F&& call, double give_up_after_s, const std::atomic<bool>* stop) const {
-  double start = monotonic_seconds(), wait = 0.2;
+  double start = monotonic_seconds(), wait = 0.2, last_log = -1e9;
   for (;;) {
     HttpResponse r = call();
     if (r.status != 0 && r.status < 500) return r;
     if ((give_up_after_s > 0 && monotonic_seconds() - start > give_up_after_s) || (stop && stop->load())) return r;
+    // Say why we wait: on the first failure, then every 30 s.
+    if (monotonic_seconds() - last_log >= 30) {
+      last_log = monotonic_seconds();
+      log_warn("server not answering, retrying", {{"server", base_}, {"status", std::to_string(r.status)},
+                                                  {"error", r.status == 0 ? r.error : r.body.substr(0, 200)},
+                                                  {"waited_s", std::to_string(int(last_log - start))}});
+    }
     sleep_seconds(wait);
     wait = std::min(wait * 2, 5.0);
   }

@@ -139,8 +139,9 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   if (size_t(s.grid.cells()) * size_t(tiles.count()) > (size_t(1) << 28))
     throw std::invalid_argument("grid x tiles: too many cells x tiles (" + std::to_string(s.grid.cells()) + " x " +
                                 std::to_string(tiles.count()) + ")");
-  if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1)) throw std::invalid_argument("classic fraction must be in [0, 1]");
-  if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1)) throw std::invalid_argument("defensive mix must be in [0, 1]");
+  if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1)) throw std::invalid_argument("learning classic fraction (--learn-classic-fraction) must be in [0, 1], got " +
+                                std::to_string(s.classic_fraction));
+  if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1)) throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
   const CellMapper mapper(camera, s.grid);
 

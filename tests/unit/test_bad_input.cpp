@@ -135,6 +135,45 @@ TEST_F(BadInput, TextureThatIsNotAnImage) {
   expect_clear_error(run_worker(render_args((dir / "fake_tex.gltf").string(), env)), "fake.png", "");
 }
 
+// A PNG whose header claims w x h texels (and which has no data): refused before decoding.
+std::string huge_png_header(uint32_t width, uint32_t height, char color_type) {
+  auto be32 = [](uint32_t v) { return std::string{char(v >> 24), char(v >> 16), char(v >> 8), char(v)}; };
+  std::string ihdr = "IHDR" + be32(width) + be32(height) + std::string{8, color_type, 0, 0, 0};
+  uint32_t crc = 0xffffffffu;  // PNG's CRC-32 over the chunk type and data
+  for (unsigned char c : ihdr) {
+    crc ^= c;
+    for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1)));
+  }
+  return std::string("\x89PNG\r\n\x1a\n", 8) + be32(13) + ihdr + be32(~crc) + be32(0) + "IEND" + be32(0xae426082u);
+}
+
+TEST_F(BadInput, TextureWhoseHeaderClaimsTenBillionTexels) {
+  // Both are refused by our limit of 2^28 texels, before stb_image sees them.
+  struct Case { uint32_t w, h; char type; const char* says; };
+  for (Case c : {Case{100000, 100000, 6, "100000 x 100000 texels is larger than the limit"}, Case{20000, 20000, 0, "20000 x 20000 texels is larger than the limit"}}) {
+    write_file(dir / "huge.png", huge_png_header(c.w, c.h, c.type));
+    GltfWriter w;
+    int m = w.add_material({.name = "textured", .base_color_texture_uri = "huge.png"});
+    w.add_node({.mesh = w.add_mesh(make_quad({-1, -1, 0}, {2, 0, 0}, {0, 2, 0}), m)});
+    w.write((dir / "huge_tex.gltf").string());
+    expect_clear_error(run_worker(render_args((dir / "huge_tex.gltf").string(), env)), "huge.png", c.says);
+  }
+}
+
+TEST_F(BadInput, EnvironmentMapWhoseHeaderClaimsTenBillionTexels) {
+  write_file(dir / "huge.hdr", "#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 100000 +X 100000\n\x02\x02");
+  expect_clear_error(run_worker(render_args(gltf, (dir / "huge.hdr").string())), "huge.hdr", "too large");
+}
+
+TEST_F(BadInput, NotANumberOptionsAreRefusedByName) {
+  for (const char* opt : {"--env-intensity", "--env-rotation", "--learn-mix", "--learn-classic-fraction", "--fov"}) {
+    auto r = run_worker(render_args(gltf, env) + " " + opt + " nan");
+    EXPECT_FALSE(r.crashed) << opt;
+    EXPECT_NE(r.exit_code, 0) << opt << ": " << r.output;
+    EXPECT_NE(r.output.find(std::string(opt) + ": must be a finite number"), std::string::npos) << r.output;
+  }
+}
+
 TEST_F(BadInput, EnvironmentMapThatIsNotAnImage) {
   write_file(dir / "fake.hdr", "#?RADIANCE\nthis is garbage\n");
   expect_clear_error(run_worker(render_args(gltf, (dir / "fake.hdr").string())), "fake.hdr", "");

@@ -48,6 +48,17 @@ TEST(JobRequest, ValidationNamesTheField) {
   j["scene"]["files"]["../escape.bin"] = std::string(64, 'c');
   EXPECT_NE(error_of(j).find("leaves the bundle"), std::string::npos);
   EXPECT_EQ(error_of(minimal()), "");
+  // Any .gltf / .glb name is a main scene, however short; a bare extension is not.
+  for (const char* name : {"a.glb", "b.gltf"}) {
+    json k = minimal();
+    k["scene"]["files"][name] = std::string(64, 'd');
+    k["scene"]["main"] = name;
+    EXPECT_EQ(error_of(k), "") << name;
+  }
+  json k = minimal();
+  k["scene"]["files"][".glb"] = std::string(64, 'd');
+  k["scene"]["main"] = ".glb";
+  EXPECT_NE(error_of(k).find("scene.main"), std::string::npos);
 }
 
 TEST(BundlePaths, OnlyRelativePathsInsideTheBundle) {
