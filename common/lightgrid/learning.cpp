@@ -71,7 +71,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     const Vec3 wo = -direction;
     Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
-    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal);
+    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
     uint64_t bits = rng.next_u64();
     float pick = rng.next_float(), u1 = rng.next_float(), u2 = rng.next_float();
     if (bsdf.has_non_delta()) {
@@ -123,7 +123,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       if (rr >= survive) return;
       throughput = throughput / survive;
     }
-    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal);
+    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;
   }
 }

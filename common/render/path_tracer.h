@@ -72,7 +72,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
 
     const Vec3 wo = -direction;
     Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
-    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal);
+    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
 
     // Next-event estimation (dimensions drawn always, so later dimensions do not shift).
     // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
@@ -109,7 +109,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       if (rr >= survive) break;
       throughput = throughput / survive;
     }
-    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal);
+    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;
     ++counters.bounce;
   }

@@ -1,5 +1,6 @@
 #include "common/scene/scene.h"
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -110,6 +111,13 @@ void Scene::commit() {
     }
   }
   rtcCommitScene(top_);
+  float extent = 0;
+  if (!bounds.empty())
+    for (int c = 0; c < 3; ++c) extent = std::max({extent, std::abs(bounds.lo[c]), std::abs(bounds.hi[c])});
+  // The paper's 1/65536, or 2^-18 of the largest coordinate when that is smaller (a scene smaller than 4):
+  // larger scenes keep the paper's value, which the ulp offsets take over from at 1/32.
+  if (extent > 0 && std::isfinite(extent))
+    ray_offset_near_zero = std::clamp(extent * 3.814697265625e-6f, 1e-30f, 1.0f / 65536.0f);
 }
 
 bool Scene::intersect(Vec3 o, Vec3 d, float tmax, RayHit& hit) const {
@@ -202,8 +210,10 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   return s;
 }
 
-Vec3 offset_ray_origin(Vec3 p, Vec3 n) {
-  constexpr float origin = 1.0f / 32.0f, float_scale = 1.0f / 65536.0f, int_scale = 256.0f;
+Vec3 offset_ray_origin(Vec3 p, Vec3 n, float near_zero_offset) {
+  // The paper's constants (1/32, 1/65536) are for scenes of size ~1; ours scale with the scene.
+  constexpr float int_scale = 256.0f;
+  const float float_scale = near_zero_offset, origin = 2048.0f * near_zero_offset;
   Vec3 out;
   for (int i = 0; i < 3; ++i) {
     int of_i = int(int_scale * n[i]);

@@ -96,6 +96,9 @@ class Scene {
   std::vector<Texture> textures;
   std::vector<Camera> cameras;
   Bounds bounds;  // world space
+  // Absolute ray offset for coordinates near zero (offset_ray_origin), from the scene's size at commit():
+  // the paper's fixed 1/65536 is 4 % of a room modelled in tenths of a millimetre and leaks light.
+  float ray_offset_near_zero = 1.0f / 65536.0f;
   std::string source_path;
   std::string digest;  // SHA-256 of the scene file and every file it references, in order
   size_t triangle_count = 0;
@@ -107,7 +110,8 @@ class Scene {
 };
 
 // Robust ray origin off a surface (Waechter & Binder, "A Fast and Robust Method for Avoiding
-// Self-Intersection", Ray Tracing Gems, 2019): integer ulp offsets along the normal, scale-free.
-Vec3 offset_ray_origin(Vec3 p, Vec3 n);
+// Self-Intersection", Ray Tracing Gems, 2019): integer ulp offsets along the normal, and an absolute offset
+// for coordinates within 2048 x near_zero_offset of zero (pass the scene's ray_offset_near_zero).
+Vec3 offset_ray_origin(Vec3 p, Vec3 n, float near_zero_offset);
 
 }  // namespace envgrid
