@@ -65,13 +65,30 @@ class Worker {
         continue;
       }
       idle_wait = o_.poll_seconds;
-      run_task(json::parse(r.body));
+      json task = json::parse(r.body, nullptr, false);
+      if (std::string missing = task_fields_missing(task); !missing.empty()) {
+        // A server of another version, or a proxy's error page: say so and keep polling.
+        log_error("server sent a task this worker cannot read", {{"problem", missing}, {"body", r.body.substr(0, 200)}});
+        sleep_seconds(5);
+        continue;
+      }
+      run_task(task);
     }
     log_info("worker stopping", {{"worker", worker_id_}});
     return 0;
   }
 
  private:
+  static std::string task_fields_missing(const json& t) {
+    if (!t.is_object()) return "not a JSON object";
+    for (const char* k : {"task_id", "lease_id", "kind", "job_id"})
+      if (!t.contains(k) || !t[k].is_string()) return std::string(k) + ": missing or not a string";
+    if (!t.contains("lease_seconds") || !t["lease_seconds"].is_number()) return "lease_seconds: missing or not a number";
+    if (!t.contains("job") || !t["job"].is_object()) return "job: missing or not an object";
+    if (t["kind"] == "tile" && (!t.contains("rect") || !t["rect"].is_object())) return "rect: missing for a tile task";
+    return "";
+  }
+
   void register_self() {
     json body = {{"name", name_}, {"threads", threads_}};
     auto r = http_.with_retries([&] { return http_.post_json("/v1/workers/register", body.dump()); }, 0, &g_stop);
@@ -79,7 +96,10 @@ class Worker {
       if (!g_stop) throw std::runtime_error("registration refused (" + std::to_string(r.status) + "): " + r.body);
       return;
     }
-    worker_id_ = json::parse(r.body)["worker_id"];
+    json reg = json::parse(r.body, nullptr, false);
+    if (!reg.is_object() || !reg.contains("worker_id") || !reg["worker_id"].is_string())
+      throw std::runtime_error("registration answer from " + o_.server + " has no worker_id: " + r.body.substr(0, 200));
+    worker_id_ = reg["worker_id"].get<std::string>();
     log_info("registered", {{"worker", worker_id_}, {"server", o_.server}, {"threads", std::to_string(threads_)}});
   }
 
