@@ -752,7 +752,7 @@ components:
           type: number
           minimum: 0
           maximum: 1
-          default: 0
+          default: 0.2
         env_rotation:
           type: number
           default: 0

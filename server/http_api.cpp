@@ -176,7 +176,8 @@ struct Server::Impl {
               {"look_at", f.look_at ? json{f.look_at->x, f.look_at->y, f.look_at->z} : json(nullptr)},
               {"fov", f.fov}, {"width", f.width}, {"height", f.height}, {"max_depth", f.max_depth}, {"seed", f.seed},
               {"rotation", f.env_rotation}, {"tiles", {f.tiles_u, f.tiles_v}}, {"grid", {f.grid_x, f.grid_y}},
-              {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}}};
+              {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}},
+              {"blob_format", kGridBlobVersion}, {"neighbour_weight", LearnSettings{}.neighbour_weight}};
     std::string s = k.dump();
     return sha256_hex(s.data(), s.size());
   }

@@ -17,7 +17,7 @@ struct RenderOptions {
   std::string tiles = "32x16", grid = "100x50";  // tiles: azimuth x elevation; grid: azimuth x polar
   int64_t learn_paths = -1;                        // -1: the documented default (see README)
   std::string learn_contribution = "bsdf";
-  float learn_classic_fraction = 0.5f, learn_mix = 0.3f;
+  float learn_classic_fraction = 0.5f, learn_mix = 0.2f;
   std::string save_grid, load_grid;
   std::string look_from, look_at;
   bool half = false, quiet = false;

@@ -166,7 +166,7 @@ JobRequest job_request_from_json(const json& j) {
   f.learn_paths = integer<uint64_t>(j, "learn_paths", 1, 10000000000ULL, 1000000);
   f.learn_contribution = one_of(j, "learn_contribution", {"radiance", "cosine", "bsdf"}, "bsdf");
   f.learn_classic_fraction = number(j, "learn_classic_fraction", 0, 1, 0.5);
-  f.learn_mix = number(j, "learn_mix", 0, 1, 0.3);
+  f.learn_mix = number(j, "learn_mix", 0, 1, 0.2);
   f.env_rotation = float(number(j, "env_rotation", -1e6, 1e6, 0));
   f.env_intensity = float(number(j, "env_intensity", 0, 1e30, 1));
   f.bucket = integer<int>(j, "bucket", 8, 4096, 64);

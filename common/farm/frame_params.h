@@ -23,7 +23,7 @@ struct FrameParams {
   int tiles_u = 32, tiles_v = 16, grid_x = 100, grid_y = 50;
   uint64_t learn_paths = 1000000;
   std::string learn_contribution = "bsdf";
-  double learn_classic_fraction = 0.5, learn_mix = 0.3;
+  double learn_classic_fraction = 0.5, learn_mix = 0.2;
   float env_rotation = 0, env_intensity = 1;
   int bucket = 64;
 

@@ -10,7 +10,7 @@
 
 namespace envgrid {
 
-constexpr uint32_t kGridBlobVersion = 1;
+constexpr uint32_t kGridBlobVersion = 2;
 constexpr size_t kGridBlobHeaderBytes = 256;
 
 // What a grid was learned for. Two provenances match when every field is equal.
@@ -23,7 +23,7 @@ struct GridProvenance {
   int learn_max_depth = 0;
   LearnContribution contribution = LearnContribution::bsdf;
   uint64_t learn_seed = 0;
-  double classic_fraction = 0, defensive_mix = 0;
+  double classic_fraction = 0, defensive_mix = 0, neighbour_weight = 0;
   double env_rotation_degrees = 0;
   std::string scene_digest, env_digest, camera_digest;  // 64 hex characters each
 };

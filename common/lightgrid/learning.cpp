@@ -130,6 +130,28 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
 
 }  // namespace
 
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, GridSize grid, int tiles, double weight) {
+  std::vector<double> out(weights);
+  if (weight <= 0) return out;
+  const size_t T = size_t(tiles);
+  for (int gy = 0; gy < grid.y; ++gy)
+    for (int gx = 0; gx < grid.x; ++gx) {
+      const size_t cell = size_t(gy) * grid.x + gx;
+      double own = 0;
+      for (size_t t = 0; t < T; ++t) own += weights[cell * T + t];
+      if (!(own > 0)) continue;
+      double* o = &out[cell * T];
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int ny = gy + dy, nx = (gx + dx + grid.x) % grid.x;
+          if ((dx == 0 && dy == 0) || ny < 0 || ny >= grid.y || (nx == gx && dy == 0)) continue;
+          const double* in = &weights[(size_t(ny) * grid.x + nx) * T];
+          for (size_t t = 0; t < T; ++t) o[t] += weight * in[t];
+        }
+    }
+  return out;
+}
+
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
                            LearnStats* stats, const std::function<void(size_t, size_t)>& progress) {
@@ -141,6 +163,8 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
                                 std::to_string(tiles.count()) + ")");
   if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1)) throw std::invalid_argument("learning classic fraction (--learn-classic-fraction) must be in [0, 1], got " +
                                 std::to_string(s.classic_fraction));
+  if (!(s.neighbour_weight >= 0 && s.neighbour_weight <= 1))
+    throw std::invalid_argument("neighbour weight must be in [0, 1], got " + std::to_string(s.neighbour_weight));
   if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1)) throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
   const CellMapper mapper(camera, s.grid);
@@ -182,7 +206,8 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(acc.values[i]);
   std::vector<double> fallback(T);
   for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
-  LightGrid grid = LightGrid::from_weights(s.grid, int(T), weights, fallback, s.defensive_mix);
+  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pool_neighbour_cells(weights, s.grid, int(T), s.neighbour_weight),
+                                           fallback, s.defensive_mix);
   if (stats) {
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stats->vertices = total.vertices;

@@ -24,7 +24,8 @@ struct LearnSettings {
   uint64_t seed = 0;
   LearnContribution contribution = LearnContribution::bsdf;
   float classic_fraction = 0.5f;   // share of learning samples drawn by the classic sampler; the rest by cosine
-  double defensive_mix = 0.3;      // share of the classic tile distribution mixed into every learned cell (measured, README)
+  double defensive_mix = 0.2;      // share of the classic tile distribution mixed into every learned cell (measured, README)
+  double neighbour_weight = 0.25;  // each of a learned cell's 8 neighbours adds this share of its values (measured, README)
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
 };
@@ -43,6 +44,13 @@ inline uint64_t default_learn_paths(int /*width*/, int /*height*/) { return 1000
 // times 2^28. One sample saturates at cap = (2^64 - 1) / (paths * (max_depth + 1)) so that no cell
 // accumulator can overflow whatever the map; saturated samples are counted in LearnStats::saturated.
 constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
+
+// Neighbour pooling: a cell that learned something gets, added to its own values, `weight` times the values
+// of each of its 8 neighbours (azimuth wraps around; polar angle does not). Learning noise limits the
+// sampler more than cell size does (ALGORITHM.md §4), and neighbouring cells see nearly the same tiles:
+// measured, weight 0.25 did as much as 3x the learning paths, at no cost. Cells that learned nothing
+// are left empty, so they keep the classic fallback. weights: cells x tiles.
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, GridSize grid, int tiles, double weight);
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,

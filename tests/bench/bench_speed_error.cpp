@@ -80,6 +80,7 @@ int main(int argc, char** argv) {
   app.add_option("--learn-contribution", contribution)->capture_default_str();
   app.add_option("--learn-classic-fraction", ls.classic_fraction)->capture_default_str();
   app.add_option("--learn-mix", ls.defensive_mix)->capture_default_str();
+  app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")->capture_default_str();
   bool skip_classic = false;
   app.add_flag("--adaptive-only", skip_classic, "Measure only the adaptive sampler (reuses the classic CSV rows if present)");
   CLI11_PARSE(app, argc, argv);

@@ -296,6 +296,10 @@ TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
   GridProvenance expected = make_provenance(ls, *f.env, 24, 18, f.scene->digest, f.env_digest, cam);
   auto loaded = AdaptiveLight::from_blob(read_file_bytes(path), expected, *f.env, cam, path);
   EXPECT_EQ(loaded.blob_digest, learned.blob_digest);
+  GridProvenance read_back;
+  parse_grid_blob(learned.blob, &read_back);
+  EXPECT_EQ(read_back.neighbour_weight, ls.neighbour_weight);
+  EXPECT_EQ(read_back.defensive_mix, ls.defensive_mix);
   RenderJob j = f.job(24, 18, 4, 2, 3);
   j.sampler = SamplerKind::adaptive;
   j.adaptive = learned.sampler.get();
@@ -351,4 +355,26 @@ TEST(GridBlob, CorruptedTruncatedOrMismatchedBlobIsRefused) {
   refused(learned.blob, other_map, "environment map");
   // The untouched blob is accepted.
   EXPECT_NO_THROW(AdaptiveLight::from_blob(learned.blob, expected, *f.env, cam, "test.blob"));
+}
+
+TEST(Learning, NeighbourPoolingAddsNeighboursToLearnedCellsOnly) {
+  // 4 x 3 cells, 3 tiles. Azimuth wraps (cell 0 and cell 3 of a row are neighbours); polar angle does not.
+  const GridSize g{4, 3};
+  const int T = 3;
+  std::vector<double> w(size_t(g.cells()) * T, 0.0);
+  auto at = [&](std::vector<double>& v, int gx, int gy) { return &v[(size_t(gy) * g.x + gx) * T]; };
+  at(w, 0, 1)[0] = 1;
+  at(w, 1, 1)[1] = 2;
+  at(w, 3, 1)[2] = 4;
+  std::vector<double> p = pool_neighbour_cells(w, g, T, 0.25);
+  auto expect = [&](int gx, int gy, std::vector<double> v) {
+    for (int t = 0; t < T; ++t) EXPECT_DOUBLE_EQ(at(p, gx, gy)[t], v[t]) << "cell " << gx << "," << gy << " tile " << t;
+  };
+  expect(0, 1, {1, 0.5, 1.0});   // its own, plus a quarter of (1,1) and of (3,1) across the seam
+  expect(1, 1, {0.25, 2, 0});
+  expect(3, 1, {0.25, 0, 4});
+  expect(2, 1, {0, 0, 0});       // learned nothing: stays empty, so it keeps the classic fallback
+  expect(0, 0, {0, 0, 0});
+  expect(2, 2, {0, 0, 0});
+  EXPECT_EQ(pool_neighbour_cells(w, g, T, 0.0), w);
 }
