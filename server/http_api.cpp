@@ -177,7 +177,8 @@ struct Server::Impl {
               {"fov", f.fov}, {"width", f.width}, {"height", f.height}, {"max_depth", f.max_depth}, {"seed", f.seed},
               {"rotation", f.env_rotation}, {"tiles", {f.tiles_u, f.tiles_v}}, {"grid", {f.grid_x, f.grid_y}},
               {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}},
-              {"blob_format", kGridBlobVersion}, {"neighbour_weight", LearnSettings{}.neighbour_weight}};
+              {"blob_format", kGridBlobVersion}, {"neighbour_weight", LearnSettings{}.neighbour_weight},
+              {"pool_full_below_hits", LearnSettings{}.pool_full_below_hits}};
     std::string s = k.dump();
     return sha256_hex(s.data(), s.size());
   }

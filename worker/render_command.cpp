@@ -122,6 +122,7 @@ int run_render(const RenderOptions& o) {
         log_info("learned light grid",
                  {{"paths", std::to_string(frame.params.learn_paths)}, {"seconds", std::to_string(st.seconds)},
                   {"learned_cells", std::to_string(st.learned_cells) + "/" + std::to_string(frame.params.grid_x * frame.params.grid_y)},
+                  {"median_lit_samples_per_cell", std::to_string(st.median_hits)},
                   {"shadow_rays", std::to_string(st.shadow_rays)}, {"saturated", std::to_string(st.saturated)},
                   {"grid_bytes", std::to_string(frame.light.grid->memory_bytes())}});
         if (!o.save_grid.empty()) {

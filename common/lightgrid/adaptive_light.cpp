@@ -21,6 +21,7 @@ GridProvenance make_provenance(const LearnSettings& ls, const EnvironmentMap& en
   p.classic_fraction = ls.classic_fraction;
   p.defensive_mix = ls.defensive_mix;
   p.neighbour_weight = ls.neighbour_weight;
+  p.pool_full_below_hits = ls.pool_full_below_hits;
   p.env_rotation_degrees = env.rotation_degrees();
   p.scene_digest = scene_digest;
   p.env_digest = env_digest;

@@ -46,7 +46,7 @@ enum : size_t {
   kOffTilesV = 28, kOffEnvW = 32, kOffEnvH = 36, kOffImageW = 40, kOffImageH = 44, kOffPaths = 48,
   kOffDepth = 56, kOffContribution = 60, kOffSeed = 64, kOffClassicFraction = 72, kOffMix = 80,
   kOffRotation = 88, kOffSceneDigest = 96, kOffEnvDigest = 128, kOffCameraDigest = 160, kOffPayloadBytes = 192,
-  kOffPayloadDigest = 200, kOffNeighbourWeight = 232
+  kOffPayloadDigest = 200, kOffNeighbourWeight = 232, kOffPoolHits = 240
 };
 
 }  // namespace
@@ -82,6 +82,7 @@ std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProven
   put<double>(b, kOffClassicFraction, p.classic_fraction);
   put<double>(b, kOffMix, p.defensive_mix);
   put<double>(b, kOffNeighbourWeight, p.neighbour_weight);
+  put<double>(b, kOffPoolHits, p.pool_full_below_hits);
   put<double>(b, kOffRotation, p.env_rotation_degrees);
   put_digest(b, kOffSceneDigest, p.scene_digest);
   put_digest(b, kOffEnvDigest, p.env_digest);
@@ -129,6 +130,7 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   p.classic_fraction = get<double>(b, kOffClassicFraction);
   p.defensive_mix = get<double>(b, kOffMix);
   p.neighbour_weight = get<double>(b, kOffNeighbourWeight);
+  p.pool_full_below_hits = get<double>(b, kOffPoolHits);
   p.env_rotation_degrees = get<double>(b, kOffRotation);
   p.scene_digest = get_digest(b, kOffSceneDigest);
   p.env_digest = get_digest(b, kOffEnvDigest);

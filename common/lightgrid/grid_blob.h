@@ -23,7 +23,7 @@ struct GridProvenance {
   int learn_max_depth = 0;
   LearnContribution contribution = LearnContribution::bsdf;
   uint64_t learn_seed = 0;
-  double classic_fraction = 0, defensive_mix = 0, neighbour_weight = 0;
+  double classic_fraction = 0, defensive_mix = 0, neighbour_weight = 0, pool_full_below_hits = 0;
   double env_rotation_degrees = 0;
   std::string scene_digest, env_digest, camera_digest;  // 64 hex characters each
 };

@@ -1,5 +1,6 @@
 #include "common/lightgrid/learning.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -34,9 +35,10 @@ constexpr uint64_t kLearnSalt = 0x4c6561726e47726bULL;  // keeps learning paths 
 
 struct Accumulator {
   std::vector<uint64_t> values;  // cells x tiles fixed point
+  std::vector<uint32_t> hits;    // per cell: learning samples that added something (unoccluded, lit)
   uint64_t cap;
   std::atomic<uint64_t> saturated{0};
-  void add(size_t index, double value_fixed) {
+  void add(size_t cell, size_t index, double value_fixed) {
     uint64_t v;
     if (value_fixed >= double(cap)) {
       v = cap;
@@ -44,7 +46,10 @@ struct Accumulator {
     } else {
       v = uint64_t(value_fixed);
     }
-    if (v) std::atomic_ref<uint64_t>(values[index]).fetch_add(v, std::memory_order_relaxed);
+    if (v) {
+      std::atomic_ref<uint64_t>(values[index]).fetch_add(v, std::memory_order_relaxed);
+      std::atomic_ref<uint32_t>(hits[cell]).fetch_add(1, std::memory_order_relaxed);
+    }
   }
 };
 
@@ -106,7 +111,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
           ++pc.rays;
           if (!scene.occluded(above, d, kInf)) {
             int cell = cells.cell_of(sp.position);
-            acc.add(size_t(cell) * tile_count + tiles.tile_of_texel(tx, ty),
+            acc.add(size_t(cell), size_t(cell) * tile_count + tiles.tile_of_texel(tx, ty),
                     le * g / p_mix * inv_energy * kLearnFixedPointScale);
           }
         }
@@ -130,7 +135,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
 
 }  // namespace
 
-std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, GridSize grid, int tiles, double weight) {
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint32_t>& hits,
+                                         GridSize grid, int tiles, double weight, double full_below_hits) {
   std::vector<double> out(weights);
   if (weight <= 0) return out;
   const size_t T = size_t(tiles);
@@ -140,13 +146,15 @@ std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, Gri
       double own = 0;
       for (size_t t = 0; t < T; ++t) own += weights[cell * T + t];
       if (!(own > 0)) continue;
+      // A cell that learned from many samples needs its neighbours less (and is blurred less).
+      const double w = weight * std::min(1.0, full_below_hits / std::max(1.0, double(hits[cell])));
       double* o = &out[cell * T];
       for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
           const int ny = gy + dy, nx = (gx + dx + grid.x) % grid.x;
           if ((dx == 0 && dy == 0) || ny < 0 || ny >= grid.y || (nx == gx && dy == 0)) continue;
           const double* in = &weights[(size_t(ny) * grid.x + nx) * T];
-          for (size_t t = 0; t < T; ++t) o[t] += weight * in[t];
+          for (size_t t = 0; t < T; ++t) o[t] += w * in[t];
         }
     }
   return out;
@@ -178,6 +186,7 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   }
   Accumulator acc;
   acc.values.assign(cells * T, 0);
+  acc.hits.assign(cells, 0);
   const double max_samples = std::max(1.0, double(s.paths) * double(s.max_depth + 1));
   acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
   const double inv_energy = energy > 0 ? 1.0 / energy : 0.0;
@@ -206,7 +215,8 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(acc.values[i]);
   std::vector<double> fallback(T);
   for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
-  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pool_neighbour_cells(weights, s.grid, int(T), s.neighbour_weight),
+  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pool_neighbour_cells(weights, acc.hits, s.grid, int(T), s.neighbour_weight,
+                                                                                s.pool_full_below_hits),
                                            fallback, s.defensive_mix);
   if (stats) {
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -216,6 +226,11 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
     stats->saturated = acc.saturated.load();
     stats->learned_cells = 0;
     for (uint8_t l : grid.learned()) stats->learned_cells += l;
+    std::vector<uint32_t> h;
+    for (uint32_t x : acc.hits)
+      if (x) h.push_back(x);
+    std::sort(h.begin(), h.end());
+    stats->median_hits = h.empty() ? 0 : h[h.size() / 2];
   }
   return grid;
 }

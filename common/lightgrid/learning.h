@@ -26,6 +26,7 @@ struct LearnSettings {
   float classic_fraction = 0.5f;   // share of learning samples drawn by the classic sampler; the rest by cosine
   double defensive_mix = 0.2;      // share of the classic tile distribution mixed into every learned cell (measured, README)
   double neighbour_weight = 0.25;  // each of a learned cell's 8 neighbours adds this share of its values (measured, README)
+  double pool_full_below_hits = 100;  // ... times min(1, this / the cell's lit samples): well-learned cells pool less
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
 };
@@ -34,6 +35,7 @@ struct LearnStats {
   double seconds = 0;
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
   int learned_cells = 0;
+  uint32_t median_hits = 0;  // over cells that learned: samples that added something
 };
 
 // Default number of learning paths: 1e6 [paper] at every image size. Measured (README): fewer paths for
@@ -45,12 +47,15 @@ inline uint64_t default_learn_paths(int /*width*/, int /*height*/) { return 1000
 // accumulator can overflow whatever the map; saturated samples are counted in LearnStats::saturated.
 constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
 
-// Neighbour pooling: a cell that learned something gets, added to its own values, `weight` times the values
-// of each of its 8 neighbours (azimuth wraps around; polar angle does not). Learning noise limits the
-// sampler more than cell size does (ALGORITHM.md §4), and neighbouring cells see nearly the same tiles:
-// measured, weight 0.25 did as much as 3x the learning paths, at no cost. Cells that learned nothing
-// are left empty, so they keep the classic fallback. weights: cells x tiles.
-std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, GridSize grid, int tiles, double weight);
+// Neighbour pooling: a cell that learned something gets, added to its own values, w_c times the values of
+// each of its 8 neighbours (azimuth wraps around; polar angle does not), w_c = weight x min(1,
+// full_below_hits / hits_c), hits_c = the cell's learning samples that added something. Learning noise
+// limits the sampler more than cell size does (ALGORITHM.md §4): in the shared interiors the median
+// learned cell has 4-8 lit samples, and weight 0.25 did as much as 3x the learning paths; a small open
+// object's cells (~1300 lit samples each) lost 20-30 % when blurred, hence the scaling. Cells that
+// learned nothing are left empty, so they keep the classic fallback. weights: cells x tiles.
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint32_t>& hits,
+                                         GridSize grid, int tiles, double weight, double full_below_hits);
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,

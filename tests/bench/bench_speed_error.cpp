@@ -81,6 +81,8 @@ int main(int argc, char** argv) {
   app.add_option("--learn-classic-fraction", ls.classic_fraction)->capture_default_str();
   app.add_option("--learn-mix", ls.defensive_mix)->capture_default_str();
   app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")->capture_default_str();
+  app.add_option("--learn-pool-hits", ls.pool_full_below_hits, "Cells with more hits than this pool proportionally less")
+      ->capture_default_str();
   bool skip_classic = false;
   app.add_flag("--adaptive-only", skip_classic, "Measure only the adaptive sampler (reuses the classic CSV rows if present)");
   CLI11_PARSE(app, argc, argv);
@@ -146,9 +148,9 @@ int main(int argc, char** argv) {
       }
     }
     AdaptiveLight light = AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, ls, threads);
-    std::printf("learning: %llu paths in %.3f s, %d/%d cells learned, grid %zu bytes\n",
+    std::printf("learning: %llu paths in %.3f s, %d/%d cells learned (median %u lit samples each), grid %zu bytes\n",
                 (unsigned long long)ls.paths, light.stats.seconds, light.stats.learned_cells, ls.grid.cells(),
-                light.grid->memory_bytes());
+                light.stats.median_hits, light.grid->memory_bytes());
     job.adaptive = light.sampler.get();
     // Classic and adaptive alternate at each sample count, so that load from elsewhere on the machine
     // falls on both alike.

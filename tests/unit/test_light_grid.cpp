@@ -299,6 +299,7 @@ TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
   GridProvenance read_back;
   parse_grid_blob(learned.blob, &read_back);
   EXPECT_EQ(read_back.neighbour_weight, ls.neighbour_weight);
+  EXPECT_EQ(read_back.pool_full_below_hits, ls.pool_full_below_hits);
   EXPECT_EQ(read_back.defensive_mix, ls.defensive_mix);
   RenderJob j = f.job(24, 18, 4, 2, 3);
   j.sampler = SamplerKind::adaptive;
@@ -366,15 +367,17 @@ TEST(Learning, NeighbourPoolingAddsNeighboursToLearnedCellsOnly) {
   at(w, 0, 1)[0] = 1;
   at(w, 1, 1)[1] = 2;
   at(w, 3, 1)[2] = 4;
-  std::vector<double> p = pool_neighbour_cells(w, g, T, 0.25);
+  std::vector<uint32_t> hits(size_t(g.cells()), 10);
+  hits[size_t(1) * g.x + 3] = 40;  // cell (3,1) learned from 40 samples: it pools at 10/40 of the weight
+  std::vector<double> p = pool_neighbour_cells(w, hits, g, T, 0.25, 10);
   auto expect = [&](int gx, int gy, std::vector<double> v) {
     for (int t = 0; t < T; ++t) EXPECT_DOUBLE_EQ(at(p, gx, gy)[t], v[t]) << "cell " << gx << "," << gy << " tile " << t;
   };
   expect(0, 1, {1, 0.5, 1.0});   // its own, plus a quarter of (1,1) and of (3,1) across the seam
   expect(1, 1, {0.25, 2, 0});
-  expect(3, 1, {0.25, 0, 4});
+  expect(3, 1, {0.0625, 0, 4});
   expect(2, 1, {0, 0, 0});       // learned nothing: stays empty, so it keeps the classic fallback
   expect(0, 0, {0, 0, 0});
   expect(2, 2, {0, 0, 0});
-  EXPECT_EQ(pool_neighbour_cells(w, g, T, 0.0), w);
+  EXPECT_EQ(pool_neighbour_cells(w, hits, g, T, 0.0, 10), w);
 }
