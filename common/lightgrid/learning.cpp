@@ -35,7 +35,7 @@ constexpr uint64_t kLearnSalt = 0x4c6561726e47726bULL;  // keeps learning paths 
 
 struct Accumulator {
   std::vector<uint64_t> values;  // cells x tiles fixed point
-  std::vector<uint32_t> hits;    // per cell: learning samples that added something (unoccluded, lit)
+  std::vector<uint64_t> hits;    // per cell: learning samples that added something (unoccluded, lit)
   uint64_t cap;
   std::atomic<uint64_t> saturated{0};
   void add(size_t cell, size_t index, double value_fixed) {
@@ -48,7 +48,7 @@ struct Accumulator {
     }
     if (v) {
       std::atomic_ref<uint64_t>(values[index]).fetch_add(v, std::memory_order_relaxed);
-      std::atomic_ref<uint32_t>(hits[cell]).fetch_add(1, std::memory_order_relaxed);
+      std::atomic_ref<uint64_t>(hits[cell]).fetch_add(1, std::memory_order_relaxed);
     }
   }
 };
@@ -135,7 +135,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
 
 }  // namespace
 
-std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint32_t>& hits,
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
                                          GridSize grid, int tiles, double weight, double full_below_hits) {
   std::vector<double> out(weights);
   if (weight <= 0) return out;
@@ -169,11 +169,13 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   if (size_t(s.grid.cells()) * size_t(tiles.count()) > (size_t(1) << 28))
     throw std::invalid_argument("grid x tiles: too many cells x tiles (" + std::to_string(s.grid.cells()) + " x " +
                                 std::to_string(tiles.count()) + ")");
-  if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1)) throw std::invalid_argument("learning classic fraction (--learn-classic-fraction) must be in [0, 1], got " +
+  if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1))
+    throw std::invalid_argument("learning classic fraction (--learn-classic-fraction) must be in [0, 1], got " +
                                 std::to_string(s.classic_fraction));
   if (!(s.neighbour_weight >= 0 && s.neighbour_weight <= 1))
     throw std::invalid_argument("neighbour weight must be in [0, 1], got " + std::to_string(s.neighbour_weight));
-  if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1)) throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
+  if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1))
+    throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
   const CellMapper mapper(camera, s.grid);
 
@@ -226,8 +228,8 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
     stats->saturated = acc.saturated.load();
     stats->learned_cells = 0;
     for (uint8_t l : grid.learned()) stats->learned_cells += l;
-    std::vector<uint32_t> h;
-    for (uint32_t x : acc.hits)
+    std::vector<uint64_t> h;
+    for (uint64_t x : acc.hits)
       if (x) h.push_back(x);
     std::sort(h.begin(), h.end());
     stats->median_hits = h.empty() ? 0 : h[h.size() / 2];

@@ -35,7 +35,7 @@ struct LearnStats {
   double seconds = 0;
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
   int learned_cells = 0;
-  uint32_t median_hits = 0;  // over cells that learned: samples that added something
+  uint64_t median_hits = 0;  // over cells that learned: samples that added something
 };
 
 // Default number of learning paths: 1e6 [paper] at every image size. Measured (README): fewer paths for
@@ -54,7 +54,7 @@ constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
 // learned cell has 4-8 lit samples, and weight 0.25 did as much as 3x the learning paths; a small open
 // object's cells (~1300 lit samples each) lost 20-30 % when blurred, hence the scaling. Cells that
 // learned nothing are left empty, so they keep the classic fallback. weights: cells x tiles.
-std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint32_t>& hits,
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
                                          GridSize grid, int tiles, double weight, double full_below_hits);
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,

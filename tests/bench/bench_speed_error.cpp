@@ -148,9 +148,9 @@ int main(int argc, char** argv) {
       }
     }
     AdaptiveLight light = AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, ls, threads);
-    std::printf("learning: %llu paths in %.3f s, %d/%d cells learned (median %u lit samples each), grid %zu bytes\n",
+    std::printf("learning: %llu paths in %.3f s, %d/%d cells learned (median %llu lit samples each), grid %zu bytes\n",
                 (unsigned long long)ls.paths, light.stats.seconds, light.stats.learned_cells, ls.grid.cells(),
-                light.stats.median_hits, light.grid->memory_bytes());
+                (unsigned long long)light.stats.median_hits, light.grid->memory_bytes());
     job.adaptive = light.sampler.get();
     // Classic and adaptive alternate at each sample count, so that load from elsewhere on the machine
     // falls on both alike.

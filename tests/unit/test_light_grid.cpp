@@ -367,7 +367,7 @@ TEST(Learning, NeighbourPoolingAddsNeighboursToLearnedCellsOnly) {
   at(w, 0, 1)[0] = 1;
   at(w, 1, 1)[1] = 2;
   at(w, 3, 1)[2] = 4;
-  std::vector<uint32_t> hits(size_t(g.cells()), 10);
+  std::vector<uint64_t> hits(size_t(g.cells()), 10);
   hits[size_t(1) * g.x + 3] = 40;  // cell (3,1) learned from 40 samples: it pools at 10/40 of the weight
   std::vector<double> p = pool_neighbour_cells(w, hits, g, T, 0.25, 10);
   auto expect = [&](int gx, int gy, std::vector<double> v) {
