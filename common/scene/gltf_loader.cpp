@@ -435,26 +435,25 @@ bool decode_image_naming_it(tinygltf::Image* image, const int index, std::string
   // A header that claims a huge image must not make the decoder allocate it.
   constexpr int64_t kMaxTextureTexels = int64_t(1) << 28;  // e.g. 16384 x 16384
   const std::string name = "image " + std::to_string(index) + (image->uri.empty() ? "" : " '" + image->uri + "'");
-  int w = 0, h = 0, channels = 0;
+  auto refuse = [&](const std::string& why) {
+    if (err) *err += name + ": " + why + "\n";
+    return false;
+  };
+  auto too_large = [&](uint64_t w, uint64_t h) {
+    return refuse(std::to_string(w) + " x " + std::to_string(h) + " texels is larger than the limit of 2^28 texels");
+  };
   if (size >= 24 && std::memcmp(bytes, "\x89PNG\r\n\x1a\n", 8) == 0) {
     // PNG: the size is in the IHDR chunk; read it here so that a refusal can say what the header claims
     // (stb_image's own size check ends in a generic "unknown image type").
-    auto be32 = [&](int at) { return uint32_t(bytes[at]) << 24 | uint32_t(bytes[at + 1]) << 16 | uint32_t(bytes[at + 2]) << 8 | bytes[at + 3]; };
-    const uint64_t pw = be32(16), ph = be32(20);
-    if (pw * ph > uint64_t(kMaxTextureTexels)) {
-      if (err) *err += name + ": " + std::to_string(pw) + " x " + std::to_string(ph) + " texels is larger than the limit of 2^28 texels\n";
-      return false;
-    }
+    auto be32 = [&](int at) {
+      return uint32_t(bytes[at]) << 24 | uint32_t(bytes[at + 1]) << 16 | uint32_t(bytes[at + 2]) << 8 | bytes[at + 3];
+    };
+    if (uint64_t(be32(16)) * be32(20) > uint64_t(kMaxTextureTexels)) return too_large(be32(16), be32(20));
   }
-  if (size > 0 && !stbi_info_from_memory(bytes, size, &w, &h, &channels)) {
-    // stb's own reason ("too large", "bad IHDR len", ...) says more than tinygltf's "unknown image format".
-    if (err) *err += name + ": cannot decode (" + std::string(stbi_failure_reason() ? stbi_failure_reason() : "unknown format") + ")\n";
-    return false;
-  }
-  if (int64_t(w) * int64_t(h) > kMaxTextureTexels) {
-    if (err) *err += name + ": " + std::to_string(w) + " x " + std::to_string(h) + " texels is larger than the limit of 2^28 texels\n";
-    return false;
-  }
+  int w = 0, h = 0, channels = 0;
+  if (size > 0 && !stbi_info_from_memory(bytes, size, &w, &h, &channels))
+    return refuse(std::string("cannot decode (") + (stbi_failure_reason() ? stbi_failure_reason() : "unknown format") + ")");
+  if (int64_t(w) * int64_t(h) > kMaxTextureTexels) return too_large(uint64_t(w), uint64_t(h));
   std::string local_err;
   bool ok = tinygltf::LoadImageData(image, index, &local_err, warn, req_w, req_h, bytes, size, user);
   if (!ok && err) {
