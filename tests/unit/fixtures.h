@@ -28,6 +28,13 @@ inline void check_no_nan(const Image& img) {
     if (!std::isfinite(v)) throw std::runtime_error("image has a non-finite pixel");
 }
 
+// render_frame, with the image checked for NaN/Inf: every test render goes through this or render() below.
+inline Image checked_render_frame(const RenderJob& job, int bucket, int threads) {
+  Image img = render_frame(job, bucket, threads);
+  check_no_nan(img);
+  return img;
+}
+
 // Renders a loaded scene with the classic sampler; every test render is checked for NaN/Inf.
 inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap& env, int w, int h, int spp, int depth,
                     uint64_t seed = 1, int bucket = 16, int threads = 2) {
@@ -42,9 +49,7 @@ inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap&
   job.spp = spp;
   job.seed = seed;
   job.path.max_depth = depth;
-  Image img = render_frame(job, bucket, threads);
-  check_no_nan(img);
-  return img;
+  return checked_render_frame(job, bucket, threads);
 }
 
 }  // namespace envgrid::test

@@ -38,7 +38,7 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler) {
   for (int k = 0; k < 2; ++k) {
     RenderJob job = f.job();
     job.seed = 100 + k;
-    o[k] = render_frame(job, 16, 2);
+    o[k] = test::checked_render_frame(job, 16, 2);
     test::check_no_nan(o[k]);
   }
   const int cols = 4, rows = 3, R = cols * rows + 1;

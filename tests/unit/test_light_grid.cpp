@@ -212,7 +212,7 @@ TEST(AdaptiveSampler, FurnaceAgreesWithClassic) {
   job.width = job.height = 32;
   job.spp = 16;
   job.path.max_depth = 2;
-  Image img = render_frame(job, 16, 2);
+  Image img = checked_render_frame(job, 16, 2);
   check_no_nan(img);
   std::vector<double> v;
   for (size_t i = 0; i < img.rgba.size(); i += 4) v.push_back(img.rgba[i]);
@@ -231,7 +231,7 @@ TEST(AdaptiveSampler, UnbiasedAgainstClassicInAnOccludedRoom) {
       RenderJob j = f.job(W, H, spp, depth, seed_base + k);
       j.sampler = kind;
       j.adaptive = light.sampler.get();
-      Image img = render_frame(j, 16, 2);
+      Image img = checked_render_frame(j, 16, 2);
       check_no_nan(img);
       for (float& x : img.rgba) x *= intensity_scale;
       (k == 0 ? out.first : out.second) = std::move(img);
@@ -304,9 +304,9 @@ TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
   RenderJob j = f.job(24, 18, 4, 2, 3);
   j.sampler = SamplerKind::adaptive;
   j.adaptive = learned.sampler.get();
-  Image a = render_frame(j, 8, 2);
+  Image a = checked_render_frame(j, 8, 2);
   j.adaptive = loaded.sampler.get();
-  Image b = render_frame(j, 8, 2);
+  Image b = checked_render_frame(j, 8, 2);
   EXPECT_EQ(0, std::memcmp(a.rgba.data(), b.rgba.data(), a.rgba.size() * sizeof(float)));
   // Default sizes: 100 x 50 cells x 512 tiles x 4 bytes + one flag per cell + the header.
   EXPECT_EQ(serialize_grid_blob(LightGrid::from_weights({100, 50}, 512, std::vector<double>(5000 * 512, 1.0),

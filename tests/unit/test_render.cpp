@@ -84,7 +84,7 @@ TEST(Render, BucketsAssembleToTheFrame) {
   job.width = 24;
   job.height = 18;
   job.spp = 2;
-  Image frame = render_frame(job, 8, 2);
+  Image frame = checked_render_frame(job, 8, 2);
   // A worker rendering one odd rectangle gets exactly the frame's pixels there.
   PixelRect r{5, 3, 17, 11};
   auto px = render_bucket(job, r);
