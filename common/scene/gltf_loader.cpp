@@ -522,8 +522,16 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   loader.SetImageLoader(decode_image_naming_it, nullptr);
   tinygltf::Model model;
   std::string err, warn;
-  bool ok = ext == ".glb" ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
-                          : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+  bool ok = false;
+  try {
+    ok = ext == ".glb" ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
+                       : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+  } catch (const std::exception& e) {
+    // tinygltf itself throws on some malformed files (found by fuzzing: a .glb whose JSON leaves
+    // `buffers` empty reaches a vector::at), so its exceptions become this file's error too.
+    ok = false;
+    err = std::string("malformed file (tinygltf: ") + e.what() + ")";
+  }
   if (!ok) {
     while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();
     throw std::runtime_error(path + ": cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));

@@ -217,3 +217,10 @@ TEST_F(BadInput, UnknownCameraIsAnErrorListingTheCameras) {
   auto r = run_worker(render_args(gltf, env) + " --camera nosuchcam");
   expect_clear_error(r, "nosuchcam", "main");
 }
+
+TEST_F(BadInput, GlbOnWhichTinygltfThrowsIsAClearError) {
+  // Found by fuzzing (kept in the seed corpus): tinygltf reaches a vector::at on this .glb.
+  const std::string glb = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/gltf/regression-tinygltf-out-of-range.glb";
+  write_file(dir / "thrown.glb", read_file(glb));
+  expect_clear_error(run_worker(render_args((dir / "thrown.glb").string(), env)), "thrown.glb", "cannot load glTF: malformed file");
+}
