@@ -9,7 +9,7 @@ out=${2:-bench-out}
 bench=${3:-$here/../../build/bin/envgrid-bench}
 [ -d "$scenes" ] || { echo "SKIP: no scenes at $scenes"; exit 0; }
 size=${SIZE:-"--width 160 --height 90"}
-common="$size --ref-spp ${REF_SPP:-2048} --spp-list ${SPP_LIST:-8,16,32,64,128} --max-depth 8 --out $out"
+common="$size --ref-spp ${REF_SPP:-2048} --spp-list ${SPP_LIST:-8,16,32,64,128} --max-depth ${MAX_DEPTH:-8} --out $out"
 sun=$scenes/envmaps/noon_grass_1k.hdr
 soft=$scenes/envmaps/adams_place_bridge_1k.hdr
 godot_cam="--look-from 2.415,4.194,-1.871 --look-at 2.721,3.807,-1.001 --fov 60"

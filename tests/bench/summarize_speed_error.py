@@ -10,21 +10,30 @@ For each sampler the error constant C = median over the measured points of relMS
 import csv, os, statistics, sys
 
 print("| case | classic C | adaptive C | asymptotic speedup | speedup at classic's final error (incl. learning) "
-      "| learning s | learning share | adaptive/classic s per sample |")
-print("|---|---|---|---|---|---|---|---|")
+      "| exposed: asymptotic / at final error | learning s | learning share | adaptive/classic s per sample |")
+print("|---|---|---|---|---|---|---|---|---|")
 for path in sys.argv[1:]:
     rows = list(csv.DictReader(open(path)))
     pts = {"classic": [], "adaptive": []}
+    exposed = {"classic": [], "adaptive": []}
     for r in rows:
         learn = float(r["learn_seconds"])
         pts[r["sampler"]].append((float(r["seconds"]) - learn, float(r["relMSE"]), int(r["spp"]), learn))
-    cc = statistics.median(t * e for t, e, _, _ in pts["classic"])
-    ca = statistics.median(t * e for t, e, _, _ in pts["adaptive"])
+        if r.get("relMSE_exposed"):
+            exposed[r["sampler"]].append((float(r["seconds"]) - learn, float(r["relMSE_exposed"]), int(r["spp"]), learn))
     learn = pts["adaptive"][0][3]
-    t_c, e_c = max(pts["classic"])[:2]
-    speed_at = (cc / e_c) / (learn + ca / e_c)
+
+    def speedups(pts):
+        cc = statistics.median(t * e for t, e, _, _ in pts["classic"])
+        ca = statistics.median(t * e for t, e, _, _ in pts["adaptive"])
+        e_c = max(pts["classic"])[1]
+        return cc, ca, cc / ca, (cc / e_c) / (learn + ca / e_c)
+
+    cc, ca, asymptotic, speed_at = speedups(pts)
+    exposed_text = "%.2fx / %.2fx" % speedups(exposed)[2:] if exposed["classic"] and exposed["adaptive"] else "-"
     per_sample = statistics.median(a[0] / c[0] for a, c in zip(sorted(pts["adaptive"], key=lambda p: p[2]),
                                                                 sorted(pts["classic"], key=lambda p: p[2])))
     share = learn / (learn + max(pts["adaptive"])[0])
     name = os.path.basename(path).rsplit(".", 1)[0]
-    print("| %s | %.4g | %.4g | %.2fx | %.2fx | %.2f | %.0f%% | %.2f |" % (name, cc, ca, cc / ca, speed_at, learn, 100 * share, per_sample))
+    print("| %s | %.4g | %.4g | %.2fx | %.2fx | %s | %.2f | %.0f%% | %.2f |" % (name, cc, ca, asymptotic, speed_at, exposed_text, learn,
+                                                                         100 * share, per_sample))
