@@ -9,6 +9,8 @@
 // sample_direction and pdf_direction read the same integers. A tile with q_cj = 0 has pdf exactly 0:
 // only BSDF sampling (MIS) reaches it.
 #pragma once
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -24,6 +26,19 @@ struct GridSize {
   int cells() const { return x * y; }
 };
 
+// atan2(y, x) in [-pi, pi] to about 1e-5 rad: the odd polynomial of Abramowitz & Stegun 4.4.49 on the
+// octant-folded ratio. A cell is 3.6 degrees (0.063 rad), and learning and rendering call the same
+// function, so libm's last bits buy nothing; its atan2 and acos were ~3 % of an adaptive render.
+inline float cell_atan2(float y, float x) {
+  const float ax = std::fabs(x), ay = std::fabs(y);
+  const float big = std::max(ax, ay), small = std::min(ax, ay);
+  const float a = big > 0 ? small / big : 0.0f, s = a * a;
+  float r = a * (0.9998660f + s * (-0.3302995f + s * (0.1801410f + s * (-0.0851330f + s * 0.0208351f))));
+  if (ay > ax) r = 0.5f * kPi - r;
+  if (x < 0) r = kPi - r;
+  return y < 0 ? -r : r;
+}
+
 // Camera-space cell mapping: plain data, no scene access.
 struct CellMapper {
   Vec3 origin, right, up, forward;
@@ -33,10 +48,10 @@ struct CellMapper {
   int cell_of(Vec3 p) const {
     Vec3 v = p - origin;
     float cx = dot(v, right), cy = dot(v, up), cz = dot(v, forward);
-    float len = std::sqrt(cx * cx + cy * cy + cz * cz);
-    if (!(len > 0)) return (size.y / 2) * size.x + size.x / 2;  // the camera centre: the forward cell
-    float azimuth = std::atan2(cx, cz);                            // [-pi, pi], 0 = forward
-    float polar = std::acos(std::clamp(cy / len, -1.0f, 1.0f));    // [0, pi], 0 = up
+    const float horizontal = std::sqrt(cx * cx + cz * cz);
+    if (!(horizontal > 0 || std::fabs(cy) > 0)) return (size.y / 2) * size.x + size.x / 2;  // the camera centre: forward
+    const float azimuth = cell_atan2(cx, cz);     // [-pi, pi], 0 = forward
+    const float polar = cell_atan2(horizontal, cy);  // [0, pi], 0 = up
     int gx = int((azimuth + kPi) * (0.5f * kInvPi) * float(size.x));
     int gy = int(polar * kInvPi * float(size.y));
     gx = std::clamp(gx, 0, size.x - 1);

@@ -15,13 +15,14 @@ def put(target, name, data):
 payload = struct.pack("<2I", 3, 7) + b"\x01"
 h = bytearray(256)
 h[0:8] = b"ENVGRIDB"
-struct.pack_into("<3I", h, 8, 1, 256, 1)
+struct.pack_into("<3I", h, 8, 3, 256, 1)  # format version 3
 struct.pack_into("<9I", h, 20, 1, 2, 1, 4, 2, 8, 8, 0, 0)
 struct.pack_into("<Q", h, 48, 100)
 struct.pack_into("<II", h, 56, 1, 2)
 struct.pack_into("<Q3d", h, 64, 0, 0.5, 0.3, 0.0)
 for off in (96, 128, 160):
     h[off:off + 32] = hashlib.sha256(bytes([off])).digest()
+struct.pack_into("<2d", h, 232, 0.25, 100.0)  # neighbour pooling
 struct.pack_into("<Q", h, 192, len(payload))
 h[200:232] = hashlib.sha256(payload).digest()
 put("grid_blob", "valid.blob", bytes(h) + payload)

@@ -125,6 +125,39 @@ struct RoomFixture {
 
 }  // namespace
 
+// The cell of a point is its camera-frame direction's (azimuth, polar angle) cell; the mapper's fast
+// atan2 must give the cell that exact (double, libm) angles give, except within its 1e-5 rad error of a
+// cell edge, and name the documented cells for the axes.
+TEST(LightGridCells, FastMappingMatchesExactAnglesAwayFromCellEdges) {
+  const Camera cam = Camera::look_at({1, 2, 3}, {4, 1, -2}, 0.8f);
+  const GridSize size{100, 50};
+  const CellMapper mapper(cam, size);
+  for (float t : {0.0f, 0.5f, 1.0f, 2.0f}) {
+    const double a = cell_atan2(std::sin(t), std::cos(t));
+    EXPECT_NEAR(a, std::atan2(std::sin(t), std::cos(t)), 2e-5) << t;  // 1e-5 plus float rounding
+  }
+  EXPECT_EQ(mapper.cell_of(cam.position + cam.forward * 5.0f), 25 * 100 + 50);  // forward: the middle cell
+  EXPECT_EQ(mapper.cell_of(cam.position + cam.up * 5.0f) / 100, 0);            // up: the top row
+  EXPECT_EQ(mapper.cell_of(cam.position - cam.up * 5.0f) / 100, 49);           // down: the bottom row
+  EXPECT_EQ(mapper.cell_of(cam.position), 25 * 100 + 50);                      // the camera centre itself
+  PixelRng rng(3, 1, 2, 0);
+  int checked = 0;
+  for (int i = 0; i < 200000; ++i) {
+    const Vec3 p = cam.position + Vec3(rng.next_float() - 0.5f, rng.next_float() - 0.5f, rng.next_float() - 0.5f) *
+                                      (i % 2 ? 1e3f : 1e-3f);
+    const Vec3 v = p - cam.position;
+    const double cx = dot(v, cam.right), cy = dot(v, cam.up), cz = dot(v, cam.forward);
+    const double azimuth = std::atan2(cx, cz), polar = std::atan2(std::sqrt(cx * cx + cz * cz), cy);
+    const double fx = (azimuth + M_PI) / (2 * M_PI) * size.x, fy = polar / M_PI * size.y;
+    // Skip points whose exact angle lies within 5e-4 cells (3e-5 rad) of an edge: the fast atan2 may differ there.
+    if (std::fabs(fx - std::round(fx)) < 5e-4 || std::fabs(fy - std::round(fy)) < 5e-4) continue;
+    const int expected = std::clamp(int(fy), 0, size.y - 1) * size.x + std::clamp(int(fx), 0, size.x - 1);
+    ASSERT_EQ(mapper.cell_of(p), expected) << "point " << i;
+    ++checked;
+  }
+  EXPECT_GT(checked, 199000);
+}
+
 TEST(EnvTiles, PartitionEveryTexelOnceForSizesTheCountsDoNotDivide) {
   for (auto [w, h] : {std::pair{15, 7}, std::pair{48, 24}, std::pair{1, 1}, std::pair{100, 3}}) {
     std::vector<Vec3> t(w * h, Vec3(1));
@@ -284,6 +317,17 @@ TEST(AdaptiveSampler, LearnedGridIsBitIdenticalForOneAndTwoThreads) {
   EXPECT_EQ(0, std::memcmp(a.blob.data(), b.blob.data(), a.blob.size()));
   EXPECT_EQ(a.blob_digest, b.blob_digest);
   EXPECT_GT(a.stats.learned_cells, 10);
+}
+
+// The fuzzer's seed must be a blob this build accepts, or fuzzing starts from the version check and never
+// reaches the rest of the parser (the seed had stayed at format 1 through the change to format 2).
+TEST(GridBlob, FuzzSeedIsAValidBlobOfTheCurrentFormat) {
+  const std::string seed = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/grid_blob/valid.blob";
+  GridProvenance p;
+  LightGrid grid = parse_grid_blob(read_file_bytes(seed), &p, seed);
+  EXPECT_EQ(grid.grid().cells(), 1);
+  EXPECT_EQ(grid.tiles(), 2);
+  EXPECT_EQ(p.neighbour_weight, 0.25);
 }
 
 TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
