@@ -462,7 +462,8 @@ paths:
       summary: Report a task's result.
       description: |
         `result` is the digest of an uploaded asset: a tile result (proto/tile_result.md) for `tile`
-        tasks, a light-grid blob (proto/lightgrid_blob.md) for `learn` tasks. Completing again with
+        tasks, a learning part (proto/learn_part.md) for `learn_part` tasks, a light-grid blob
+        (proto/lightgrid_blob.md) for `learn` tasks. Completing again with
         the stored result, on a stale lease or not, is 200 and changes nothing.
       security:
         - workerToken: []
@@ -920,8 +921,13 @@ components:
     Task:
       type: object
       description: |
-        A leased task. `rect` is present for `tile` tasks only. `grid_digest` is the learned light-grid
-        blob to use for tile tasks of adaptive jobs, otherwise null.
+        A leased task. An adaptive job's learning is split into `learn_part` tasks (the server's
+        `--learn-parts`, 8 by default), which any workers run at once, each tracing the learning paths
+        `paths` [begin, end) and returning their integer sums; then one `learn` task adds the parts named
+        in `parts` (digests, in path order) and returns the light-grid blob; tile tasks wait for it. The
+        sums are exact integers, so the blob is the same bits for any split. `rect` is present for `tile`
+        tasks only. `grid_digest` is the learned light-grid blob to use for tile tasks of adaptive jobs,
+        otherwise null.
       required: [task_id, lease_id, lease_seconds, kind, job_id, job]
       properties:
         task_id:
@@ -934,13 +940,31 @@ components:
           description: Lease length (60 by default); renewed by each heartbeat.
         kind:
           type: string
-          enum: [learn, tile]
+          enum: [learn_part, learn, tile]
         job_id:
           type: string
         job:
           $ref: "#/components/schemas/JobRequest"
         rect:
           $ref: "#/components/schemas/Rect"
+        paths:
+          type: object
+          description: learn_part tasks only; the learning paths [begin, end) of the frame's learn_paths.
+          required: [begin, end]
+          properties:
+            begin:
+              type: integer
+              format: int64
+              minimum: 0
+            end:
+              type: integer
+              format: int64
+              minimum: 1
+        parts:
+          type: array
+          description: learn tasks only; the digests of the finished learn_part results, in path order.
+          items:
+            $ref: "#/components/schemas/Digest"
         grid_digest:
           $ref: "#/components/schemas/NullableDigest"
 
@@ -989,7 +1013,7 @@ components:
           type: integer
           format: int64
           minimum: 0
-          description: Samples (tile) or paths (learn) computed.
+          description: Samples (tile) or learning paths (learn_part) computed; 0 for the learn merge.
 
     FailRequest:
       type: object

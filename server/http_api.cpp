@@ -9,6 +9,7 @@
 
 #include "common/farm/tile_result.h"
 #include "common/lightgrid/grid_blob.h"
+#include "common/lightgrid/learn_part_blob.h"
 #include "common/util/log.h"
 #include "common/util/sha256.h"
 
@@ -183,7 +184,8 @@ struct Server::Impl {
     return sha256_hex(s.data(), s.size());
   }
 
-  std::string validate_result(const std::string& kind, const json& request, const PixelRect& rect, const std::string& digest) {
+  std::string validate_result(const std::string& kind, const json& request, const PixelRect& rect, const PathRange& paths,
+                              const std::string& digest) {
     if (!assets->has(digest)) return "result " + digest + " has not been uploaded";
     try {
       JobRequest r = job_request_from_json(request);
@@ -196,6 +198,16 @@ struct Server::Impl {
                  "," + std::to_string(rect.y0) + ")-(" + std::to_string(rect.x1) + "," + std::to_string(rect.y1) + ")";
         if (t.frame_width != r.frame.width || t.frame_height != r.frame.height || t.spp != r.frame.spp || t.seed != r.frame.seed)
           return "tile result " + digest + " was rendered for other frame parameters (width, height, spp or seed)";
+      } else if (kind == "learn_part") {
+        // The provenance is checked where the scene and map are loaded: by the merge.
+        LearnPartInfo info = inspect_learn_part(bytes, "result " + digest);
+        if (info.path_begin != paths.begin || info.path_end != paths.end || info.total_paths != r.frame.learn_paths)
+          return "learning part " + digest + " covers paths [" + std::to_string(info.path_begin) + ", " +
+                 std::to_string(info.path_end) + ") of " + std::to_string(info.total_paths) + ", the task [" +
+                 std::to_string(paths.begin) + ", " + std::to_string(paths.end) + ") of " + std::to_string(r.frame.learn_paths);
+        if (info.cells != uint64_t(r.frame.grid_x) * uint64_t(r.frame.grid_y) ||
+            info.tiles != uint64_t(r.frame.tiles_u) * uint64_t(r.frame.tiles_v))
+          return "learning part " + digest + " has other grid or tile counts than the job";
       } else {
         GridProvenance p;
         parse_grid_blob(bytes, &p, "result " + digest);
@@ -415,6 +427,8 @@ void Server::Impl::routes() {
                  {"kind", t->kind}, {"job_id", t->job_id}, {"job", t->job},
                  {"grid_digest", t->grid_digest.empty() ? json(nullptr) : json(t->grid_digest)}};
     if (t->kind == "tile") task["rect"] = {{"x0", t->rect.x0}, {"y0", t->rect.y0}, {"x1", t->rect.x1}, {"y1", t->rect.y1}};
+    if (t->kind == "learn_part") task["paths"] = {{"begin", t->paths.begin}, {"end", t->paths.end}};
+    if (t->kind == "learn") task["parts"] = t->parts;
     reply_json(res, 200, task);
   });
   http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))", [this](const httplib::Request& req, httplib::Response& res) {
@@ -436,9 +450,8 @@ void Server::Impl::routes() {
         if (!is_sha256_hex(result)) throw std::invalid_argument("result: must be a SHA-256 digest");
         auto c = jobs->complete(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), result,
                                 field_number(*body, "seconds", 0, 1e9, 0), int64_t(field_number(*body, "samples", 0, 1e18, 0)),
-                                [this](const std::string& k, const json& r, const PixelRect& rect, const std::string& d) {
-                                  return validate_result(k, r, rect, d);
-                                });
+                                [this](const std::string& k, const json& r, const PixelRect& rect, const PathRange& paths,
+                                       const std::string& d) { return validate_result(k, r, rect, paths, d); });
         if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble);
         if (c.status == 200) return reply_json(res, 200, json::object());
         return reply_error(res, c.status, c.message);

@@ -78,9 +78,18 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
                cached.empty() ? SqlValue(nullptr) : SqlValue(cached), int64_t(!cached.empty()),
                cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn), t});
     const bool needs_learning = adaptive && cached.empty();
-    if (needs_learning)
+    if (needs_learning) {
+      // Learning is split into parts that any workers learn at once (x0, x1 = the part's path range), then
+      // one merge task adds them up and builds the blob: integer sums, so the same bits for any split.
+      const uint64_t paths = std::max<uint64_t>(1, r.frame.learn_paths);
+      const uint64_t parts = std::clamp<uint64_t>(uint64_t(std::max(1, policy_.learn_parts)), 1, paths);
+      for (uint64_t k = 0; k < parts; ++k)
+        db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, x1, state) VALUES(?,?,?,?,?,?,?)",
+                  {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"), int64_t(k) - int64_t(parts) - 1,
+                   int64_t(k * paths / parts), int64_t((k + 1) * paths / parts), std::string("queued")});
       db_.query("INSERT INTO tasks(id, job_id, kind, ord, state) VALUES(?,?,?,?,?)",
-                {id + "-learn", id, std::string("learn"), int64_t(-1), std::string("queued")});
+                {id + "-learn", id, std::string("learn"), int64_t(-1), std::string("blocked")});
+    }
     auto buckets = split_into_buckets(r.frame.width, r.frame.height, r.frame.bucket);
     for (size_t i = 0; i < buckets.size(); ++i) {
       const auto& b = buckets[i];
@@ -221,6 +230,10 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   t.job = json::parse(SqliteDb::as_text(r[7]));
   t.grid_digest = SqliteDb::as_text(r[8]);
   t.lease_id = SqliteDb::is_null(r[9]) ? "lease-" + random_hex(8) : SqliteDb::as_text(r[9]);
+  if (t.kind == "learn_part") t.paths = {uint64_t(SqliteDb::as_int(r[3])), uint64_t(SqliteDb::as_int(r[5]))};
+  if (t.kind == "learn")
+    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' ORDER BY ord", {t.job_id}))
+      t.parts.push_back(SqliteDb::as_text(p[0]));
   double t_now = now_seconds();
   db_.query("UPDATE tasks SET state='leased', lease_id=?, worker_id=?, lease_expires=? WHERE id=?",
             {t.lease_id, worker_id, t_now + policy_.lease_seconds, t.task_id});
@@ -234,8 +247,8 @@ void JobStore::refresh_job_state_locked(const std::string& job_id) {
   if (rows.empty()) return;
   std::string state = SqliteDb::as_text(rows[0][0]);
   if (state != "queued" && state != "learning" && state != "rendering") return;
-  auto learn = db_.query("SELECT state FROM tasks WHERE job_id=? AND kind='learn'", {job_id});
-  bool learning_pending = !learn.empty() && SqliteDb::as_text(learn[0][0]) != "done";
+  const bool learning_pending =
+      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind IN ('learn','learn_part') AND state!='done' LIMIT 1", {job_id}).empty();
   bool any_leased = !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND state IN ('leased','done') LIMIT 1", {job_id}).empty();
   std::string next = learning_pending ? (any_leased ? "learning" : "queued") : (any_leased ? "rendering" : "queued");
   if (!learning_pending && !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='tile' AND state='done' LIMIT 1", {job_id}).empty())
@@ -262,11 +275,12 @@ int JobStore::heartbeat(const std::string& task_id, const std::string& worker_id
 JobStore::Completion JobStore::complete(
     const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& result,
     double seconds, int64_t samples,
-    const std::function<std::string(const std::string&, const json&, const PixelRect&, const std::string&)>& validate) {
+    const std::function<std::string(const std::string&, const json&, const PixelRect&, const PathRange&, const std::string&)>& validate) {
   Completion c;
   std::string kind, job_id, state, stored;
   json request;
   PixelRect rect;
+  PathRange paths;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     auto rows = db_.query("SELECT t.state, t.lease_id, t.result, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, j.state "
@@ -278,6 +292,7 @@ JobStore::Completion JobStore::complete(
     kind = SqliteDb::as_text(r[3]);
     job_id = SqliteDb::as_text(r[4]);
     rect = {int(SqliteDb::as_int(r[5])), int(SqliteDb::as_int(r[6])), int(SqliteDb::as_int(r[7])), int(SqliteDb::as_int(r[8]))};
+    if (kind == "learn_part") paths = {uint64_t(SqliteDb::as_int(r[5])), uint64_t(SqliteDb::as_int(r[7]))};
     request = json::parse(SqliteDb::as_text(r[9]));
     if (SqliteDb::as_text(r[10]) == "canceled") return {410, "job canceled", ""};
     if (state == "done") {
@@ -289,7 +304,7 @@ JobStore::Completion JobStore::complete(
     (void)lease_id;  // a late result from an expired lease is still a correct, deterministic result
   }
   // Validation reads files: outside the lock.
-  std::string why = validate(kind, request, rect, result);
+  std::string why = validate(kind, request, rect, paths, result);
   if (!why.empty()) return {422, why, ""};
   std::lock_guard<std::mutex> lock(mutex_);
   auto again = db_.query("SELECT state, result FROM tasks WHERE id=?", {task_id});
@@ -300,11 +315,20 @@ JobStore::Completion JobStore::complete(
   try {
     db_.query("UPDATE tasks SET state='done', result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=?",
               {result, worker_id, seconds, samples, task_id});
-    if (kind == "learn") {
-      db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {result, seconds, job_id});
+    if (kind == "learn_part") {
+      // The last part done releases the merge.
+      if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='learn_part' AND state!='done'",
+                                     {job_id})[0][0]) == 0)
+        db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn' AND state='blocked'", {job_id});
+    } else if (kind == "learn") {
+      // Learning's cost is the compute time of its parts and the merge (the parts ran side by side).
+      const double learn_seconds =
+          seconds + SqliteDb::as_real(db_.query("SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND kind='learn_part'",
+                                                {job_id})[0][0]);
+      db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {result, learn_seconds, job_id});
       auto key = db_.query("SELECT grid_key FROM jobs WHERE id=?", {job_id});
       db_.query("INSERT OR REPLACE INTO grid_cache(key, digest, learn_seconds) VALUES(?,?,?)",
-                {SqliteDb::as_text(key[0][0]), result, seconds});
+                {SqliteDb::as_text(key[0][0]), result, learn_seconds});
       db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND state='blocked'", {job_id});
     } else {
       auto left = db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='tile' AND state!='done'", {job_id});

@@ -22,12 +22,20 @@ struct LeasePolicy {
   double lease_seconds = 60;
   int max_task_failures = 3;     // different workers
   int max_worker_failures = 3;   // per job, before the worker is kept away from it
+  int learn_parts = 8;           // learning of a frame is split into this many tasks (any split gives the same grid)
+};
+
+// The learning paths [begin, end) of a learn_part task.
+struct PathRange {
+  uint64_t begin = 0, end = 0;
 };
 
 struct LeasedTask {
   std::string task_id, lease_id, kind, job_id, grid_digest;
   PixelRect rect;
   nlohmann::json job;  // the JobRequest
+  PathRange paths;                 // learn_part tasks
+  std::vector<std::string> parts;  // learn (merge) tasks: the digests of the finished parts, in path order
 };
 
 struct TileRecord {
@@ -57,11 +65,11 @@ class JobStore {
     std::string message;
     std::string job_ready_to_assemble;  // set when this completion finished the last tile
   };
-  // validate(kind, job request json, rect, result digest) returns an empty string or the reason to refuse.
+  // validate(kind, job request json, rect, path range, result digest) returns an empty string or the reason to refuse.
   Completion complete(const std::string& task_id, const std::string& worker_id, const std::string& lease_id,
                       const std::string& result, double seconds, int64_t samples,
                       const std::function<std::string(const std::string&, const nlohmann::json&, const PixelRect&,
-                                                      const std::string&)>& validate);
+                                                      const PathRange&, const std::string&)>& validate);
   int fail(const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& message);
 
   std::vector<TileRecord> finished_tiles(const std::string& job_id);

@@ -52,6 +52,10 @@ int main(int argc, char** argv) {
   serve->add_option("--local-workers", local_workers, "Start N worker processes on this machine")->capture_default_str();
   serve->add_option("--worker-threads", worker_threads, "Threads per local worker (0 = cores / N)")->capture_default_str();
   serve->add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")->capture_default_str()->check(CLI::Range(1.0, 86400.0));
+  serve->add_option("--learn-parts", cfg.lease.learn_parts,
+                    "Split each frame's learning into this many tasks, learned by any workers at once (the grid is the same for any split)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   serve->add_option("--admin-token", cfg.admin_token, "Admin token (default: DIR/admin.token, created on first start)");
   serve->add_option("--worker-token", cfg.worker_token, "Worker token (default: DIR/worker.token)");
   serve->add_option("--max-asset-bytes", cfg.max_asset_bytes, "Largest accepted upload")->capture_default_str();

@@ -198,7 +198,24 @@ class Worker {
       auto t0 = std::chrono::steady_clock::now();
       std::vector<uint8_t> result;
       int64_t samples = 0;
-      if (kind == "learn") {
+      if (kind == "learn_part") {
+        const auto& range = task.at("paths");
+        const uint64_t begin = range.at("begin").get<uint64_t>(), end = range.at("end").get<uint64_t>();
+        result = frame.learn_part(begin, end, threads_, report);
+        samples = int64_t(end - begin);
+      } else if (kind == "learn" && task.contains("parts")) {
+        // The merge: add the parts (fetched, content-addressed) and build the blob.
+        std::vector<std::vector<uint8_t>> parts;
+        std::vector<std::string> names;
+        for (const auto& d : task.at("parts")) {
+          const std::string digest = d.get<std::string>();
+          parts.push_back(read_file_bytes(fetch(digest)));
+          names.push_back("learning part " + digest);
+        }
+        frame.merge_learn_parts(parts, names);
+        result = frame.light.blob;
+        samples = 0;
+      } else if (kind == "learn") {
         frame.learn(threads_, report);
         result = frame.light.blob;
         samples = int64_t(frame.params.learn_paths);

@@ -1,5 +1,7 @@
 #include "common/farm/frame.h"
 
+#include "common/lightgrid/learn_part_blob.h"
+
 #include <stdexcept>
 
 #include "common/render/camera_choice.h"
@@ -38,6 +40,24 @@ GridProvenance LoadedFrame::expected_provenance() const {
 void LoadedFrame::learn(int threads, const std::function<void(size_t, size_t)>& progress) {
   light = AdaptiveLight::learn(*scene, camera, params.width, params.height, *env, *classic, env_digest,
                                params.learn_settings(), threads, progress);
+}
+
+std::vector<uint8_t> LoadedFrame::learn_part(uint64_t path_begin, uint64_t path_end, int threads,
+                                             const std::function<void(size_t, size_t)>& progress) const {
+  const LearnSettings ls = params.learn_settings();
+  const EnvTiles tiles(*env, ls.tiles_u, ls.tiles_v);
+  return serialize_learn_part(
+      learn_partial(*scene, camera, params.width, params.height, *env, *classic, tiles, ls, path_begin, path_end, threads, progress),
+      expected_provenance());
+}
+
+void LoadedFrame::merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names) {
+  const GridProvenance expected = expected_provenance();
+  std::vector<LearnPartial> parsed;
+  for (size_t i = 0; i < parts.size(); ++i)
+    parsed.push_back(parse_learn_part(parts[i], expected, i < names.size() ? names[i] : "part " + std::to_string(i)));
+  light = AdaptiveLight::finish(::envgrid::merge_learn_parts(std::move(parsed), expected), params.learn_settings(), expected,
+                                *env, camera);
 }
 
 void LoadedFrame::use_blob(std::vector<uint8_t> blob, const std::string& name) {

@@ -29,6 +29,11 @@ struct LoadedFrame {
   bool adaptive() const { return params.sampler == "adaptive"; }
   GridProvenance expected_provenance() const;
   void learn(int threads, const std::function<void(size_t, size_t)>& progress = {});
+  // The farm's split learning: one part of the paths, serialised (proto/learn_part.md) ...
+  std::vector<uint8_t> learn_part(uint64_t path_begin, uint64_t path_end, int threads,
+                                  const std::function<void(size_t, size_t)>& progress = {}) const;
+  // ... and all parts merged into this frame's grid (bit-identical to learn()); throws naming a bad part.
+  void merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names);
   // Refuses (std::runtime_error) a blob that does not match this frame.
   void use_blob(std::vector<uint8_t> blob, const std::string& name);
   RenderJob job() const;  // needs learn() or use_blob() first when adaptive

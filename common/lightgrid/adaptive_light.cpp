@@ -33,12 +33,18 @@ AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int
                                    const EnvironmentMap& env, const ClassicEnvSampler& classic,
                                    const std::string& env_digest, const LearnSettings& ls, int threads,
                                    const std::function<void(size_t, size_t)>& progress) {
+  const EnvTiles tiles(env, ls.tiles_u, ls.tiles_v);
+  return finish(learn_partial(scene, camera, width, height, env, classic, tiles, ls, 0, ls.paths, threads, progress),
+                ls, make_provenance(ls, env, width, height, scene.digest, env_digest, camera), env, camera);
+}
+
+AdaptiveLight AdaptiveLight::finish(const LearnPartial& all, const LearnSettings& ls, const GridProvenance& provenance,
+                                    const EnvironmentMap& env, const Camera& camera) {
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
-  a.grid = std::make_unique<LightGrid>(
-      learn_light_grid(scene, camera, width, height, env, classic, *a.tiles, ls, threads, &a.stats, progress));
+  a.grid = std::make_unique<LightGrid>(finish_learning(all, *a.tiles, ls, &a.stats));
   a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
-  a.provenance = make_provenance(ls, env, width, height, scene.digest, env_digest, camera);
+  a.provenance = provenance;
   a.blob = serialize_grid_blob(*a.grid, a.provenance);
   a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
   return a;

@@ -28,6 +28,9 @@ struct AdaptiveLight {
                              const ClassicEnvSampler& classic, const std::string& env_digest,
                              const LearnSettings& settings, int threads,
                              const std::function<void(size_t, size_t)>& progress = {});
+  // The grid from learning sums over all of the frame's paths (one pass, or merged farm parts).
+  static AdaptiveLight finish(const LearnPartial& all, const LearnSettings& settings, const GridProvenance& provenance,
+                              const EnvironmentMap& env, const Camera& camera);
   // Refuses (std::runtime_error) a blob that is malformed or was learned for something else.
   static AdaptiveLight from_blob(std::vector<uint8_t> blob, const GridProvenance& expected, const EnvironmentMap& env,
                                  const Camera& camera, const std::string& name);

@@ -6,39 +6,13 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "common/util/byte_fields.h"
 #include "common/util/sha256.h"
 
 namespace envgrid {
 namespace {
 
 constexpr char kMagic[8] = {'E', 'N', 'V', 'G', 'R', 'I', 'D', 'B'};
-
-// Little-endian writers/readers at fixed offsets (x86 and ARM are little-endian; memcpy keeps it portable
-// across alignment).
-template <class T>
-void put(std::vector<uint8_t>& b, size_t off, T v) {
-  std::memcpy(b.data() + off, &v, sizeof v);
-}
-template <class T>
-T get(const std::vector<uint8_t>& b, size_t off) {
-  T v;
-  std::memcpy(&v, b.data() + off, sizeof v);
-  return v;
-}
-
-void put_digest(std::vector<uint8_t>& b, size_t off, const std::string& hex) {
-  if (hex.size() != 64) throw std::invalid_argument("digest '" + hex + "' is not 64 hex characters");
-  for (int i = 0; i < 32; ++i) b[off + i] = uint8_t(std::stoi(hex.substr(2 * i, 2), nullptr, 16));
-}
-std::string get_digest(const std::vector<uint8_t>& b, size_t off) {
-  static const char* d = "0123456789abcdef";
-  std::string s;
-  for (int i = 0; i < 32; ++i) {
-    s += d[b[off + i] >> 4];
-    s += d[b[off + i] & 15];
-  }
-  return s;
-}
 
 // Header offsets (see proto/lightgrid_blob.md).
 enum : size_t {
@@ -60,37 +34,54 @@ std::string camera_digest(const Camera& c, int width, int height) {
   return sha256_hex(text, std::strlen(text));
 }
 
+namespace {
+
+// The header's provenance fields (everything but the payload's size and digest).
+void write_provenance(std::vector<uint8_t>& b, const GridProvenance& p) {
+  std::memcpy(b.data() + kOffMagic, kMagic, 8);
+  put_field<uint32_t>(b, kOffVersion, kGridBlobVersion);
+  put_field<uint32_t>(b, kOffHeaderBytes, uint32_t(kGridBlobHeaderBytes));
+  put_field<uint32_t>(b, kOffGridX, uint32_t(p.grid.x));
+  put_field<uint32_t>(b, kOffGridY, uint32_t(p.grid.y));
+  put_field<uint32_t>(b, kOffTilesU, uint32_t(p.tiles_u));
+  put_field<uint32_t>(b, kOffTilesV, uint32_t(p.tiles_v));
+  put_field<uint32_t>(b, kOffEnvW, uint32_t(p.env_width));
+  put_field<uint32_t>(b, kOffEnvH, uint32_t(p.env_height));
+  put_field<uint32_t>(b, kOffImageW, uint32_t(p.image_width));
+  put_field<uint32_t>(b, kOffImageH, uint32_t(p.image_height));
+  put_field<uint64_t>(b, kOffPaths, p.learn_paths);
+  put_field<uint32_t>(b, kOffDepth, uint32_t(p.learn_max_depth));
+  put_field<uint32_t>(b, kOffContribution, uint32_t(p.contribution));
+  put_field<uint64_t>(b, kOffSeed, p.learn_seed);
+  put_field<double>(b, kOffClassicFraction, p.classic_fraction);
+  put_field<double>(b, kOffMix, p.defensive_mix);
+  put_field<double>(b, kOffNeighbourWeight, p.neighbour_weight);
+  put_field<double>(b, kOffPoolHits, p.pool_full_below_hits);
+  put_field<double>(b, kOffRotation, p.env_rotation_degrees);
+  put_digest_field(b, kOffSceneDigest, p.scene_digest);
+  put_digest_field(b, kOffEnvDigest, p.env_digest);
+  put_digest_field(b, kOffCameraDigest, p.camera_digest);
+}
+
+}  // namespace
+
+std::string provenance_digest(const GridProvenance& p) {
+  std::vector<uint8_t> b(kGridBlobHeaderBytes, 0);
+  write_provenance(b, p);
+  return sha256_hex(b.data(), b.size());
+}
+
 std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProvenance& p) {
   const size_t cells = size_t(grid.grid().cells()), tiles = size_t(grid.tiles());
   const size_t payload = cells * tiles * 4 + cells;
   std::vector<uint8_t> b(kGridBlobHeaderBytes + payload, 0);
-  std::memcpy(b.data() + kOffMagic, kMagic, 8);
-  put<uint32_t>(b, kOffVersion, kGridBlobVersion);
-  put<uint32_t>(b, kOffHeaderBytes, uint32_t(kGridBlobHeaderBytes));
-  put<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
-  put<uint32_t>(b, kOffGridY, uint32_t(grid.grid().y));
-  put<uint32_t>(b, kOffTilesU, uint32_t(p.tiles_u));
-  put<uint32_t>(b, kOffTilesV, uint32_t(p.tiles_v));
-  put<uint32_t>(b, kOffEnvW, uint32_t(p.env_width));
-  put<uint32_t>(b, kOffEnvH, uint32_t(p.env_height));
-  put<uint32_t>(b, kOffImageW, uint32_t(p.image_width));
-  put<uint32_t>(b, kOffImageH, uint32_t(p.image_height));
-  put<uint64_t>(b, kOffPaths, p.learn_paths);
-  put<uint32_t>(b, kOffDepth, uint32_t(p.learn_max_depth));
-  put<uint32_t>(b, kOffContribution, uint32_t(p.contribution));
-  put<uint64_t>(b, kOffSeed, p.learn_seed);
-  put<double>(b, kOffClassicFraction, p.classic_fraction);
-  put<double>(b, kOffMix, p.defensive_mix);
-  put<double>(b, kOffNeighbourWeight, p.neighbour_weight);
-  put<double>(b, kOffPoolHits, p.pool_full_below_hits);
-  put<double>(b, kOffRotation, p.env_rotation_degrees);
-  put_digest(b, kOffSceneDigest, p.scene_digest);
-  put_digest(b, kOffEnvDigest, p.env_digest);
-  put_digest(b, kOffCameraDigest, p.camera_digest);
-  put<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
+  write_provenance(b, p);
+  put_field<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
+  put_field<uint32_t>(b, kOffGridY, uint32_t(grid.grid().y));
+  put_field<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
   std::memcpy(b.data() + kGridBlobHeaderBytes, grid.cdf().data(), cells * tiles * 4);
   std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4, grid.learned().data(), cells);
-  put_digest(b, kOffPayloadDigest, sha256_hex(b.data() + kGridBlobHeaderBytes, payload));
+  put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kGridBlobHeaderBytes, payload));
   return b;
 }
 
@@ -99,42 +90,42 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   if (b.size() < kGridBlobHeaderBytes)
     fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " + std::to_string(kGridBlobHeaderBytes) + ")");
   if (std::memcmp(b.data(), kMagic, 8) != 0) fail("bad magic (not an envgrid light-grid blob)");
-  const uint32_t version = get<uint32_t>(b, kOffVersion);
+  const uint32_t version = get_field<uint32_t>(b, kOffVersion);
   if (version != kGridBlobVersion)
     fail("format version " + std::to_string(version) + " is not supported (this build reads " + std::to_string(kGridBlobVersion) + ")");
-  if (get<uint32_t>(b, kOffHeaderBytes) != kGridBlobHeaderBytes) fail("unexpected header size");
+  if (get_field<uint32_t>(b, kOffHeaderBytes) != kGridBlobHeaderBytes) fail("unexpected header size");
   GridProvenance p;
-  p.grid = {int(get<uint32_t>(b, kOffGridX)), int(get<uint32_t>(b, kOffGridY))};
-  p.tiles_u = int(get<uint32_t>(b, kOffTilesU));
-  p.tiles_v = int(get<uint32_t>(b, kOffTilesV));
+  p.grid = {int(get_field<uint32_t>(b, kOffGridX)), int(get_field<uint32_t>(b, kOffGridY))};
+  p.tiles_u = int(get_field<uint32_t>(b, kOffTilesU));
+  p.tiles_v = int(get_field<uint32_t>(b, kOffTilesV));
   if (p.grid.x <= 0 || p.grid.y <= 0 || p.grid.x > 4096 || p.grid.y > 4096 || p.tiles_u <= 0 || p.tiles_v <= 0 ||
       p.tiles_u > 4096 || p.tiles_v > 4096)
     fail("grid or tile counts out of range");
   const uint64_t cells = uint64_t(p.grid.cells()), tiles = uint64_t(p.tiles_u) * uint64_t(p.tiles_v);
   const uint64_t payload = cells * tiles * 4 + cells;
-  if (get<uint64_t>(b, kOffPayloadBytes) != payload) fail("payload size does not match the grid and tile counts");
+  if (get_field<uint64_t>(b, kOffPayloadBytes) != payload) fail("payload size does not match the grid and tile counts");
   if (b.size() != kGridBlobHeaderBytes + payload)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " + std::to_string(kGridBlobHeaderBytes + payload));
-  if (sha256_hex(b.data() + kGridBlobHeaderBytes, payload) != get_digest(b, kOffPayloadDigest))
+  if (sha256_hex(b.data() + kGridBlobHeaderBytes, payload) != get_digest_field(b, kOffPayloadDigest))
     fail("payload checksum mismatch (corrupted)");
-  p.env_width = int(get<uint32_t>(b, kOffEnvW));
-  p.env_height = int(get<uint32_t>(b, kOffEnvH));
-  p.image_width = int(get<uint32_t>(b, kOffImageW));
-  p.image_height = int(get<uint32_t>(b, kOffImageH));
-  p.learn_paths = get<uint64_t>(b, kOffPaths);
-  p.learn_max_depth = int(get<uint32_t>(b, kOffDepth));
-  uint32_t contribution = get<uint32_t>(b, kOffContribution);
+  p.env_width = int(get_field<uint32_t>(b, kOffEnvW));
+  p.env_height = int(get_field<uint32_t>(b, kOffEnvH));
+  p.image_width = int(get_field<uint32_t>(b, kOffImageW));
+  p.image_height = int(get_field<uint32_t>(b, kOffImageH));
+  p.learn_paths = get_field<uint64_t>(b, kOffPaths);
+  p.learn_max_depth = int(get_field<uint32_t>(b, kOffDepth));
+  uint32_t contribution = get_field<uint32_t>(b, kOffContribution);
   if (contribution > 2) fail("unknown contribution mode " + std::to_string(contribution));
   p.contribution = LearnContribution(contribution);
-  p.learn_seed = get<uint64_t>(b, kOffSeed);
-  p.classic_fraction = get<double>(b, kOffClassicFraction);
-  p.defensive_mix = get<double>(b, kOffMix);
-  p.neighbour_weight = get<double>(b, kOffNeighbourWeight);
-  p.pool_full_below_hits = get<double>(b, kOffPoolHits);
-  p.env_rotation_degrees = get<double>(b, kOffRotation);
-  p.scene_digest = get_digest(b, kOffSceneDigest);
-  p.env_digest = get_digest(b, kOffEnvDigest);
-  p.camera_digest = get_digest(b, kOffCameraDigest);
+  p.learn_seed = get_field<uint64_t>(b, kOffSeed);
+  p.classic_fraction = get_field<double>(b, kOffClassicFraction);
+  p.defensive_mix = get_field<double>(b, kOffMix);
+  p.neighbour_weight = get_field<double>(b, kOffNeighbourWeight);
+  p.pool_full_below_hits = get_field<double>(b, kOffPoolHits);
+  p.env_rotation_degrees = get_field<double>(b, kOffRotation);
+  p.scene_digest = get_digest_field(b, kOffSceneDigest);
+  p.env_digest = get_digest_field(b, kOffEnvDigest);
+  p.camera_digest = get_digest_field(b, kOffCameraDigest);
   std::vector<uint32_t> cdf(cells * tiles);
   std::memcpy(cdf.data(), b.data() + kGridBlobHeaderBytes, cells * tiles * 4);
   std::vector<uint8_t> learned(b.begin() + kGridBlobHeaderBytes + cells * tiles * 4, b.end());

@@ -31,6 +31,10 @@ struct GridProvenance {
 // SHA-256 of the camera's placement, field of view and the image size, as canonical text.
 std::string camera_digest(const Camera& camera, int width, int height);
 
+// SHA-256 of the provenance as the blob header writes it: names "what this was learned for" in one value
+// (a learning part carries it, so that parts of different frames are never added together).
+std::string provenance_digest(const GridProvenance& provenance);
+
 std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProvenance& provenance);
 // Throws std::runtime_error naming the problem (bad magic, version, truncation, checksum, inconsistent sizes).
 LightGrid parse_grid_blob(const std::vector<uint8_t>& bytes, GridProvenance* provenance, const std::string& name = "blob");

@@ -160,10 +160,9 @@ std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, con
   return out;
 }
 
-LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
-                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
-                           LearnStats* stats, const std::function<void(size_t, size_t)>& progress) {
-  auto start = std::chrono::steady_clock::now();
+namespace {
+
+void check_settings(const LearnSettings& s, const EnvTiles& tiles) {
   if (s.grid.x <= 0 || s.grid.y <= 0 || s.grid.x > 4096 || s.grid.y > 4096)
     throw std::invalid_argument("grid: " + std::to_string(s.grid.x) + "x" + std::to_string(s.grid.y) + " is out of range");
   if (size_t(s.grid.cells()) * size_t(tiles.count()) > (size_t(1) << 28))
@@ -176,6 +175,32 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
     throw std::invalid_argument("neighbour weight must be in [0, 1], got " + std::to_string(s.neighbour_weight));
   if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1))
     throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
+}
+
+}  // namespace
+
+void LearnPartial::add(const LearnPartial& o) {
+  if (o.values.size() != values.size() || o.hits.size() != hits.size())
+    throw std::invalid_argument("learning parts of different grid or tile counts cannot be added");
+  // Exact: every part's values were capped against the whole learning run, so no sum can wrap.
+  for (size_t i = 0; i < values.size(); ++i) values[i] += o.values[i];
+  for (size_t i = 0; i < hits.size(); ++i) hits[i] += o.hits[i];
+  vertices += o.vertices;
+  shadow_rays += o.shadow_rays;
+  rays += o.rays;
+  saturated += o.saturated;
+  seconds += o.seconds;
+}
+
+LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
+                           uint64_t path_begin, uint64_t path_end, int threads,
+                           const std::function<void(size_t, size_t)>& progress) {
+  auto start = std::chrono::steady_clock::now();
+  check_settings(s, tiles);
+  if (path_begin > path_end || path_end > s.paths)
+    throw std::invalid_argument("learning paths [" + std::to_string(path_begin) + ", " + std::to_string(path_end) +
+                                ") are not inside the " + std::to_string(s.paths) + " paths of the frame");
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
   const CellMapper mapper(camera, s.grid);
 
@@ -189,52 +214,77 @@ LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, 
   Accumulator acc;
   acc.values.assign(cells * T, 0);
   acc.hits.assign(cells, 0);
+  // The cap depends on the whole run's paths, not this part's, so that parts add up without overflow.
   const double max_samples = std::max(1.0, double(s.paths) * double(s.max_depth + 1));
   acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
   const double inv_energy = energy > 0 ? 1.0 / energy : 0.0;
 
   threads = resolve_threads(threads);
   constexpr uint64_t kChunk = 2048;
-  const uint64_t chunks = (s.paths + kChunk - 1) / kChunk;
+  const uint64_t count = path_end - path_begin, chunks = (count + kChunk - 1) / kChunk;
   std::vector<PathCounters> per_thread(static_cast<size_t>(threads));
   parallel_for(
       size_t(chunks), threads,
       [&](size_t c, int thread) {
-        const uint64_t end = std::min(s.paths, (c + 1) * kChunk);
-        for (uint64_t p = c * kChunk; p < end; ++p)
+        const uint64_t end = std::min(path_end, path_begin + (c + 1) * kChunk);
+        for (uint64_t p = path_begin + c * kChunk; p < end; ++p)
           learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, p, acc,
                      per_thread[size_t(thread)]);
       },
       progress);
-  PathCounters total;
+  LearnPartial out;
+  out.path_begin = path_begin;
+  out.path_end = path_end;
   for (const auto& m : per_thread) {
-    total.vertices += m.vertices;
-    total.shadow += m.shadow;
-    total.rays += m.rays;
+    out.vertices += m.vertices;
+    out.shadow_rays += m.shadow;
+    out.rays += m.rays;
   }
+  out.saturated = acc.saturated.load();
+  out.values = std::move(acc.values);
+  out.hits = std::move(acc.hits);
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
 
+LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const LearnSettings& s, LearnStats* stats) {
+  auto start = std::chrono::steady_clock::now();
+  check_settings(s, tiles);
+  const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
+  if (all.values.size() != cells * T || all.hits.size() != cells)
+    throw std::invalid_argument("learned sums do not match the grid and tile counts");
+  if (all.path_begin != 0 || all.path_end != s.paths)
+    throw std::invalid_argument("learned sums cover paths [" + std::to_string(all.path_begin) + ", " +
+                                std::to_string(all.path_end) + "), not the frame's " + std::to_string(s.paths));
   std::vector<double> weights(cells * T);
-  for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(acc.values[i]);
+  for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(all.values[i]);
   std::vector<double> fallback(T);
   for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
-  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pool_neighbour_cells(weights, acc.hits, s.grid, int(T), s.neighbour_weight,
+  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pool_neighbour_cells(weights, all.hits, s.grid, int(T), s.neighbour_weight,
                                                                                 s.pool_full_below_hits),
                                            fallback, s.defensive_mix);
   if (stats) {
-    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    stats->vertices = total.vertices;
-    stats->shadow_rays = total.shadow;
-    stats->rays = total.rays;
-    stats->saturated = acc.saturated.load();
+    stats->seconds = all.seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stats->vertices = all.vertices;
+    stats->shadow_rays = all.shadow_rays;
+    stats->rays = all.rays;
+    stats->saturated = all.saturated;
     stats->learned_cells = 0;
     for (uint8_t l : grid.learned()) stats->learned_cells += l;
     std::vector<uint64_t> h;
-    for (uint64_t x : acc.hits)
+    for (uint64_t x : all.hits)
       if (x) h.push_back(x);
     std::sort(h.begin(), h.end());
     stats->median_hits = h.empty() ? 0 : h[h.size() / 2];
   }
   return grid;
+}
+
+LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
+                           LearnStats* stats, const std::function<void(size_t, size_t)>& progress) {
+  return finish_learning(learn_partial(scene, camera, width, height, env, classic, tiles, s, 0, s.paths, threads, progress),
+                         tiles, s, stats);
 }
 
 }  // namespace envgrid

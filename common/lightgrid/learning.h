@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "common/env/classic_env_sampler.h"
 #include "common/lightgrid/light_grid.h"
@@ -56,6 +57,26 @@ constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
 // learned nothing are left empty, so they keep the classic fallback. weights: cells x tiles.
 std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
                                          GridSize grid, int tiles, double weight, double full_below_hits);
+
+// Learning's integer sums over the paths [path_begin, path_end) of the settings' `paths`. Parts add up
+// exactly (integers, each capped against the whole run), so a frame learned as any number of parts, on
+// any number of farm workers, gets the same grid bits as one pass.
+struct LearnPartial {
+  uint64_t path_begin = 0, path_end = 0;
+  std::vector<uint64_t> values;  // cells x tiles, fixed point
+  std::vector<uint64_t> hits;    // cells: learning samples that added something
+  uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
+  double seconds = 0;            // compute time of the part(s)
+  void add(const LearnPartial& other);  // sizes must match; ranges are the caller's to check
+};
+
+LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,
+                           uint64_t path_begin, uint64_t path_end, int threads,
+                           const std::function<void(size_t, size_t)>& progress = {});
+// The summed parts of all paths [0, settings.paths) -> neighbour pooling, defensive mix, quantised CDFs.
+LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const LearnSettings& settings,
+                          LearnStats* stats = nullptr);
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,

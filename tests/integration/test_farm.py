@@ -179,6 +179,12 @@ class FarmTest(unittest.TestCase):
         self.assert_identical(os.path.join(farm.root, "farm2.exr"), out)
         learned = sum(open(log).read().count('task=%s-learn' % j) for _, log in farm.workers for j in (job_id, job2))
         self.assertGreaterEqual(learned, 1)
+        # Learning ran as the server's 8 parts (any worker) and one merge, and the image above is still
+        # bit-identical to the one-pass local render.
+        logs = "".join(open(log).read() for _, log in farm.workers)
+        parts = set(re.findall(r"task=(%s-learn-part-\d+)" % re.escape(job_id), logs))
+        self.assertEqual(len(parts), 8, sorted(parts))
+        self.assertIn("task=%s-learn " % job_id, logs)
         self.assertEqual(sum(open(log).read().count("%s-learn" % job2) for _, log in farm.workers), 0)
         _, metrics = farm.http.call("GET", "/metrics")
         self.assertIn(b"envgrid_grid_cache_hits_total 1", metrics)

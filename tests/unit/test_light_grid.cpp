@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "common/lightgrid/adaptive_light.h"
+#include "common/lightgrid/learn_part_blob.h"
 #include "common/sampling/rng.h"
 #include "common/scene/demo_scene.h"
 #include "common/util/sha256.h"
@@ -317,6 +318,64 @@ TEST(AdaptiveSampler, LearnedGridIsBitIdenticalForOneAndTwoThreads) {
   EXPECT_EQ(0, std::memcmp(a.blob.data(), b.blob.data(), a.blob.size()));
   EXPECT_EQ(a.blob_digest, b.blob_digest);
   EXPECT_GT(a.stats.learned_cells, 10);
+}
+
+// The farm's split learning: parts of the paths, learned with different thread counts, serialised, parsed
+// and merged in any order give the one-pass grid's bytes; a missing, doubled, foreign or corrupted part is
+// refused by name.
+TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
+  RoomFixture f("learn_parts");
+  const auto ls = f.settings(30000, 3);
+  const Camera& cam = f.scene->cameras[0];
+  const int W = 32, H = 24;
+  auto one = AdaptiveLight::learn(*f.scene, cam, W, H, *f.env, *f.classic, f.env_digest, ls, 2);
+  const GridProvenance prov = make_provenance(ls, *f.env, W, H, f.scene->digest, f.env_digest, cam);
+  const EnvTiles tiles(*f.env, ls.tiles_u, ls.tiles_v);
+  const uint64_t cuts[] = {0, 7001, 20000, 30000};
+  std::vector<std::vector<uint8_t>> bytes;
+  for (int k = 2; k >= 0; --k)  // merged in reverse order
+    bytes.push_back(serialize_learn_part(
+        learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + k % 2), prov));
+  auto parse_all = [&](const std::vector<std::vector<uint8_t>>& b) {
+    std::vector<LearnPartial> parts;
+    for (size_t i = 0; i < b.size(); ++i) parts.push_back(parse_learn_part(b[i], prov, "part" + std::to_string(i)));
+    return parts;
+  };
+  auto merged = AdaptiveLight::finish(merge_learn_parts(parse_all(bytes), prov), ls, prov, *f.env, cam);
+  ASSERT_EQ(merged.blob.size(), one.blob.size());
+  EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size()));
+  EXPECT_EQ(merged.stats.shadow_rays, one.stats.shadow_rays);
+  EXPECT_GT(one.stats.learned_cells, 10);
+  // Sparse: far smaller than the dense sums (cells x tiles x 8 bytes).
+  EXPECT_LT(bytes[0].size(), size_t(ls.grid.cells()) * 512 * 8 / 4);
+
+  auto refused = [&](const std::vector<std::vector<uint8_t>>& b, const std::string& expected_words) {
+    try {
+      merge_learn_parts(parse_all(b), prov);
+      ADD_FAILURE() << "accepted; expected an error with '" << expected_words << "'";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected_words), std::string::npos) << e.what();
+    }
+  };
+  // bytes[0] = paths [20000, 30000), bytes[1] = [7001, 20000), bytes[2] = [0, 7001).
+  refused({bytes[0], bytes[2]}, "paths [7001, 20000) are missing");
+  refused({bytes[2], bytes[1]}, "paths [20000, 30000) are missing");
+  refused({bytes[0], bytes[1], bytes[2], bytes[1]}, "learned twice");
+  auto corrupted = bytes[1];
+  corrupted.back() ^= 1;
+  refused({bytes[0], corrupted, bytes[2]}, "checksum");
+  auto truncated = bytes[1];
+  truncated.resize(truncated.size() - 5);
+  refused({bytes[0], truncated, bytes[2]}, "truncated");
+  auto magic = bytes[1];
+  magic[0] = 'X';
+  refused({bytes[0], magic, bytes[2]}, "bad magic");
+  LearnSettings other = ls;
+  other.seed = 99;
+  const auto foreign = serialize_learn_part(
+      learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, 7001, 20000, 2),
+      make_provenance(other, *f.env, W, H, f.scene->digest, f.env_digest, cam));
+  refused({bytes[0], foreign, bytes[2]}, "learned for another frame");
 }
 
 // The fuzzer's seed must be a blob this build accepts, or fuzzing starts from the version check and never

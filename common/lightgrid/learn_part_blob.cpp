@@ -1,0 +1,156 @@
+#include "common/lightgrid/learn_part_blob.h"
+
+#include <algorithm>
+#include <cstring>
+#include <stdexcept>
+
+#include "common/util/byte_fields.h"
+#include "common/util/sha256.h"
+
+namespace envgrid {
+namespace {
+
+constexpr char kMagic[8] = {'E', 'N', 'V', 'G', 'L', 'R', 'N', 'P'};
+
+// Header offsets (proto/learn_part.md).
+enum : size_t {
+  kOffMagic = 0, kOffVersion = 8, kOffHeaderBytes = 12, kOffCells = 16, kOffTiles = 20, kOffTotalPaths = 24,
+  kOffBegin = 32, kOffEnd = 40, kOffVertices = 48, kOffShadow = 56, kOffRays = 64, kOffSaturated = 72,
+  kOffHitEntries = 80, kOffValueEntries = 88, kOffSeconds = 96, kOffProvenance = 104, kOffPayloadDigest = 136
+};
+constexpr size_t kEntryBytes = 12;  // u32 index, u64 value
+
+void put_entries(std::vector<uint8_t>& b, size_t& off, const std::vector<uint64_t>& v) {
+  for (size_t i = 0; i < v.size(); ++i)
+    if (v[i]) {
+      put_field<uint32_t>(b, off, uint32_t(i));
+      put_field<uint64_t>(b, off + 4, v[i]);
+      off += kEntryBytes;
+    }
+}
+
+uint64_t nonzero(const std::vector<uint64_t>& v) {
+  return uint64_t(std::count_if(v.begin(), v.end(), [](uint64_t x) { return x != 0; }));
+}
+
+}  // namespace
+
+std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridProvenance& p) {
+  const uint64_t hit_entries = nonzero(part.hits), value_entries = nonzero(part.values);
+  std::vector<uint8_t> b(kLearnPartHeaderBytes + size_t(hit_entries + value_entries) * kEntryBytes, 0);
+  std::memcpy(b.data() + kOffMagic, kMagic, 8);
+  put_field<uint32_t>(b, kOffVersion, kLearnPartVersion);
+  put_field<uint32_t>(b, kOffHeaderBytes, uint32_t(kLearnPartHeaderBytes));
+  put_field<uint32_t>(b, kOffCells, uint32_t(part.hits.size()));
+  put_field<uint32_t>(b, kOffTiles, uint32_t(part.hits.empty() ? 0 : part.values.size() / part.hits.size()));
+  put_field<uint64_t>(b, kOffTotalPaths, p.learn_paths);
+  put_field<uint64_t>(b, kOffBegin, part.path_begin);
+  put_field<uint64_t>(b, kOffEnd, part.path_end);
+  put_field<uint64_t>(b, kOffVertices, part.vertices);
+  put_field<uint64_t>(b, kOffShadow, part.shadow_rays);
+  put_field<uint64_t>(b, kOffRays, part.rays);
+  put_field<uint64_t>(b, kOffSaturated, part.saturated);
+  put_field<uint64_t>(b, kOffHitEntries, hit_entries);
+  put_field<uint64_t>(b, kOffValueEntries, value_entries);
+  put_field<double>(b, kOffSeconds, part.seconds);
+  put_digest_field(b, kOffProvenance, provenance_digest(p));
+  size_t off = kLearnPartHeaderBytes;
+  put_entries(b, off, part.hits);
+  put_entries(b, off, part.values);
+  put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes));
+  return b;
+}
+
+LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& b, const std::string& name) {
+  auto fail = [&](const std::string& why) { throw std::runtime_error(name + ": learning part refused: " + why); };
+  if (b.size() < kLearnPartHeaderBytes)
+    fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " + std::to_string(kLearnPartHeaderBytes) + ")");
+  if (std::memcmp(b.data(), kMagic, 8) != 0) fail("bad magic (not an envgrid learning part)");
+  if (get_field<uint32_t>(b, kOffVersion) != kLearnPartVersion)
+    fail("format version " + std::to_string(get_field<uint32_t>(b, kOffVersion)) + " is not supported (this build reads " +
+         std::to_string(kLearnPartVersion) + ")");
+  if (get_field<uint32_t>(b, kOffHeaderBytes) != kLearnPartHeaderBytes) fail("unexpected header size");
+  LearnPartInfo info;
+  info.cells = get_field<uint32_t>(b, kOffCells);
+  info.tiles = get_field<uint32_t>(b, kOffTiles);
+  if (info.cells == 0 || info.tiles == 0 || uint64_t(info.cells) * info.tiles > (uint64_t(1) << 28))
+    fail("grid or tile counts out of range");
+  const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries), value_entries = get_field<uint64_t>(b, kOffValueEntries);
+  if (hit_entries > info.cells || value_entries > uint64_t(info.cells) * info.tiles ||
+      b.size() != kLearnPartHeaderBytes + (hit_entries + value_entries) * kEntryBytes)
+    fail("truncated or padded: " + std::to_string(b.size()) + " bytes for " + std::to_string(hit_entries) + " + " +
+         std::to_string(value_entries) + " entries");
+  if (sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes) != get_digest_field(b, kOffPayloadDigest))
+    fail("payload checksum mismatch (corrupted)");
+  info.total_paths = get_field<uint64_t>(b, kOffTotalPaths);
+  info.path_begin = get_field<uint64_t>(b, kOffBegin);
+  info.path_end = get_field<uint64_t>(b, kOffEnd);
+  if (info.path_begin >= info.path_end || info.path_end > info.total_paths)
+    fail("path range [" + std::to_string(info.path_begin) + ", " + std::to_string(info.path_end) + ") is not a part of " +
+         std::to_string(info.total_paths) + " learning paths");
+  info.provenance_digest = get_digest_field(b, kOffProvenance);
+  return info;
+}
+
+LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenance& expected, const std::string& name) {
+  auto fail = [&](const std::string& why) { throw std::runtime_error(name + ": learning part refused: " + why); };
+  const LearnPartInfo info = inspect_learn_part(b, name);
+  if (info.provenance_digest != provenance_digest(expected))
+    fail("learned for another frame (scene, map, camera, image size or learning parameters differ)");
+  const uint64_t cells = uint64_t(expected.grid.cells()), tiles = uint64_t(expected.tiles_u) * uint64_t(expected.tiles_v);
+  if (info.cells != cells || info.tiles != tiles || info.total_paths != expected.learn_paths)
+    fail("grid, tile or path counts differ from the frame's");
+  const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries), value_entries = get_field<uint64_t>(b, kOffValueEntries);
+  LearnPartial part;
+  part.path_begin = info.path_begin;
+  part.path_end = info.path_end;
+  part.vertices = get_field<uint64_t>(b, kOffVertices);
+  part.shadow_rays = get_field<uint64_t>(b, kOffShadow);
+  part.rays = get_field<uint64_t>(b, kOffRays);
+  part.saturated = get_field<uint64_t>(b, kOffSaturated);
+  part.seconds = get_field<double>(b, kOffSeconds);
+  if (!(part.seconds >= 0 && part.seconds < 1e9)) fail("seconds out of range");
+  part.hits.assign(size_t(cells), 0);
+  part.values.assign(size_t(cells * tiles), 0);
+  size_t off = kLearnPartHeaderBytes;
+  auto read_entries = [&](std::vector<uint64_t>& into, uint64_t n, const char* what) {
+    int64_t last = -1;
+    for (uint64_t i = 0; i < n; ++i, off += kEntryBytes) {
+      const uint32_t index = get_field<uint32_t>(b, off);
+      const uint64_t value = get_field<uint64_t>(b, off + 4);
+      if (int64_t(index) <= last || index >= into.size() || value == 0)
+        fail(std::string(what) + " entry " + std::to_string(i) + " (index " + std::to_string(index) +
+             ") is out of range, out of order or zero");
+      into[index] = value;
+      last = index;
+    }
+  };
+  read_entries(part.hits, hit_entries, "hit");
+  read_entries(part.values, value_entries, "value");
+  return part;
+}
+
+LearnPartial merge_learn_parts(std::vector<LearnPartial> parts, const GridProvenance& expected) {
+  if (parts.empty()) throw std::runtime_error("no learning parts to merge");
+  std::sort(parts.begin(), parts.end(), [](const LearnPartial& a, const LearnPartial& b) { return a.path_begin < b.path_begin; });
+  uint64_t covered = 0;
+  for (const auto& p : parts) {
+    if (p.path_begin != covered)
+      throw std::runtime_error("learning parts do not cover the frame's paths once: " +
+                               std::string(p.path_begin > covered ? "paths [" + std::to_string(covered) + ", " +
+                                                                        std::to_string(p.path_begin) + ") are missing"
+                                                                  : "paths from " + std::to_string(p.path_begin) +
+                                                                        " are learned twice"));
+    covered = p.path_end;
+  }
+  if (covered != expected.learn_paths)
+    throw std::runtime_error("learning parts do not cover the frame's paths once: paths [" + std::to_string(covered) + ", " +
+                             std::to_string(expected.learn_paths) + ") are missing");
+  LearnPartial all = std::move(parts[0]);
+  for (size_t i = 1; i < parts.size(); ++i) all.add(parts[i]);
+  all.path_begin = 0;
+  all.path_end = covered;
+  return all;
+}
+
+}  // namespace envgrid

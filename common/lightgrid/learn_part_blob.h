@@ -1,0 +1,37 @@
+// One part of a frame's learning, as the farm moves it (format: proto/learn_part.md): the integer sums of
+// LearnPartial for a range of the frame's learning paths, stored sparsely (most cells and tiles learn
+// nothing), with the digest of the provenance it was learned for. A merge adds the parts of all paths and
+// finishes the grid: the same bits as one pass.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/lightgrid/grid_blob.h"
+#include "common/lightgrid/learning.h"
+
+namespace envgrid {
+
+constexpr uint32_t kLearnPartVersion = 1;
+constexpr size_t kLearnPartHeaderBytes = 192;
+
+std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridProvenance& provenance);
+
+// What a part's header says, checked for consistency (magic, version, sizes, checksum) but not against a
+// frame: what the server can check without loading the scene and map.
+struct LearnPartInfo {
+  uint32_t cells = 0, tiles = 0;
+  uint64_t total_paths = 0, path_begin = 0, path_end = 0;
+  std::string provenance_digest;
+};
+LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& bytes, const std::string& name);
+
+// Throws std::runtime_error naming `name` and the problem (bad magic or version, truncation, an entry out
+// of range or out of order, another frame's provenance, a path range outside the frame's).
+LearnPartial parse_learn_part(const std::vector<uint8_t>& bytes, const GridProvenance& expected, const std::string& name);
+
+// Adds parts that together cover the frame's paths [0, expected.learn_paths) exactly once, in any order;
+// throws naming the gap or overlap otherwise.
+LearnPartial merge_learn_parts(std::vector<LearnPartial> parts, const GridProvenance& expected);
+
+}  // namespace envgrid
