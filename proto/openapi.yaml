@@ -808,6 +808,9 @@ components:
         - finished_at
         - tiles_total
         - tiles_done
+        - learn_parts_total
+        - learn_parts_done
+        - learn_progress
         - samples_per_second
         - eta_seconds
         - learn_seconds
@@ -838,6 +841,19 @@ components:
         tiles_done:
           type: integer
           minimum: 0
+        learn_parts_total:
+          type: integer
+          minimum: 0
+          description: learn_part tasks of this job (0 when the grid came from the cache or the sampler is classic).
+        learn_parts_done:
+          type: integer
+          minimum: 0
+        learn_progress:
+          type: number
+          minimum: 0
+          maximum: 1
+          nullable: true
+          description: Finished parts plus the progress running parts last reported, over learn_parts_total; null without learning.
         samples_per_second:
           type: number
           minimum: 0

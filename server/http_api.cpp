@@ -428,7 +428,7 @@ void Server::Impl::routes() {
                  {"grid_digest", t->grid_digest.empty() ? json(nullptr) : json(t->grid_digest)}};
     if (t->kind == "tile") task["rect"] = {{"x0", t->rect.x0}, {"y0", t->rect.y0}, {"x1", t->rect.x1}, {"y1", t->rect.y1}};
     if (t->kind == "learn_part") task["paths"] = {{"begin", t->paths.begin}, {"end", t->paths.end}};
-    if (t->kind == "learn") task["parts"] = t->parts;
+    if (t->kind == "learn" && !t->parts.empty()) task["parts"] = t->parts;  // none: a job created before split learning
     reply_json(res, 200, task);
   });
   http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))", [this](const httplib::Request& req, httplib::Response& res) {

@@ -133,6 +133,13 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   double samples = SqliteDb::as_real(tiles[0][2]);
   j["tiles_total"] = total;
   j["tiles_done"] = done;
+  // Learning's progress: its parts (finished, and the fractions that running parts reported).
+  auto learn = db_.query("SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN 1 ELSE progress END), 0) "
+                         "FROM tasks WHERE job_id=? AND kind='learn_part'", {id});
+  const int64_t parts = SqliteDb::as_int(learn[0][0]);
+  j["learn_parts_total"] = parts;
+  j["learn_parts_done"] = SqliteDb::as_int(learn[0][1]);
+  j["learn_progress"] = parts > 0 ? json(SqliteDb::as_real(learn[0][2]) / double(parts)) : json(nullptr);
   double started = SqliteDb::as_real(r[8]);
   double end = SqliteDb::is_null(r[9]) ? now_seconds() : SqliteDb::as_real(r[9]);
   double wall = started > 0 ? std::max(1e-3, end - started) : 0;

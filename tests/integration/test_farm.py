@@ -172,6 +172,7 @@ class FarmTest(unittest.TestCase):
         status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
         self.assertEqual(job["state"], "completed")
         self.assertEqual(job["tiles_done"], job["tiles_total"])
+        self.assertEqual((job["learn_parts_done"], job["learn_parts_total"], job["learn_progress"]), (8, 8, 1.0))
         self.assertFalse(job["grid"]["cache_hit"])
         # The same learning inputs again: the stored blob is reused, no second learning task runs.
         job2, text = self.submit(farm, os.path.join(farm.root, "farm2.exr"))
