@@ -53,10 +53,7 @@ std::vector<uint8_t> LoadedFrame::learn_part(uint64_t path_begin, uint64_t path_
 
 void LoadedFrame::merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names) {
   const GridProvenance expected = expected_provenance();
-  std::vector<LearnPartial> parsed;
-  for (size_t i = 0; i < parts.size(); ++i)
-    parsed.push_back(parse_learn_part(parts[i], expected, i < names.size() ? names[i] : "part " + std::to_string(i)));
-  light = AdaptiveLight::finish(::envgrid::merge_learn_parts(std::move(parsed), expected), params.learn_settings(), expected,
+  light = AdaptiveLight::finish(::envgrid::merge_learn_parts(parts, names, expected), params.learn_settings(), expected,
                                 *env, camera);
 }
 

@@ -130,24 +130,29 @@ LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenanc
   return part;
 }
 
-LearnPartial merge_learn_parts(std::vector<LearnPartial> parts, const GridProvenance& expected) {
+LearnPartial merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
+                               const GridProvenance& expected) {
   if (parts.empty()) throw std::runtime_error("no learning parts to merge");
-  std::sort(parts.begin(), parts.end(), [](const LearnPartial& a, const LearnPartial& b) { return a.path_begin < b.path_begin; });
+  LearnPartial all;
+  std::vector<std::pair<uint64_t, uint64_t>> ranges;
+  for (size_t i = 0; i < parts.size(); ++i) {
+    LearnPartial part = parse_learn_part(parts[i], expected, i < names.size() ? names[i] : "part " + std::to_string(i));
+    ranges.push_back({part.path_begin, part.path_end});
+    if (i == 0) all = std::move(part);
+    else all.add(part);
+  }
+  std::sort(ranges.begin(), ranges.end());
   uint64_t covered = 0;
-  for (const auto& p : parts) {
-    if (p.path_begin != covered)
+  for (const auto& [begin, end] : ranges) {
+    if (begin != covered)
       throw std::runtime_error("learning parts do not cover the frame's paths once: " +
-                               std::string(p.path_begin > covered ? "paths [" + std::to_string(covered) + ", " +
-                                                                        std::to_string(p.path_begin) + ") are missing"
-                                                                  : "paths from " + std::to_string(p.path_begin) +
-                                                                        " are learned twice"));
-    covered = p.path_end;
+                               (begin > covered ? "paths [" + std::to_string(covered) + ", " + std::to_string(begin) + ") are missing"
+                                                : "paths from " + std::to_string(begin) + " are learned twice"));
+    covered = end;
   }
   if (covered != expected.learn_paths)
     throw std::runtime_error("learning parts do not cover the frame's paths once: paths [" + std::to_string(covered) + ", " +
                              std::to_string(expected.learn_paths) + ") are missing");
-  LearnPartial all = std::move(parts[0]);
-  for (size_t i = 1; i < parts.size(); ++i) all.add(parts[i]);
   all.path_begin = 0;
   all.path_end = covered;
   return all;

@@ -30,8 +30,10 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& bytes, const std::s
 // of range or out of order, another frame's provenance, a path range outside the frame's).
 LearnPartial parse_learn_part(const std::vector<uint8_t>& bytes, const GridProvenance& expected, const std::string& name);
 
-// Adds parts that together cover the frame's paths [0, expected.learn_paths) exactly once, in any order;
-// throws naming the gap or overlap otherwise.
-LearnPartial merge_learn_parts(std::vector<LearnPartial> parts, const GridProvenance& expected);
+// Parses and adds serialised parts that together cover the frame's paths [0, expected.learn_paths)
+// exactly once, in any order, one at a time (one dense copy in memory whatever the number of parts);
+// throws naming the bad part, or the gap or overlap.
+LearnPartial merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
+                               const GridProvenance& expected);
 
 }  // namespace envgrid

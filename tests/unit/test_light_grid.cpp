@@ -336,12 +336,7 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
   for (int k = 2; k >= 0; --k)  // merged in reverse order
     bytes.push_back(serialize_learn_part(
         learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + k % 2), prov));
-  auto parse_all = [&](const std::vector<std::vector<uint8_t>>& b) {
-    std::vector<LearnPartial> parts;
-    for (size_t i = 0; i < b.size(); ++i) parts.push_back(parse_learn_part(b[i], prov, "part" + std::to_string(i)));
-    return parts;
-  };
-  auto merged = AdaptiveLight::finish(merge_learn_parts(parse_all(bytes), prov), ls, prov, *f.env, cam);
+  auto merged = AdaptiveLight::finish(merge_learn_parts(bytes, {}, prov), ls, prov, *f.env, cam);
   ASSERT_EQ(merged.blob.size(), one.blob.size());
   EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size()));
   EXPECT_EQ(merged.stats.shadow_rays, one.stats.shadow_rays);
@@ -351,7 +346,7 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
 
   auto refused = [&](const std::vector<std::vector<uint8_t>>& b, const std::string& expected_words) {
     try {
-      merge_learn_parts(parse_all(b), prov);
+      merge_learn_parts(b, {}, prov);
       ADD_FAILURE() << "accepted; expected an error with '" << expected_words << "'";
     } catch (const std::runtime_error& e) {
       EXPECT_NE(std::string(e.what()).find(expected_words), std::string::npos) << e.what();
