@@ -16,7 +16,7 @@ if [ ! -f "$(clang++ -print-file-name=libclang_rt.fuzzer-x86_64.a)" ] &&
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq "libclang-rt-$major-dev"
 fi
 seconds=${1:-60}; shift || true
-targets=${*:-grid_blob tile_result job_request gltf}
+targets=${*:-grid_blob tile_result job_request gltf learn_part}
 cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ -DENVGRID_FUZZ=ON >/dev/null
 ninja -C build-fuzz $(for t in $targets; do echo fuzz-$t; done)
 for t in $targets; do

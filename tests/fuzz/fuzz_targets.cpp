@@ -1,5 +1,5 @@
 // libFuzzer targets for every parser of untrusted bytes. One binary per target, chosen at compile time
-// (ENVGRID_FUZZ_TARGET): grid_blob, tile_result, job_request, gltf.
+// (ENVGRID_FUZZ_TARGET): grid_blob, tile_result, job_request, gltf, learn_part.
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -12,6 +12,7 @@
 #include "common/farm/frame_params.h"
 #include "common/farm/tile_result.h"
 #include "common/lightgrid/grid_blob.h"
+#include "common/lightgrid/learn_part_blob.h"
 #include "common/scene/gltf_loader.h"
 #include "common/util/log.h"
 
@@ -62,6 +63,19 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     opts.confine_to_folder = true;
     opts.max_data_uri_bytes = 1 << 20;
     load_gltf_scene(path, nullptr, opts);
+  } catch (const std::runtime_error&) {
+  }
+#elif ENVGRID_FUZZ_TARGET == 5
+  // What the server checks of an uploaded part, then the worker's merge against the frame the seeds
+  // (tests/fuzz/make_seeds.py) were learned for, so that mutations get past the provenance check.
+  static const GridProvenance frame = [] {
+    GridProvenance p;
+    parse_grid_blob(read_file_bytes(ENVGRID_SOURCE_DIR "/tests/fuzz/corpus/grid_blob/valid.blob"), &p);
+    return p;
+  }();
+  try {
+    inspect_learn_part(bytes, "part");
+    merge_learn_parts({bytes}, {"part"}, frame);
   } catch (const std::runtime_error&) {
   }
 #endif

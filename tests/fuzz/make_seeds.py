@@ -27,6 +27,20 @@ struct.pack_into("<Q", h, 192, len(payload))
 h[200:232] = hashlib.sha256(payload).digest()
 put("grid_blob", "valid.blob", bytes(h) + payload)
 
+# Learning part (proto/learn_part.md) of the frame that blob was learned for: paths [0, 50) of 100. Its
+# provenance digest is that of the blob header with the payload fields zeroed; the fuzz target expects it.
+prov = bytearray(h)
+prov[192:232] = bytes(40)
+part_payload = struct.pack("<IQ", 0, 5) + struct.pack("<IQIQ", 0, 123, 1, 456)
+lp = bytearray(192)
+lp[0:8] = b"ENVGLRNP"
+struct.pack_into("<4I", lp, 8, 1, 192, 1, 2)
+struct.pack_into("<9Q", lp, 24, 100, 0, 50, 7, 6, 13, 0, 1, 2)
+struct.pack_into("<d", lp, 96, 0.125)
+lp[104:136] = hashlib.sha256(bytes(prov)).digest()
+lp[136:168] = hashlib.sha256(part_payload).digest()
+put("learn_part", "valid.part", bytes(lp) + part_payload)
+
 # Tile result (proto/tile_result.md): a 2x1 rectangle of a 4x4 frame.
 t = bytearray(64)
 t[0:8] = b"ENVGTILE"

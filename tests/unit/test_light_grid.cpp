@@ -384,6 +384,17 @@ TEST(GridBlob, FuzzSeedIsAValidBlobOfTheCurrentFormat) {
   EXPECT_EQ(p.neighbour_weight, 0.25);
 }
 
+// Likewise the learning-part seed: a valid part of the frame the blob seed was learned for.
+TEST(Learning, FuzzSeedIsAValidPartOfTheBlobSeedsFrame) {
+  const std::string dir = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/";
+  GridProvenance frame;
+  parse_grid_blob(read_file_bytes(dir + "grid_blob/valid.blob"), &frame);
+  LearnPartial part = parse_learn_part(read_file_bytes(dir + "learn_part/valid.part"), frame, "seed");
+  EXPECT_EQ(part.path_end, 50u);
+  EXPECT_EQ(part.hits[0], 5u);
+  EXPECT_EQ(part.values[1], 456u);
+}
+
 TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
   RoomFixture f("blob_roundtrip");
   auto ls = f.settings(30000, 2);
