@@ -1,5 +1,6 @@
 #include "server/submit.h"
 
+#include <algorithm>
 #include <unistd.h>
 
 #include <cstdio>
@@ -109,13 +110,20 @@ int run_submit(const SubmitOptions& o) {
     std::printf("job %s submitted (grid cache %s)\n", id.c_str(), job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
     std::fflush(stdout);
     if (o.no_wait) return 0;
-    ProgressBar bar("job " + id, o.render.quiet ? ProgressBar::Mode::silent
-                                                : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log);
+    const auto mode = o.render.quiet ? ProgressBar::Mode::silent
+                                     : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log;
+    // Learning first (its parts, in thousandths), then the tiles.
+    ProgressBar learn_bar("learning " + id, mode), bar("job " + id, mode);
     for (;;) {
       auto s = http.with_retries([&] { return http.get("/v1/jobs/" + id); });
       if (s.status != 200) throw std::runtime_error("job " + id + ": status request failed (" + std::to_string(s.status) + ")");
       job = json::parse(s.body);
       std::string state = job["state"];
+      if (job.value("learn_parts_total", int64_t(0)) > 0 && job["learn_progress"].is_number()) {
+        const double f = std::clamp(job["learn_progress"].get<double>(), 0.0, 1.0);
+        learn_bar.update(size_t(f * 1000), 1000);
+        if (job.value("learn_parts_done", int64_t(0)) == job["learn_parts_total"].get<int64_t>()) learn_bar.finish();
+      }
       bar.update(size_t(job["tiles_done"].get<int64_t>()), size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
       if (state == "completed") break;
       if (state == "failed" || state == "canceled") {
