@@ -1,9 +1,8 @@
 #include "common/farm/frame.h"
 
-#include "common/lightgrid/learn_part_blob.h"
-
 #include <stdexcept>
 
+#include "common/lightgrid/learn_part_blob.h"
 #include "common/render/camera_choice.h"
 #include "common/util/sha256.h"
 
