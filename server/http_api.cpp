@@ -178,6 +178,7 @@ struct Server::Impl {
               {"fov", f.fov}, {"width", f.width}, {"height", f.height}, {"max_depth", f.max_depth}, {"seed", f.seed},
               {"rotation", f.env_rotation}, {"tiles", {f.tiles_u, f.tiles_v}}, {"grid", {f.grid_x, f.grid_y}},
               {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}},
+              {"gi", f.gi}, {"lc_sample_size", f.lc_sample_size},
               {"blob_format", kGridBlobVersion}, {"neighbour_weight", LearnSettings{}.neighbour_weight},
               {"pool_full_below_hits", LearnSettings{}.pool_full_below_hits}};
     std::string s = k.dump();
@@ -213,7 +214,7 @@ struct Server::Impl {
         parse_grid_blob(bytes, &p, "result " + digest);
         if (p.grid.x != r.frame.grid_x || p.grid.y != r.frame.grid_y || p.tiles_u != r.frame.tiles_u ||
             p.tiles_v != r.frame.tiles_v || p.image_width != r.frame.width || p.image_height != r.frame.height ||
-            p.learn_max_depth != r.frame.max_depth)
+            p.learn_max_depth != r.frame.max_depth || gi_name(p.gi) != r.frame.gi)
           return "light-grid blob " + digest + " was learned for other parameters (grid, tiles, image size or max depth)";
       }
     } catch (const std::exception& e) {

@@ -61,7 +61,8 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
   const double t = now_seconds();
   std::string cached;
   double cached_learn = 0;
-  bool adaptive = r.frame.sampler == "adaptive";
+  // The prepass (learning, and the light cache) runs for the adaptive sampler or gi = lightcache.
+  bool adaptive = r.frame.sampler == "adaptive" || r.frame.gi == "lightcache";
   if (adaptive) {
     auto rows = db_.query("SELECT digest, learn_seconds FROM grid_cache WHERE key=?", {grid_key});
     if (!rows.empty()) {

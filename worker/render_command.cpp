@@ -58,8 +58,13 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("--tiles", o.tiles, "Environment tiles UxV: U across the azimuth (map columns), V in elevation (rows)")
       ->capture_default_str();
   cmd.add_option("--grid", o.grid, "Light grid cells XxY: X in azimuth around the camera, Y in polar angle")->capture_default_str();
-  cmd.add_option("--learn-paths", o.learn_paths,
-                 "Learning camera paths (default 1e6)")->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+  cmd.add_option("--gi", o.gi, "Secondary GI: brute (path tracing) or lightcache (the prepass's cache answers bounces after the first)")
+      ->capture_default_str()->check(CLI::IsMember({"brute", "lightcache"}));
+  cmd.add_option("--lc-sample-size", o.lc_sample_size,
+                 "Light-cache cell size as a fraction of the image width at the point's distance")
+      ->capture_default_str()->check(CLI::Range(1e-4, 1.0))->check(kFinite);
+  cmd.add_option("--learn-paths,--lc-paths", o.learn_paths,
+                 "Prepass camera paths: learning and light cache (default 1e6)")->check(CLI::Range(int64_t(1), int64_t(1) << 40));
   cmd.add_option("--learn-contribution", o.learn_contribution, "What a learning sample adds: radiance, cosine or bsdf")
       ->capture_default_str()->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));
   cmd.add_option("--learn-classic-fraction", o.learn_classic_fraction,
@@ -96,6 +101,8 @@ FrameParams frame_params_from(const RenderOptions& o) {
   f.env_rotation = o.env_rotation;
   f.env_intensity = o.env_intensity;
   f.bucket = o.bucket;
+  f.gi = o.gi;
+  f.lc_sample_size = o.lc_sample_size;
   return f;
 }
 
@@ -110,7 +117,7 @@ int run_render(const RenderOptions& o) {
                         {"env_size", std::to_string(frame.env->width()) + "x" + std::to_string(frame.env->height())},
                         {"seconds", std::to_string(load_seconds)}});
     const auto mode = o.quiet ? ProgressBar::Mode::silent : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log;
-    if (frame.adaptive()) {
+    if (frame.needs_prepass()) {
       if (!o.load_grid.empty()) {
         frame.use_blob(read_file_bytes(o.load_grid), o.load_grid);
         log_info("loaded light grid", {{"file", o.load_grid}, {"sha256", frame.light.blob_digest}});
@@ -125,6 +132,14 @@ int run_render(const RenderOptions& o) {
                   {"median_lit_samples_per_cell", std::to_string(st.median_hits)},
                   {"shadow_rays", std::to_string(st.shadow_rays)}, {"saturated", std::to_string(st.saturated)},
                   {"grid_bytes", std::to_string(frame.light.grid->memory_bytes())}});
+        if (frame.light.cache) {
+          const LightCache& c = *frame.light.cache;
+          log_info("light cache", {{"cells", std::to_string(c.entries().size())},
+                                   {"records", std::to_string(c.sums().records)},
+                                   {"saturated", std::to_string(c.sums().saturated)},
+                                   {"memory_bytes", std::to_string(c.memory_bytes())},
+                                   {"blob_bytes", std::to_string(frame.light.blob.size())}});
+        }
         if (!o.save_grid.empty()) {
           write_file_bytes(o.save_grid, frame.light.blob);
           std::printf("light grid: %s (%zu bytes, sha256 %s)\n", o.save_grid.c_str(), frame.light.blob.size(),

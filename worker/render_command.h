@@ -18,6 +18,8 @@ struct RenderOptions {
   int64_t learn_paths = -1;                        // -1: the documented default (see README)
   std::string learn_contribution = "bsdf";
   float learn_classic_fraction = 0.5f, learn_mix = 0.2f;
+  std::string gi = "brute";
+  double lc_sample_size = 0.02;
   std::string save_grid, load_grid;
   std::string look_from, look_at;
   bool half = false, quiet = false;

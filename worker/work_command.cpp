@@ -220,9 +220,9 @@ class Worker {
         result = frame.light.blob;
         samples = int64_t(frame.params.learn_paths);
       } else {
-        if (frame.adaptive()) {
+        if (frame.needs_prepass()) {
           std::string grid = task["grid_digest"].is_string() ? task["grid_digest"].get<std::string>() : "";
-          if (grid.empty()) throw std::runtime_error("tile task of an adaptive job names no light-grid blob");
+          if (grid.empty()) throw std::runtime_error("tile task of an adaptive or light-cache job names no light-grid blob");
           if (frame.light.blob_digest != grid) frame.use_blob(read_file_bytes(fetch(grid)), "blob " + grid);
         }
         PixelRect rect{task["rect"]["x0"], task["rect"]["y0"], task["rect"]["x1"], task["rect"]["y1"]};

@@ -53,7 +53,7 @@ std::vector<uint8_t> LoadedFrame::learn_part(uint64_t path_begin, uint64_t path_
 void LoadedFrame::merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names) {
   const GridProvenance expected = expected_provenance();
   light = AdaptiveLight::finish(::envgrid::merge_learn_parts(parts, names, expected), params.learn_settings(), expected,
-                                *env, camera);
+                                *scene, *env, camera, params.width, params.height);
 }
 
 void LoadedFrame::use_blob(std::vector<uint8_t> blob, const std::string& name) {
@@ -69,6 +69,8 @@ RenderJob LoadedFrame::job() const {
   j.sampler = adaptive() ? SamplerKind::adaptive : SamplerKind::classic;
   j.adaptive = light.sampler.get();
   if (adaptive() && !j.adaptive) throw std::logic_error("adaptive frame without a light grid");
+  j.path.cache = light.cache.get();
+  if (lightcache() && !j.path.cache) throw std::logic_error("gi = lightcache frame without a light cache");
   j.width = params.width;
   j.height = params.height;
   j.spp = params.spp;
@@ -87,8 +89,13 @@ ImageMetadata LoadedFrame::metadata(double render_seconds) const {
                      {"sceneDigest", scene->digest},
                      {"envDigest", env_digest},
                      {"envRotation", std::to_string(params.env_rotation)},
-                     {"envIntensity", std::to_string(params.env_intensity)}};
-  if (adaptive()) {
+                     {"envIntensity", std::to_string(params.env_intensity)},
+                     {"gi", params.gi}};
+  if (lightcache()) {
+    m.push_back({"lcSampleSize", std::to_string(params.lc_sample_size)});
+    m.push_back({"lcCells", std::to_string(light.cache ? light.cache->entries().size() : 0)});
+  }
+  if (needs_prepass()) {
     m.push_back({"tiles", std::to_string(params.tiles_u) + "x" + std::to_string(params.tiles_v)});
     m.push_back({"grid", std::to_string(params.grid_x) + "x" + std::to_string(params.grid_y)});
     m.push_back({"learnPaths", std::to_string(params.learn_paths)});

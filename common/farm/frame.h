@@ -27,6 +27,9 @@ struct LoadedFrame {
   static LoadedFrame load(const std::string& scene_path, const std::string& env_path, const FrameParams& params,
                           const SceneLoadOptions& options = {});
   bool adaptive() const { return params.sampler == "adaptive"; }
+  bool lightcache() const { return params.gi == "lightcache"; }
+  // The prepass (learning, and the light cache with gi = lightcache) runs for either.
+  bool needs_prepass() const { return adaptive() || lightcache(); }
   GridProvenance expected_provenance() const;
   void learn(int threads, const std::function<void(size_t, size_t)>& progress = {});
   // The farm's split learning: one part of the paths, serialised (proto/learn_part.md) ...
@@ -36,7 +39,7 @@ struct LoadedFrame {
   void merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names);
   // Refuses (std::runtime_error) a blob that does not match this frame.
   void use_blob(std::vector<uint8_t> blob, const std::string& name);
-  RenderJob job() const;  // needs learn() or use_blob() first when adaptive
+  RenderJob job() const;  // needs learn() or use_blob() first when needs_prepass()
   // Metadata for the EXR (spp, seed, sampler, digests, grid...).
   ImageMetadata metadata(double render_seconds) const;
 };

@@ -19,6 +19,8 @@ LearnSettings FrameParams::learn_settings() const {
   ls.grid = {grid_x, grid_y};
   ls.tiles_u = tiles_u;
   ls.tiles_v = tiles_v;
+  ls.gi = parse_gi(gi);
+  ls.cache.sample_size = float(lc_sample_size);
   return ls;
 }
 
@@ -126,7 +128,8 @@ std::optional<Vec3> vec3(const json& j, const std::string& key) {
 JobRequest job_request_from_json(const json& j) {
   only_fields(j, "", {"scene", "env", "env_name", "camera", "look_from", "look_at", "fov", "width", "height", "spp",
                       "max_depth", "seed", "sampler", "tiles", "grid", "learn_paths", "learn_contribution",
-                      "learn_classic_fraction", "learn_mix", "env_rotation", "env_intensity", "bucket", "priority"});
+                      "learn_classic_fraction", "learn_mix", "env_rotation", "env_intensity", "bucket", "priority",
+                      "gi", "lc_sample_size"});
   JobRequest r;
   if (!j.contains("scene")) bad("scene", "required");
   const json& sc = j["scene"];
@@ -170,6 +173,8 @@ JobRequest job_request_from_json(const json& j) {
   f.env_rotation = float(number(j, "env_rotation", -1e6, 1e6, 0));
   f.env_intensity = float(number(j, "env_intensity", 0, 1e30, 1));
   f.bucket = integer<int>(j, "bucket", 8, 4096, 64);
+  f.gi = one_of(j, "gi", {"brute", "lightcache"}, "brute");
+  f.lc_sample_size = number(j, "lc_sample_size", 1e-4, 1, 0.02);
   r.priority = integer<int>(j, "priority", -100, 100, 0);
   return r;
 }
@@ -195,6 +200,8 @@ json to_json(const JobRequest& r) {
             {"env_rotation", f.env_rotation},
             {"env_intensity", f.env_intensity},
             {"bucket", f.bucket},
+            {"gi", f.gi},
+            {"lc_sample_size", f.lc_sample_size},
             {"priority", r.priority}};
   if (!f.camera.empty()) j["camera"] = f.camera;
   if (f.look_from) j["look_from"] = {f.look_from->x, f.look_from->y, f.look_from->z};

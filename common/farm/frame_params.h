@@ -26,6 +26,10 @@ struct FrameParams {
   double learn_classic_fraction = 0.5, learn_mix = 0.2;
   float env_rotation = 0, env_intensity = 1;
   int bucket = 64;
+  // Secondary GI: brute (path tracing everywhere) or lightcache (the prepass's cache answers the bounces
+  // after the first, LIGHTCACHE.md); learn_paths is then the prepass size of both.
+  std::string gi = "brute";
+  double lc_sample_size = 0.02;
 
   LearnSettings learn_settings() const;
 };

@@ -23,6 +23,8 @@ GridProvenance make_provenance(const LearnSettings& ls, const EnvironmentMap& en
   p.neighbour_weight = ls.neighbour_weight;
   p.pool_full_below_hits = ls.pool_full_below_hits;
   p.env_rotation_degrees = env.rotation_degrees();
+  p.gi = ls.gi;
+  p.lc_sample_size = ls.gi == GiMode::lightcache ? ls.cache.sample_size : 0.0f;
   p.scene_digest = scene_digest;
   p.env_digest = env_digest;
   p.camera_digest = camera_digest(camera, width, height);
@@ -35,17 +37,21 @@ AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int
                                    const std::function<void(size_t, size_t)>& progress) {
   const EnvTiles tiles(env, ls.tiles_u, ls.tiles_v);
   return finish(learn_partial(scene, camera, width, height, env, classic, tiles, ls, 0, ls.paths, threads, progress),
-                ls, make_provenance(ls, env, width, height, scene.digest, env_digest, camera), env, camera);
+                ls, make_provenance(ls, env, width, height, scene.digest, env_digest, camera), scene, env, camera, width,
+                height);
 }
 
 AdaptiveLight AdaptiveLight::finish(const LearnPartial& all, const LearnSettings& ls, const GridProvenance& provenance,
-                                    const EnvironmentMap& env, const Camera& camera) {
+                                    const Scene& scene, const EnvironmentMap& env, const Camera& camera, int width,
+                                    int height) {
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
   a.grid = std::make_unique<LightGrid>(finish_learning(all, *a.tiles, ls, &a.stats));
   a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
   a.provenance = provenance;
-  a.blob = serialize_grid_blob(*a.grid, a.provenance);
+  if (ls.gi == GiMode::lightcache)
+    a.cache = std::make_unique<LightCache>(finish_light_cache(all, scene, camera, width, height, env, ls));
+  a.blob = serialize_grid_blob(*a.grid, a.provenance, a.cache.get());
   a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
   return a;
 }
@@ -53,8 +59,10 @@ AdaptiveLight AdaptiveLight::finish(const LearnPartial& all, const LearnSettings
 AdaptiveLight AdaptiveLight::from_blob(std::vector<uint8_t> blob, const GridProvenance& expected,
                                        const EnvironmentMap& env, const Camera& camera, const std::string& name) {
   AdaptiveLight a;
-  a.grid = std::make_unique<LightGrid>(parse_grid_blob(blob, &a.provenance, name));
+  LightCache cache;
+  a.grid = std::make_unique<LightGrid>(parse_grid_blob(blob, &a.provenance, name, &cache));
   check_provenance(a.provenance, expected, name);
+  if (a.provenance.gi == GiMode::lightcache) a.cache = std::make_unique<LightCache>(std::move(cache));
   a.tiles = std::make_unique<EnvTiles>(env, a.provenance.tiles_u, a.provenance.tiles_v);
   a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
   a.blob_digest = sha256_hex(blob.data(), blob.size());

@@ -19,6 +19,7 @@ struct AdaptiveLight {
   std::unique_ptr<EnvTiles> tiles;
   std::unique_ptr<LightGrid> grid;
   std::unique_ptr<AdaptiveEnvSampler> sampler;
+  std::unique_ptr<LightCache> cache;  // gi = lightcache: the prepass's light cache, shipped in the same blob
   GridProvenance provenance;
   LearnStats stats;            // zero when loaded from a blob
   std::vector<uint8_t> blob;   // the serialised grid
@@ -28,9 +29,10 @@ struct AdaptiveLight {
                              const ClassicEnvSampler& classic, const std::string& env_digest,
                              const LearnSettings& settings, int threads,
                              const std::function<void(size_t, size_t)>& progress = {});
-  // The grid from learning sums over all of the frame's paths (one pass, or merged farm parts).
+  // The grid (and the light cache) from the prepass sums over all of the frame's paths (one pass, or
+  // merged farm parts).
   static AdaptiveLight finish(const LearnPartial& all, const LearnSettings& settings, const GridProvenance& provenance,
-                              const EnvironmentMap& env, const Camera& camera);
+                              const Scene& scene, const EnvironmentMap& env, const Camera& camera, int width, int height);
   // Refuses (std::runtime_error) a blob that is malformed or was learned for something else.
   static AdaptiveLight from_blob(std::vector<uint8_t> blob, const GridProvenance& expected, const EnvironmentMap& env,
                                  const Camera& camera, const std::string& name);

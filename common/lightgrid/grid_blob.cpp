@@ -20,7 +20,7 @@ enum : size_t {
   kOffTilesV = 28, kOffEnvW = 32, kOffEnvH = 36, kOffImageW = 40, kOffImageH = 44, kOffPaths = 48,
   kOffDepth = 56, kOffContribution = 60, kOffSeed = 64, kOffClassicFraction = 72, kOffMix = 80,
   kOffRotation = 88, kOffSceneDigest = 96, kOffEnvDigest = 128, kOffCameraDigest = 160, kOffPayloadBytes = 192,
-  kOffPayloadDigest = 200, kOffNeighbourWeight = 232, kOffPoolHits = 240
+  kOffPayloadDigest = 200, kOffNeighbourWeight = 232, kOffPoolHits = 240, kOffGi = 248, kOffCacheSampleSize = 252
 };
 
 }  // namespace
@@ -58,6 +58,8 @@ void write_provenance(std::vector<uint8_t>& b, const GridProvenance& p) {
   put_field<double>(b, kOffNeighbourWeight, p.neighbour_weight);
   put_field<double>(b, kOffPoolHits, p.pool_full_below_hits);
   put_field<double>(b, kOffRotation, p.env_rotation_degrees);
+  put_field<uint32_t>(b, kOffGi, uint32_t(p.gi));
+  put_field<float>(b, kOffCacheSampleSize, p.lc_sample_size);
   put_digest_field(b, kOffSceneDigest, p.scene_digest);
   put_digest_field(b, kOffEnvDigest, p.env_digest);
   put_digest_field(b, kOffCameraDigest, p.camera_digest);
@@ -71,9 +73,13 @@ std::string provenance_digest(const GridProvenance& p) {
   return sha256_hex(b.data(), b.size());
 }
 
-std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProvenance& p) {
+std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProvenance& p, const LightCache* cache) {
+  if ((p.gi == GiMode::lightcache) != (cache != nullptr))
+    throw std::invalid_argument("light-grid blob: a light cache must be given exactly when gi = lightcache");
   const size_t cells = size_t(grid.grid().cells()), tiles = size_t(grid.tiles());
-  const size_t payload = cells * tiles * 4 + cells;
+  std::vector<uint8_t> section;
+  if (cache) append_cache_section(section, *cache);
+  const size_t payload = cells * tiles * 4 + cells + section.size();
   std::vector<uint8_t> b(kGridBlobHeaderBytes + payload, 0);
   write_provenance(b, p);
   put_field<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
@@ -81,11 +87,12 @@ std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProven
   put_field<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
   std::memcpy(b.data() + kGridBlobHeaderBytes, grid.cdf().data(), cells * tiles * 4);
   std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4, grid.learned().data(), cells);
+  if (!section.empty()) std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4 + cells, section.data(), section.size());
   put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kGridBlobHeaderBytes, payload));
   return b;
 }
 
-LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, const std::string& name) {
+LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, const std::string& name, LightCache* cache) {
   auto fail = [&](const std::string& why) -> void { throw std::runtime_error(name + ": light-grid blob refused: " + why); };
   if (b.size() < kGridBlobHeaderBytes)
     fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " + std::to_string(kGridBlobHeaderBytes) + ")");
@@ -102,8 +109,13 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
       p.tiles_u > 4096 || p.tiles_v > 4096)
     fail("grid or tile counts out of range");
   const uint64_t cells = uint64_t(p.grid.cells()), tiles = uint64_t(p.tiles_u) * uint64_t(p.tiles_v);
-  const uint64_t payload = cells * tiles * 4 + cells;
-  if (get_field<uint64_t>(b, kOffPayloadBytes) != payload) fail("payload size does not match the grid and tile counts");
+  const uint64_t grid_payload = cells * tiles * 4 + cells;
+  const uint32_t gi = get_field<uint32_t>(b, kOffGi);
+  if (gi > 1) fail("unknown gi mode " + std::to_string(gi));
+  const uint64_t payload = get_field<uint64_t>(b, kOffPayloadBytes);
+  if (gi == 0 ? payload != grid_payload : payload <= grid_payload)
+    fail("payload size " + std::to_string(payload) + " does not match the grid and tile counts" +
+         (gi == 1 ? " and a light-cache section" : ""));
   if (b.size() != kGridBlobHeaderBytes + payload)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " + std::to_string(kGridBlobHeaderBytes + payload));
   if (sha256_hex(b.data() + kGridBlobHeaderBytes, payload) != get_digest_field(b, kOffPayloadDigest))
@@ -123,12 +135,23 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   p.neighbour_weight = get_field<double>(b, kOffNeighbourWeight);
   p.pool_full_below_hits = get_field<double>(b, kOffPoolHits);
   p.env_rotation_degrees = get_field<double>(b, kOffRotation);
+  p.gi = GiMode(gi);
+  p.lc_sample_size = get_field<float>(b, kOffCacheSampleSize);
   p.scene_digest = get_digest_field(b, kOffSceneDigest);
   p.env_digest = get_digest_field(b, kOffEnvDigest);
   p.camera_digest = get_digest_field(b, kOffCameraDigest);
   std::vector<uint32_t> cdf(cells * tiles);
   std::memcpy(cdf.data(), b.data() + kGridBlobHeaderBytes, cells * tiles * 4);
-  std::vector<uint8_t> learned(b.begin() + kGridBlobHeaderBytes + cells * tiles * 4, b.end());
+  std::vector<uint8_t> learned(b.begin() + kGridBlobHeaderBytes + cells * tiles * 4,
+                               b.begin() + kGridBlobHeaderBytes + grid_payload);
+  if (gi == 1) {
+    try {
+      LightCache parsed = parse_cache_section(b.data() + kGridBlobHeaderBytes + grid_payload, payload - grid_payload, name);
+      if (cache) *cache = std::move(parsed);
+    } catch (const std::exception& e) {
+      fail(e.what());
+    }
+  }
   if (out) *out = p;
   try {
     return LightGrid(p.grid, int(tiles), std::move(cdf), std::move(learned));
@@ -157,6 +180,9 @@ void check_provenance(const GridProvenance& b, const GridProvenance& e, const st
   if (b.image_width != e.image_width || b.image_height != e.image_height)
     differ("image size", num(b.image_width) + "x" + num(b.image_height), num(e.image_width) + "x" + num(e.image_height));
   if (b.learn_max_depth != e.learn_max_depth) differ("max depth", num(b.learn_max_depth), num(e.learn_max_depth));
+  if (b.gi != e.gi) differ("gi", gi_name(b.gi), gi_name(e.gi));
+  if (b.lc_sample_size != e.lc_sample_size) differ("light-cache sample size", num(b.lc_sample_size), num(e.lc_sample_size));
+  if (b.learn_paths != e.learn_paths) differ("prepass paths", num(b.learn_paths), num(e.learn_paths));
 }
 
 void write_file_bytes(const std::string& path, const std::vector<uint8_t>& bytes) {

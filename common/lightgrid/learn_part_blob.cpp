@@ -16,7 +16,7 @@ constexpr char kMagic[8] = {'E', 'N', 'V', 'G', 'L', 'R', 'N', 'P'};
 enum : size_t {
   kOffMagic = 0, kOffVersion = 8, kOffHeaderBytes = 12, kOffCells = 16, kOffTiles = 20, kOffTotalPaths = 24,
   kOffBegin = 32, kOffEnd = 40, kOffVertices = 48, kOffShadow = 56, kOffRays = 64, kOffSaturated = 72,
-  kOffHitEntries = 80, kOffValueEntries = 88, kOffSeconds = 96, kOffProvenance = 104, kOffPayloadDigest = 136
+  kOffHitEntries = 80, kOffValueEntries = 88, kOffSeconds = 96, kOffProvenance = 104, kOffPayloadDigest = 136, kOffCacheBytes = 168
 };
 constexpr size_t kEntryBytes = 12;  // u32 index, u64 value
 
@@ -37,6 +37,8 @@ uint64_t nonzero(const std::vector<uint64_t>& v) {
 
 std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridProvenance& p) {
   const uint64_t hit_entries = nonzero(part.hits), value_entries = nonzero(part.values);
+  std::vector<uint8_t> cache;
+  if (p.gi == GiMode::lightcache) append_sums_section(cache, part.cache);
   std::vector<uint8_t> b(kLearnPartHeaderBytes + size_t(hit_entries + value_entries) * kEntryBytes, 0);
   std::memcpy(b.data() + kOffMagic, kMagic, 8);
   put_field<uint32_t>(b, kOffVersion, kLearnPartVersion);
@@ -57,6 +59,8 @@ std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridPr
   size_t off = kLearnPartHeaderBytes;
   put_entries(b, off, part.hits);
   put_entries(b, off, part.values);
+  b.insert(b.end(), cache.begin(), cache.end());
+  put_field<uint64_t>(b, kOffCacheBytes, uint64_t(cache.size()));
   put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes));
   return b;
 }
@@ -76,10 +80,11 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& b, const std::strin
   if (info.cells == 0 || info.tiles == 0 || uint64_t(info.cells) * info.tiles > (uint64_t(1) << 28))
     fail("grid or tile counts out of range");
   const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries), value_entries = get_field<uint64_t>(b, kOffValueEntries);
-  if (hit_entries > info.cells || value_entries > uint64_t(info.cells) * info.tiles ||
-      b.size() != kLearnPartHeaderBytes + (hit_entries + value_entries) * kEntryBytes)
+  const uint64_t cache_bytes = get_field<uint64_t>(b, kOffCacheBytes);
+  if (hit_entries > info.cells || value_entries > uint64_t(info.cells) * info.tiles || cache_bytes > b.size() ||
+      b.size() != kLearnPartHeaderBytes + (hit_entries + value_entries) * kEntryBytes + cache_bytes)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes for " + std::to_string(hit_entries) + " + " +
-         std::to_string(value_entries) + " entries");
+         std::to_string(value_entries) + " entries and " + std::to_string(cache_bytes) + " bytes of light cache");
   if (sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes) != get_digest_field(b, kOffPayloadDigest))
     fail("payload checksum mismatch (corrupted)");
   info.total_paths = get_field<uint64_t>(b, kOffTotalPaths);
@@ -127,6 +132,17 @@ LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenanc
   };
   read_entries(part.hits, hit_entries, "hit");
   read_entries(part.values, value_entries, "value");
+  const uint64_t cache_bytes = get_field<uint64_t>(b, kOffCacheBytes);
+  if ((expected.gi == GiMode::lightcache) != (cache_bytes > 0))
+    fail(expected.gi == GiMode::lightcache ? "the frame has gi = lightcache but the part carries no light-cache sums"
+                                           : "the part carries light-cache sums but the frame has gi = brute");
+  if (cache_bytes > 0) {
+    try {
+      part.cache = parse_sums_section(b.data() + off, size_t(cache_bytes), name);
+    } catch (const std::exception& e) {
+      fail(e.what());
+    }
+  }
   return part;
 }
 

@@ -12,7 +12,7 @@
 
 namespace envgrid {
 
-constexpr uint32_t kLearnPartVersion = 1;
+constexpr uint32_t kLearnPartVersion = 2;
 constexpr size_t kLearnPartHeaderBytes = 192;
 
 std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridProvenance& provenance);

@@ -7,6 +7,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "common/lightcache/path_records.h"
 #include "common/render/path_tracer.h"
 #include "common/render/renderer.h"
 #include "common/sampling/rng.h"
@@ -57,9 +58,17 @@ struct PathCounters {
   uint64_t vertices = 0, shadow = 0, rays = 0;
 };
 
+// What one thread of the prepass writes to the light cache (nullptr when gi = brute).
+struct CacheOutput {
+  const CacheGeometry* geometry;
+  const CacheFixedPoint* fixed;
+  CacheRecordMap* map;
+};
+
 void learn_path(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                 const ClassicEnvSampler& classic, const EnvTiles& tiles, const CellMapper& cells,
-                const LearnSettings& s, double inv_energy, uint64_t path_index, Accumulator& acc, PathCounters& pc) {
+                const LearnSettings& s, double inv_energy, uint64_t path_index, Accumulator& acc, PathCounters& pc,
+                const CacheOutput* cache) {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   const uint64_t pixels = uint64_t(width) * uint64_t(height);
   const uint64_t pixel = path_index % pixels;
@@ -69,18 +78,49 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
   camera_ray(camera, width, height, float(pixel % width) + jx, float(pixel / width) + jy, origin, direction);
   Vec3 throughput(1);
   const int tile_count = tiles.count();
-  for (int bounce = 0; bounce <= s.max_depth; ++bounce) {
+  // Learning uses vertices 0..max_depth. The cache's records at vertices 0..2 each see max_depth bounces
+  // (path_records.h), so with the cache the path scatters twice more and finds light once more.
+  const bool caching = cache != nullptr && s.max_depth >= 1;
+  const int last_scatter = caching ? s.max_depth + kCachedPathVertices - 2 : s.max_depth;
+  const int last_hit = caching ? last_scatter + 1 : last_scatter;
+  PathRecords records(s.max_depth);
+  // The MIS weight of an environment hit needs the previous vertex's BSDF pdf and its NEE mixture pdf.
+  bool previous_delta = true;
+  float previous_bsdf_pdf = 0;
+  Vec3 previous_normal;
+  auto mixture_pdf = [&](Vec3 d, Vec3 normal) {
+    return s.classic_fraction * double(classic.pdf_direction(d)) +
+           (1 - s.classic_fraction) * std::max(0.0, double(dot(d, normal))) * kInvPi;
+  };
+  for (int bounce = 0; bounce <= last_hit; ++bounce) {
     RayHit hit;
     ++pc.rays;
-    if (!scene.intersect(origin, direction, kInf, hit)) return;
+    if (!scene.intersect(origin, direction, kInf, hit)) {
+      if (records.count() > 0) {
+        const float w = previous_delta ? 1.0f
+                                       : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
+        records.add_found(bounce, env.eval(direction) * w);
+      }
+      break;
+    }
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
+    if (records.count() > 0 && !is_black(sp.emission)) records.add_found(bounce, sp.emission);
+    if (bounce > last_scatter) break;
     const Vec3 wo = -direction;
     Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
     const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
     uint64_t bits = rng.next_u64();
     float pick = rng.next_float(), u1 = rng.next_float(), u2 = rng.next_float();
+    const bool learning = bounce <= s.max_depth;
+    if (caching && bounce < kCachedPathVertices && bsdf.has_non_delta() && sp.bsdf.roughness >= s.cache.roughness) {
+      uint64_t probes = 0;
+      records.open(cache->geometry->key_with_side(scene, sp.position, sp.geometric_normal, &probes),
+                   cache_albedo(sp.bsdf), bounce);
+      pc.shadow += probes;
+      pc.rays += probes;
+    }
     if (bsdf.has_non_delta()) {
-      ++pc.vertices;
+      if (learning) ++pc.vertices;
       // One sample from the mixture of the classic sampler and a cosine lobe around the shading normal.
       Vec3 d;
       bool have = false;
@@ -95,42 +135,60 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       }
       if (have) {
         const float cos_s = dot(d, sp.shading_normal);
-        const double p_mix = s.classic_fraction * double(classic.pdf_direction(d)) +
-                             (1 - s.classic_fraction) * std::max(0.0, double(cos_s)) * kInvPi;
+        const double p_mix = mixture_pdf(d, sp.shading_normal);
         int tx, ty;
         env.texel_of(d, tx, ty);
-        const double le = luminance(env.texel(tx, ty));
+        const Vec3 le_rgb = env.texel(tx, ty);
+        const double le = luminance(le_rgb);
         double g = 0;
-        switch (s.contribution) {
-          case LearnContribution::radiance: g = 1; break;
-          case LearnContribution::cosine: g = dot(d, sp.geometric_normal) > 0 ? std::max(0.0f, cos_s) : 0.0; break;
-          case LearnContribution::bsdf: g = luminance(bsdf.eval(wo, d)); break;
+        Vec3 f(0);
+        const bool want_cache = records.count() > 0;
+        if (learning || want_cache) f = bsdf.eval(wo, d);
+        if (learning) {
+          switch (s.contribution) {
+            case LearnContribution::radiance: g = 1; break;
+            case LearnContribution::cosine: g = dot(d, sp.geometric_normal) > 0 ? std::max(0.0f, cos_s) : 0.0; break;
+            case LearnContribution::bsdf: g = luminance(f); break;
+          }
         }
-        if (le > 0 && g > 0 && p_mix > 0) {
+        const bool cache_light = want_cache && !is_black(f);
+        if (le > 0 && p_mix > 0 && (g > 0 || cache_light)) {
           ++pc.shadow;
           ++pc.rays;
           if (!scene.occluded(above, d, kInf)) {
-            int cell = cells.cell_of(sp.position);
-            acc.add(size_t(cell), size_t(cell) * tile_count + tiles.tile_of_texel(tx, ty),
-                    le * g / p_mix * inv_energy * kLearnFixedPointScale);
+            if (g > 0) {
+              int cell = cells.cell_of(sp.position);
+              acc.add(size_t(cell), size_t(cell) * tile_count + tiles.tile_of_texel(tx, ty),
+                      le * g / p_mix * inv_energy * kLearnFixedPointScale);
+            }
+            if (cache_light) {
+              const float w = power_heuristic(float(p_mix), bsdf.pdf(wo, d));
+              records.add_scattered(bounce, f * le_rgb * float(w / p_mix));
+            }
           }
         }
       }
     }
     BsdfSample bs;
     float b0 = rng.next_float(), b1 = rng.next_float(), b2 = rng.next_float();
-    if (!bsdf.sample(wo, b0, b1, b2, bs)) return;
+    if (!bsdf.sample(wo, b0, b1, b2, bs)) break;
     throughput *= bs.weight;
-    if (!is_finite(throughput) || is_black(throughput)) return;
+    records.scale(bs.weight);
+    if (!is_finite(throughput) || is_black(throughput)) break;
+    previous_delta = bs.delta;
+    previous_bsdf_pdf = bs.pdf;
+    previous_normal = sp.shading_normal;
     float rr = rng.next_float();
     if (bounce + 1 > 3) {
       float survive = std::min(1.0f, max_component(throughput));
-      if (rr >= survive) return;
+      if (rr >= survive) break;
       throughput = throughput / survive;
+      records.scale(Vec3(1.0f / survive));
     }
     origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;
   }
+  if (caching) records.flush(*cache->map, *cache->fixed);
 }
 
 }  // namespace
@@ -173,6 +231,9 @@ void check_settings(const LearnSettings& s, const EnvTiles& tiles) {
                                 std::to_string(s.classic_fraction));
   if (!(s.neighbour_weight >= 0 && s.neighbour_weight <= 1))
     throw std::invalid_argument("neighbour weight must be in [0, 1], got " + std::to_string(s.neighbour_weight));
+  if (s.gi == GiMode::lightcache && !(s.cache.sample_size > 0 && s.cache.sample_size <= 1))
+    throw std::invalid_argument("light-cache sample size (--lc-sample-size) must be in (0, 1], got " +
+                                std::to_string(s.cache.sample_size));
   if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1))
     throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
 }
@@ -190,6 +251,7 @@ void LearnPartial::add(const LearnPartial& o) {
   rays += o.rays;
   saturated += o.saturated;
   seconds += o.seconds;
+  cache.add(o.cache);
 }
 
 LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
@@ -223,13 +285,21 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
   constexpr uint64_t kChunk = 2048;
   const uint64_t count = path_end - path_begin, chunks = (count + kChunk - 1) / kChunk;
   std::vector<PathCounters> per_thread(static_cast<size_t>(threads));
+  // The light cache: one record map per thread, merged by integer sums (any thread count, same bits).
+  const bool caching = s.gi == GiMode::lightcache;
+  const CacheGeometry geometry = caching ? cache_geometry(scene, camera, width, height, s) : CacheGeometry();
+  const CacheFixedPoint fixed = caching ? cache_fixed_point(scene, env, s) : CacheFixedPoint();
+  std::vector<CacheRecordMap> maps(caching ? size_t(threads) : 0);
+  std::vector<CacheOutput> outputs;
+  for (auto& m : maps) outputs.push_back({&geometry, &fixed, &m});
   parallel_for(
       size_t(chunks), threads,
       [&](size_t c, int thread) {
         const uint64_t end = std::min(path_end, path_begin + (c + 1) * kChunk);
+        const CacheOutput* out = caching ? &outputs[size_t(thread)] : nullptr;
         for (uint64_t p = path_begin + c * kChunk; p < end; ++p)
           learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, p, acc,
-                     per_thread[size_t(thread)]);
+                     per_thread[size_t(thread)], out);
       },
       progress);
   LearnPartial out;
@@ -241,6 +311,7 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
     out.rays += m.rays;
   }
   out.saturated = acc.saturated.load();
+  for (auto& m : maps) m.drain_into(out.cache);
   out.values = std::move(acc.values);
   out.hits = std::move(acc.hits);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -278,6 +349,33 @@ LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const 
     stats->median_hits = h.empty() ? 0 : h[h.size() / 2];
   }
   return grid;
+}
+
+CacheGeometry cache_geometry(const Scene& scene, const Camera& camera, int width, int height, const LearnSettings& s) {
+  return CacheGeometry(camera, width, height, s.cache.sample_size, scene.bounds);
+}
+
+CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env, const LearnSettings& s) {
+  // The frame's light scale: what the map can deliver plus pi x the brightest emitter's luminance.
+  double energy = 0;
+  for (int y = 0; y < env.height(); ++y) {
+    double row = 0;
+    for (int x = 0; x < env.width(); ++x) row += luminance(env.texel(x, y));
+    energy += row * env.texel_solid_angle(y);
+  }
+  double emitter = 0;
+  for (const Material& m : scene.materials) emitter = std::max(emitter, double(luminance(m.emissive * m.emissive_strength)));
+  double unit = energy + kPiD * emitter;
+  if (!(unit > 0) || !std::isfinite(unit)) unit = 1;
+  return CacheFixedPoint::for_frame(unit, s.paths, kCachedPathVertices);
+}
+
+LightCache finish_light_cache(const LearnPartial& all, const Scene& scene, const Camera& camera, int width, int height,
+                              const EnvironmentMap& env, const LearnSettings& s) {
+  if (all.path_begin != 0 || all.path_end != s.paths)
+    throw std::invalid_argument("light-cache sums cover paths [" + std::to_string(all.path_begin) + ", " +
+                                std::to_string(all.path_end) + "), not the frame's " + std::to_string(s.paths));
+  return LightCache(all.cache, cache_geometry(scene, camera, width, height, s), cache_fixed_point(scene, env, s), s.cache);
 }
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "common/env/classic_env_sampler.h"
+#include "common/lightcache/light_cache.h"
 #include "common/lightgrid/light_grid.h"
 #include "common/scene/scene.h"
 
@@ -30,6 +31,10 @@ struct LearnSettings {
   double pool_full_below_hits = 100;  // ... times min(1, this / the cell's lit samples): well-learned cells pool less
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
+  // With the light cache, the same paths also record the cache (the prepass): learning and the cache
+  // share every vertex and every environment sample and shadow ray (LIGHTCACHE.md §6).
+  GiMode gi = GiMode::brute;
+  LightCacheSettings cache;
 };
 
 struct LearnStats {
@@ -67,6 +72,7 @@ struct LearnPartial {
   std::vector<uint64_t> hits;    // cells: learning samples that added something
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
   double seconds = 0;            // compute time of the part(s)
+  LightCacheSums cache;          // the light-cache records of these paths (gi = lightcache), sorted by key
   void add(const LearnPartial& other);  // sizes must match; ranges are the caller's to check
 };
 
@@ -77,6 +83,13 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
 // The summed parts of all paths [0, settings.paths) -> neighbour pooling, defensive mix, quantised CDFs.
 LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const LearnSettings& settings,
                           LearnStats* stats = nullptr);
+
+// The light cache from the summed parts of all paths (gi = lightcache).
+LightCache finish_light_cache(const LearnPartial& all, const Scene& scene, const Camera& camera, int width, int height,
+                              const EnvironmentMap& env, const LearnSettings& settings);
+// The frame's cache geometry and fixed point: pure functions of the frame, so every worker agrees.
+CacheGeometry cache_geometry(const Scene& scene, const Camera& camera, int width, int height, const LearnSettings& s);
+CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env, const LearnSettings& s);
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,

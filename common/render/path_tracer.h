@@ -13,6 +13,7 @@
 #include <limits>
 
 #include "common/env/environment_map.h"
+#include "common/lightcache/light_cache.h"
 #include "common/material/bsdf.h"
 #include "common/math/vec.h"
 #include "common/sampling/rng.h"
@@ -23,6 +24,9 @@ namespace envgrid {
 struct PathSettings {
   int max_depth = 8;
   int russian_roulette_from = 3;  // bounces before roulette starts
+  // gi = lightcache: a vertex after the first that a rough bounce reached from far enough away reads the
+  // cache and the path stops there (LIGHTCACHE.md §6); nullptr = brute force everywhere.
+  const LightCache* cache = nullptr;
 };
 
 struct RayCounters {
@@ -55,6 +59,8 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
   bool previous_delta = true;  // the camera ray: no MIS on what it sees
   float previous_bsdf_pdf = 0;
   typename EnvLight::Context previous_context{};
+  bool previous_rough = false;  // the bounce that found this vertex came from a rough, non-delta event
+  Vec3 previous_position = origin;
   int bounces = 0;
   ++counters.camera;
   for (;;) {
@@ -69,6 +75,20 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
+    if (settings.cache && bounces >= 1 && previous_rough && sp.bsdf.roughness >= settings.cache->settings().roughness &&
+        sp.bsdf.transmission < 1.0f) {
+      // Retrace: a segment too short to leave the cell (corners, contact shadows) is traced for real.
+      const LightCache& cache = *settings.cache;
+      const float size = cache.geometry().cell_size(sp.position);
+      if (length(sp.position - previous_position) >= cache.settings().retrace * 1.7320508f * size) {
+        float ju = rng.next_float(), jv = rng.next_float();
+        Vec3 irradiance;
+        if (cache.lookup(scene, sp.position, sp.geometric_normal, ju, jv, irradiance, &counters.shadow)) {
+          radiance += throughput * cache_albedo(sp.bsdf) * irradiance * kInvPi;
+          break;
+        }
+      }
+    }
 
     const Vec3 wo = -direction;
     Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
@@ -102,6 +122,8 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     previous_delta = bs.delta;
     previous_bsdf_pdf = bs.pdf;
     previous_context = context;
+    previous_rough = !bs.delta && sp.bsdf.roughness >= (settings.cache ? settings.cache->settings().roughness : 0.0f);
+    previous_position = sp.position;
     ++bounces;
     float rr = rng.next_float();
     if (bounces > settings.russian_roulette_from) {

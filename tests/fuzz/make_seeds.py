@@ -15,7 +15,7 @@ def put(target, name, data):
 payload = struct.pack("<2I", 3, 7) + b"\x01"
 h = bytearray(256)
 h[0:8] = b"ENVGRIDB"
-struct.pack_into("<3I", h, 8, 3, 256, 1)  # format version 3
+struct.pack_into("<3I", h, 8, 4, 256, 1)  # format version 4
 struct.pack_into("<9I", h, 20, 1, 2, 1, 4, 2, 8, 8, 0, 0)
 struct.pack_into("<Q", h, 48, 100)
 struct.pack_into("<II", h, 56, 1, 2)
@@ -34,7 +34,7 @@ prov[192:232] = bytes(40)
 part_payload = struct.pack("<IQ", 0, 5) + struct.pack("<IQIQ", 0, 123, 1, 456)
 lp = bytearray(192)
 lp[0:8] = b"ENVGLRNP"
-struct.pack_into("<4I", lp, 8, 1, 192, 1, 2)
+struct.pack_into("<4I", lp, 8, 2, 192, 1, 2)  # format version 2 (no light-cache bytes at 168)
 struct.pack_into("<9Q", lp, 24, 100, 0, 50, 7, 6, 13, 0, 1, 2)
 struct.pack_into("<d", lp, 96, 0.125)
 lp[104:136] = hashlib.sha256(bytes(prov)).digest()

@@ -336,7 +336,7 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
   for (int k = 2; k >= 0; --k)  // merged in reverse order
     bytes.push_back(serialize_learn_part(
         learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + k % 2), prov));
-  auto merged = AdaptiveLight::finish(merge_learn_parts(bytes, {}, prov), ls, prov, *f.env, cam);
+  auto merged = AdaptiveLight::finish(merge_learn_parts(bytes, {}, prov), ls, prov, *f.scene, *f.env, cam, W, H);
   ASSERT_EQ(merged.blob.size(), one.blob.size());
   EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size()));
   EXPECT_EQ(merged.stats.shadow_rays, one.stats.shadow_rays);

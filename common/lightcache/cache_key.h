@@ -1,0 +1,57 @@
+// Where a light-cache sample lives (LIGHTCACHE.md §6): a cube of the world whose size grows with the
+// distance from the camera (V-Ray's "screen" sample size: a fraction of the image width at that
+// distance, on power-of-two levels as in SHaRC), the dominant axis and sign of the geometric normal
+// (six classes: the two sides of a wall, or floor and wall, never share a cell) and a side bit from one
+// visibility probe (samples that do not see the cell's probe point are kept apart from those that do: a
+// floor running under a thin wall is two cells, one per room). The key depends only on the position,
+// the normal and the fixed camera, never on the path, so prepass and render agree.
+#pragma once
+#include <cstdint>
+
+#include "common/math/vec.h"
+#include "common/scene/scene.h"
+
+namespace envgrid {
+
+struct CacheKey {
+  int32_t ix = 0, iy = 0, iz = 0;
+  int16_t level = 0;    // cell size 2^level world units
+  uint8_t normal = 0;   // 0..5: axis * 2 + (component < 0)
+  uint8_t side = 0;     // 1: the sample does not see the cell's probe point
+  bool operator==(const CacheKey& o) const {
+    return ix == o.ix && iy == o.iy && iz == o.iz && level == o.level && normal == o.normal && side == o.side;
+  }
+  bool operator<(const CacheKey& o) const {
+    if (level != o.level) return level < o.level;
+    if (normal != o.normal) return normal < o.normal;
+    if (side != o.side) return side < o.side;
+    if (ix != o.ix) return ix < o.ix;
+    if (iy != o.iy) return iy < o.iy;
+    return iz < o.iz;
+  }
+  uint64_t hash() const;
+};
+
+// The cell-size rule of one frame: size(p) = 2^floor(log2(max(scale * |p - camera|, min_size))).
+class CacheGeometry {
+ public:
+  CacheGeometry() = default;
+  // sample_size: fraction of the image width at the point's distance (V-Ray's default 0.02).
+  CacheGeometry(const Camera& camera, int width, int height, float sample_size, const Bounds& scene_bounds);
+  int level_of(Vec3 p) const;
+  static float size_of_level(int level) { return std::ldexp(1.0f, level); }
+  float cell_size(Vec3 p) const { return size_of_level(level_of(p)); }
+  // The key of a point on a surface; the side bit is left 0 (the caller sets it from probe_visible).
+  CacheKey key(Vec3 p, Vec3 geometric_normal) const;
+  // The probe point of a key's cell for a sample at p: the cell's centre moved, along the key's normal
+  // axis, to a quarter cell above p (a point above the surface on the sample's side, for flat cells).
+  Vec3 probe_point(const CacheKey& key, Vec3 p) const;
+  // Keys the sample at p (normal facing its side) with the side bit from one shadow ray to the probe.
+  CacheKey key_with_side(const Scene& scene, Vec3 p, Vec3 geometric_normal, uint64_t* shadow_rays = nullptr) const;
+
+  Vec3 camera_position;
+  float screen_scale = 0;  // sample_size * image width at distance 1 (2 tan(horizontal fov / 2))
+  float min_size = 0;      // a floor from the scene's size, so keys stay within int32
+};
+
+}  // namespace envgrid

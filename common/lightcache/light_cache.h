@@ -1,0 +1,106 @@
+// The light cache (LIGHTCACHE.md): per cell of CacheGeometry, the sum of the prepass's irradiance-like
+// records (outgoing radiance divided by albedo / pi, so a lookup applies the local albedo and texture
+// detail survives) in 64-bit fixed point, and their count. Sums are integers, so the cache's bytes are
+// the same for any thread count and any split of the prepass into parts. Emission is never cached.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "common/lightcache/cache_key.h"
+#include "common/material/bsdf.h"
+
+namespace envgrid {
+
+enum class GiMode : uint32_t { brute = 0, lightcache = 1 };
+const char* gi_name(GiMode m);
+GiMode parse_gi(const std::string& name);  // throws std::invalid_argument naming the value
+
+struct LightCacheSettings {
+  float sample_size = 0.02f;   // fraction of the image width at a point's distance (--lc-sample-size)
+  float roughness = 0.4f;      // vertices rougher than this are cached and read (SHaRC's threshold)
+  float retrace = 1.0f;        // a segment shorter than retrace * sqrt(3) * cell size is traced for real
+  uint32_t min_samples = 5;    // a cell with fewer records is traced for real (V-Ray's Nearest N)
+};
+
+// The albedo records are divided by and lookups multiplied with: the hemispherical reflectance of the
+// glTF BRDF, roughly (diffuse, dielectric specular, metal), floored so a black texel divides safely.
+Vec3 cache_albedo(const BsdfParams& p);
+
+struct CacheEntry {
+  CacheKey key;
+  uint64_t sum[3] = {0, 0, 0};
+  uint64_t count = 0;
+};
+
+// Fixed point of one frame: a record of value v adds min(v / unit * 2^24, cap) per channel, where unit is
+// the frame's light scale (map luminance integral + pi x brightest emitter) and cap keeps any cell's sum
+// below 2^64 whatever the records: cap = (2^64 - 1) / (paths x records per path).
+struct CacheFixedPoint {
+  double unit = 1;
+  uint64_t cap = 0;
+  static constexpr double kScale = 16777216.0;  // 2^24
+  static CacheFixedPoint for_frame(double unit, uint64_t paths, int records_per_path);
+  uint64_t encode(double v, bool* saturated) const;
+  double decode(double fixed) const { return fixed / kScale * unit; }
+};
+
+// Sums of the records of some prepass paths, sorted by key: parts merge exactly, in any order.
+struct LightCacheSums {
+  std::vector<CacheEntry> entries;
+  uint64_t records = 0, saturated = 0;
+  void add(const LightCacheSums& other);
+};
+
+// One thread's records before they are sorted.
+class CacheRecordMap {
+ public:
+  void add(const CacheKey& key, const uint64_t value[3]);
+  void drain_into(LightCacheSums& sums);  // merges (integer adds) and clears
+  uint64_t records = 0, saturated = 0;
+
+ private:
+  struct KeyHash {
+    size_t operator()(const CacheKey& k) const { return size_t(k.hash()); }
+  };
+  std::unordered_map<CacheKey, CacheEntry, KeyHash> map_;
+};
+
+// The finished cache: entries and an open-addressing table over them, read-only during the render.
+class LightCache {
+ public:
+  LightCache() = default;
+  LightCache(LightCacheSums sums, CacheGeometry geometry, CacheFixedPoint fixed, LightCacheSettings settings);
+
+  // Irradiance-like value at a surface point (normal facing the query's side), read at a point jittered
+  // by (u1, u2) over one cell in the tangent plane (Binder et al. 2019: no visible blocks; the jitter's
+  // noise averages over pixel samples). False when the cell is missing or holds too few records.
+  bool lookup(const Scene& scene, Vec3 p, Vec3 geometric_normal, float u1, float u2, Vec3& irradiance,
+              uint64_t* shadow_rays = nullptr) const;
+  const CacheEntry* find(const CacheKey& key) const;
+
+  const CacheGeometry& geometry() const { return geometry_; }
+  const CacheFixedPoint& fixed_point() const { return fixed_; }
+  const LightCacheSettings& settings() const { return settings_; }
+  const std::vector<CacheEntry>& entries() const { return sums_.entries; }
+  const LightCacheSums& sums() const { return sums_; }
+  size_t memory_bytes() const { return sums_.entries.size() * sizeof(CacheEntry) + table_.size() * sizeof(uint32_t); }
+
+ private:
+  LightCacheSums sums_;
+  CacheGeometry geometry_;
+  CacheFixedPoint fixed_;
+  LightCacheSettings settings_;
+  std::vector<uint32_t> table_;  // entry index + 1; 0 = empty
+  uint64_t mask_ = 0;
+};
+
+// The cache as bytes (a section of the light-grid blob, proto/lightgrid_blob.md): fixed point, geometry,
+// settings and the sorted entries. Parsing checks sizes and order and names the problem.
+void append_cache_section(std::vector<uint8_t>& out, const LightCache& cache);
+void append_sums_section(std::vector<uint8_t>& out, const LightCacheSums& sums);
+LightCache parse_cache_section(const uint8_t* data, size_t size, const std::string& name);
+LightCacheSums parse_sums_section(const uint8_t* data, size_t size, const std::string& name);
+
+}  // namespace envgrid
