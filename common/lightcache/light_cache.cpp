@@ -17,13 +17,6 @@ GiMode parse_gi(const std::string& name) {
   throw std::invalid_argument("gi: '" + name + "' is not one of brute, lightcache");
 }
 
-Vec3 cache_albedo(const BsdfParams& p) {
-  const float f0 = 0.04f * p.specular;
-  const Vec3 dielectric = p.base_color * (1.0f - f0) + p.specular_color * f0;
-  const Vec3 a = (dielectric * (1.0f - p.metallic) + p.base_color * p.metallic) * (1.0f - p.transmission);
-  return vmax(a, Vec3(0.01f));
-}
-
 CacheFixedPoint CacheFixedPoint::for_frame(double unit, uint64_t paths, int records_per_path) {
   CacheFixedPoint f;
   f.unit = unit > 0 && std::isfinite(unit) ? unit : 1.0;

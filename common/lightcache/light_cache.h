@@ -1,6 +1,6 @@
-// The light cache (LIGHTCACHE.md): per cell of CacheGeometry, the sum of the prepass's irradiance-like
-// records (outgoing radiance divided by albedo / pi, so a lookup applies the local albedo and texture
-// detail survives) in 64-bit fixed point, and their count. Sums are integers, so the cache's bytes are
+// The light cache (LIGHTCACHE.md): per cell of CacheGeometry, the sum of the prepass's irradiance
+// records (a lookup applies the local albedo / pi, so texture detail survives) in 64-bit fixed point,
+// and their count. Sums are integers, so the cache's bytes are
 // the same for any thread count and any split of the prepass into parts. Emission is never cached.
 #pragma once
 #include <cstdint>
@@ -24,9 +24,10 @@ struct LightCacheSettings {
   uint32_t min_samples = 5;    // a cell with fewer records is traced for real (V-Ray's Nearest N)
 };
 
-// The albedo records are divided by and lookups multiplied with: the hemispherical reflectance of the
-// glTF BRDF, roughly (diffuse, dielectric specular, metal), floored so a black texel divides safely.
-Vec3 cache_albedo(const BsdfParams& p);
+// Vertices the cache records and answers for: opaque and at least as rough as the threshold.
+inline bool is_cacheable(const BsdfParams& p, const LightCacheSettings& s) {
+  return p.transmission <= 0.0f && p.roughness >= s.roughness;
+}
 
 struct CacheEntry {
   CacheKey key;

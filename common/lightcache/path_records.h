@@ -1,9 +1,17 @@
 // The light-cache records of one prepass path (LIGHTCACHE.md §6): at each of its first vertices that is
-// rough enough, the radiance leaving the vertex towards the previous one, estimated by the rest of the
-// path (NEE + what the path finds after it), accumulated backwards with each record's own throughput.
-// A record counts exactly what a render path started at the first bounce counts: NEE at itself and the
-// next max_depth - 1 vertices, and light found by the next max_depth bounces, so the cache answers
-// with the render's max depth (a brute-force path read at bounce 1 would have gone that far).
+// rough enough, the indirect irradiance arriving there, estimated by the rest of the path (NEE at the
+// later vertices + what the path finds after them), accumulated backwards with each record's own
+// throughput.
+// - Irradiance, not outgoing radiance: it does not depend on where the record was seen from, so records
+//   seen from the camera and from other bounces average without bias (outgoing radiance of the demo's
+//   glossy floor did not: +1.2 % on the image mean), and a lookup applies its own BSDF's albedo.
+// - Indirect only: the environment seen directly from the vertex is left out (V-Ray's "store direct
+//   light" off) and a lookup samples it exactly, so sun patches and their shadow edges keep their shape
+//   instead of being averaged over a cell, and a glossy lobe sees the sun where it is (with direct light
+//   cached: +0.6 % on the demo, unbiased on its Lambert copy). Emitters hit by the vertex's own bounce
+//   are cached (they are never light-sampled).
+// A record counts what a render path reading it at its first bounce would have gone on to count: NEE
+// at the next max_depth - 1 vertices and light found within max_depth bounces.
 #pragma once
 #include <cmath>
 
@@ -16,38 +24,51 @@ constexpr int kCachedPathVertices = 3;  // records at path vertices 0, 1 and 2
 class PathRecords {
  public:
   explicit PathRecords(int max_depth) : max_depth_(max_depth) {}
-  void open(const CacheKey& key, Vec3 albedo, int vertex) {
+  void open(const CacheKey& key, int vertex) {
     Open& r = open_[count_++];
     r.key = key;
-    r.albedo = albedo;
     r.vertex = vertex;
     r.beta = Vec3(1);
     r.sum = Vec3(0);
   }
   int count() const { return count_; }
-  // Light sampled (NEE) at `vertex`, already multiplied by the BSDF and divided by its pdf.
-  void add_scattered(int vertex, Vec3 light) {
-    for (int i = 0; i < count_; ++i)
-      if (vertex - open_[i].vertex <= max_depth_ - 1) open_[i].sum += open_[i].beta * light;
-  }
-  // Emission or environment found at `vertex` by the BSDF ray of the vertex before (MIS weight applied).
-  void add_found(int vertex, Vec3 light) {
+  // True when some record would take NEE made at `vertex` (a record opened before it, within reach).
+  bool takes_light_at(int vertex) const {
     for (int i = 0; i < count_; ++i) {
       const int d = vertex - open_[i].vertex;
-      if (d >= 1 && d <= max_depth_) open_[i].sum += open_[i].beta * light;
+      if (d >= 1 && d <= max_depth_ - 1) return true;
+    }
+    return false;
+  }
+  // Environment light sampled (NEE) at `vertex`, times the BSDF over the pdf.
+  void add_scattered(int vertex, Vec3 light_times_bsdf) {
+    for (int i = 0; i < count_; ++i) {
+      const int d = vertex - open_[i].vertex;
+      if (d >= 1 && d <= max_depth_ - 1) open_[i].sum += open_[i].beta * light_times_bsdf;
     }
   }
-  void scale(Vec3 weight) {
-    for (int i = 0; i < count_; ++i) open_[i].beta *= weight;
+  // Emission or environment found at `vertex` by the BSDF ray of the vertex before (MIS weight applied).
+  void add_found(int vertex, Vec3 light, bool environment) {
+    for (int i = 0; i < count_; ++i) {
+      const int d = vertex - open_[i].vertex;
+      if (d >= (environment ? 2 : 1) && d <= max_depth_) open_[i].sum += open_[i].beta * light;
+    }
   }
-  // Demodulated (x pi / albedo), encoded and added to the thread's map.
+  // The BSDF sample leaving `vertex`: weight f cos / pdf for earlier records, cos / pdf for its own.
+  void scatter(int vertex, Vec3 weight, float cosine_over_pdf) {
+    for (int i = 0; i < count_; ++i) open_[i].beta *= open_[i].vertex == vertex ? Vec3(cosine_over_pdf) : weight;
+  }
+  void scale(float factor) {
+    for (int i = 0; i < count_; ++i) open_[i].beta *= factor;
+  }
+  // Encoded and added to the thread's map.
   void flush(CacheRecordMap& map, const CacheFixedPoint& fixed) {
     for (int i = 0; i < count_; ++i) {
       const Open& r = open_[i];
       if (!is_finite(r.sum)) continue;  // a non-finite path value is dropped, as the render drops it
       uint64_t v[3];
       bool saturated = false;
-      for (int c = 0; c < 3; ++c) v[c] = fixed.encode(double(r.sum[c]) * kPiD / double(r.albedo[c]), &saturated);
+      for (int c = 0; c < 3; ++c) v[c] = fixed.encode(double(r.sum[c]), &saturated);
       map.add(r.key, v);
       if (saturated) ++map.saturated;
     }
@@ -57,7 +78,7 @@ class PathRecords {
  private:
   struct Open {
     CacheKey key;
-    Vec3 albedo, beta, sum;
+    Vec3 beta, sum;
     int vertex = 0;
   };
   Open open_[kCachedPathVertices];

@@ -58,6 +58,12 @@ struct PathCounters {
   uint64_t vertices = 0, shadow = 0, rays = 0;
 };
 
+// The cosine of a direction arriving at a cached vertex (above the geometric surface; cached vertices
+// are opaque, is_cacheable).
+float arriving_cosine(Vec3 wi, const ShadingPoint& sp) {
+  return dot(wi, sp.geometric_normal) > 0 ? std::max(0.0f, dot(wi, sp.shading_normal)) : 0.0f;
+}
+
 // What one thread of the prepass writes to the light cache (nullptr when gi = brute).
 struct CacheOutput {
   const CacheGeometry* geometry;
@@ -99,12 +105,12 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       if (records.count() > 0) {
         const float w = previous_delta ? 1.0f
                                        : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
-        records.add_found(bounce, env.eval(direction) * w);
+        records.add_found(bounce, env.eval(direction) * w, true);
       }
       break;
     }
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
-    if (records.count() > 0 && !is_black(sp.emission)) records.add_found(bounce, sp.emission);
+    if (records.count() > 0 && !is_black(sp.emission)) records.add_found(bounce, sp.emission, false);
     if (bounce > last_scatter) break;
     const Vec3 wo = -direction;
     Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
@@ -112,10 +118,9 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     uint64_t bits = rng.next_u64();
     float pick = rng.next_float(), u1 = rng.next_float(), u2 = rng.next_float();
     const bool learning = bounce <= s.max_depth;
-    if (caching && bounce < kCachedPathVertices && bsdf.has_non_delta() && sp.bsdf.roughness >= s.cache.roughness) {
+    if (caching && bounce < kCachedPathVertices && is_cacheable(sp.bsdf, s.cache)) {
       uint64_t probes = 0;
-      records.open(cache->geometry->key_with_side(scene, sp.position, sp.geometric_normal, &probes),
-                   cache_albedo(sp.bsdf), bounce);
+      records.open(cache->geometry->key_with_side(scene, sp.position, sp.geometric_normal, &probes), bounce);
       pc.shadow += probes;
       pc.rays += probes;
     }
@@ -142,7 +147,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         const double le = luminance(le_rgb);
         double g = 0;
         Vec3 f(0);
-        const bool want_cache = records.count() > 0;
+        const bool want_cache = records.takes_light_at(bounce);  // a record's own direct light is not cached
         if (learning || want_cache) f = bsdf.eval(wo, d);
         if (learning) {
           switch (s.contribution) {
@@ -173,7 +178,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     float b0 = rng.next_float(), b1 = rng.next_float(), b2 = rng.next_float();
     if (!bsdf.sample(wo, b0, b1, b2, bs)) break;
     throughput *= bs.weight;
-    records.scale(bs.weight);
+    if (records.count() > 0) records.scatter(bounce, bs.weight, bs.delta ? 0.0f : arriving_cosine(bs.wi, sp) / bs.pdf);
     if (!is_finite(throughput) || is_black(throughput)) break;
     previous_delta = bs.delta;
     previous_bsdf_pdf = bs.pdf;
@@ -183,7 +188,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       float survive = std::min(1.0f, max_component(throughput));
       if (rr >= survive) break;
       throughput = throughput / survive;
-      records.scale(Vec3(1.0f / survive));
+      records.scale(1.0f / survive);
     }
     origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;

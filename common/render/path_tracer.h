@@ -75,8 +75,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
-    if (settings.cache && bounces >= 1 && previous_rough && sp.bsdf.roughness >= settings.cache->settings().roughness &&
-        sp.bsdf.transmission < 1.0f) {
+    if (settings.cache && bounces >= 1 && previous_rough && is_cacheable(sp.bsdf, settings.cache->settings())) {
       // Retrace: a segment too short to leave the cell (corners, contact shadows) is traced for real.
       const LightCache& cache = *settings.cache;
       const float size = cache.geometry().cell_size(sp.position);
@@ -84,7 +83,29 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         float ju = rng.next_float(), jv = rng.next_float();
         Vec3 irradiance;
         if (cache.lookup(scene, sp.position, sp.geometric_normal, ju, jv, irradiance, &counters.shadow)) {
-          radiance += throughput * cache_albedo(sp.bsdf) * irradiance * kInvPi;
+          // Outgoing radiance = the environment's direct light, sampled here exactly (the cache holds
+          // indirect light only; light sampling alone, no MIS: the path stops here) + indirect
+          // irradiance / pi x the BSDF's albedo towards wo, taking indirect light as uniform over the
+          // hemisphere (irradiance caching's approximation). One BSDF sample's f cos / pdf estimates that
+          // albedo without bias for any material (exact for Lambert).
+          const Vec3 wo = -direction;
+          const Bsdf here(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
+          const typename EnvLight::Context here_context = light.context(sp.position);
+          uint64_t light_bits = rng.next_u64();
+          float lu1 = rng.next_float(), lu2 = rng.next_float();
+          EnvSample ls;
+          if (light.sample_direction(here_context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
+            Vec3 f = here.eval(wo, ls.direction);
+            if (!is_black(f) && !is_black(ls.radiance)) {
+              ++counters.shadow;
+              const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
+              if (!scene.occluded(above, ls.direction, kInf)) radiance += throughput * f * ls.radiance * (1.0f / ls.pdf);
+            }
+          }
+          BsdfSample as;
+          const float a0 = rng.next_float(), a1 = rng.next_float(), a2 = rng.next_float();
+          if (here.sample(wo, a0, a1, a2, as) && !as.delta && is_finite(as.weight))
+            radiance += throughput * as.weight * irradiance * kInvPi;
           break;
         }
       }

@@ -1,8 +1,9 @@
-// Speed against error (ALGORITHM.md §7): renders a reference in two independent halves (or reads one),
-// then the classic and the adaptive sampler at a series of sample counts, timing each; writes a CSV
-// (sampler, seconds, spp, relMSE, learn_seconds, relMSE_exposed), a log-log plot (through
-// plot_speed_error.py when matplotlib is there) and the effective speedup read off the curves, learning
-// included. Every relMSE has the reference's own noise subtracted (estimated from its halves).
+// Speed against error (ALGORITHM.md §7): renders a brute-force reference in two independent halves (or
+// reads one), then each configuration (secondary GI brute|lightcache x sampler classic|adaptive) at a
+// series of sample counts, timing each; writes a CSV (configuration, seconds, spp, relMSE, prepass
+// seconds, relMSE_exposed, mean ratio), a log-log plot (through plot_speed_error.py when matplotlib is
+// there) and the effective speedups read off the curves, prepass included. Every relMSE has the
+// reference's own noise subtracted (estimated from its halves); the light cache's bias counts as error.
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -10,6 +11,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
+#include <map>
 #include <sstream>
 
 #include "common/env/classic_env_sampler.h"
@@ -53,11 +56,20 @@ double rel_mse(const Image& img, const Reference& ref, double exposure = 1.0) {
 }
 
 struct Point {
-  std::string sampler;
+  std::string sampler;  // the configuration, gi+sampler
   double seconds, rel_mse, learn_seconds;
   int spp;
   double rel_mse_exposed = 0;
+  double mean_ratio = 0, rays_per_sample = 0;
 };
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
 
 std::vector<int> parse_list(const std::string& s) {
   std::vector<int> out;
@@ -101,8 +113,17 @@ int main(int argc, char** argv) {
   app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")->capture_default_str();
   app.add_option("--learn-pool-hits", ls.pool_full_below_hits, "Cells with more hits than this pool proportionally less")
       ->capture_default_str();
-  bool skip_classic = false;
-  app.add_flag("--adaptive-only", skip_classic, "Measure only the adaptive sampler (reuses the classic CSV rows if present)");
+  std::string gi_list = "brute,lightcache", sampler_list = "classic,adaptive";
+  int floor_factor = 4;
+  app.add_option("--gi", gi_list, "Secondary GI modes to measure, comma-separated (brute, lightcache)")->capture_default_str();
+  app.add_option("--samplers", sampler_list, "Environment samplers to measure, comma-separated (classic, adaptive)")
+      ->capture_default_str();
+  app.add_option("--lc-sample-size", ls.cache.sample_size, "Light-cache sample size")->capture_default_str();
+  app.add_option("--lc-retrace", ls.cache.retrace, "Light-cache retrace threshold (x sqrt(3) x cell size)")->capture_default_str();
+  app.add_option("--lc-roughness", ls.cache.roughness, "Roughness from which vertices are cached and read")->capture_default_str();
+  app.add_option("--lc-min-samples", ls.cache.min_samples, "Records a cell needs to be read")->capture_default_str();
+  app.add_option("--floor-factor", floor_factor, "Light-cache configurations also render at this x the largest spp (0 = no)")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -183,85 +204,176 @@ int main(int argc, char** argv) {
     ls.max_depth = max_depth;
     ls.contribution = parse_contribution(contribution);
 
-    std::vector<Point> classic_pts, adaptive_pts;
-    const auto spps = parse_list(spp_list);
-    const std::string csv_path = (fs::path(out_dir) / (label + ".csv")).string();
-    if (skip_classic && fs::exists(csv_path)) {
-      std::ifstream in(csv_path);
-      std::string line;
-      std::getline(in, line);
-      while (std::getline(in, line)) {
-        std::stringstream ss(line);
-        std::string f[6];
-        for (auto& x : f) std::getline(ss, x, ',');
-        if (f[0] == "classic" && !f[5].empty())
-          classic_pts.push_back({"classic", std::stod(f[1]), std::stod(f[3]), 0, std::stoi(f[2]), std::stod(f[5])});
+    // The configurations measured: secondary GI x environment sampler. The reference is always brute
+    // force, so the light cache's bias counts as error.
+    struct Config {
+      GiMode gi;
+      SamplerKind sampler;
+      std::string name;
+      double prepass_seconds = 0;
+      std::vector<Point> points;
+    };
+    std::vector<Config> configs;
+    for (const std::string& g : split_list(gi_list))
+      for (const std::string& smp : split_list(sampler_list)) {
+        Config c;
+        c.gi = parse_gi(g);
+        if (smp != "classic" && smp != "adaptive") throw std::invalid_argument("--samplers: '" + smp + "' is not classic or adaptive");
+        c.sampler = smp == "classic" ? SamplerKind::classic : SamplerKind::adaptive;
+        c.name = g + "+" + smp;
+        configs.push_back(c);
       }
+    if (configs.empty()) throw std::invalid_argument("--gi and --samplers select no configuration");
+    const auto spps = parse_list(spp_list);
+
+    // One prepass per gi mode (learning for brute, learning + light cache for lightcache); brute+classic
+    // needs none.
+    std::map<GiMode, AdaptiveLight> prepasses;
+    for (const Config& c : configs) {
+      if (prepasses.count(c.gi) || (c.gi == GiMode::brute && c.sampler == SamplerKind::classic)) continue;
+      LearnSettings s = ls;
+      s.gi = c.gi;
+      AdaptiveLight light = AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
+      std::printf("prepass %s: %llu paths in %.3f s, %d/%d grid cells learned (median %llu lit samples), grid %.2f MB",
+                  gi_name(c.gi), (unsigned long long)s.paths, light.stats.seconds, light.stats.learned_cells, s.grid.cells(),
+                  (unsigned long long)light.stats.median_hits, light.grid->memory_bytes() / 1e6);
+      if (light.cache)
+        std::printf("; light cache %zu cells, %.2f MB in memory, blob %.2f MB", light.cache->entries().size(),
+                    light.cache->memory_bytes() / 1e6, light.blob.size() / 1e6);
+      std::printf("\n");
+      prepasses.emplace(c.gi, std::move(light));
     }
-    AdaptiveLight light = AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, ls, threads);
-    std::printf("learning: %llu paths in %.3f s, %d/%d cells learned (median %llu lit samples each), grid %zu bytes\n",
-                (unsigned long long)ls.paths, light.stats.seconds, light.stats.learned_cells, ls.grid.cells(),
-                (unsigned long long)light.stats.median_hits, light.grid->memory_bytes());
-    job.adaptive = light.sampler.get();
-    // Classic and adaptive alternate at each sample count, so that load from elsewhere on the machine
-    // falls on both alike.
-    for (int spp : spps) {
-      for (SamplerKind kind : {SamplerKind::classic, SamplerKind::adaptive}) {
-        if (kind == SamplerKind::classic && skip_classic) continue;
-        job.sampler = kind;
+    auto set_up = [&](const Config& c) {
+      job.sampler = c.sampler;
+      job.adaptive = nullptr;
+      job.path.cache = nullptr;
+      auto it = prepasses.find(c.gi);
+      if (it != prepasses.end()) {
+        job.adaptive = it->second.sampler.get();
+        job.path.cache = it->second.cache.get();
+      }
+    };
+    for (Config& c : configs) {
+      auto it = prepasses.find(c.gi);
+      // The prepass is paid by every configuration that needs it.
+      c.prepass_seconds = (c.gi == GiMode::brute && c.sampler == SamplerKind::classic) || it == prepasses.end()
+                              ? 0.0
+                              : it->second.stats.seconds;
+    }
+    auto mean_ratio = [&](const Image& img) {
+      double a = 0, b = 0;
+      for (size_t i = 0; i < img.rgba.size(); i += 4) {
+        a += luminance({img.rgba[i], img.rgba[i + 1], img.rgba[i + 2]});
+        b += luminance({ref_image.rgba[i], ref_image.rgba[i + 1], ref_image.rgba[i + 2]});
+      }
+      return b > 0 ? a / b : 0.0;
+    };
+    // Configurations alternate at each sample count, so that load from elsewhere on the machine falls on
+    // all alike.
+    for (int spp : spps)
+      for (Config& c : configs) {
+        set_up(c);
         job.spp = spp;
         job.seed = 7;
         FrameStats st;
         Image img = render_frame(job, 32, threads, &st);
-        const double err = rel_mse(img, reference), err_exposed = rel_mse(img, reference, exposure);
-        if (kind == SamplerKind::classic) {
-          classic_pts.push_back({"classic", st.seconds, err, 0, spp, err_exposed});
-          std::printf("classic  spp %4d  %8.3f s  relMSE %.4g  exposed %.4g  rays/sample %.3f\n", spp, st.seconds, err,
-                      err_exposed, double(st.rays) / double(std::max<uint64_t>(1, st.samples)));
-        } else {
-          adaptive_pts.push_back({"adaptive", st.seconds + light.stats.seconds, err, light.stats.seconds, spp, err_exposed});
-          std::printf("adaptive spp %4d  %8.3f s (+%.3f s learning)  relMSE %.4g  exposed %.4g  rays/sample %.3f\n", spp,
-                      st.seconds, light.stats.seconds, err, err_exposed, double(st.rays) / double(std::max<uint64_t>(1, st.samples)));
-        }
-        if (spp == spps.back())
-          write_exr((fs::path(out_dir) / (label + (kind == SamplerKind::classic ? "_classic.exr" : "_adaptive.exr"))).string(), img, {});
+        Point pt{c.name, st.seconds + c.prepass_seconds, rel_mse(img, reference), c.prepass_seconds, spp,
+                 rel_mse(img, reference, exposure)};
+        pt.mean_ratio = mean_ratio(img);
+        pt.rays_per_sample = double(st.rays) / double(std::max<uint64_t>(1, st.samples));
+        c.points.push_back(pt);
+        std::printf("%-20s spp %4d  %8.3f s (+%.3f s prepass)  relMSE %.4g  exposed %.4g  mean/ref %.4f  rays/sample %.3f\n",
+                    c.name.c_str(), spp, st.seconds, c.prepass_seconds, pt.rel_mse, pt.rel_mse_exposed, pt.mean_ratio,
+                    pt.rays_per_sample);
+        if (spp == spps.back()) write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
         std::fflush(stdout);
       }
-    }
+    // The light cache's bias floor: a render floor_factor x longer than the largest; its relMSE stops
+    // falling where the bias is, and its mean against the reference is the bias of the image mean.
+    if (floor_factor > 1)
+      for (Config& c : configs) {
+        if (c.gi != GiMode::lightcache) continue;
+        set_up(c);
+        job.spp = spps.back() * floor_factor;
+        job.seed = 11;
+        FrameStats st;
+        Image img = render_frame(job, 32, threads, &st);
+        std::printf("FLOOR %s %s: %d spp in %.3f s: relMSE %.4g (exposed %.4g), mean/ref %.4f (at %d spp: relMSE %.4g)\n",
+                    label.c_str(), c.name.c_str(), job.spp, st.seconds, rel_mse(img, reference),
+                    rel_mse(img, reference, exposure), mean_ratio(img), spps.back(), c.points.back().rel_mse);
+      }
 
+    const std::string csv_path = (fs::path(out_dir) / (label + ".csv")).string();
     std::ofstream csv(csv_path);
-    csv << "sampler,seconds,spp,relMSE,learn_seconds,relMSE_exposed\n";
-    for (const auto* set : {&classic_pts, &adaptive_pts})
-      for (const auto& p : *set)
+    csv << "sampler,seconds,spp,relMSE,learn_seconds,relMSE_exposed,mean_ratio\n";
+    for (const Config& c : configs)
+      for (const auto& p : c.points)
         csv << p.sampler << "," << p.seconds << "," << p.spp << "," << p.rel_mse << "," << p.learn_seconds << ","
-            << p.rel_mse_exposed << "\n";
+            << p.rel_mse_exposed << "," << p.mean_ratio << "\n";
     csv.close();
 
-    // Error constants C = median of relMSE x render seconds (relMSE ~ C / t for unbiased Monte Carlo; the
-    // median keeps one firefly-hit point from deciding). Speedup at the error classic reached with its
-    // largest budget, learning included, and asymptotic (learning amortised).
-    auto constant = [](const std::vector<Point>& pts, bool exposed = false) {
-      std::vector<double> c;
-      for (const auto& p : pts) c.push_back((exposed ? p.rel_mse_exposed : p.rel_mse) * (p.seconds - p.learn_seconds));
-      std::sort(c.begin(), c.end());
-      return c.size() % 2 ? c[c.size() / 2] : 0.5 * (c[c.size() / 2 - 1] + c[c.size() / 2]);
+    // Speedups read off the curves (log-log interpolation between measured points; relMSE ~ C / t
+    // beyond them, which only holds for unbiased configurations, so a biased curve is never extrapolated
+    // below its lowest measured error).
+    auto time_to_error = [](const Config& c, double target, bool exposed) -> double {
+      const auto& p = c.points;
+      auto err = [&](const Point& q) { return exposed ? q.rel_mse_exposed : q.rel_mse; };
+      for (size_t i = 0; i < p.size(); ++i) {
+        if (err(p[i]) > target) continue;
+        if (i == 0) {
+          if (c.gi == GiMode::lightcache) return p[0].seconds;  // already below at the smallest budget
+          return c.prepass_seconds + (p[0].seconds - c.prepass_seconds) * err(p[0]) / target;
+        }
+        const double x0 = std::log(p[i - 1].seconds), x1 = std::log(p[i].seconds);
+        const double y0 = std::log(std::max(1e-30, err(p[i - 1]))), y1 = std::log(std::max(1e-30, err(p[i])));
+        const double t = y1 == y0 ? 1.0 : (std::log(target) - y0) / (y1 - y0);
+        return std::exp(x0 + std::clamp(t, 0.0, 1.0) * (x1 - x0));
+      }
+      if (c.gi == GiMode::lightcache) return std::numeric_limits<double>::infinity();  // below its floor
+      const Point& last = p.back();
+      return c.prepass_seconds + (last.seconds - c.prepass_seconds) * err(last) / target;
     };
-    const double cc = constant(classic_pts), ca = constant(adaptive_pts);
-    const double final_error = classic_pts.back().rel_mse;
-    const double speedup = (cc / final_error) / (light.stats.seconds + ca / final_error);
-    const double cce = constant(classic_pts, true), cae = constant(adaptive_pts, true);
-    const double final_error_exposed = classic_pts.back().rel_mse_exposed;
-    const double speedup_exposed = (cce / final_error_exposed) / (light.stats.seconds + cae / final_error_exposed);
-    std::vector<double> per_sample;
-    for (size_t i = 0; i < std::min(classic_pts.size(), adaptive_pts.size()); ++i)
-      per_sample.push_back((adaptive_pts[i].seconds - adaptive_pts[i].learn_seconds) / classic_pts[i].seconds);
-    std::sort(per_sample.begin(), per_sample.end());
-    const Point& big = adaptive_pts.back();
-    std::printf("SUMMARY %s: speedup %.2fx at classic's final error (learning included), asymptotic %.2fx; "
-                "exposed: %.2fx / %.2fx; "
-                "time per sample adaptive/classic %.2f; learning %.3f s = %.1f%% of the largest adaptive render; grid %.2f MB\n",
-                label.c_str(), speedup, cc / ca, speedup_exposed, cce / cae, per_sample[per_sample.size() / 2], light.stats.seconds,
-                100.0 * light.stats.seconds / big.seconds, light.grid->memory_bytes() / 1e6);
+    auto error_at_time = [](const Config& c, double seconds, bool exposed) -> double {
+      const auto& p = c.points;
+      auto err = [&](const Point& q) { return exposed ? q.rel_mse_exposed : q.rel_mse; };
+      if (seconds <= p.front().seconds) return err(p.front()) * (p.front().seconds - c.prepass_seconds) /
+                                               std::max(1e-9, seconds - c.prepass_seconds);
+      for (size_t i = 1; i < p.size(); ++i)
+        if (seconds <= p[i].seconds) {
+          const double x0 = std::log(p[i - 1].seconds), x1 = std::log(p[i].seconds);
+          const double y0 = std::log(std::max(1e-30, err(p[i - 1]))), y1 = std::log(std::max(1e-30, err(p[i])));
+          return std::exp(y0 + (std::log(seconds) - x0) / (x1 - x0) * (y1 - y0));
+        }
+      const Point& last = p.back();
+      if (c.gi == GiMode::lightcache) return err(last);  // no extrapolation below a biased curve's last point
+      return err(last) * (last.seconds - c.prepass_seconds) / std::max(1e-9, seconds - c.prepass_seconds);
+    };
+    auto summary = [&](const Config& base, const Config& c, bool exposed) {
+      const double target = exposed ? base.points.back().rel_mse_exposed : base.points.back().rel_mse;
+      const double tb = time_to_error(base, target, exposed), tc = time_to_error(c, target, exposed);
+      const double eb = exposed ? base.points.back().rel_mse_exposed : base.points.back().rel_mse;
+      const double ec = error_at_time(c, base.points.back().seconds, exposed);
+      char buf[160];
+      if (std::isfinite(tc)) std::snprintf(buf, sizeof buf, "%.2fx", tb / tc);
+      else std::snprintf(buf, sizeof buf, "never (floor)");
+      std::printf("  %-8s time to %s's final error: %s; error at its final time: %.2fx less\n", exposed ? "exposed" : "relMSE",
+                  base.name.c_str(), buf, eb / ec);
+    };
+    for (const Config& base : configs)
+      for (const Config& c : configs) {
+        if (&base == &c) continue;
+        // The comparisons the method is judged by: everything against brute+classic, and within each gi
+        // mode adaptive against classic (prepass included on both sides).
+        const bool against_baseline = base.gi == GiMode::brute && base.sampler == SamplerKind::classic;
+        const bool same_gi = base.gi == c.gi && base.sampler == SamplerKind::classic && c.sampler == SamplerKind::adaptive;
+        if (!against_baseline && !same_gi) continue;
+        const Point& big = c.points.back();
+        std::printf("SUMMARY %s %s vs %s: prepass %.3f s = %.1f%% of its largest render; time per sample %.2fx\n", label.c_str(),
+                    c.name.c_str(), base.name.c_str(), c.prepass_seconds, 100.0 * c.prepass_seconds / std::max(1e-9, big.seconds),
+                    (big.seconds - c.prepass_seconds) / std::max(1e-9, base.points.back().seconds - base.prepass_seconds));
+        summary(base, c, false);
+        summary(base, c, true);
+      }
     std::string plot = (fs::path(ENVGRID_SOURCE_DIR) / "tests" / "bench" / "plot_speed_error.py").string();
     std::string png = (fs::path(out_dir) / (label + ".png")).string();
     std::string cmd = "python3 " + plot + " " + csv_path + " " + png + " '" + label + "' >/dev/null 2>&1";

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Log-log plot of relMSE against seconds from an envgrid-bench CSV: plot_speed_error.py CSV PNG [TITLE]."""
+"""Log-log plot of relMSE against seconds, one curve per configuration, from an envgrid-bench CSV: plot_speed_error.py CSV PNG [TITLE]."""
 import csv, sys
 
 import matplotlib
@@ -8,10 +8,14 @@ import matplotlib.pyplot as plt
 
 rows = list(csv.DictReader(open(sys.argv[1])))
 fig, ax = plt.subplots(figsize=(6, 4.5))
-for sampler, style in (("classic", "o-"), ("adaptive", "s-")):
-    pts = [(float(r["seconds"]), float(r["relMSE"])) for r in rows if r["sampler"] == sampler]
+names = []
+for r in rows:
+    if r["sampler"] not in names:
+        names.append(r["sampler"])
+for name, style in zip(names, ("o-", "s-", "^-", "d-", "v-", "x-")):
+    pts = [(float(r["seconds"]), float(r["relMSE"])) for r in rows if r["sampler"] == name]
     if pts:
-        ax.loglog(*zip(*pts), style, label=sampler + (" (incl. learning)" if sampler == "adaptive" else ""))
+        ax.loglog(*zip(*pts), style, label=name + (" (incl. prepass)" if name != "brute+classic" else ""))
 ax.set_xlabel("seconds")
 ax.set_ylabel("relMSE")
 ax.set_title(sys.argv[3] if len(sys.argv) > 3 else "")
