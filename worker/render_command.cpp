@@ -153,6 +153,9 @@ int run_render(const RenderOptions& o) {
     Image image = render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
     write_exr(o.output, image, frame.metadata(stats.seconds), o.half);
+    if (frame.lightcache())
+      log_info("light cache lookups", {{"queries", std::to_string(stats.cache_queries)}, {"answered", std::to_string(stats.cache_hits)},
+                                       {"per_sample", std::to_string(double(stats.cache_hits) / double(std::max<uint64_t>(1, stats.samples)))}});
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
     std::printf("render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays) -> %s\n", stats.seconds, sps, rps,

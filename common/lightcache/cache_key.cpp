@@ -13,7 +13,9 @@ uint64_t CacheKey::hash() const {
   return mix64(mix64(a) ^ (b * 0x9e3779b97f4a7c15ULL));
 }
 
-CacheGeometry::CacheGeometry(const Camera& camera, int width, int height, float sample_size, const Bounds& bounds) {
+CacheGeometry::CacheGeometry(const Camera& camera, int width, int height, float sample_size, const Bounds& bounds,
+                             bool separate_sides)
+    : separate(separate_sides) {
   camera_position = camera.position;
   const float tan_half_x = std::tan(0.5f * camera.yfov) * float(width) / float(height);
   screen_scale = sample_size * 2.0f * tan_half_x;
@@ -53,28 +55,30 @@ CacheKey CacheGeometry::key(Vec3 p, Vec3 n) const {
   k.level = int16_t(level);
   const float ax = std::fabs(n.x), ay = std::fabs(n.y), az = std::fabs(n.z);
   const int axis = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
-  k.normal = uint8_t(axis * 2 + (n[axis] < 0 ? 1 : 0));
+  k.normal = separate ? uint8_t(axis * 2 + (n[axis] < 0 ? 1 : 0)) : 0;
   return k;
 }
 
-Vec3 CacheGeometry::probe_point(const CacheKey& k, Vec3 p) const {
+Vec3 CacheGeometry::probe_point(const CacheKey& k, Vec3 p, int which) const {
   const float size = size_of_level(k.level);
-  Vec3 c((float(k.ix) + 0.5f) * size, (float(k.iy) + 0.5f) * size, (float(k.iz) + 0.5f) * size);
+  const float shift = (which == 0 ? -0.25f : 0.25f) * size;
+  Vec3 c((float(k.ix) + 0.5f) * size + shift, (float(k.iy) + 0.5f) * size + shift, (float(k.iz) + 0.5f) * size + shift);
   const int axis = k.normal / 2;
   const float sign = (k.normal & 1) ? -1.0f : 1.0f;
   c[axis] = p[axis] + sign * 0.25f * size;
   return c;
 }
 
-CacheKey CacheGeometry::key_with_side(const Scene& scene, Vec3 p, Vec3 n, uint64_t* shadow_rays) const {
-  CacheKey k = key(p, n);
-  const Vec3 probe = probe_point(k, p);
+CacheKey CacheGeometry::with_side(const Scene& scene, CacheKey k, Vec3 p, Vec3 n, uint64_t* shadow_rays) const {
+  k.side = 0;
+  if (!separate) return k;
   const Vec3 from = offset_ray_origin(p, n, scene.ray_offset_near_zero);
-  const Vec3 to = probe - from;
-  const float dist = length(to);
-  if (dist > 0) {
+  for (int which = 0; which < 2; ++which) {
+    const Vec3 to = probe_point(k, p, which) - from;
+    const float dist = length(to);
+    if (!(dist > 0)) continue;
     if (shadow_rays) ++*shadow_rays;
-    if (scene.occluded(from, to / dist, dist)) k.side = 1;
+    if (scene.occluded(from, to / dist, dist)) k.side |= uint8_t(1u << which);
   }
   return k;
 }

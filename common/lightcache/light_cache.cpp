@@ -47,7 +47,8 @@ void LightCacheSums::add(const LightCacheSums& o) {
     } else {
       CacheEntry e = entries[i++];
       const CacheEntry& f = o.entries[j++];
-      for (int c = 0; c < 3; ++c) e.sum[c] += f.sum[c];  // cannot wrap: every record was capped for the whole run
+      for (int w = 0; w < kCacheWindows; ++w)
+        for (int c = 0; c < 3; ++c) e.sum[w][c] += f.sum[w][c];  // cannot wrap: every record was capped for the whole run
       e.count += f.count;
       merged.push_back(e);
     }
@@ -57,10 +58,11 @@ void LightCacheSums::add(const LightCacheSums& o) {
   saturated += o.saturated;
 }
 
-void CacheRecordMap::add(const CacheKey& key, const uint64_t value[3]) {
+void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows][3]) {
   CacheEntry& e = map_[key];
   e.key = key;
-  for (int c = 0; c < 3; ++c) e.sum[c] += value[c];
+  for (int w = 0; w < kCacheWindows; ++w)
+    for (int c = 0; c < 3; ++c) e.sum[w][c] += value[w][c];
   ++e.count;
   ++records;
 }
@@ -101,26 +103,20 @@ const CacheEntry* LightCache::find(const CacheKey& key) const {
   }
 }
 
-bool LightCache::lookup(const Scene& scene, Vec3 p, Vec3 n, float u1, float u2, Vec3& irradiance,
+bool LightCache::lookup(const Scene& scene, Vec3 p, Vec3 n, int window, float u1, float u2, Vec3& irradiance,
                         uint64_t* shadow_rays) const {
+  if (window < 0 || window >= kCacheWindows) return false;
   const float size = geometry_.cell_size(p);
   const Frame f = Frame::from_normal(n);
   const Vec3 q = p + f.t * ((u1 - 0.5f) * size) + f.b * ((u2 - 0.5f) * size);
-  CacheKey k = geometry_.key(q, n);
-  // The side bit from the real point (the jittered one may be inside or behind geometry).
-  const Vec3 probe = geometry_.probe_point(k, p);
-  const Vec3 from = offset_ray_origin(p, n, scene.ray_offset_near_zero);
-  const Vec3 to = probe - from;
-  const float dist = length(to);
-  if (dist > 0) {
-    if (shadow_rays) ++*shadow_rays;
-    if (scene.occluded(from, to / dist, dist)) k.side = 1;
-  }
+  // The side bits as seen from the real point (the jittered one may be inside or behind geometry).
+  const CacheKey k = geometry_.with_side(scene, geometry_.key(q, n), p, n, shadow_rays);
   const CacheEntry* e = find(k);
   if (!e || e->count < settings_.min_samples) return false;
   const double inv = 1.0 / double(e->count);
-  irradiance = Vec3(float(fixed_.decode(double(e->sum[0]) * inv)), float(fixed_.decode(double(e->sum[1]) * inv)),
-                    float(fixed_.decode(double(e->sum[2]) * inv)));
+  const uint64_t* sum = e->sum[window];
+  irradiance = Vec3(float(fixed_.decode(double(sum[0]) * inv)), float(fixed_.decode(double(sum[1]) * inv)),
+                    float(fixed_.decode(double(sum[2]) * inv)));
   return true;
 }
 
@@ -130,8 +126,8 @@ namespace {
 
 constexpr char kCacheMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'S', '1'};
 constexpr char kSumsMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'P', '1'};
-constexpr size_t kEntryBytes = 48;
-constexpr size_t kCacheHeaderBytes = 8 + 8 + 8 + 5 * 4 + 4 * 4 + 3 * 8;  // 84
+constexpr size_t kEntryBytes = 16 + kCacheWindows * 24 + 8;  // key, sums, count: 96
+constexpr size_t kCacheHeaderBytes = 8 + 8 + 8 + 5 * 4 + 5 * 4 + 3 * 8;  // 88
 constexpr size_t kSumsHeaderBytes = 8 + 3 * 8;
 
 void put_entries(std::vector<uint8_t>& b, size_t off, const std::vector<CacheEntry>& entries) {
@@ -142,8 +138,9 @@ void put_entries(std::vector<uint8_t>& b, size_t off, const std::vector<CacheEnt
     put_field<int16_t>(b, off + 12, e.key.level);
     b[off + 14] = e.key.normal;
     b[off + 15] = e.key.side;
-    for (int c = 0; c < 3; ++c) put_field<uint64_t>(b, off + 16 + 8 * c, e.sum[c]);
-    put_field<uint64_t>(b, off + 40, e.count);
+    for (int w = 0; w < kCacheWindows; ++w)
+      for (int c = 0; c < 3; ++c) put_field<uint64_t>(b, off + 16 + 24 * w + 8 * c, e.sum[w][c]);
+    put_field<uint64_t>(b, off + 16 + 24 * kCacheWindows, e.count);
     off += kEntryBytes;
   }
 }
@@ -158,9 +155,10 @@ std::vector<CacheEntry> get_entries(const std::vector<uint8_t>& b, size_t off, u
     e.key.level = get_field<int16_t>(b, off + 12);
     e.key.normal = b[off + 14];
     e.key.side = b[off + 15];
-    for (int c = 0; c < 3; ++c) e.sum[c] = get_field<uint64_t>(b, off + 16 + 8 * c);
-    e.count = get_field<uint64_t>(b, off + 40);
-    if (e.key.normal > 5 || e.key.side > 1 || e.count == 0)
+    for (int w = 0; w < kCacheWindows; ++w)
+      for (int c = 0; c < 3; ++c) e.sum[w][c] = get_field<uint64_t>(b, off + 16 + 24 * w + 8 * c);
+    e.count = get_field<uint64_t>(b, off + 16 + 24 * kCacheWindows);
+    if (e.key.normal > 5 || e.key.side > 3 || e.count == 0)
       throw std::runtime_error(name + ": light-cache entry " + std::to_string(i) + " is malformed (normal class, side or count)");
     if (i > 0 && !(out[i - 1].key < e.key))
       throw std::runtime_error(name + ": light-cache entries are not in strictly increasing key order at entry " + std::to_string(i));
@@ -187,6 +185,7 @@ void append_cache_section(std::vector<uint8_t>& out, const LightCache& c) {
   put_field<float>(b, o, s.roughness), o += 4;
   put_field<float>(b, o, s.retrace), o += 4;
   put_field<uint32_t>(b, o, s.min_samples), o += 4;
+  put_field<uint32_t>(b, o, g.separate ? 1u : 0u), o += 4;
   put_field<uint64_t>(b, o, c.sums().records), o += 8;
   put_field<uint64_t>(b, o, c.sums().saturated), o += 8;
   put_field<uint64_t>(b, o, uint64_t(c.entries().size())), o += 8;
@@ -213,6 +212,10 @@ LightCache parse_cache_section(const uint8_t* data, size_t size, const std::stri
   s.roughness = get_field<float>(b, o), o += 4;
   s.retrace = get_field<float>(b, o), o += 4;
   s.min_samples = get_field<uint32_t>(b, o), o += 4;
+  const uint32_t flags = get_field<uint32_t>(b, o);
+  o += 4;
+  if (flags > 1) throw std::runtime_error(name + ": light-cache section has unknown flags " + std::to_string(flags));
+  g.separate = flags == 1;
   LightCacheSums sums;
   sums.records = get_field<uint64_t>(b, o), o += 8;
   sums.saturated = get_field<uint64_t>(b, o), o += 8;

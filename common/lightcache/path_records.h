@@ -10,8 +10,8 @@
 //   instead of being averaged over a cell, and a glossy lobe sees the sun where it is (with direct light
 //   cached: +0.6 % on the demo, unbiased on its Lambert copy). Emitters hit by the vertex's own bounce
 //   are cached (they are never light-sampled).
-// A record counts what a render path reading it at its first bounce would have gone on to count: NEE
-// at the next max_depth - 1 vertices and light found within max_depth bounces.
+// Window w of a record counts what a render path reading it at its bounce w + 1 would have gone on to
+// count: NEE at the next max_depth - 1 - w vertices and light found within max_depth - w bounces.
 #pragma once
 #include <cmath>
 
@@ -29,7 +29,7 @@ class PathRecords {
     r.key = key;
     r.vertex = vertex;
     r.beta = Vec3(1);
-    r.sum = Vec3(0);
+    for (Vec3& v : r.sum) v = Vec3(0);
   }
   int count() const { return count_; }
   // True when some record would take NEE made at `vertex` (a record opened before it, within reach).
@@ -44,14 +44,16 @@ class PathRecords {
   void add_scattered(int vertex, Vec3 light_times_bsdf) {
     for (int i = 0; i < count_; ++i) {
       const int d = vertex - open_[i].vertex;
-      if (d >= 1 && d <= max_depth_ - 1) open_[i].sum += open_[i].beta * light_times_bsdf;
+      for (int w = 0; w < kCacheWindows; ++w)
+        if (d >= 1 && d <= max_depth_ - 1 - w) open_[i].sum[w] += open_[i].beta * light_times_bsdf;
     }
   }
   // Emission or environment found at `vertex` by the BSDF ray of the vertex before (MIS weight applied).
   void add_found(int vertex, Vec3 light, bool environment) {
     for (int i = 0; i < count_; ++i) {
       const int d = vertex - open_[i].vertex;
-      if (d >= (environment ? 2 : 1) && d <= max_depth_) open_[i].sum += open_[i].beta * light;
+      for (int w = 0; w < kCacheWindows; ++w)
+        if (d >= (environment ? 2 : 1) && d <= max_depth_ - w) open_[i].sum[w] += open_[i].beta * light;
     }
   }
   // The BSDF sample leaving `vertex`: weight f cos / pdf for earlier records, cos / pdf for its own.
@@ -65,10 +67,13 @@ class PathRecords {
   void flush(CacheRecordMap& map, const CacheFixedPoint& fixed) {
     for (int i = 0; i < count_; ++i) {
       const Open& r = open_[i];
-      if (!is_finite(r.sum)) continue;  // a non-finite path value is dropped, as the render drops it
-      uint64_t v[3];
+      bool finite = true;
+      for (const Vec3& v : r.sum) finite = finite && is_finite(v);
+      if (!finite) continue;  // a non-finite path value is dropped, as the render drops it
+      uint64_t v[kCacheWindows][3];
       bool saturated = false;
-      for (int c = 0; c < 3; ++c) v[c] = fixed.encode(double(r.sum[c]), &saturated);
+      for (int w = 0; w < kCacheWindows; ++w)
+        for (int c = 0; c < 3; ++c) v[w][c] = fixed.encode(double(r.sum[w][c]), &saturated);
       map.add(r.key, v);
       if (saturated) ++map.saturated;
     }
@@ -78,7 +83,7 @@ class PathRecords {
  private:
   struct Open {
     CacheKey key;
-    Vec3 beta, sum;
+    Vec3 beta, sum[kCacheWindows];
     int vertex = 0;
   };
   Open open_[kCachedPathVertices];

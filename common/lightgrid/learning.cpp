@@ -357,7 +357,7 @@ LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const 
 }
 
 CacheGeometry cache_geometry(const Scene& scene, const Camera& camera, int width, int height, const LearnSettings& s) {
-  return CacheGeometry(camera, width, height, s.cache.sample_size, scene.bounds);
+  return CacheGeometry(camera, width, height, s.cache.sample_size, scene.bounds, s.cache.separate);
 }
 
 CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env, const LearnSettings& s) {

@@ -32,6 +32,7 @@ struct PathSettings {
 struct RayCounters {
   uint64_t camera = 0, bounce = 0, shadow = 0;
   uint64_t invalid_samples = 0;  // non-finite path values, dropped (counted, never hidden)
+  uint64_t cache_queries = 0, cache_hits = 0;  // gi = lightcache: vertices that asked the cache, and were answered
   uint64_t total() const { return camera + bounce + shadow; }
 };
 
@@ -75,14 +76,17 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
-    if (settings.cache && bounces >= 1 && previous_rough && is_cacheable(sp.bsdf, settings.cache->settings())) {
+    if (settings.cache && bounces >= 1 && bounces <= kCacheWindows && previous_rough &&
+        is_cacheable(sp.bsdf, settings.cache->settings())) {
       // Retrace: a segment too short to leave the cell (corners, contact shadows) is traced for real.
       const LightCache& cache = *settings.cache;
       const float size = cache.geometry().cell_size(sp.position);
       if (length(sp.position - previous_position) >= cache.settings().retrace * 1.7320508f * size) {
         float ju = rng.next_float(), jv = rng.next_float();
         Vec3 irradiance;
-        if (cache.lookup(scene, sp.position, sp.geometric_normal, ju, jv, irradiance, &counters.shadow)) {
+        ++counters.cache_queries;
+        if (cache.lookup(scene, sp.position, sp.geometric_normal, bounces - 1, ju, jv, irradiance, &counters.shadow)) {
+          ++counters.cache_hits;
           // Outgoing radiance = the environment's direct light, sampled here exactly (the cache holds
           // indirect light only; light sampling alone, no MIS: the path stops here) + indirect
           // irradiance / pi x the BSDF's albedo towards wo, taking indirect light as uniform over the

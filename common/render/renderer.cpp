@@ -110,6 +110,8 @@ Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStat
     stats->samples = total.samples;
     stats->rays = total.rays.total();
     stats->invalid_samples = total.rays.invalid_samples;
+    stats->cache_queries = total.rays.cache_queries;
+    stats->cache_hits = total.rays.cache_hits;
   }
   if (total.rays.invalid_samples > 0)
     log_warn("dropped non-finite path samples", {{"count", std::to_string(total.rays.invalid_samples)}});

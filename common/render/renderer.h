@@ -43,6 +43,8 @@ struct BucketStats {
     rays.bounce += o.rays.bounce;
     rays.shadow += o.rays.shadow;
     rays.invalid_samples += o.rays.invalid_samples;
+    rays.cache_queries += o.rays.cache_queries;
+    rays.cache_hits += o.rays.cache_hits;
   }
 };
 
@@ -61,6 +63,7 @@ std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size
 struct FrameStats {
   double seconds = 0;
   uint64_t samples = 0, rays = 0, invalid_samples = 0;
+  uint64_t cache_queries = 0, cache_hits = 0;
 };
 
 // progress(done_buckets, total_buckets) is called from the calling thread, at most ~10 times a second.
