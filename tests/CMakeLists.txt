@@ -20,7 +20,8 @@ target_compile_definitions(envgrid-bench PRIVATE ENVGRID_SOURCE_DIR="${CMAKE_SOU
 # Integration tests of the render service: real server and worker processes on loopback.
 find_package(Python3 COMPONENTS Interpreter)
 if(Python3_Interpreter_FOUND)
-  foreach(t two_workers_bit_identical_to_local_render worker_killed_mid_tile server_killed_and_restarted
+  foreach(t two_workers_bit_identical_to_local_render lightcache_job_bit_identical_to_local_render
+            worker_killed_mid_tile server_killed_and_restarted
             uploads_auth_and_hostile_scene duplicate_and_late_results_change_nothing
             failing_task_fails_the_job_with_the_workers_messages
             api_json_fuzzed_over_http)

@@ -63,7 +63,7 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("--lc-sample-size", o.lc_sample_size,
                  "Light-cache cell size as a fraction of the image width at the point's distance")
       ->capture_default_str()->check(CLI::Range(1e-4, 1.0))->check(kFinite);
-  cmd.add_option("--learn-paths,--lc-paths", o.learn_paths,
+  cmd.add_option("--lc-paths,--learn-paths", o.learn_paths,
                  "Prepass camera paths: learning and light cache (default 1e6)")->check(CLI::Range(int64_t(1), int64_t(1) << 40));
   cmd.add_option("--learn-contribution", o.learn_contribution, "What a learning sample adds: radiance, cosine or bsdf")
       ->capture_default_str()->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));

@@ -194,6 +194,30 @@ class FarmTest(unittest.TestCase):
         self.submit(farm, out3, ["--sampler", "classic"])
         self.assert_identical(out3, self.local_render(["--sampler", "classic"]))
 
+    def test_lightcache_job_bit_identical_to_local_render(self):
+        # gi = lightcache: the prepass (learning + light cache) runs as parts on both workers, is merged
+        # once, and its blob (grid + cache) reaches every tile; the image equals the local render bit for
+        # bit, for the adaptive and the classic sampler; the same job again reuses the stored blob.
+        farm = self.new_farm("lightcache")
+        farm.start_worker("a")
+        farm.start_worker("b")
+        for sampler in ("adaptive", "classic"):
+            extra = ["--gi", "lightcache", "--sampler", sampler]
+            out = os.path.join(farm.root, "lc-%s.exr" % sampler)
+            job_id, text = self.submit(farm, out, extra)
+            self.assert_identical(out, self.local_render(extra))
+            status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
+            self.assertEqual(job["state"], "completed")
+            if sampler == "adaptive":
+                self.assertEqual((job["learn_parts_done"], job["learn_parts_total"]), (8, 8))
+            else:
+                # The prepass does not depend on the sampler: the classic job reuses the stored blob.
+                self.assertIn("grid cache hit", text)
+        # The brute-force image differs (the cache changes what the bounces return).
+        r = run(os.path.join(BIN, "envgrid-worker"), "image-diff", os.path.join(farm.root, "lc-adaptive.exr"),
+                self.local_render(), check=False)
+        self.assertNotEqual(r.returncode, 0, r.stdout)
+
     def test_worker_killed_mid_tile(self):
         farm = self.new_farm("killworker", lease_seconds=2)
         heavy = ["--spp", "96"]

@@ -174,6 +174,22 @@ TEST_F(BadInput, NotANumberOptionsAreRefusedByName) {
   }
 }
 
+// The light cache's options: an unknown gi, a zero or negative sample size and an empty prepass are
+// refused naming the option and the value; a light-cache render of the same frame succeeds.
+TEST_F(BadInput, LightCacheOptionsAreRefusedByName) {
+  struct Case { const char* args; const char* option; const char* value; };
+  for (const Case& c : {Case{"--gi photons", "--gi", "photons"}, Case{"--lc-sample-size 0", "--lc-sample-size", "0"},
+                        Case{"--lc-sample-size -0.1", "--lc-sample-size", "-0.1"}, Case{"--lc-paths 0", "--lc-paths", "0"}}) {
+    auto r = run_worker(render_args(gltf, env) + " " + c.args);
+    EXPECT_FALSE(r.crashed) << c.args;
+    EXPECT_NE(r.exit_code, 0) << c.args << ": " << r.output;
+    EXPECT_NE(r.output.find(c.option), std::string::npos) << c.args << ": " << r.output;
+    EXPECT_NE(r.output.find(c.value), std::string::npos) << c.args << ": " << r.output;
+  }
+  auto ok = run_worker(render_args(gltf, env) + " --gi lightcache --lc-paths 20000 --max-depth 2");
+  EXPECT_EQ(ok.exit_code, 0) << ok.output;
+}
+
 TEST_F(BadInput, EnvironmentMapThatIsNotAnImage) {
   write_file(dir / "fake.hdr", "#?RADIANCE\nthis is garbage\n");
   expect_clear_error(run_worker(render_args(gltf, (dir / "fake.hdr").string())), "fake.hdr", "");

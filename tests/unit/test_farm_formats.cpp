@@ -44,6 +44,11 @@ TEST(JobRequest, ValidationNamesTheField) {
   EXPECT_NE(error_of(with("tiles", "0x16")).find("tiles"), std::string::npos);
   EXPECT_NE(error_of(with("look_at", json::array({1, 2}))).find("look_at"), std::string::npos);
   EXPECT_NE(error_of(with("env", "nothex")).find("env"), std::string::npos);
+  EXPECT_NE(error_of(with("gi", "photons")).find("gi: must be one of brute, lightcache, got 'photons'"), std::string::npos);
+  EXPECT_NE(error_of(with("lc_sample_size", 0)).find("lc_sample_size"), std::string::npos);
+  EXPECT_NE(error_of(with("lc_sample_size", -0.5)).find("lc_sample_size"), std::string::npos);
+  EXPECT_NE(error_of(with("learn_paths", 0)).find("learn_paths"), std::string::npos);
+  EXPECT_EQ(job_request_from_json(with("gi", "lightcache")).frame.gi, "lightcache");
   json j = minimal();
   j["scene"]["files"]["../escape.bin"] = std::string(64, 'c');
   EXPECT_NE(error_of(j).find("leaves the bundle"), std::string::npos);
