@@ -740,6 +740,18 @@ components:
           minimum: 1
           maximum: 10000000000
           default: 1000000
+          description: Prepass camera paths (the CLI's --lc-paths or --learn-paths), feeding the light grid and, with gi = lightcache, the light cache.
+        gi:
+          type: string
+          enum: [brute, lightcache]
+          default: brute
+          description: Secondary GI. brute traces every bounce; lightcache answers the bounces after the first from the prepass's light cache (shipped inside the light-grid blob).
+        lc_sample_size:
+          type: number
+          minimum: 0.0001
+          maximum: 1
+          default: 0.02
+          description: Light-cache cell size as a fraction of the image width at the point's distance (V-Ray's screen-scale sample size).
         learn_contribution:
           type: string
           enum: [radiance, cosine, bsdf]
@@ -844,7 +856,7 @@ components:
         learn_parts_total:
           type: integer
           minimum: 0
-          description: learn_part tasks of this job (0 when the grid came from the cache or the sampler is classic).
+          description: learn_part tasks of this job (0 when the grid came from the cache, or when the job has the classic sampler and gi = brute and so no prepass).
         learn_parts_done:
           type: integer
           minimum: 0
@@ -937,7 +949,8 @@ components:
     Task:
       type: object
       description: |
-        A leased task. An adaptive job's learning is split into `learn_part` tasks (the server's
+        A leased task. The prepass of an adaptive or light-cache job (learning, and with gi = lightcache
+        the light cache from the same paths) is split into `learn_part` tasks (the server's
         `--learn-parts`, 8 by default), which any workers run at once, each tracing the learning paths
         `paths` [begin, end) and returning their integer sums; then one `learn` task adds the parts named
         in `parts` (digests, in path order) and returns the light-grid blob; tile tasks wait for it. The
