@@ -15,7 +15,7 @@ common="$size --ref-spp ${REF_SPP:-2048} --spp-list ${SPP_LIST:-8,16,32,64,128} 
 sun=$scenes/envmaps/noon_grass_1k.hdr
 soft=$scenes/envmaps/adams_place_bridge_1k.hdr
 godot_cam="--look-from 2.415,4.194,-1.871 --look-at 2.721,3.807,-1.001 --fov 60"
-run() { "$bench" "$@" $common $EXTRA | grep -E "SUMMARY|^  (relMSE|exposed)|prepass |FLOOR|reference:"; }
+run() { "$bench" "$@" $common ${EXTRA:-} | grep -E "SUMMARY|^  (relMSE|exposed)|prepass |FLOOR|reference:"; }
 run "$scenes/grey_white_room/grey_white_room.gltf" --env "$sun"
 run "$scenes/modern_hall/staircase2.gltf" --env "$sun"
 run "$scenes/godot_room/room.glb" --env "$sun" $godot_cam
