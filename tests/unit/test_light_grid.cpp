@@ -384,6 +384,17 @@ TEST(GridBlob, FuzzSeedIsAValidBlobOfTheCurrentFormat) {
   EXPECT_EQ(p.neighbour_weight, 0.25);
 }
 
+// The light-cache seed too: a blob of the current format whose payload ends with a cache section.
+TEST(GridBlob, LightCacheFuzzSeedIsAValidBlob) {
+  const std::string seed = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/grid_blob/lightcache.blob";
+  GridProvenance p;
+  LightCache cache;
+  parse_grid_blob(read_file_bytes(seed), &p, seed, &cache);
+  EXPECT_EQ(p.gi, GiMode::lightcache);
+  ASSERT_EQ(cache.entries().size(), 2u);
+  EXPECT_EQ(cache.entries()[1].count, 6u);
+}
+
 // Likewise the learning-part seed: a valid part of the frame the blob seed was learned for.
 TEST(Learning, FuzzSeedIsAValidPartOfTheBlobSeedsFrame) {
   const std::string dir = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/";
