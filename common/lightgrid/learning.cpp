@@ -147,7 +147,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         const double le = luminance(le_rgb);
         double g = 0;
         Vec3 f(0);
-        const bool want_cache = records.takes_light_at(bounce);  // a record's own direct light is not cached
+        const bool want_cache = records.count() > 0;
         if (learning || want_cache) f = bsdf.eval(wo, d);
         if (learning) {
           switch (s.contribution) {
@@ -168,7 +168,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
             }
             if (cache_light) {
               const float w = power_heuristic(float(p_mix), bsdf.pdf(wo, d));
-              records.add_scattered(bounce, f * le_rgb * float(w / p_mix));
+              records.add_scattered(bounce, f * le_rgb * float(w / p_mix),
+                                    le_rgb * float(arriving_cosine(d, sp) * w / p_mix));
             }
           }
         }
@@ -185,7 +186,11 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     previous_normal = sp.shading_normal;
     float rr = rng.next_float();
     if (bounce + 1 > 3) {
-      float survive = std::min(1.0f, max_component(throughput));
+      // With open records, roulette follows the largest of their throughputs too: a record's value is
+      // its own throughput / survive, and a survival chance set by the camera path's throughput alone
+      // (small after a dark first bounce) gave rare records 1000x the others (grey_white_room: cells
+      // that lit single pixels 1e3x too bright).
+      float survive = std::min(1.0f, std::max(max_component(throughput), records.max_throughput()));
       if (rr >= survive) break;
       throughput = throughput / survive;
       records.scale(1.0f / survive);

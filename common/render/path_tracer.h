@@ -87,23 +87,25 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         ++counters.cache_queries;
         if (cache.lookup(scene, sp.position, sp.geometric_normal, bounces - 1, ju, jv, irradiance, &counters.shadow)) {
           ++counters.cache_hits;
-          // Outgoing radiance = the environment's direct light, sampled here exactly (the cache holds
-          // indirect light only; light sampling alone, no MIS: the path stops here) + indirect
-          // irradiance / pi x the BSDF's albedo towards wo, taking indirect light as uniform over the
-          // hemisphere (irradiance caching's approximation). One BSDF sample's f cos / pdf estimates that
-          // albedo without bias for any material (exact for Lambert).
+          // Outgoing radiance = irradiance / pi x the BSDF's albedo towards wo, taking the light as uniform
+          // over the hemisphere (irradiance caching's approximation). One BSDF sample's f cos / pdf
+          // estimates that albedo without bias for any material (exact for Lambert). Without cached
+          // direct light, the environment's direct light is sampled here exactly instead (light
+          // sampling alone, no MIS: the path stops here).
           const Vec3 wo = -direction;
           const Bsdf here(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
-          const typename EnvLight::Context here_context = light.context(sp.position);
-          uint64_t light_bits = rng.next_u64();
-          float lu1 = rng.next_float(), lu2 = rng.next_float();
-          EnvSample ls;
-          if (light.sample_direction(here_context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
-            Vec3 f = here.eval(wo, ls.direction);
-            if (!is_black(f) && !is_black(ls.radiance)) {
-              ++counters.shadow;
-              const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
-              if (!scene.occluded(above, ls.direction, kInf)) radiance += throughput * f * ls.radiance * (1.0f / ls.pdf);
+          if (!cache.settings().store_direct) {
+            const typename EnvLight::Context here_context = light.context(sp.position);
+            uint64_t light_bits = rng.next_u64();
+            float lu1 = rng.next_float(), lu2 = rng.next_float();
+            EnvSample ls;
+            if (light.sample_direction(here_context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
+              Vec3 f = here.eval(wo, ls.direction);
+              if (!is_black(f) && !is_black(ls.radiance)) {
+                ++counters.shadow;
+                const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
+                if (!scene.occluded(above, ls.direction, kInf)) radiance += throughput * f * ls.radiance * (1.0f / ls.pdf);
+              }
             }
           }
           BsdfSample as;

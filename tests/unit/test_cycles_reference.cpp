@@ -19,7 +19,7 @@ struct Case {
   int depth;
 };
 
-void expect_agrees_with_cycles(const Case& c, const std::string& sampler) {
+void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute") {
   fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
   std::string name = std::string(c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
   Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
@@ -31,9 +31,10 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler) {
   p.max_depth = c.depth;
   p.sampler = sampler;
   p.learn_paths = 100000;
+  p.gi = gi;
   LoadedFrame f = LoadedFrame::load((ref / "scenes" / (std::string(c.scene) + ".gltf")).string(),
                                     (ref / "scenes" / (std::string(c.env) + ".exr")).string(), p);
-  if (f.adaptive()) f.learn(2);
+  if (f.needs_prepass()) f.learn(2);
   Image o[2];
   for (int k = 0; k < 2; ++k) {
     RenderJob job = f.job();
@@ -62,7 +63,7 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler) {
       // Floor of 0.5 % for the known tiny differences (Cycles looks the map up bilinearly, we nearest).
       double sigma = std::sqrt(vo[r] / (n[r] * n[r]) + vr[r] / (n[r] * n[r]) + std::pow(0.005 * mr[r], 2));
       double z = (mo[r] - mr[r]) / sigma;
-      EXPECT_LT(std::abs(z), 4.5) << name << " " << sampler << " channel " << ch << " region " << r << ": ours " << mo[r]
+      EXPECT_LT(std::abs(z), 4.5) << name << " " << sampler << " gi " << gi << " channel " << ch << " region " << r << ": ours " << mo[r]
                                   << " cycles " << mr[r];
     }
   }
@@ -74,3 +75,8 @@ TEST(CyclesReference, LambertRoomDirectLight) { expect_agrees_with_cycles({"room
 TEST(CyclesReference, LambertRoomThreeBouncesAdaptive) { expect_agrees_with_cycles({"room", "sky", 3}, "adaptive"); }
 TEST(CyclesReference, OpenSphereThreeBouncesClassic) { expect_agrees_with_cycles({"open", "sky", 3}, "classic"); }
 TEST(CyclesReference, LambertRoomSoftSkyAdaptive) { expect_agrees_with_cycles({"room", "soft", 3}, "adaptive"); }
+// The light cache against Cycles (brute force there): its bias must stay within the same bound.
+TEST(CyclesReference, LambertRoomThreeBouncesLightCache) {
+  expect_agrees_with_cycles({"room", "sky", 3}, "adaptive", "lightcache");
+}
+TEST(CyclesReference, LambertRoomSoftSkyLightCache) { expect_agrees_with_cycles({"room", "soft", 3}, "classic", "lightcache"); }
