@@ -289,19 +289,39 @@ int main(int argc, char** argv) {
         std::fflush(stdout);
       }
     // The light cache's bias floor: a render floor_factor x longer than the largest; its relMSE stops
-    // falling where the bias is, and its mean against the reference is the bias of the image mean.
-    if (floor_factor > 1)
+    // falling where the bias is, and its mean against the reference is the bias of the image mean. A
+    // brute-force render of the same seed and spp is the second comparison: every path that never reads
+    // the cache (the camera seeing the sun through glass, say) is the same path in both, so their rare
+    // huge values cancel, which the reference's own do not.
+    if (floor_factor > 1) {
+      Image brute_same_seed;
       for (Config& c : configs) {
         if (c.gi != GiMode::lightcache) continue;
-        set_up(c);
         job.spp = spps.back() * floor_factor;
         job.seed = 11;
+        if (brute_same_seed.rgba.empty()) {
+          job.sampler = SamplerKind::classic;
+          job.adaptive = nullptr;
+          job.path.cache = nullptr;
+          brute_same_seed = render_frame(job, 32, threads);
+        }
+        set_up(c);
         FrameStats st;
         Image img = render_frame(job, 32, threads, &st);
-        std::printf("FLOOR %s %s: %d spp in %.3f s: relMSE %.4g (exposed %.4g), mean/ref %.4f (at %d spp: relMSE %.4g)\n",
+        Reference same;
+        same.mean = brute_same_seed;
+        double a = 0, b = 0;
+        for (size_t i = 0; i < img.rgba.size(); i += 4) {
+          a += luminance({img.rgba[i], img.rgba[i + 1], img.rgba[i + 2]});
+          b += luminance({brute_same_seed.rgba[i], brute_same_seed.rgba[i + 1], brute_same_seed.rgba[i + 2]});
+        }
+        std::printf("FLOOR %s %s: %d spp in %.3f s: relMSE %.4g (exposed %.4g), mean/ref %.4f (at %d spp: relMSE %.4g); "
+                    "against brute+classic of the same seed and spp: mean ratio %.4f, relMSE %.4g (exposed %.4g)\n",
                     label.c_str(), c.name.c_str(), job.spp, st.seconds, rel_mse(img, reference),
-                    rel_mse(img, reference, exposure), mean_ratio(img), spps.back(), c.points.back().rel_mse);
+                    rel_mse(img, reference, exposure), mean_ratio(img), spps.back(), c.points.back().rel_mse,
+                    b > 0 ? a / b : 0.0, rel_mse(img, same), rel_mse(img, same, exposure));
       }
+    }
 
     const std::string csv_path = (fs::path(out_dir) / (label + ".csv")).string();
     std::ofstream csv(csv_path);
