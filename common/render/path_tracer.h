@@ -76,6 +76,9 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
+    const Vec3 wo = -direction;
+    Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
+    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
     if (settings.cache && bounces >= 1 && bounces <= kCacheWindows && previous_rough &&
         is_cacheable(sp.bsdf, settings.cache->settings())) {
       // Retrace: a segment too short to leave the cell (corners, contact shadows) is traced for real.
@@ -92,34 +95,27 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
           // estimates that albedo without bias for any material (exact for Lambert). Without cached
           // direct light, the environment's direct light is sampled here exactly instead (light
           // sampling alone, no MIS: the path stops here).
-          const Vec3 wo = -direction;
-          const Bsdf here(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
           if (!cache.settings().store_direct) {
             const typename EnvLight::Context here_context = light.context(sp.position);
             uint64_t light_bits = rng.next_u64();
             float lu1 = rng.next_float(), lu2 = rng.next_float();
             EnvSample ls;
             if (light.sample_direction(here_context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
-              Vec3 f = here.eval(wo, ls.direction);
+              Vec3 f = bsdf.eval(wo, ls.direction);
               if (!is_black(f) && !is_black(ls.radiance)) {
                 ++counters.shadow;
-                const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
                 if (!scene.occluded(above, ls.direction, kInf)) radiance += throughput * f * ls.radiance * (1.0f / ls.pdf);
               }
             }
           }
           BsdfSample as;
           const float a0 = rng.next_float(), a1 = rng.next_float(), a2 = rng.next_float();
-          if (here.sample(wo, a0, a1, a2, as) && !as.delta && is_finite(as.weight))
+          if (bsdf.sample(wo, a0, a1, a2, as) && !as.delta && is_finite(as.weight))
             radiance += throughput * as.weight * irradiance * kInvPi;
           break;
         }
       }
     }
-
-    const Vec3 wo = -direction;
-    Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
-    const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
 
     // Next-event estimation (dimensions drawn always, so later dimensions do not shift).
     // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
