@@ -29,7 +29,8 @@ CacheGeometry::CacheGeometry(const Camera& camera, int width, int height, float 
 }
 
 int CacheGeometry::level_of(Vec3 p) const {
-  const float t = std::max(screen_scale * length(p - camera_position), min_size);
+  float t = std::max(screen_scale * length(p - camera_position), min_size);
+  if (!std::isfinite(t)) t = min_size > 0 ? min_size : 1.0f;  // a non-finite point keys to some cell, never UB
   int exponent;
   std::frexp(t, &exponent);  // t = m 2^exponent, m in [0.5, 1): floor(log2 t) = exponent - 1
   return exponent - 1;
@@ -38,6 +39,7 @@ int CacheGeometry::level_of(Vec3 p) const {
 namespace {
 int32_t cell_coordinate(float x, float inv_size) {
   const double c = std::floor(double(x) * double(inv_size));
+  if (!(c == c)) return 0;  // NaN
   return int32_t(std::clamp(c, -2147483648.0, 2147483647.0));
 }
 }  // namespace
