@@ -35,10 +35,9 @@ inline Image checked_render_frame(const RenderJob& job, int bucket, int threads)
   return img;
 }
 
-// Renders a loaded scene with the classic sampler; every test render is checked for NaN/Inf.
-inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap& env, int w, int h, int spp, int depth,
-                    uint64_t seed = 1, int bucket = 16, int threads = 2) {
-  ClassicEnvSampler classic(env);
+// A classic-sampler, brute-force job over a whole frame (tests set the sampler or the cache after).
+inline RenderJob frame_job(const Scene& scene, const Camera& cam, const EnvironmentMap& env, const ClassicEnvSampler& classic,
+                           int w, int h, int spp, int depth, uint64_t seed) {
   RenderJob job;
   job.scene = &scene;
   job.camera = cam;
@@ -49,7 +48,14 @@ inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap&
   job.spp = spp;
   job.seed = seed;
   job.path.max_depth = depth;
-  return checked_render_frame(job, bucket, threads);
+  return job;
+}
+
+// Renders a loaded scene with the classic sampler; every test render is checked for NaN/Inf.
+inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap& env, int w, int h, int spp, int depth,
+                    uint64_t seed = 1, int bucket = 16, int threads = 2) {
+  ClassicEnvSampler classic(env);
+  return checked_render_frame(frame_job(scene, cam, env, classic, w, h, spp, depth, seed), bucket, threads);
 }
 
 }  // namespace envgrid::test

@@ -40,16 +40,7 @@ struct CacheFixture {
     return AdaptiveLight::learn(*scene, camera, w, h, *env, *classic, env_digest, ls, threads);
   }
   RenderJob job(int w, int h, int spp, int depth, uint64_t seed, const LightCache* cache) const {
-    RenderJob j;
-    j.scene = scene.get();
-    j.camera = camera;
-    j.env = env.get();
-    j.classic = classic.get();
-    j.width = w;
-    j.height = h;
-    j.spp = spp;
-    j.seed = seed;
-    j.path.max_depth = depth;
+    RenderJob j = frame_job(*scene, camera, *env, *classic, w, h, spp, depth, seed);
     j.path.cache = cache;
     return j;
   }

@@ -110,17 +110,7 @@ struct RoomFixture {
     return ls;
   }
   RenderJob job(int w, int h, int spp, int depth, uint64_t seed) const {
-    RenderJob j;
-    j.scene = scene.get();
-    j.camera = scene->cameras[0];
-    j.env = env.get();
-    j.classic = classic.get();
-    j.width = w;
-    j.height = h;
-    j.spp = spp;
-    j.seed = seed;
-    j.path.max_depth = depth;
-    return j;
+    return frame_job(*scene, scene->cameras[0], *env, *classic, w, h, spp, depth, seed);
   }
 };
 
