@@ -248,6 +248,7 @@ struct Server::Impl {
                             {"seed", std::to_string(r.frame.seed)},
                             {"sampler", r.frame.sampler},
                             {"maxDepth", std::to_string(r.frame.max_depth)},
+                            {"gi", r.frame.gi},
                             {"rendererVersion", ENVGRID_VERSION},
                             {"sceneDigest", r.scene.files.at(r.scene.main)},
                             {"envDigest", r.env},
