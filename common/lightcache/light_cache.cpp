@@ -59,23 +59,45 @@ void LightCacheSums::add(const LightCacheSums& o) {
 }
 
 void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows + 1][3]) {
-  CacheEntry& e = map_[key];
-  e.key = key;
+  if (2 * (used_ + 1) > slots_.size()) grow();
+  const size_t mask = slots_.size() - 1;
+  size_t slot = size_t(key.hash()) & mask;
+  while (slots_[slot].count != 0 && !(slots_[slot].key == key)) slot = (slot + 1) & mask;
+  CacheEntry& e = slots_[slot];
+  if (e.count == 0) {
+    e.key = key;
+    ++used_;
+  }
   for (int w = 0; w <= kCacheWindows; ++w)
     for (int c = 0; c < 3; ++c) e.sum[w][c] += value[w][c];
   ++e.count;
   ++records;
 }
 
+void CacheRecordMap::grow() {
+  std::vector<CacheEntry> old = std::move(slots_);
+  slots_.assign(std::max<size_t>(4096, 2 * old.size()), CacheEntry{});
+  const size_t mask = slots_.size() - 1;
+  for (const CacheEntry& e : old) {
+    if (e.count == 0) continue;
+    size_t slot = size_t(e.key.hash()) & mask;
+    while (slots_[slot].count != 0) slot = (slot + 1) & mask;
+    slots_[slot] = e;
+  }
+}
+
 void CacheRecordMap::drain_into(LightCacheSums& sums) {
   LightCacheSums mine;
-  mine.entries.reserve(map_.size());
-  for (const auto& [k, e] : map_) mine.entries.push_back(e);
+  mine.entries.reserve(used_);
+  for (const CacheEntry& e : slots_)
+    if (e.count != 0) mine.entries.push_back(e);
   std::sort(mine.entries.begin(), mine.entries.end(), [](const CacheEntry& a, const CacheEntry& b) { return a.key < b.key; });
   mine.records = records;
   mine.saturated = saturated;
   sums.add(mine);
-  map_.clear();
+  slots_.clear();
+  slots_.shrink_to_fit();
+  used_ = 0;
   records = saturated = 0;
 }
 

@@ -5,7 +5,6 @@
 #pragma once
 #include <cstdint>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "common/lightcache/cache_key.h"
@@ -65,7 +64,9 @@ struct LightCacheSums {
   void add(const LightCacheSums& other);
 };
 
-// One thread's records before they are sorted.
+// One thread's records before they are sorted: an open-addressing table (linear probing, power-of-two
+// size, at most half full; an entry with count 0 is an empty slot). std::unordered_map here was 8 % of
+// a prepass. Its slot order never leaves it: drain_into sorts.
 class CacheRecordMap {
  public:
   void add(const CacheKey& key, const uint64_t value[kCacheWindows + 1][3]);
@@ -73,10 +74,9 @@ class CacheRecordMap {
   uint64_t records = 0, saturated = 0;
 
  private:
-  struct KeyHash {
-    size_t operator()(const CacheKey& k) const { return size_t(k.hash()); }
-  };
-  std::unordered_map<CacheKey, CacheEntry, KeyHash> map_;
+  void grow();
+  std::vector<CacheEntry> slots_;
+  size_t used_ = 0;
 };
 
 // The finished cache: entries and an open-addressing table over them, read-only during the render.
