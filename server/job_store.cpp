@@ -419,7 +419,9 @@ std::vector<std::string> JobStore::jobs_to_assemble() {
 
 json JobStore::metrics() {
   std::lock_guard<std::mutex> lock(mutex_);
-  json m;
+  // Every section an object even when empty (a fresh server, no counter bumped yet): readers call
+  // value() on them, which throws on null.
+  json m = {{"jobs", json::object()}, {"tasks", json::object()}, {"counters", json::object()}};
   for (const auto& r : db_.query("SELECT state, COUNT(*) FROM jobs GROUP BY state")) m["jobs"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
   for (const auto& r : db_.query("SELECT state, COUNT(*) FROM tasks GROUP BY state")) m["tasks"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
   m["workers"] = SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM workers WHERE last_seen > ?", {now_seconds() - 120})[0][0]);

@@ -164,6 +164,10 @@ class FarmTest(unittest.TestCase):
 
     def test_two_workers_bit_identical_to_local_render(self):
         farm = self.new_farm("two")
+        # A fresh server (no job, no task, no counter yet) answers /metrics with zeros, not an error.
+        status, metrics = farm.http.call("GET", "/metrics")
+        self.assertEqual(status, 200, metrics)
+        self.assertIn(b"envgrid_grid_cache_hits_total 0", metrics)
         farm.start_worker("a")
         farm.start_worker("b")
         out = os.path.join(farm.root, "farm.exr")
