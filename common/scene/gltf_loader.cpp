@@ -351,7 +351,11 @@ class Loader {
                std::to_string(nv));
       prim.indices = to_triangle_list(idx, mode);
       if (prim.indices.empty()) continue;
-      if (gp.material >= int(model_.materials.size())) fail(what + ": material " + std::to_string(gp.material) + " does not exist");
+      // -1 is tinygltf's "absent"; any other negative index is out of the schema's range (>= 0).
+      if (gp.material >= int(model_.materials.size()) || gp.material < -1)
+        fail(what + ": meshes[" + std::to_string(mesh_index) + "].primitives[" + std::to_string(p) +
+             "].material = " + std::to_string(gp.material) + " is not one of the file's " +
+             std::to_string(model_.materials.size()) + " materials");
       prim.material = gp.material;
       if (scene_.material(prim.material).normal_texture.texture >= 0 && !prim.uvs.empty()) compute_tangents(prim);
       proto.primitives.push_back(std::move(prim));

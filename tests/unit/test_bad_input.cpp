@@ -229,6 +229,18 @@ TEST_F(BadInput, IndexPastTheVertexCount) {
   expect_clear_error(run_worker(render_args(gltf, env)), "room.gltf", "past the vertex count");
 }
 
+// A negative material index (the schema requires >= 0) is refused naming its path in the file, as a
+// too large one is; neither renders silently with the default material.
+TEST_F(BadInput, MaterialIndexOutOfRangeNamesItsPath) {
+  for (int bad : {-5, 999}) {
+    auto doc = nlohmann::json::parse(read_file(gltf));
+    doc["meshes"][0]["primitives"][0]["material"] = bad;
+    write_file(dir / "room.gltf", doc.dump());
+    expect_clear_error(run_worker(render_args(gltf, env)), "room.gltf",
+                       "meshes[0].primitives[0].material = " + std::to_string(bad) + " is not one of");
+  }
+}
+
 TEST_F(BadInput, UnknownCameraIsAnErrorListingTheCameras) {
   auto r = run_worker(render_args(gltf, env) + " --camera nosuchcam");
   expect_clear_error(r, "nosuchcam", "main");
