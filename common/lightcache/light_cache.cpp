@@ -47,7 +47,7 @@ void LightCacheSums::add(const LightCacheSums& o) {
     } else {
       CacheEntry e = entries[i++];
       const CacheEntry& f = o.entries[j++];
-      for (int w = 0; w <= kCacheWindows; ++w)
+      for (int w = 0; w < kCacheWindows; ++w)
         for (int c = 0; c < 3; ++c) e.sum[w][c] += f.sum[w][c];  // cannot wrap: every record was capped for the whole run
       e.count += f.count;
       merged.push_back(e);
@@ -58,7 +58,7 @@ void LightCacheSums::add(const LightCacheSums& o) {
   saturated += o.saturated;
 }
 
-void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows + 1][3]) {
+void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows][3]) {
   if (2 * (used_ + 1) > slots_.size()) grow();
   const size_t mask = slots_.size() - 1;
   size_t slot = size_t(key.hash()) & mask;
@@ -68,7 +68,7 @@ void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows
     e.key = key;
     ++used_;
   }
-  for (int w = 0; w <= kCacheWindows; ++w)
+  for (int w = 0; w < kCacheWindows; ++w)
     for (int c = 0; c < 3; ++c) e.sum[w][c] += value[w][c];
   ++e.count;
   ++records;
@@ -136,12 +136,7 @@ bool LightCache::lookup(const Scene& scene, Vec3 p, Vec3 n, int window, float u1
   const CacheEntry* e = find(k);
   if (!e || e->count < settings_.min_samples) return false;
   const double inv = 1.0 / double(e->count);
-  const uint64_t* sum = e->sum[window];
-  const uint64_t* direct = e->sum[kCacheWindows];
-  const bool add_direct = settings_.store_direct;
-  irradiance = Vec3(float(fixed_.decode((double(sum[0]) + (add_direct ? double(direct[0]) : 0.0)) * inv)),
-                    float(fixed_.decode((double(sum[1]) + (add_direct ? double(direct[1]) : 0.0)) * inv)),
-                    float(fixed_.decode((double(sum[2]) + (add_direct ? double(direct[2]) : 0.0)) * inv)));
+  for (int c = 0; c < 3; ++c) irradiance[c] = float(fixed_.decode(double(e->sum[window][c]) * inv));
   return true;
 }
 
@@ -151,7 +146,7 @@ namespace {
 
 constexpr char kCacheMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'S', '1'};
 constexpr char kSumsMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'P', '1'};
-constexpr size_t kEntryBytes = 16 + (kCacheWindows + 1) * 24 + 8;  // key, sums, count: 120
+constexpr size_t kEntryBytes = 16 + kCacheWindows * 24 + 8;  // key, sums, count: 96
 constexpr size_t kCacheHeaderBytes = 8 + 8 + 8 + 5 * 4 + 5 * 4 + 3 * 8;  // 88
 constexpr size_t kSumsHeaderBytes = 8 + 3 * 8;
 
@@ -163,9 +158,9 @@ void put_entries(std::vector<uint8_t>& b, size_t off, const std::vector<CacheEnt
     put_field<int16_t>(b, off + 12, e.key.level);
     b[off + 14] = e.key.normal;
     b[off + 15] = e.key.side;
-    for (int w = 0; w <= kCacheWindows; ++w)
+    for (int w = 0; w < kCacheWindows; ++w)
       for (int c = 0; c < 3; ++c) put_field<uint64_t>(b, off + 16 + 24 * w + 8 * c, e.sum[w][c]);
-    put_field<uint64_t>(b, off + 16 + 24 * (kCacheWindows + 1), e.count);
+    put_field<uint64_t>(b, off + 16 + 24 * kCacheWindows, e.count);
     off += kEntryBytes;
   }
 }
@@ -180,9 +175,9 @@ std::vector<CacheEntry> get_entries(const std::vector<uint8_t>& b, size_t off, u
     e.key.level = get_field<int16_t>(b, off + 12);
     e.key.normal = b[off + 14];
     e.key.side = b[off + 15];
-    for (int w = 0; w <= kCacheWindows; ++w)
+    for (int w = 0; w < kCacheWindows; ++w)
       for (int c = 0; c < 3; ++c) e.sum[w][c] = get_field<uint64_t>(b, off + 16 + 24 * w + 8 * c);
-    e.count = get_field<uint64_t>(b, off + 16 + 24 * (kCacheWindows + 1));
+    e.count = get_field<uint64_t>(b, off + 16 + 24 * kCacheWindows);
     if (e.key.normal > 5 || e.key.side > 3 || e.count == 0)
       throw std::runtime_error(name + ": light-cache entry " + std::to_string(i) + " is malformed (normal class, side or count)");
     if (i > 0 && !(out[i - 1].key < e.key))
@@ -210,7 +205,7 @@ void append_cache_section(std::vector<uint8_t>& out, const LightCache& c) {
   put_field<float>(b, o, s.roughness), o += 4;
   put_field<float>(b, o, s.retrace), o += 4;
   put_field<uint32_t>(b, o, s.min_samples), o += 4;
-  put_field<uint32_t>(b, o, (g.separate ? 1u : 0u) | (s.store_direct ? 2u : 0u)), o += 4;
+  put_field<uint32_t>(b, o, g.separate ? 1u : 0u), o += 4;
   put_field<uint64_t>(b, o, c.sums().records), o += 8;
   put_field<uint64_t>(b, o, c.sums().saturated), o += 8;
   put_field<uint64_t>(b, o, uint64_t(c.entries().size())), o += 8;
@@ -239,9 +234,8 @@ LightCache parse_cache_section(const uint8_t* data, size_t size, const std::stri
   s.min_samples = get_field<uint32_t>(b, o), o += 4;
   const uint32_t flags = get_field<uint32_t>(b, o);
   o += 4;
-  if (flags > 3) throw std::runtime_error(name + ": light-cache section has unknown flags " + std::to_string(flags));
-  g.separate = (flags & 1) != 0;
-  s.store_direct = (flags & 2) != 0;
+  if (flags > 1) throw std::runtime_error(name + ": light-cache section has unknown flags " + std::to_string(flags));
+  g.separate = flags == 1;
   LightCacheSums sums;
   sums.records = get_field<uint64_t>(b, o), o += 8;
   sums.saturated = get_field<uint64_t>(b, o), o += 8;

@@ -25,7 +25,6 @@ struct LightCacheSettings {
   float retrace = 1.0f;        // a segment shorter than retrace * sqrt(3) * cell size is traced for real
   uint32_t min_samples = 5;    // a cell with fewer records is traced for real (V-Ray's Nearest N)
   bool separate = true;        // normal classes and side probes (CacheGeometry); off only in the leak test
-  bool store_direct = true;    // lookups read the direct light from the cache (else they sample it)
 };
 
 // Vertices the cache records and answers for: opaque and at least as rough as the threshold.
@@ -38,10 +37,9 @@ inline bool is_cacheable(const BsdfParams& p, const LightCacheSettings& s) {
 // - j + 1 more scatterings), so the cache never adds bounces that brute force would not trace.
 constexpr int kCacheWindows = 3;
 
-// sum[kCacheWindows]: the direct light (the environment arriving at the record's own vertex).
 struct CacheEntry {
   CacheKey key;
-  uint64_t sum[kCacheWindows + 1][3] = {};
+  uint64_t sum[kCacheWindows][3] = {};
   uint64_t count = 0;
 };
 
@@ -69,7 +67,7 @@ struct LightCacheSums {
 // a prepass. Its slot order never leaves it: drain_into sorts.
 class CacheRecordMap {
  public:
-  void add(const CacheKey& key, const uint64_t value[kCacheWindows + 1][3]);
+  void add(const CacheKey& key, const uint64_t value[kCacheWindows][3]);
   void drain_into(LightCacheSums& sums);  // merges (integer adds) and clears
   uint64_t records = 0, saturated = 0;
 
@@ -88,8 +86,7 @@ class LightCache {
   // Irradiance-like value at a surface point (normal facing the query's side), read at a point jittered
   // by (u1, u2) over one cell in the tangent plane (Binder et al. 2019: no visible blocks; the jitter's
   // noise averages over pixel samples). False when the cell is missing or holds too few records.
-  // `window`: the reading path's bounce - 1 (0..kCacheWindows - 1). `irradiance` is the indirect light,
-  // plus the direct light when settings().store_direct.
+  // `window`: the reading path's bounce - 1 (0..kCacheWindows - 1).
   bool lookup(const Scene& scene, Vec3 p, Vec3 geometric_normal, int window, float u1, float u2, Vec3& irradiance,
               uint64_t* shadow_rays = nullptr) const;
   const CacheEntry* find(const CacheKey& key) const;

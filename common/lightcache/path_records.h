@@ -5,13 +5,10 @@
 // - Irradiance, not outgoing radiance: it does not depend on where the record was seen from, so records
 //   seen from the camera and from other bounces average without bias (outgoing radiance of the demo's
 //   glossy floor did not: +1.2 % on the image mean), and a lookup applies its own BSDF's albedo.
-// - Direct and indirect kept apart: the environment's light arriving at the vertex itself (its NEE and
-//   what its own bounce finds) is one sum, the indirect light three more (the depth windows). A lookup
-//   adds the cached direct light (V-Ray's "store direct light", on by default) or samples it exactly.
-//   Cached direct light is what makes the cache pay off in sunlit rooms (the bounce off a sun patch is
-//   their noisiest term); sampled, sun patches and shadow edges keep their shape (LIGHTCACHE.md, and
-//   docs/lightcache.md for both measured). Emitters hit by the vertex's own bounce are indirect (they
-//   are never light-sampled).
+// - Direct light included (V-Ray's "store direct light"): the environment arriving at the vertex itself
+//   (its NEE and what its own bounce finds) is added to every window. Sampling it at the lookup instead
+//   kept sun patches sharp but made the cache pay nothing in sunlit rooms, whose noisiest term is the
+//   bounce off a sun patch (docs/lightcache.md).
 // Window w of a record counts what a render path reading it at its bounce w + 1 would have gone on to
 // count: NEE at the next max_depth - 1 - w vertices and light found within max_depth - w bounces.
 #pragma once
@@ -31,28 +28,26 @@ class PathRecords {
     r.key = key;
     r.vertex = vertex;
     r.beta = Vec3(1);
-    r.direct = Vec3(0);
     for (Vec3& v : r.sum) v = Vec3(0);
   }
   int count() const { return count_; }
-  // Environment light sampled (NEE) at `vertex`: times the BSDF over the pdf for earlier records (their
-  // indirect light), times the cosine over the pdf for the record at the vertex (its direct light).
+  // Environment light sampled (NEE) at `vertex`: times the BSDF over the pdf for earlier records, times
+  // the cosine over the pdf for the record at the vertex (its direct light, in every window).
   void add_scattered(int vertex, Vec3 light_times_bsdf, Vec3 light_times_cosine) {
     for (int i = 0; i < count_; ++i) {
       const int d = vertex - open_[i].vertex;
-      if (d == 0) open_[i].direct += light_times_cosine;
-      for (int w = 0; w < kCacheWindows; ++w)
-        if (d >= 1 && d <= max_depth_ - 1 - w) open_[i].sum[w] += open_[i].beta * light_times_bsdf;
+      for (int w = 0; w < kCacheWindows; ++w) {
+        if (d == 0) open_[i].sum[w] += light_times_cosine;
+        else if (d <= max_depth_ - 1 - w) open_[i].sum[w] += open_[i].beta * light_times_bsdf;
+      }
     }
   }
   // Emission or environment found at `vertex` by the BSDF ray of the vertex before (MIS weight applied).
-  // The environment found by a record's own bounce is its direct light; everything else is indirect.
-  void add_found(int vertex, Vec3 light, bool environment) {
+  void add_found(int vertex, Vec3 light) {
     for (int i = 0; i < count_; ++i) {
       const int d = vertex - open_[i].vertex;
-      if (environment && d == 1) open_[i].direct += open_[i].beta * light;
       for (int w = 0; w < kCacheWindows; ++w)
-        if (d >= (environment ? 2 : 1) && d <= max_depth_ - w) open_[i].sum[w] += open_[i].beta * light;
+        if (d >= 1 && d <= max_depth_ - w) open_[i].sum[w] += open_[i].beta * light;
     }
   }
   // The BSDF sample leaving `vertex`: weight f cos / pdf for earlier records, cos / pdf for its own.
@@ -71,14 +66,13 @@ class PathRecords {
   void flush(CacheRecordMap& map, const CacheFixedPoint& fixed) {
     for (int i = 0; i < count_; ++i) {
       const Open& r = open_[i];
-      bool finite = is_finite(r.direct);
+      bool finite = true;
       for (const Vec3& v : r.sum) finite = finite && is_finite(v);
       if (!finite) continue;  // a non-finite path value is dropped, as the render drops it
-      uint64_t v[kCacheWindows + 1][3];
+      uint64_t v[kCacheWindows][3];
       bool saturated = false;
       for (int w = 0; w < kCacheWindows; ++w)
         for (int c = 0; c < 3; ++c) v[w][c] = fixed.encode(double(r.sum[w][c]), &saturated);
-      for (int c = 0; c < 3; ++c) v[kCacheWindows][c] = fixed.encode(double(r.direct[c]), &saturated);
       map.add(r.key, v);
       if (saturated) ++map.saturated;
     }
@@ -88,7 +82,7 @@ class PathRecords {
  private:
   struct Open {
     CacheKey key;
-    Vec3 beta, direct, sum[kCacheWindows];
+    Vec3 beta, sum[kCacheWindows];
     int vertex = 0;
   };
   Open open_[kCachedPathVertices];

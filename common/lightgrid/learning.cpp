@@ -105,12 +105,12 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       if (records.count() > 0) {
         const float w = previous_delta ? 1.0f
                                        : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
-        records.add_found(bounce, env.eval(direction) * w, true);
+        records.add_found(bounce, env.eval(direction) * w);
       }
       break;
     }
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
-    if (records.count() > 0 && !is_black(sp.emission)) records.add_found(bounce, sp.emission, false);
+    if (records.count() > 0 && !is_black(sp.emission)) records.add_found(bounce, sp.emission);
     if (bounce > last_scatter) break;
     const Vec3 wo = -direction;
     Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);

@@ -92,22 +92,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
           ++counters.cache_hits;
           // Outgoing radiance = irradiance / pi x the BSDF's albedo towards wo, taking the light as uniform
           // over the hemisphere (irradiance caching's approximation). One BSDF sample's f cos / pdf
-          // estimates that albedo without bias for any material (exact for Lambert). Without cached
-          // direct light, the environment's direct light is sampled here exactly instead (light
-          // sampling alone, no MIS: the path stops here).
-          if (!cache.settings().store_direct) {
-            const typename EnvLight::Context here_context = light.context(sp.position);
-            uint64_t light_bits = rng.next_u64();
-            float lu1 = rng.next_float(), lu2 = rng.next_float();
-            EnvSample ls;
-            if (light.sample_direction(here_context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
-              Vec3 f = bsdf.eval(wo, ls.direction);
-              if (!is_black(f) && !is_black(ls.radiance)) {
-                ++counters.shadow;
-                if (!scene.occluded(above, ls.direction, kInf)) radiance += throughput * f * ls.radiance * (1.0f / ls.pdf);
-              }
-            }
-          }
+          // estimates that albedo without bias for any material (exact for Lambert).
           BsdfSample as;
           const float a0 = rng.next_float(), a1 = rng.next_float(), a2 = rng.next_float();
           if (bsdf.sample(wo, a0, a1, a2, as) && !as.delta && is_finite(as.weight))

@@ -32,10 +32,10 @@ cache = bytearray(88)
 cache[0:8] = b"ENVGLCS1"
 struct.pack_into("<dQ", cache, 8, 12.5, 1 << 40)
 struct.pack_into("<5f", cache, 24, 0.0, 1.0, 4.0, 0.0231, 1.0 / 1048576)
-struct.pack_into("<3fII", cache, 44, 0.02, 0.4, 1.0, 5, 3)
+struct.pack_into("<3fII", cache, 44, 0.02, 0.4, 1.0, 5, 1)
 struct.pack_into("<3Q", cache, 64, 12, 0, 2)
 for key in ((0, 0, -3), (1, 0, -3)):  # level -4, normal +y, side 0; strictly increasing keys
-    entry = struct.pack("<3ihBB", key[0], key[1], key[2], -4, 2, 0) + struct.pack("<12Q", *range(1, 13)) + struct.pack("<Q", 6)
+    entry = struct.pack("<3ihBB", key[0], key[1], key[2], -4, 2, 0) + struct.pack("<9Q", *range(1, 10)) + struct.pack("<Q", 6)
     cache += entry
 lc_payload = payload + bytes(cache)
 hc = bytearray(h)

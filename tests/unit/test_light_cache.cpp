@@ -345,7 +345,7 @@ TEST(LightCache, MismatchedTruncatedOrCorruptedCacheIsRefusedByName) {
   magic[0] = 'X';
   EXPECT_NE(parse_error(magic).find("bad magic"), std::string::npos);
   std::vector<uint8_t> swapped = section;
-  const size_t entry = 120, first = section.size() - light.cache->entries().size() * entry;
+  const size_t entry = 96, first = section.size() - light.cache->entries().size() * entry;
   std::swap_ranges(swapped.begin() + long(first), swapped.begin() + long(first + entry), swapped.begin() + long(first + entry));
   EXPECT_NE(parse_error(swapped).find("order"), std::string::npos) << parse_error(swapped);
   std::vector<uint8_t> short_section(section.begin(), section.end() - long(entry));
