@@ -48,6 +48,11 @@ EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, 
       size_t k = size_t(j) * width_ + i;
       weights[k] = double(luminance(texels_[k])) * row_solid_angle_[j];
     }
+  for (int j = 0; j < height_; ++j) {
+    double row = 0;
+    for (int i = 0; i < width_; ++i) row += luminance(texels_[size_t(j) * width_ + i]);
+    luminance_integral_ += row * row_solid_angle_[j];
+  }
   sat_.build(weights, width_, height_);
 }
 

@@ -46,11 +46,14 @@ class EnvironmentMap {
   // always maps back to (x, y) through texel_of (a point within rounding of an edge is moved inside).
   Vec3 direction_in_texel(int x, int y, float u1, float u2) const;
   double texel_solid_angle(int y) const { return row_solid_angle_[y]; }
+  // sum of luminance(texel) x solid angle over the map, intensity not applied (learning's unit).
+  double luminance_integral() const { return luminance_integral_; }
 
  private:
   int width_, height_;
   std::vector<Vec3> texels_;
   std::vector<double> row_solid_angle_;
+  double luminance_integral_ = 0;
   std::vector<double> row_cos_;  // cos(pi j / H), j = 0..H
   double edge_margin_x_ = 0, edge_margin_y_ = 0;
   Vec3 map_direction_in_texel(int x, int y, double u1, double u2) const;

@@ -143,8 +143,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         const double p_mix = mixture_pdf(d, sp.shading_normal);
         int tx, ty;
         env.texel_of(d, tx, ty);
-        const Vec3 le_rgb = env.texel(tx, ty);
-        const double le = luminance(le_rgb);
+        const Vec3 le_rgb = env.texel(tx, ty) * env.intensity();  // radiance, as env.eval gives it
+        const double le = luminance(env.texel(tx, ty));          // learning's weights: intensity-free
         double g = 0;
         Vec3 f(0);
         const bool want_cache = records.count() > 0;
@@ -277,12 +277,7 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
   const CellMapper mapper(camera, s.grid);
 
   // Luminance integral of the map: contributions are stored relative to it.
-  double energy = 0;
-  for (int y = 0; y < env.height(); ++y) {
-    double row = 0;
-    for (int x = 0; x < env.width(); ++x) row += luminance(env.texel(x, y));
-    energy += row * env.texel_solid_angle(y);
-  }
+  const double energy = env.luminance_integral();
   Accumulator acc;
   acc.values.assign(cells * T, 0);
   acc.hits.assign(cells, 0);
@@ -366,13 +361,9 @@ CacheGeometry cache_geometry(const Scene& scene, const Camera& camera, int width
 }
 
 CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env, const LearnSettings& s) {
-  // The frame's light scale: what the map can deliver plus pi x the brightest emitter's luminance.
-  double energy = 0;
-  for (int y = 0; y < env.height(); ++y) {
-    double row = 0;
-    for (int x = 0; x < env.width(); ++x) row += luminance(env.texel(x, y));
-    energy += row * env.texel_solid_angle(y);
-  }
+  // The frame's light scale: what the map can deliver (intensity applied) plus pi x the brightest
+  // emitter's luminance.
+  const double energy = env.luminance_integral() * double(env.intensity());
   double emitter = 0;
   for (const Material& m : scene.materials) emitter = std::max(emitter, double(luminance(m.emissive * m.emissive_strength)));
   double unit = energy + kPiD * emitter;

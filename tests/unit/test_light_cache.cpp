@@ -127,6 +127,27 @@ TEST(LightCache, RenderBitIdenticalForThreadsAndBuckets) {
   EXPECT_EQ(0, std::memcmp(a.rgba.data(), b.rgba.data(), a.rgba.size() * sizeof(float)));
 }
 
+// The map's intensity scales everything the cache holds (its NEE, what its paths find, its fixed-point
+// unit), so a render with --env-intensity 2 is twice the one with 1 (the same paths: the samplers'
+// distributions do not depend on the intensity).
+TEST(LightCache, EnvironmentIntensityScalesTheCachedLight) {
+  CacheFixture f = demo_room("lc_intensity");
+  const int W = 32, H = 24;
+  double mean[2];
+  for (int k = 0; k < 2; ++k) {
+    f.env = std::make_unique<EnvironmentMap>(256, 128, make_sun_sky_texels(256, 128), 0.0f, k == 0 ? 1.0f : 2.0f);
+    f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
+    const AdaptiveLight light = f.prepass(f.settings(20000, 3), W, H);
+    FrameStats st;
+    const Image img = render_frame(f.job(W, H, 8, 3, 3, light.cache.get()), 8, 2, &st);
+    EXPECT_GT(st.cache_hits, st.samples / 4);
+    double sum = 0;
+    for (size_t i = 0; i < img.rgba.size(); i += 4) sum += luminance({img.rgba[i], img.rgba[i + 1], img.rgba[i + 2]});
+    mean[k] = sum;
+  }
+  EXPECT_NEAR(mean[1] / mean[0], 2.0, 2e-3);
+}
+
 // A closed box whose walls all emit and reflect alike: the irradiance is the same everywhere, so spatial
 // averaging cannot bias the cache, and any difference from brute force is energy counted twice or lost
 // (emission cached and added, NEE at the cached vertex counted again, a wrong albedo). Both must also
