@@ -1,9 +1,10 @@
 // Where a light-cache sample lives (LIGHTCACHE.md §6): a cube of the world whose size grows with the
 // distance from the camera (V-Ray's "screen" sample size: a fraction of the image width at that
 // distance, on power-of-two levels as in SHaRC), the dominant axis and sign of the geometric normal
-// (six classes: the two sides of a wall, or floor and wall, never share a cell) and a side bit from one
-// visibility probe (samples that do not see the cell's probe point are kept apart from those that do: a
-// floor running under a thin wall is two cells, one per room). The key depends only on the position,
+// (six classes: the two sides of a wall, or floor and wall, never share a cell) and two side bits from
+// visibility probes (samples are kept apart by which of the cell's two probe points they see: a floor
+// running under a thin wall is one cell per room; the probes are half a cell apart along both tangent
+// axes, so a wall thinner than that cannot hold both). The key depends only on the position,
 // the normal and the fixed camera, never on the path, so prepass and render agree.
 #pragma once
 #include <cstdint>
@@ -42,7 +43,7 @@ class CacheGeometry {
   int level_of(Vec3 p) const;
   static float size_of_level(int level) { return std::ldexp(1.0f, level); }
   float cell_size(Vec3 p) const { return size_of_level(level_of(p)); }
-  // The key of a point on a surface; the side bit is left 0 (the caller sets it from probe_visible).
+  // The key of a point on a surface, side bits 0 (with_side sets them).
   CacheKey key(Vec3 p, Vec3 geometric_normal) const;
   // Probe point k (0, 1) of a key's cell for a sample at p: the cell's centre moved a quarter cell back
   // (k = 0) or forward (k = 1) along both tangent axes, and along the normal axis to a quarter cell

@@ -125,10 +125,9 @@ const CacheEntry* LightCache::find(const CacheKey& key) const {
   }
 }
 
-bool LightCache::lookup(const Scene& scene, Vec3 p, Vec3 n, int window, float u1, float u2, Vec3& irradiance,
-                        uint64_t* shadow_rays) const {
+bool LightCache::lookup(const Scene& scene, Vec3 p, Vec3 n, float size, int window, float u1, float u2,
+                        Vec3& irradiance, uint64_t* shadow_rays) const {
   if (window < 0 || window >= kCacheWindows) return false;
-  const float size = geometry_.cell_size(p);
   const Frame f = Frame::from_normal(n);
   const Vec3 q = p + f.t * ((u1 - 0.5f) * size) + f.b * ((u2 - 0.5f) * size);
   // The side bits as seen from the real point (the jittered one may be inside or behind geometry).

@@ -1,7 +1,7 @@
 // The light cache (LIGHTCACHE.md): per cell of CacheGeometry, the sum of the prepass's irradiance
 // records (a lookup applies the local albedo / pi, so texture detail survives) in 64-bit fixed point,
-// and their count. Sums are integers, so the cache's bytes are
-// the same for any thread count and any split of the prepass into parts. Emission is never cached.
+// and their count. Sums are integers, so the cache's bytes are the same for any thread count and any
+// split of the prepass into parts. A record's own emission is never cached (the render adds it).
 #pragma once
 #include <cstdint>
 #include <string>
@@ -86,9 +86,10 @@ class LightCache {
   // Irradiance-like value at a surface point (normal facing the query's side), read at a point jittered
   // by (u1, u2) over one cell in the tangent plane (Binder et al. 2019: no visible blocks; the jitter's
   // noise averages over pixel samples). False when the cell is missing or holds too few records.
-  // `window`: the reading path's bounce - 1 (0..kCacheWindows - 1).
-  bool lookup(const Scene& scene, Vec3 p, Vec3 geometric_normal, int window, float u1, float u2, Vec3& irradiance,
-              uint64_t* shadow_rays = nullptr) const;
+  // `window`: the reading path's bounce - 1 (0..kCacheWindows - 1); `cell_size`: geometry().cell_size(p),
+  // which the caller has for its retrace test.
+  bool lookup(const Scene& scene, Vec3 p, Vec3 geometric_normal, float cell_size, int window, float u1, float u2,
+              Vec3& irradiance, uint64_t* shadow_rays = nullptr) const;
   const CacheEntry* find(const CacheKey& key) const;
 
   const CacheGeometry& geometry() const { return geometry_; }

@@ -88,7 +88,8 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         float ju = rng.next_float(), jv = rng.next_float();
         Vec3 irradiance;
         ++counters.cache_queries;
-        if (cache.lookup(scene, sp.position, sp.geometric_normal, bounces - 1, ju, jv, irradiance, &counters.shadow)) {
+        if (cache.lookup(scene, sp.position, sp.geometric_normal, size, bounces - 1, ju, jv, irradiance,
+                         &counters.shadow)) {
           ++counters.cache_hits;
           // Outgoing radiance = irradiance / pi x the BSDF's albedo towards wo, taking the light as uniform
           // over the hemisphere (irradiance caching's approximation). One BSDF sample's f cos / pdf

@@ -46,6 +46,16 @@ struct CacheFixture {
   }
 };
 
+// A scene a test wrote, with a constant map of 1 (the closed rooms never see it) and its first camera.
+CacheFixture written_scene(const std::string& gltf) {
+  CacheFixture f;
+  f.scene = load_gltf_scene(gltf);
+  f.env = std::make_unique<EnvironmentMap>(constant_map(Vec3(1)));
+  f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
+  f.camera = f.scene->cameras[0];
+  return f;
+}
+
 // The demo room with a small sun-and-sky map.
 CacheFixture demo_room(const std::string& name) {
   CacheFixture f;
@@ -160,11 +170,7 @@ TEST(LightCache, ClosedFurnaceRendersTheSameMeanWithAndWithoutTheCache) {
   w.add_node({.name = "box", .mesh = w.add_mesh(make_box({-1, -1, -1}, {1, 1, 1}, true), m, "box")});
   w.add_camera_node(w.add_camera(1.2f), {0.2f, -0.1f, 0.6f}, {-0.3f, 0.2f, -1.0f});
   w.write((dir / "box.gltf").string());
-  CacheFixture f;
-  f.scene = load_gltf_scene((dir / "box.gltf").string());
-  f.env = std::make_unique<EnvironmentMap>(constant_map(Vec3(1)));
-  f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
-  f.camera = f.scene->cameras[0];
+  const CacheFixture f = written_scene((dir / "box.gltf").string());
   const int W = 24, H = 16, spp = 32, depth = 4;
   double expected = 0;
   for (int k = 0; k <= depth + 1; ++k) expected += le * std::pow(albedo, k);
@@ -267,11 +273,7 @@ TEST(LightCache, ErrorFallsWithSampleSizeAndPrepass) {
               .mesh = w.add_mesh(make_quad({-half, panel_y, -half}, {0, 0, 2 * half}, {2 * half, 0, 0}), glow, "panel")});
   w.add_camera_node(w.add_camera(1.3f), {0.0f, 0.6f, 0.95f}, {0.0f, -1.0f, -0.3f});
   w.write((dir / "room.gltf").string());
-  CacheFixture f;
-  f.scene = load_gltf_scene((dir / "room.gltf").string());
-  f.env = std::make_unique<EnvironmentMap>(constant_map(Vec3(1)));
-  f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
-  f.camera = f.scene->cameras[0];
+  const CacheFixture f = written_scene((dir / "room.gltf").string());
   // The panel's irradiance at a floor point (facing up; the panel faces down, nothing in between).
   auto exact = [&](Vec3 p) {
     const int n = 128;
@@ -298,7 +300,8 @@ TEST(LightCache, ErrorFallsWithSampleSizeAndPrepass) {
         const Vec3 p(-0.9f + 1.8f * (i + 0.5f) / 16, -1.0f, -0.9f + 1.8f * (j + 0.5f) / 16);
         Vec3 cached;
         ++asked;
-        if (!light.cache->lookup(*f.scene, p, {0, 1, 0}, 0, 0.5f, 0.5f, cached)) continue;
+        const float size = light.cache->geometry().cell_size(p);
+        if (!light.cache->lookup(*f.scene, p, {0, 1, 0}, size, 0, 0.5f, 0.5f, cached)) continue;
         ++answered;
         const double e = exact(p), c = luminance(cached);
         err2 += (c - e) * (c - e);
