@@ -15,7 +15,7 @@ struct RenderOptions {
   float env_rotation = 0, env_intensity = 1, preview_exposure = 0, fov = 50;
   std::string sampler = "adaptive";
   std::string tiles = "32x16", grid = "100x50";  // tiles: azimuth x elevation; grid: azimuth x polar
-  int64_t learn_paths = -1;                        // -1: the documented default (see README)
+  int64_t learn_paths = -1;                        // -1: the documented default (docs/adaptive_sampling.md)
   std::string learn_contribution = "bsdf";
   float learn_classic_fraction = 0.5f, learn_mix = 0.2f;
   std::string gi = "brute";

@@ -26,8 +26,8 @@ struct LearnSettings {
   uint64_t seed = 0;
   LearnContribution contribution = LearnContribution::bsdf;
   float classic_fraction = 0.5f;   // share of learning samples drawn by the classic sampler; the rest by cosine
-  double defensive_mix = 0.2;      // share of the classic tile distribution mixed into every learned cell (measured, README)
-  double neighbour_weight = 0.25;  // each of a learned cell's 8 neighbours adds this share of its values (measured, README)
+  double defensive_mix = 0.2;      // share of the classic tile distribution mixed into every learned cell (measured, docs/adaptive_sampling.md)
+  double neighbour_weight = 0.25;  // each of a learned cell's 8 neighbours adds this share of its values (measured, docs/adaptive_sampling.md)
   double pool_full_below_hits = 100;  // ... times min(1, this / the cell's lit samples): well-learned cells pool less
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
@@ -44,7 +44,7 @@ struct LearnStats {
   uint64_t median_hits = 0;  // over cells that learned: samples that added something
 };
 
-// Default number of learning paths: 1e6 [paper] at every image size. Measured (README): fewer paths for
+// Default number of learning paths: 1e6 [paper] at every image size. Measured (docs/adaptive_sampling.md): fewer paths for
 // small images did cost quality (grey_white_room 128x72: relMSE 1.5x higher with 147k paths).
 inline uint64_t default_learn_paths(int /*width*/, int /*height*/) { return 1000000; }
 
