@@ -1,5 +1,7 @@
 #include "server/job_store.h"
 
+#include "common/lightgrid/learning.h"
+
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -82,12 +84,23 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
     if (needs_learning) {
       // Learning is split into parts that any workers learn at once (x0, x1 = the part's path range), then
       // one merge task adds them up and builds the blob: integer sums, so the same bits for any split.
+      // Parts never straddle a learning round (rounds are what the stopping rule adds up, in order).
       const uint64_t paths = std::max<uint64_t>(1, r.frame.learn_paths);
-      const uint64_t parts = std::clamp<uint64_t>(uint64_t(std::max(1, policy_.learn_parts)), 1, paths);
-      for (uint64_t k = 0; k < parts; ++k)
+      std::vector<std::pair<uint64_t, uint64_t>> ranges;
+      // --learn-parts counts the frame's parts: spread over the rounds, at least one each.
+      const int rounds = learn_round_count(paths);
+      const uint64_t per_round = uint64_t((std::max(1, policy_.learn_parts) + rounds - 1) / rounds);
+      for (int round = 0; round < rounds; ++round) {
+        const uint64_t begin = learn_round_begin(paths, round), end = learn_round_begin(paths, round + 1);
+        const uint64_t parts = std::clamp<uint64_t>(per_round, 1, end - begin);
+        for (uint64_t k = 0; k < parts; ++k)
+          ranges.push_back({begin + k * (end - begin) / parts, begin + (k + 1) * (end - begin) / parts});
+      }
+      for (size_t k = 0; k < ranges.size(); ++k)
         db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, x1, state) VALUES(?,?,?,?,?,?,?)",
-                  {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"), int64_t(k) - int64_t(parts) - 1,
-                   int64_t(k * paths / parts), int64_t((k + 1) * paths / parts), std::string("queued")});
+                  {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"),
+                   int64_t(k) - int64_t(ranges.size()) - 1, int64_t(ranges[k].first), int64_t(ranges[k].second),
+                   std::string("queued")});
       db_.query("INSERT INTO tasks(id, job_id, kind, ord, state) VALUES(?,?,?,?,?)",
                 {id + "-learn", id, std::string("learn"), int64_t(-1), std::string("blocked")});
     }

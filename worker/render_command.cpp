@@ -94,7 +94,7 @@ FrameParams frame_params_from(const RenderOptions& o) {
   f.sampler = o.sampler;
   std::tie(f.tiles_u, f.tiles_v) = parse_size_pair(o.tiles, "--tiles");
   std::tie(f.grid_x, f.grid_y) = parse_size_pair(o.grid, "--grid");
-  f.learn_paths = o.learn_paths > 0 ? uint64_t(o.learn_paths) : default_learn_paths(o.width, o.height);
+  f.learn_paths = o.learn_paths > 0 ? uint64_t(o.learn_paths) : default_learn_paths(o.width, o.height, o.spp);
   f.learn_contribution = o.learn_contribution;
   f.learn_classic_fraction = o.learn_classic_fraction;
   f.learn_mix = o.learn_mix;

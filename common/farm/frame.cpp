@@ -52,8 +52,10 @@ std::vector<uint8_t> LoadedFrame::learn_part(uint64_t path_begin, uint64_t path_
 
 void LoadedFrame::merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names) {
   const GridProvenance expected = expected_provenance();
-  light = AdaptiveLight::finish(::envgrid::merge_learn_parts(parts, names, expected), params.learn_settings(), expected,
-                                *scene, *env, camera, params.width, params.height);
+  const LearnSettings ls = params.learn_settings();
+  const EnvTiles tiles(*env, ls.tiles_u, ls.tiles_v);
+  light = AdaptiveLight::finish(::envgrid::merge_learn_parts(parts, names, expected, ls, tiles), ls, expected, *scene,
+                                *env, camera, params.width, params.height);
 }
 
 void LoadedFrame::use_blob(std::vector<uint8_t> blob, const std::string& name) {

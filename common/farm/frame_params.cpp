@@ -166,7 +166,7 @@ JobRequest job_request_from_json(const json& j) {
   f.sampler = one_of(j, "sampler", {"classic", "adaptive"}, "adaptive");
   std::tie(f.tiles_u, f.tiles_v) = parse_size_pair(text(j, "tiles", "32x16"), "tiles");
   std::tie(f.grid_x, f.grid_y) = parse_size_pair(text(j, "grid", "100x50"), "grid");
-  f.learn_paths = integer<uint64_t>(j, "learn_paths", 1, 10000000000ULL, 1000000);
+  f.learn_paths = integer<uint64_t>(j, "learn_paths", 1, 10000000000ULL, default_learn_paths(f.width, f.height, f.spp));
   f.learn_contribution = one_of(j, "learn_contribution", {"radiance", "cosine", "bsdf"}, "bsdf");
   f.learn_classic_fraction = number(j, "learn_classic_fraction", 0, 1, 0.5);
   f.learn_mix = number(j, "learn_mix", 0, 1, 0.2);

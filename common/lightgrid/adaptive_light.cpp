@@ -36,21 +36,22 @@ AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int
                                    const std::string& env_digest, const LearnSettings& ls, int threads,
                                    const std::function<void(size_t, size_t)>& progress) {
   const EnvTiles tiles(env, ls.tiles_u, ls.tiles_v);
-  return finish(learn_partial(scene, camera, width, height, env, classic, tiles, ls, 0, ls.paths, threads, progress),
-                ls, make_provenance(ls, env, width, height, scene.digest, env_digest, camera), scene, env, camera, width,
+  return finish(learn_in_rounds(scene, camera, width, height, env, classic, tiles, ls, threads, progress), ls, make_provenance(ls, env, width, height, scene.digest, env_digest, camera), scene, env, camera, width,
                 height);
 }
 
-AdaptiveLight AdaptiveLight::finish(const LearnPartial& all, const LearnSettings& ls, const GridProvenance& provenance,
+AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettings& ls, const GridProvenance& provenance,
                                     const Scene& scene, const EnvironmentMap& env, const Camera& camera, int width,
                                     int height) {
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
-  a.grid = std::make_unique<LightGrid>(finish_learning(all, *a.tiles, ls, &a.stats));
-  a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
+  a.grid = std::make_unique<LightGrid>(finish_learning(rounds.all(), rounds.odd(), *a.tiles, ls, &a.stats));
+  a.classic = std::make_unique<ClassicEnvSampler>(env);
+  a.sampler =
+      std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()), *a.classic);
   a.provenance = provenance;
   if (ls.gi == GiMode::lightcache)
-    a.cache = std::make_unique<LightCache>(finish_light_cache(all, scene, camera, width, height, env, ls));
+    a.cache = std::make_unique<LightCache>(finish_light_cache(rounds.all(), scene, camera, width, height, env, ls));
   a.blob = serialize_grid_blob(*a.grid, a.provenance, a.cache.get());
   a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
   return a;
@@ -64,7 +65,9 @@ AdaptiveLight AdaptiveLight::from_blob(std::vector<uint8_t> blob, const GridProv
   check_provenance(a.provenance, expected, name);
   if (a.provenance.gi == GiMode::lightcache) a.cache = std::make_unique<LightCache>(std::move(cache));
   a.tiles = std::make_unique<EnvTiles>(env, a.provenance.tiles_u, a.provenance.tiles_v);
-  a.sampler = std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()));
+  a.classic = std::make_unique<ClassicEnvSampler>(env);
+  a.sampler =
+      std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()), *a.classic);
   a.blob_digest = sha256_hex(blob.data(), blob.size());
   a.blob = std::move(blob);
   return a;

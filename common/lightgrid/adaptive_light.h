@@ -17,6 +17,7 @@ GridProvenance make_provenance(const LearnSettings& settings, const EnvironmentM
 
 struct AdaptiveLight {
   std::unique_ptr<EnvTiles> tiles;
+  std::unique_ptr<ClassicEnvSampler> classic;  // what the grid's classic cells sample
   std::unique_ptr<LightGrid> grid;
   std::unique_ptr<AdaptiveEnvSampler> sampler;
   std::unique_ptr<LightCache> cache;  // gi = lightcache: the prepass's light cache, shipped in the same blob
@@ -29,9 +30,9 @@ struct AdaptiveLight {
                              const ClassicEnvSampler& classic, const std::string& env_digest,
                              const LearnSettings& settings, int threads,
                              const std::function<void(size_t, size_t)>& progress = {});
-  // The grid (and the light cache) from the prepass sums over all of the frame's paths (one pass, or
-  // merged farm parts).
-  static AdaptiveLight finish(const LearnPartial& all, const LearnSettings& settings, const GridProvenance& provenance,
+  // The grid (and the light cache) from the prepass sums of the rounds learning used (one process, or
+  // merged farm parts); odd: the odd rounds' sums.
+  static AdaptiveLight finish(const LearnRounds& rounds, const LearnSettings& settings, const GridProvenance& provenance,
                               const Scene& scene, const EnvironmentMap& env, const Camera& camera, int width, int height);
   // Refuses (std::runtime_error) a blob that is malformed or was learned for something else.
   static AdaptiveLight from_blob(std::vector<uint8_t> blob, const GridProvenance& expected, const EnvironmentMap& env,

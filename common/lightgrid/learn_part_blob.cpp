@@ -146,32 +146,56 @@ LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenanc
   return part;
 }
 
-LearnPartial merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
-                               const GridProvenance& expected) {
+LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
+                              const GridProvenance& expected, const LearnSettings& settings, const EnvTiles& tiles) {
   if (parts.empty()) throw std::runtime_error("no learning parts to merge");
-  LearnPartial all;
-  std::vector<std::pair<uint64_t, uint64_t>> ranges;
+  auto name_of = [&](size_t i) { return i < names.size() ? names[i] : "part " + std::to_string(i); };
+  // Parts in path order; each must lie inside one round (the server splits rounds, never across them).
+  std::vector<std::pair<uint64_t, size_t>> order;
   for (size_t i = 0; i < parts.size(); ++i) {
-    LearnPartial part = parse_learn_part(parts[i], expected, i < names.size() ? names[i] : "part " + std::to_string(i));
-    ranges.push_back({part.path_begin, part.path_end});
-    if (i == 0) all = std::move(part);
-    else all.add(part);
+    const LearnPartInfo info = inspect_learn_part(parts[i], name_of(i));
+    const uint64_t round_paths = learn_round_paths(expected.learn_paths);
+    if (info.path_end > info.path_begin && round_paths > 0 &&
+        info.path_begin / round_paths != (info.path_end - 1) / round_paths)
+      throw std::runtime_error(name_of(i) + ": learning part refused: paths [" + std::to_string(info.path_begin) + ", " +
+                               std::to_string(info.path_end) + ") span more than one learning round");
+    order.push_back({info.path_begin, i});
   }
-  std::sort(ranges.begin(), ranges.end());
+  std::sort(order.begin(), order.end());
+  LearnRounds rounds(settings, tiles);
+  LearnPartial round;
+  bool round_open = false;
   uint64_t covered = 0;
-  for (const auto& [begin, end] : ranges) {
-    if (begin != covered)
+  for (size_t k = 0; k < order.size() && !rounds.done(); ++k) {
+    const size_t i = order[k].second;
+    LearnPartial part = parse_learn_part(parts[i], expected, name_of(i));
+    if (part.path_begin != covered)
       throw std::runtime_error("learning parts do not cover the frame's paths once: " +
-                               (begin > covered ? "paths [" + std::to_string(covered) + ", " + std::to_string(begin) + ") are missing"
-                                                : "paths from " + std::to_string(begin) + " are learned twice"));
-    covered = end;
+                               (part.path_begin > covered ? "paths [" + std::to_string(covered) + ", " +
+                                                                std::to_string(part.path_begin) + ") are missing"
+                                                          : "paths from " + std::to_string(part.path_begin) +
+                                                                " are learned twice"));
+    covered = part.path_end;
+    if (!round_open) {
+      round = std::move(part);
+      round_open = true;
+    } else {
+      const uint64_t begin = round.path_begin;
+      round.add(part);
+      round.path_begin = begin;
+      round.path_end = part.path_end;
+    }
+    if (round.path_end == learn_round_begin(expected.learn_paths, rounds.rounds() + 1)) {
+      rounds.add_round(round);
+      round_open = false;
+    }
   }
-  if (covered != expected.learn_paths)
-    throw std::runtime_error("learning parts do not cover the frame's paths once: paths [" + std::to_string(covered) + ", " +
-                             std::to_string(expected.learn_paths) + ") are missing");
-  all.path_begin = 0;
-  all.path_end = covered;
-  return all;
+  if (!rounds.done())
+    throw std::runtime_error("learning parts end at path " + std::to_string(covered) + " of " +
+                             std::to_string(expected.learn_paths) + ", before learning converged (round " +
+                             std::to_string(rounds.rounds()) + " of " + std::to_string(learn_round_count(expected.learn_paths)) +
+                             ")");
+  return rounds;
 }
 
 }  // namespace envgrid

@@ -30,10 +30,11 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& bytes, const std::s
 // of range or out of order, another frame's provenance, a path range outside the frame's).
 LearnPartial parse_learn_part(const std::vector<uint8_t>& bytes, const GridProvenance& expected, const std::string& name);
 
-// Parses and adds serialised parts that together cover the frame's paths [0, expected.learn_paths)
-// exactly once, in any order, one at a time (one dense copy in memory whatever the number of parts);
-// throws naming the bad part, or the gap or overlap.
-LearnPartial merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
-                               const GridProvenance& expected);
+// Parses and adds serialised parts, in any order, round by round through the stopping rule (LearnRounds):
+// the parts must cover the frame's paths from 0 exactly once, each inside one round, at least up to the
+// round where learning stops (parts of later rounds are ignored). Throws naming the bad part, the gap or
+// overlap, or the round learning had not finished.
+LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
+                              const GridProvenance& expected, const LearnSettings& settings, const EnvTiles& tiles);
 
 }  // namespace envgrid

@@ -244,6 +244,11 @@ void check_settings(const LearnSettings& s, const EnvTiles& tiles) {
   if (s.gi == GiMode::lightcache && !(s.cache.sample_size > 0 && s.cache.sample_size <= 1))
     throw std::invalid_argument("light-cache sample size (--lc-sample-size) must be in (0, 1], got " +
                                 std::to_string(s.cache.sample_size));
+  if (!(s.stop_change >= 0 && s.stop_change <= 1))
+    throw std::invalid_argument("learning stop change (--learn-stop) must be in [0, 1], got " + std::to_string(s.stop_change));
+  if (!(s.classic_below_gain >= 0 && s.classic_below_gain <= 100))
+    throw std::invalid_argument("classic-cell gain (--classic-below-gain) must be in [0, 100], got " +
+                                std::to_string(s.classic_below_gain));
   if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1))
     throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
 }
@@ -323,30 +328,159 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
   return out;
 }
 
-LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const LearnSettings& s, LearnStats* stats) {
+namespace {
+
+// Per cell: the pooled weights normalised to sum 1 (zero rows stay zero).
+void normalise_cells(std::vector<double>& w, size_t cells, size_t T) {
+  for (size_t c = 0; c < cells; ++c) {
+    double sum = 0;
+    for (size_t t = 0; t < T; ++t) sum += w[c * T + t];
+    if (sum > 0)
+      for (size_t t = 0; t < T; ++t) w[c * T + t] /= sum;
+  }
+}
+
+std::vector<double> pooled_weights(const std::vector<uint64_t>& values, const std::vector<uint64_t>& hits,
+                                   const LearnSettings& s, int tiles) {
+  std::vector<double> weights(values.size());
+  for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(values[i]);
+  return pool_neighbour_cells(weights, hits, s.grid, tiles, s.neighbour_weight, s.pool_full_below_hits);
+}
+
+}  // namespace
+
+double learned_change(const LearnPartial& all, const std::vector<double>& previous, const LearnSettings& s, int tiles,
+                      std::vector<double>& distribution) {
+  const size_t cells = size_t(s.grid.cells()), T = size_t(tiles);
+  distribution = pooled_weights(all.values, all.hits, s, tiles);
+  normalise_cells(distribution, cells, T);
+  if (previous.size() != distribution.size()) return 1.0;
+  double weighted = 0, weight = 0;
+  for (size_t c = 0; c < cells; ++c) {
+    if (all.hits[c] == 0) continue;
+    double tv = 0;
+    for (size_t t = 0; t < T; ++t) tv += std::fabs(distribution[c * T + t] - previous[c * T + t]);
+    weighted += double(all.hits[c]) * 0.5 * tv;
+    weight += double(all.hits[c]);
+  }
+  return weight > 0 ? weighted / weight : 0.0;
+}
+
+LearnRounds::LearnRounds(const LearnSettings& s, const EnvTiles& tiles) : settings_(s), tiles_(tiles.count()) {
+  check_settings(s, tiles);
+  const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
+  all_.values.assign(cells * T, 0);
+  all_.hits.assign(cells, 0);
+  odd_.assign(cells * T, 0);
+  done_ = s.paths == 0;
+}
+
+bool LearnRounds::add_round(const LearnPartial& round) {
+  if (done_) throw std::logic_error("learning rounds: a round after learning stopped");
+  const uint64_t begin = learn_round_begin(settings_.paths, rounds_), end = learn_round_begin(settings_.paths, rounds_ + 1);
+  if (round.path_begin != begin || round.path_end != end)
+    throw std::invalid_argument("learning round " + std::to_string(rounds_) + " covers paths [" +
+                                std::to_string(round.path_begin) + ", " + std::to_string(round.path_end) +
+                                "), not [" + std::to_string(begin) + ", " + std::to_string(end) + ")");
+  all_.add(round);
+  all_.path_begin = 0;
+  all_.path_end = end;
+  if (rounds_ % 2 == 1)
+    for (size_t i = 0; i < odd_.size(); ++i) odd_[i] += round.values[i];
+  ++rounds_;
+  std::vector<double> distribution;
+  const double change = learned_change(all_, previous_, settings_, tiles_, distribution);
+  if (rounds_ > 1) changes_.push_back(change);
+  previous_ = std::move(distribution);
+  const bool budget_spent = end >= settings_.paths;
+  // With the light cache the prepass runs every round: the cache's error keeps falling with paths after
+  // the grid's distributions have settled (LightCache.ErrorFallsWithSampleSizeAndPrepass measured it).
+  const bool converged = settings_.gi == GiMode::brute && settings_.stop_change > 0 && rounds_ >= kLearnMinRounds &&
+                         change < settings_.stop_change;
+  done_ = budget_spent || converged;
+  if (done_) previous_ = {};
+  return done_;
+}
+
+std::vector<uint8_t> choose_classic_cells(const std::vector<double>& even, const std::vector<double>& odd,
+                                          const std::vector<double>& learned, const std::vector<double>& classic,
+                                          int cells, int tiles, double classic_below_gain) {
+  std::vector<uint8_t> out(size_t(cells), 0);
+  if (!(classic_below_gain > 0)) return out;
+  const size_t T = size_t(tiles);
+  for (size_t c = 0; c < size_t(cells); ++c) {
+    const double* a = &even[c * T];
+    const double* b = &odd[c * T];
+    const double* w = &learned[c * T];
+    double sum_a = 0, sum_b = 0;
+    for (size_t t = 0; t < T; ++t) {
+      sum_a += a[t];
+      sum_b += b[t];
+    }
+    if (!(sum_a > 0 && sum_b > 0)) continue;  // one half saw nothing: no estimate, keep what was learned
+    // Second moments of the tile-level integrand f (estimated by a x b of independent halves, so
+    // learning noise adds nothing on average) under the classic and the learned distributions.
+    double m_classic = 0, m_learned = 0;
+    for (size_t t = 0; t < T; ++t) {
+      const double ab = (a[t] / sum_a) * (b[t] / sum_b);
+      if (ab <= 0) continue;
+      m_classic += classic[t] > 0 ? ab / classic[t] : 0;
+      m_learned += w[t] > 0 ? ab / w[t] : 0;
+    }
+    if (m_learned > 0 && m_classic < classic_below_gain * m_learned) out[c] = 1;
+  }
+  return out;
+}
+
+LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& odd, const EnvTiles& tiles,
+                          const LearnSettings& s, LearnStats* stats) {
   auto start = std::chrono::steady_clock::now();
   check_settings(s, tiles);
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
-  if (all.values.size() != cells * T || all.hits.size() != cells)
+  if (all.values.size() != cells * T || all.hits.size() != cells || (!odd.empty() && odd.size() != cells * T))
     throw std::invalid_argument("learned sums do not match the grid and tile counts");
-  if (all.path_begin != 0 || all.path_end != s.paths)
+  int rounds = 0;
+  while (rounds < kLearnRounds && learn_round_begin(s.paths, rounds) < all.path_end) ++rounds;
+  if (all.path_begin != 0 || all.path_end == 0 || learn_round_begin(s.paths, rounds) != all.path_end)
     throw std::invalid_argument("learned sums cover paths [" + std::to_string(all.path_begin) + ", " +
-                                std::to_string(all.path_end) + "), not the frame's " + std::to_string(s.paths));
-  std::vector<double> weights(cells * T);
-  for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(all.values[i]);
+                                std::to_string(all.path_end) + "), not whole rounds of the frame's " +
+                                std::to_string(s.paths));
+  const std::vector<double> pooled = pooled_weights(all.values, all.hits, s, int(T));
   std::vector<double> fallback(T);
   for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
-  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pool_neighbour_cells(weights, all.hits, s.grid, int(T), s.neighbour_weight,
-                                                                                s.pool_full_below_hits),
-                                           fallback, s.defensive_mix);
+  std::vector<uint8_t> classic_chosen;
+  if (!odd.empty() && s.classic_below_gain > 0) {
+    // The halves: even rounds = all - odd. Pooling is linear, so pool each half with the same weights.
+    std::vector<uint64_t> even(all.values.size());
+    for (size_t i = 0; i < even.size(); ++i) even[i] = all.values[i] - odd[i];
+    const std::vector<double> pooled_even = pooled_weights(even, all.hits, s, int(T));
+    const std::vector<double> pooled_odd = pooled_weights(odd, all.hits, s, int(T));
+    // The distribution the cell would sample: what from_weights builds (mix included), before quantising.
+    double fallback_sum = 0;
+    for (double f : fallback) fallback_sum += f;
+    std::vector<double> classic(T, 0.0), learned = pooled;
+    for (size_t t = 0; t < T; ++t) classic[t] = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
+    normalise_cells(learned, cells, T);
+    for (size_t i = 0; i < learned.size(); ++i) {
+      const size_t t = i % T;
+      learned[i] = fallback[t] > 0 ? (1 - s.defensive_mix) * learned[i] + s.defensive_mix * classic[t] : 0;
+    }
+    classic_chosen = choose_classic_cells(pooled_even, pooled_odd, learned, classic, int(cells), int(T),
+                                          s.classic_below_gain);
+  }
+  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pooled, fallback, s.defensive_mix, classic_chosen);
   if (stats) {
     stats->seconds = all.seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stats->vertices = all.vertices;
     stats->shadow_rays = all.shadow_rays;
     stats->rays = all.rays;
     stats->saturated = all.saturated;
-    stats->learned_cells = 0;
-    for (uint8_t l : grid.learned()) stats->learned_cells += l;
+    stats->rounds = rounds;
+    stats->learned_cells = stats->classic_cells = 0;
+    for (uint8_t m : grid.modes()) {
+      stats->learned_cells += m != uint8_t(CellMode::classic_empty);
+      stats->classic_cells += m == uint8_t(CellMode::classic_chosen);
+    }
     std::vector<uint64_t> h;
     for (uint64_t x : all.hits)
       if (x) h.push_back(x);
@@ -354,6 +488,27 @@ LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const 
     stats->median_hits = h.empty() ? 0 : h[h.size() / 2];
   }
   return grid;
+}
+
+LearnRounds learn_in_rounds(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
+                            const std::function<void(size_t, size_t)>& progress) {
+  LearnRounds rounds(s, tiles);
+  // Progress counts paths of the whole budget; a stop early jumps to the end.
+  const uint64_t budget = std::max<uint64_t>(1, s.paths);
+  while (!rounds.done()) {
+    const int r = rounds.rounds();
+    const uint64_t begin = learn_round_begin(s.paths, r), end = learn_round_begin(s.paths, r + 1);
+    std::function<void(size_t, size_t)> round_progress;
+    if (progress)
+      round_progress = [&](size_t done, size_t total) {
+        const double f = total ? double(done) / double(total) : 1.0;
+        progress(size_t(double(begin) + f * double(end - begin)), size_t(budget));
+      };
+    rounds.add_round(learn_partial(scene, camera, width, height, env, classic, tiles, s, begin, end, threads, round_progress));
+  }
+  if (progress) progress(size_t(budget), size_t(budget));
+  return rounds;
 }
 
 CacheGeometry cache_geometry(const Scene& scene, const Camera& camera, int width, int height, const LearnSettings& s) {
@@ -373,17 +528,17 @@ CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env,
 
 LightCache finish_light_cache(const LearnPartial& all, const Scene& scene, const Camera& camera, int width, int height,
                               const EnvironmentMap& env, const LearnSettings& s) {
-  if (all.path_begin != 0 || all.path_end != s.paths)
+  if (all.path_begin != 0 || all.path_end == 0 || all.path_end > s.paths)
     throw std::invalid_argument("light-cache sums cover paths [" + std::to_string(all.path_begin) + ", " +
-                                std::to_string(all.path_end) + "), not the frame's " + std::to_string(s.paths));
+                                std::to_string(all.path_end) + "), not rounds of the frame's " + std::to_string(s.paths));
   return LightCache(all.cache, cache_geometry(scene, camera, width, height, s), cache_fixed_point(scene, env, s), s.cache);
 }
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
                            LearnStats* stats, const std::function<void(size_t, size_t)>& progress) {
-  return finish_learning(learn_partial(scene, camera, width, height, env, classic, tiles, s, 0, s.paths, threads, progress),
-                         tiles, s, stats);
+  const LearnRounds rounds = learn_in_rounds(scene, camera, width, height, env, classic, tiles, s, threads, progress);
+  return finish_learning(rounds.all(), rounds.odd(), tiles, s, stats);
 }
 
 }  // namespace envgrid

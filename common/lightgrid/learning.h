@@ -31,6 +31,15 @@ struct LearnSettings {
   double pool_full_below_hits = 100;  // ... times min(1, this / the cell's lit samples): well-learned cells pool less
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
+  // Rounds (kLearnRounds of paths / kLearnRounds each): learning stops after a round that changed the
+  // cells' distributions by less than stop_change (hits-weighted mean total variation), from round
+  // kLearnMinRounds on; 0 = always learn every path (measured: docs/adaptive_sampling.md). With the light
+  // cache every round runs (the cache needs the paths).
+  double stop_change = 0.05;
+  // A learned cell whose expected second moment under the classic sampler is below this times its own
+  // (estimated from independent halves of the rounds, so learning noise does not count as gain) samples
+  // classic: no grid cost where the grid buys nothing. 0 = never.
+  double classic_below_gain = 1.1;
   // With the light cache, the same paths also record the cache (the prepass): learning and the cache
   // share every vertex and every environment sample and shadow ray (LIGHTCACHE.md §6).
   GiMode gi = GiMode::brute;
@@ -40,13 +49,29 @@ struct LearnSettings {
 struct LearnStats {
   double seconds = 0;
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
-  int learned_cells = 0;
+  int learned_cells = 0, classic_cells = 0;  // classic: learned, but sampling classic (classic_below_gain)
+  int rounds = 0;                            // learning rounds used (of kLearnRounds)
   uint64_t median_hits = 0;  // over cells that learned: samples that added something
 };
 
-// Default number of learning paths: 1e6 [paper] at every image size. Measured (docs/adaptive_sampling.md): fewer paths for
-// small images did cost quality (grey_white_room 128x72: relMSE 1.5x higher with 147k paths).
-inline uint64_t default_learn_paths(int /*width*/, int /*height*/) { return 1000000; }
+// Default learning budget: 5 % of the render's planned samples (a learning path costs about what a
+// render sample does), at most 1e6 [paper] and at least 16384 paths: learning stays a small share of
+// small renders and is today's 1e6 from about 1920x1080 at 10 spp up (docs/adaptive_sampling.md).
+inline uint64_t default_learn_paths(int width, int height, int spp) {
+  const double planned = double(std::max(1, width)) * double(std::max(1, height)) * double(std::max(1, spp));
+  return uint64_t(std::clamp(0.05 * planned, 16384.0, 1000000.0));
+}
+
+// Learning runs in rounds: round r is the paths [r R, (r + 1) R) of the budget, R = ceil(paths / 8).
+constexpr int kLearnRounds = 8;
+constexpr int kLearnMinRounds = 2;  // the classic test needs two independent halves
+inline uint64_t learn_round_paths(uint64_t paths) { return (paths + kLearnRounds - 1) / kLearnRounds; }
+inline int learn_round_count(uint64_t paths) {
+  return paths == 0 ? 0 : int((paths + learn_round_paths(paths) - 1) / learn_round_paths(paths));
+}
+inline uint64_t learn_round_begin(uint64_t paths, int round) {
+  return std::min(paths, uint64_t(round) * learn_round_paths(paths));
+}
 
 // Fixed point: contributions are measured in units of the map's luminance integral E = sum(lum dOmega),
 // times 2^28. One sample saturates at cap = (2^64 - 1) / (paths * (max_depth + 1)) so that no cell
@@ -80,9 +105,46 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,
                            uint64_t path_begin, uint64_t path_end, int threads,
                            const std::function<void(size_t, size_t)>& progress = {});
-// The summed parts of all paths [0, settings.paths) -> neighbour pooling, defensive mix, quantised CDFs.
-LightGrid finish_learning(const LearnPartial& all, const EnvTiles& tiles, const LearnSettings& settings,
-                          LearnStats* stats = nullptr);
+// Rounds in order -> the stopping rule, from integer sums only (so the same rounds and bytes for any
+// thread count and any split of a round into parts). Feed each round's summed parts to add_round until
+// it returns true (converged, or the budget is spent); then finish with all() and odd().
+class LearnRounds {
+ public:
+  LearnRounds(const LearnSettings& settings, const EnvTiles& tiles);
+  bool add_round(const LearnPartial& round);  // rounds must come in order, each whole
+  int rounds() const { return rounds_; }
+  bool done() const { return done_; }
+  const LearnPartial& all() const { return all_; }
+  const std::vector<uint64_t>& odd() const { return odd_; }  // sums of the odd rounds only
+  const std::vector<double>& changes() const { return changes_; }  // per round from the second: the change
+
+ private:
+  LearnSettings settings_;
+  int tiles_;
+  int rounds_ = 0;
+  bool done_ = false;
+  LearnPartial all_;
+  std::vector<uint64_t> odd_;
+  std::vector<double> previous_;  // the cells' normalised pooled distributions after the previous round
+  std::vector<double> changes_;
+};
+
+// The distribution change between rounds (hits-weighted mean over cells of the total variation
+// between normalised pooled distributions); distribution: out, this round's.
+double learned_change(const LearnPartial& all, const std::vector<double>& previous, const LearnSettings& s, int tiles,
+                      std::vector<double>& distribution);
+
+// The summed rounds [0, k) -> neighbour pooling, defensive mix, quantised CDFs, and each learned cell's
+// choice of classic (odd: the odd rounds' sums; empty = no classic choice).
+LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& odd, const EnvTiles& tiles,
+                          const LearnSettings& settings, LearnStats* stats = nullptr);
+
+// Cells whose learned distribution is, by the independent halves even/odd, worth less than
+// settings.classic_below_gain over classic (1 = sample classic). Weighted sums: pooled, cells x tiles.
+std::vector<uint8_t> choose_classic_cells(const std::vector<double>& pooled_even, const std::vector<double>& pooled_odd,
+                                          const std::vector<double>& learned_distribution,
+                                          const std::vector<double>& classic_distribution, int cells, int tiles,
+                                          double classic_below_gain);
 
 // The light cache from the summed parts of all paths (gi = lightcache).
 LightCache finish_light_cache(const LearnPartial& all, const Scene& scene, const Camera& camera, int width, int height,
@@ -90,6 +152,11 @@ LightCache finish_light_cache(const LearnPartial& all, const Scene& scene, const
 // The frame's cache geometry and fixed point: pure functions of the frame, so every worker agrees.
 CacheGeometry cache_geometry(const Scene& scene, const Camera& camera, int width, int height, const LearnSettings& s);
 CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env, const LearnSettings& s);
+
+// All of learning in one process: rounds of learn_partial until LearnRounds stops.
+LearnRounds learn_in_rounds(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,
+                            int threads, const std::function<void(size_t, size_t)>& progress = {});
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,

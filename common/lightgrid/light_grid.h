@@ -4,10 +4,11 @@
 // Gx, polar angle from up across Gy. Every point, in front of or behind the camera, has a cell.
 //
 // The adaptive sampler draws a tile from the point's cell (p_cj = q_cj / Q_c), then a texel inside the
-// tile from the map's SAT (q_i / Q_tile), then a direction uniform in the texel's solid angle:
+// tile (q_i / Q_tile, the SAT's integers), then a direction uniform in the texel's solid angle:
 //   p(direction) = p_cj * q_i / Q_tile / dOmega_i.
-// sample_direction and pdf_direction read the same integers. A tile with q_cj = 0 has pdf exactly 0:
-// only BSDF sampling (MIS) reaches it.
+// Both draws are integer alias tables (one bucket read each, no search); sample_direction and
+// pdf_direction read the same integers. A tile with q_cj = 0 has pdf exactly 0: only BSDF sampling (MIS)
+// reaches it. Cells whose mode is classic use the classic sampler unchanged.
 #pragma once
 #include <algorithm>
 #include <cmath>
@@ -16,7 +17,10 @@
 #include <vector>
 
 #include "common/env/environment_map.h"
+#include "common/env/classic_env_sampler.h"
 #include "common/lightgrid/env_tiles.h"
+#include "common/lightgrid/tile_texel_sampler.h"
+#include "common/sampling/quantize.h"
 #include "common/scene/scene.h"
 
 namespace envgrid {
@@ -60,63 +64,115 @@ struct CellMapper {
   }
 };
 
+// What a cell's shading points sample (stored per cell in the blob, so every worker makes the same choice).
+enum class CellMode : uint8_t {
+  classic_empty = 0,    // learned nothing: the classic sampler
+  learned = 1,          // the cell's learned tile distribution
+  classic_chosen = 2,   // learned, but no better than classic within its learning noise: the classic sampler
+};
+
 class LightGrid {
  public:
-  // cdf: cells x tiles cumulative counts (entry j = sum of q over tiles [0, j]), learned: one flag per
-  // cell (0 = fell back to the classic tile distribution).
-  LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::vector<uint8_t> learned);
+  // cdf: cells x tiles cumulative counts (entry j = sum of q over tiles [0, j]); modes: one per cell
+  // (CellMode values; the CDF of a classic cell is kept, for inspection, but not sampled).
+  LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::vector<uint8_t> modes);
 
   GridSize grid() const { return grid_; }
   int tiles() const { return tiles_; }
   const std::vector<uint32_t>& cdf() const { return cdf_; }
-  const std::vector<uint8_t>& learned() const { return learned_; }
-  size_t memory_bytes() const { return cdf_.size() * sizeof(uint32_t) + learned_.size(); }
-
-  uint32_t cell_total(int cell) const { return cdf_[size_t(cell) * tiles_ + (tiles_ - 1)]; }
-  uint32_t tile_count(int cell, int tile) const {
-    const uint32_t* c = &cdf_[size_t(cell) * tiles_];
-    return tile == 0 ? c[0] : c[tile] - c[tile - 1];
+  const std::vector<uint8_t>& modes() const { return modes_; }
+  CellMode mode(int cell) const { return CellMode(modes_[size_t(cell)]); }
+  bool samples_classic(int cell) const { return modes_[size_t(cell)] != uint8_t(CellMode::learned); }
+  size_t memory_bytes() const {
+    return cdf_.size() * sizeof(uint32_t) + modes_.size() + entries_.size() * sizeof(TileEntry) +
+           totals_.size() * sizeof(uint32_t);
   }
-  // A tile with probability tile_count / cell_total; false when the cell is empty (no energy anywhere).
-  bool sample_tile(int cell, uint64_t random_bits, int& tile) const;
 
-  // Per-cell weights -> quantised CDFs (cells that learned nothing get the fallback weights).
+  uint32_t cell_total(int cell) const { return totals_[size_t(cell)]; }
+  uint32_t tile_count(int cell, int tile) const { return entries_[size_t(cell) * tiles_ + tile].own_count; }
+  // A tile with probability tile_count / cell_total, and that count, in one bucket read (an integer
+  // alias table per cell); false when the cell is empty (no energy anywhere).
+  bool sample_tile(int cell, uint64_t random_bits, int& tile, uint32_t& count) const {
+    const uint32_t total = totals_[size_t(cell)];
+    if (total == 0) return false;
+    const TileEntry* e = &entries_[size_t(cell) * tiles_];
+    const unsigned __int128 scaled = static_cast<unsigned __int128>(random_bits) * uint32_t(tiles_);
+    const uint32_t bucket = uint32_t(scaled >> 64);
+    const TileEntry b = e[bucket];
+    const bool own = uniform_below(uint64_t(scaled), total) < b.threshold;
+    tile = int(own ? bucket : b.alias);
+    count = own ? b.own_count : b.alias_count;
+    return true;
+  }
+
+  // Per-cell weights -> quantised CDFs (cells that learned nothing get the fallback weights and mode
+  // classic_empty). classic_chosen: cells to mark classic_chosen (empty = none).
   static LightGrid from_weights(GridSize grid, int tiles, const std::vector<double>& weights,
-                                const std::vector<double>& fallback, double defensive_mix);
+                                const std::vector<double>& fallback, double defensive_mix,
+                                const std::vector<uint8_t>& classic_chosen = {});
 
  private:
+  // One 16-byte entry per (cell, tile): the alias bucket of the tile's slot and the counts of both
+  // indices it can answer, so a draw reads one cache line and the pdf reads own_count of the same integers.
+  struct TileEntry {
+    uint32_t threshold, alias, own_count, alias_count;
+  };
   GridSize grid_;
   int tiles_;
   std::vector<uint32_t> cdf_;
-  std::vector<uint8_t> learned_;
+  std::vector<uint8_t> modes_;
+  std::vector<TileEntry> entries_;
+  std::vector<uint32_t> totals_;
 };
 
-// The render-phase sampler: the integrator's light interface, like ClassicEnvSampler's.
+// The render-phase sampler: the integrator's light interface, like ClassicEnvSampler's. Cells marked
+// classic call the classic sampler itself (same bits, same pdf), so they cost nothing over it.
 class AdaptiveEnvSampler {
  public:
-  AdaptiveEnvSampler(const EnvironmentMap& map, const EnvTiles& tiles, const LightGrid& grid, const CellMapper& cells);
+  AdaptiveEnvSampler(const EnvironmentMap& map, const EnvTiles& tiles, const LightGrid& grid, const CellMapper& cells,
+                     const ClassicEnvSampler& classic);
 
-  // The integrator's light interface; the context of a shading point is its cell.
+  // The integrator's light interface; the context of a shading point is its cell (-1: a classic cell).
   struct Context {
-    int cell = 0;
+    int cell = -1;
   };
-  Context context(Vec3 position) const { return {cells_.cell_of(position)}; }
-  bool sample_direction(Context c, uint64_t bits, float u1, float u2, EnvSample& out) const {
-    return sample_in_cell(c.cell, bits, u1, u2, out);
+  Context context(Vec3 position) const {
+    const int cell = cells_.cell_of(position);
+    return {grid_->samples_classic(cell) ? -1 : cell};
   }
-  float pdf_direction(Context c, Vec3 world_dir) const { return pdf_in_cell(c.cell, world_dir); }
+  bool sample_direction(Context c, uint64_t bits, float u1, float u2, EnvSample& out) const {
+    return c.cell < 0 ? classic_->sample_direction(bits, u1, u2, out) : sample_learned(c.cell, bits, u1, u2, out);
+  }
+  float pdf_direction(Context c, Vec3 world_dir) const {
+    return c.cell < 0 ? classic_->pdf_direction(world_dir) : pdf_learned(c.cell, world_dir);
+  }
   Vec3 eval(Vec3 world_dir) const { return map_->eval(world_dir); }
 
-  // For tests: the pdf in a given cell.
-  float pdf_in_cell(int cell, Vec3 world_dir) const;
-  bool sample_in_cell(int cell, uint64_t bits, float u1, float u2, EnvSample& out) const;
+  // For tests: the pdf in a given cell, and a sample from it (classic cells included).
+  float pdf_in_cell(int cell, Vec3 world_dir) const {
+    return pdf_direction({grid_->samples_classic(cell) ? -1 : cell}, world_dir);
+  }
+  bool sample_in_cell(int cell, uint64_t bits, float u1, float u2, EnvSample& out) const {
+    return sample_direction({grid_->samples_classic(cell) ? -1 : cell}, bits, u1, u2, out);
+  }
   const CellMapper& cells() const { return cells_; }
+  size_t memory_bytes() const { return texels_.memory_bytes(); }
 
  private:
+  bool sample_learned(int cell, uint64_t bits, float u1, float u2, EnvSample& out) const;
+  float pdf_learned(int cell, Vec3 world_dir) const;
+  // p_cj q_i / Q_j / dOmega_i: one expression for the sample and the pdf, so they agree bit for bit.
+  float learned_pdf(uint32_t tile_count, int cell, int tile, int x, int y) const {
+    const double p_tile = double(tile_count) / double(grid_->cell_total(cell));
+    return float(p_tile * double(map_->sat().texel(x, y)) / double(tiles_->sum(tile)) / map_->texel_solid_angle(y));
+  }
+
   const EnvironmentMap* map_;
   const EnvTiles* tiles_;
   const LightGrid* grid_;
+  const ClassicEnvSampler* classic_;
   CellMapper cells_;
+  TileTexelSampler texels_;
 };
 
 }  // namespace envgrid

@@ -200,7 +200,7 @@ int main(int argc, char** argv) {
     ls.tiles_u = tu;
     ls.tiles_v = tv;
     ls.grid = {gx, gy};
-    ls.paths = learn_paths > 0 ? uint64_t(learn_paths) : default_learn_paths(width, height);
+    ls.paths = learn_paths > 0 ? uint64_t(learn_paths) : default_learn_paths(width, height, parse_list(spp_list).back());
     ls.max_depth = max_depth;
     ls.contribution = parse_contribution(contribution);
 

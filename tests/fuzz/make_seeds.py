@@ -15,7 +15,7 @@ def put(target, name, data):
 payload = struct.pack("<2I", 3, 7) + b"\x01"
 h = bytearray(256)
 h[0:8] = b"ENVGRIDB"
-struct.pack_into("<3I", h, 8, 4, 256, 1)  # format version 4
+struct.pack_into("<3I", h, 8, 5, 256, 1)  # format version 5
 struct.pack_into("<9I", h, 20, 1, 2, 1, 4, 2, 8, 8, 0, 0)
 struct.pack_into("<Q", h, 48, 100)
 struct.pack_into("<II", h, 56, 1, 2)

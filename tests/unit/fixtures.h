@@ -1,5 +1,6 @@
 // Scenes and maps the tests build in code, written to a fresh temporary folder.
 #pragma once
+#include "common/lightgrid/learning.h"
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -56,6 +57,20 @@ inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap&
                     uint64_t seed = 1, int bucket = 16, int threads = 2) {
   ClassicEnvSampler classic(env);
   return checked_render_frame(frame_job(scene, cam, env, classic, w, h, spp, depth, seed), bucket, threads);
+}
+
+// Cuts of a learning budget into farm parts as the server makes them: every round (learn_round_begin)
+// split into `per_round` parts, so no part straddles a round.
+inline std::vector<uint64_t> round_part_cuts(uint64_t paths, int per_round) {
+  std::vector<uint64_t> cuts{0};
+  for (int r = 0; r < learn_round_count(paths); ++r) {
+    const uint64_t begin = learn_round_begin(paths, r), end = learn_round_begin(paths, r + 1);
+    for (int k = 1; k <= per_round; ++k) {
+      const uint64_t cut = begin + (end - begin) * uint64_t(k) / uint64_t(per_round);
+      if (cut > cuts.back()) cuts.push_back(cut);
+    }
+  }
+  return cuts;
 }
 
 }  // namespace envgrid::test

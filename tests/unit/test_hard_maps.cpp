@@ -112,7 +112,8 @@ void check_hard_map(const EnvironmentMap& map, const std::string& label, int n) 
         [&](Vec3 d) { return classic.pdf_direction(d); }, classic_share, -1, label + " classic");
 
   LightGrid grid = hard_cells(tiles, sun_tile, sky_tile);
-  AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper());
+  ClassicEnvSampler classic_of_map(map);
+  AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper(), classic_of_map);
   const char* kinds[] = {"fallback cell", "one-hot sun cell", "one-hot sky cell", "huge+tiny cell", "full cell"};
   for (int cell = 0; cell < 5; ++cell) {
     std::vector<double> share(tiles.count());
@@ -234,7 +235,8 @@ TEST(HardMaps, SingleTexelHalfBlackAndBlackMaps) {
     EnvTiles tiles(map, 32, 16);
     const int tile = tiles.tile_of_texel(300, 100);
     LightGrid grid = hard_cells(tiles, tile, tile);
-    AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper());
+    ClassicEnvSampler classic_of_map(map);
+    AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper(), classic_of_map);
     PixelRng rng(1, 0, 0, 0);
     for (int k = 0; k < 20000; ++k) {
       EnvSample es;
@@ -259,7 +261,8 @@ TEST(HardMaps, SingleTexelHalfBlackAndBlackMaps) {
     check_hard_map(map, "256x128 upper half black", 400000);
     EnvTiles tiles(map, 32, 16);
     LightGrid grid = hard_cells(tiles, tiles.count() - 1, tiles.count() - 3);
-    AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper());
+    ClassicEnvSampler classic_of_map(map);
+    AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper(), classic_of_map);
     ClassicEnvSampler classic(map);
     for (int cell = 0; cell < 5; ++cell)
       for (int x = 0; x < 256; x += 7) {
@@ -272,7 +275,8 @@ TEST(HardMaps, SingleTexelHalfBlackAndBlackMaps) {
     EnvironmentMap map(64, 32, std::vector<Vec3>(64 * 32, Vec3(0)));
     EnvTiles tiles(map, 32, 16);
     LightGrid grid = hard_cells(tiles, 0, 1);
-    AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper());
+    ClassicEnvSampler classic_of_map(map);
+    AdaptiveEnvSampler adaptive(map, tiles, grid, CellMapper(), classic_of_map);
     EnvSample es;
     for (int cell = 0; cell < 5; ++cell) {
       EXPECT_FALSE(adaptive.sample_in_cell(cell, 123, 0.5f, 0.5f, es));

@@ -105,8 +105,8 @@ TEST(LightCache, BytesIdenticalForThreadsAndPartsInAnyOrder) {
 
   const GridProvenance prov = make_provenance(ls, *f.env, W, H, f.scene->digest, f.env_digest, f.camera);
   const EnvTiles tiles(*f.env, ls.tiles_u, ls.tiles_v);
-  const std::vector<std::vector<uint64_t>> splits = {{0, 24000}, {0, 1001, 15000, 24000},
-                                                     {0, 17, 3000, 3001, 9000, 12000, 12500, 20000, 24000}};
+  const std::vector<std::vector<uint64_t>> splits = {round_part_cuts(24000, 1), round_part_cuts(24000, 3),
+                                                     round_part_cuts(24000, 8)};
   for (const auto& cuts : splits) {
     std::vector<std::vector<uint8_t>> parts;
     for (size_t k = 0; k + 1 < cuts.size(); ++k)
@@ -117,7 +117,7 @@ TEST(LightCache, BytesIdenticalForThreadsAndPartsInAnyOrder) {
     std::rotate(parts.begin(), parts.begin() + parts.size() / 2, parts.end());
     if (parts.size() > 2) std::swap(parts[0], parts[parts.size() - 1]);
     const AdaptiveLight merged =
-        AdaptiveLight::finish(merge_learn_parts(parts, {}, prov), ls, prov, *f.scene, *f.env, f.camera, W, H);
+        AdaptiveLight::finish(merge_learn_parts(parts, {}, prov, ls, tiles), ls, prov, *f.scene, *f.env, f.camera, W, H);
     ASSERT_EQ(merged.blob.size(), one.blob.size()) << cuts.size() - 1 << " parts";
     EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size())) << cuts.size() - 1 << " parts";
   }
@@ -378,9 +378,9 @@ TEST(LightCache, MismatchedTruncatedOrCorruptedCacheIsRefusedByName) {
   const EnvTiles tiles(*f.env, ls.tiles_u, ls.tiles_v);
   const GridProvenance brute_prov = make_provenance(brute, *f.env, W, H, f.scene->digest, f.env_digest, f.camera);
   const auto brute_part =
-      serialize_learn_part(learn_partial(*f.scene, f.camera, W, H, *f.env, *f.classic, tiles, brute, 0, 6000, 1), brute_prov);
+      serialize_learn_part(learn_partial(*f.scene, f.camera, W, H, *f.env, *f.classic, tiles, brute, 0, learn_round_begin(brute.paths, 1), 1), brute_prov);
   try {
-    merge_learn_parts({brute_part}, {"brute part"}, expected);
+    merge_learn_parts({brute_part}, {"brute part"}, expected, ls, tiles);
     ADD_FAILURE() << "a brute part merged into a light-cache frame";
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("brute part"), std::string::npos) << e.what();

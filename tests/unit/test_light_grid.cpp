@@ -174,9 +174,10 @@ TEST(AdaptiveSampler, ChiSquarePerCell) {
   auto map = test_map(25.0f);
   EnvTiles tiles(map, 16, 8);
   LightGrid grid = four_cell_grid(tiles);
-  EXPECT_TRUE(grid.learned()[0]);
-  EXPECT_FALSE(grid.learned()[1]);
-  AdaptiveEnvSampler s(map, tiles, grid, CellMapper());
+  EXPECT_EQ(grid.mode(0), CellMode::learned);
+  EXPECT_EQ(grid.mode(1), CellMode::classic_empty);
+  ClassicEnvSampler classic_of_map(map);
+  AdaptiveEnvSampler s(map, tiles, grid, CellMapper(), classic_of_map);
   chi_square_cell(map, tiles, grid, s, 0, 200000, "one-hot cell");
   chi_square_cell(map, tiles, grid, s, 1, 300000, "empty cell (classic fallback)");
   chi_square_cell(map, tiles, grid, s, 2, 300000, "cell with zero tiles");
@@ -187,7 +188,8 @@ TEST(AdaptiveSampler, PdfIntegratesToOnePerCell) {
   auto map = test_map(25.0f);
   EnvTiles tiles(map, 16, 8);
   LightGrid grid = four_cell_grid(tiles);
-  AdaptiveEnvSampler s(map, tiles, grid, CellMapper());
+  ClassicEnvSampler classic_of_map(map);
+  AdaptiveEnvSampler s(map, tiles, grid, CellMapper(), classic_of_map);
   for (int cell = 0; cell < 4; ++cell) EXPECT_NEAR(integrate_cell_pdf(map, s, cell), 1.0, 1e-5) << "cell " << cell;
 }
 
@@ -195,7 +197,8 @@ TEST(AdaptiveSampler, ZeroProbabilityTileHasPdfExactlyZeroAndBsdfTakesFullWeight
   auto map = test_map();
   EnvTiles tiles(map, 16, 8);
   LightGrid grid = four_cell_grid(tiles);
-  AdaptiveEnvSampler s(map, tiles, grid, CellMapper());
+  ClassicEnvSampler classic_of_map(map);
+  AdaptiveEnvSampler s(map, tiles, grid, CellMapper(), classic_of_map);
   // Cell 0 knows only tile 37: a direction in tile 36 (which has energy in the map) has pdf 0.
   const TexelRect& r = tiles.rect(36);
   ASSERT_GT(tiles.sum(36), 0u);
@@ -321,46 +324,65 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
   auto one = AdaptiveLight::learn(*f.scene, cam, W, H, *f.env, *f.classic, f.env_digest, ls, 2);
   const GridProvenance prov = make_provenance(ls, *f.env, W, H, f.scene->digest, f.env_digest, cam);
   const EnvTiles tiles(*f.env, ls.tiles_u, ls.tiles_v);
-  const uint64_t cuts[] = {0, 7001, 20000, 30000};
-  std::vector<std::vector<uint8_t>> bytes;
-  for (int k = 2; k >= 0; --k)  // merged in reverse order
-    bytes.push_back(serialize_learn_part(
-        learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + k % 2), prov));
-  auto merged = AdaptiveLight::finish(merge_learn_parts(bytes, {}, prov), ls, prov, *f.scene, *f.env, cam, W, H);
+  // Each round in two parts (3750 paths a round): bytes[k] = paths [cuts[k], cuts[k + 1]).
+  const std::vector<uint64_t> cuts = round_part_cuts(ls.paths, 2);
+  ASSERT_EQ(cuts.size(), 17u);
+  ASSERT_EQ(cuts[2], 3750u);
+  std::vector<std::vector<uint8_t>> bytes(cuts.size() - 1);
+  for (size_t k = 0; k + 1 < cuts.size(); ++k)
+    bytes[k] = serialize_learn_part(
+        learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + int(k % 2)), prov);
+  std::vector<std::vector<uint8_t>> reversed(bytes.rbegin(), bytes.rend());  // merged in reverse order
+  auto merged = AdaptiveLight::finish(merge_learn_parts(reversed, {}, prov, ls, tiles), ls, prov, *f.scene, *f.env, cam, W, H);
   ASSERT_EQ(merged.blob.size(), one.blob.size());
   EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size()));
   EXPECT_EQ(merged.stats.shadow_rays, one.stats.shadow_rays);
+  EXPECT_EQ(merged.stats.rounds, one.stats.rounds);
   EXPECT_GT(one.stats.learned_cells, 10);
   // Sparse: far smaller than the dense sums (cells x tiles x 8 bytes).
   EXPECT_LT(bytes[0].size(), size_t(ls.grid.cells()) * 512 * 8 / 4);
 
   auto refused = [&](const std::vector<std::vector<uint8_t>>& b, const std::string& expected_words) {
     try {
-      merge_learn_parts(b, {}, prov);
+      merge_learn_parts(b, {}, prov, ls, tiles);
       ADD_FAILURE() << "accepted; expected an error with '" << expected_words << "'";
     } catch (const std::runtime_error& e) {
       EXPECT_NE(std::string(e.what()).find(expected_words), std::string::npos) << e.what();
     }
   };
-  // bytes[0] = paths [20000, 30000), bytes[1] = [7001, 20000), bytes[2] = [0, 7001).
-  refused({bytes[0], bytes[2]}, "paths [7001, 20000) are missing");
-  refused({bytes[2], bytes[1]}, "paths [20000, 30000) are missing");
-  refused({bytes[0], bytes[1], bytes[2], bytes[1]}, "learned twice");
-  auto corrupted = bytes[1];
-  corrupted.back() ^= 1;
-  refused({bytes[0], corrupted, bytes[2]}, "checksum");
-  auto truncated = bytes[1];
-  truncated.resize(truncated.size() - 5);
-  refused({bytes[0], truncated, bytes[2]}, "truncated");
-  auto magic = bytes[1];
-  magic[0] = 'X';
-  refused({bytes[0], magic, bytes[2]}, "bad magic");
+  auto all_but = [&](size_t skip) {
+    std::vector<std::vector<uint8_t>> out;
+    for (size_t k = 0; k < bytes.size(); ++k)
+      if (k != skip) out.push_back(bytes[k]);
+    return out;
+  };
+  refused(all_but(0), "paths [0, 1875) are missing");
+  refused(all_but(3), "paths [5625, 7500) are missing");
+  refused({bytes[0], bytes[1]}, "before learning converged");
+  auto twice = bytes;
+  twice.push_back(bytes[1]);
+  refused(twice, "learned twice");
+  auto straddling = all_but(2);
+  straddling.erase(straddling.begin() + 1);  // parts [1875, 3750) and [3750, 5625) replaced by one part
+  straddling.push_back(serialize_learn_part(
+      learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[1], cuts[3], 2), prov));
+  refused(straddling, "more than one learning round");
+  auto corrupted = bytes;
+  corrupted[1].back() ^= 1;
+  refused(corrupted, "checksum");
+  auto truncated = bytes;
+  truncated[1].resize(truncated[1].size() - 5);
+  refused(truncated, "truncated");
+  auto magic = bytes;
+  magic[1][0] = 'X';
+  refused(magic, "bad magic");
   LearnSettings other = ls;
   other.seed = 99;
-  const auto foreign = serialize_learn_part(
-      learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, 7001, 20000, 2),
+  auto foreign = bytes;
+  foreign[1] = serialize_learn_part(
+      learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, cuts[1], cuts[2], 2),
       make_provenance(other, *f.env, W, H, f.scene->digest, f.env_digest, cam));
-  refused({bytes[0], foreign, bytes[2]}, "learned for another frame");
+  refused(foreign, "learned for another frame");
 }
 
 // The fuzzer's seed must be a blob this build accepts, or fuzzing starts from the version check and never
