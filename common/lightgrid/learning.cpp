@@ -403,31 +403,27 @@ bool LearnRounds::add_round(const LearnPartial& round) {
 }
 
 std::vector<uint8_t> choose_classic_cells(const std::vector<double>& even, const std::vector<double>& odd,
-                                          const std::vector<double>& learned, const std::vector<double>& classic,
-                                          int cells, int tiles, double classic_below_gain) {
+                                          const std::vector<double>& classic, int cells, int tiles,
+                                          double classic_below_gain) {
   std::vector<uint8_t> out(size_t(cells), 0);
   if (!(classic_below_gain > 0)) return out;
   const size_t T = size_t(tiles);
   for (size_t c = 0; c < size_t(cells); ++c) {
     const double* a = &even[c * T];
     const double* b = &odd[c * T];
-    const double* w = &learned[c * T];
     double sum_a = 0, sum_b = 0;
     for (size_t t = 0; t < T; ++t) {
       sum_a += a[t];
       sum_b += b[t];
     }
     if (!(sum_a > 0 && sum_b > 0)) continue;  // one half saw nothing: no estimate, keep what was learned
-    // Second moments of the tile-level integrand f (estimated by a x b of independent halves, so
-    // learning noise adds nothing on average) under the classic and the learned distributions.
-    double m_classic = 0, m_learned = 0;
-    for (size_t t = 0; t < T; ++t) {
-      const double ab = (a[t] / sum_a) * (b[t] / sum_b);
-      if (ab <= 0) continue;
-      m_classic += classic[t] > 0 ? ab / classic[t] : 0;
-      m_learned += w[t] > 0 ? ab / w[t] : 0;
-    }
-    if (m_learned > 0 && m_classic < classic_below_gain * m_learned) out[c] = 1;
+    // The second moment of the cell's tile-level integrand f (normalised) under the classic distribution,
+    // sum f^2 / c, estimated without bias by the product of independent halves: 1 when f is the classic
+    // distribution, and the most any tile distribution can gain over classic (a perfect one has 1).
+    double m_classic = 0;
+    for (size_t t = 0; t < T; ++t)
+      if (classic[t] > 0) m_classic += (a[t] / sum_a) * (b[t] / sum_b) / classic[t];
+    if (m_classic < classic_below_gain) out[c] = 1;
   }
   return out;
 }
@@ -455,18 +451,11 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
     for (size_t i = 0; i < even.size(); ++i) even[i] = all.values[i] - odd[i];
     const std::vector<double> pooled_even = pooled_weights(even, all.hits, s, int(T));
     const std::vector<double> pooled_odd = pooled_weights(odd, all.hits, s, int(T));
-    // The distribution the cell would sample: what from_weights builds (mix included), before quantising.
     double fallback_sum = 0;
     for (double f : fallback) fallback_sum += f;
-    std::vector<double> classic(T, 0.0), learned = pooled;
+    std::vector<double> classic(T, 0.0);
     for (size_t t = 0; t < T; ++t) classic[t] = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
-    normalise_cells(learned, cells, T);
-    for (size_t i = 0; i < learned.size(); ++i) {
-      const size_t t = i % T;
-      learned[i] = fallback[t] > 0 ? (1 - s.defensive_mix) * learned[i] + s.defensive_mix * classic[t] : 0;
-    }
-    classic_chosen = choose_classic_cells(pooled_even, pooled_odd, learned, classic, int(cells), int(T),
-                                          s.classic_below_gain);
+    classic_chosen = choose_classic_cells(pooled_even, pooled_odd, classic, int(cells), int(T), s.classic_below_gain);
   }
   LightGrid grid = LightGrid::from_weights(s.grid, int(T), pooled, fallback, s.defensive_mix, classic_chosen);
   if (stats) {

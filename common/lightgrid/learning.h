@@ -36,9 +36,9 @@ struct LearnSettings {
   // kLearnMinRounds on; 0 = always learn every path (measured: docs/adaptive_sampling.md). With the light
   // cache every round runs (the cache needs the paths).
   double stop_change = 0.05;
-  // A learned cell whose expected second moment under the classic sampler is below this times its own
-  // (estimated from independent halves of the rounds, so learning noise does not count as gain) samples
-  // classic: no grid cost where the grid buys nothing. 0 = never.
+  // A learned cell where even a perfect tile distribution would cut the second moment of its light by
+  // less than this factor against classic (estimated from independent halves of the rounds, so learning
+  // noise does not count as gain) samples classic: no grid cost where the grid buys nothing. 0 = never.
   double classic_below_gain = 1.1;
   // With the light cache, the same paths also record the cache (the prepass): learning and the cache
   // share every vertex and every environment sample and shadow ray (LIGHTCACHE.md §6).
@@ -139,10 +139,11 @@ double learned_change(const LearnPartial& all, const std::vector<double>& previo
 LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& odd, const EnvTiles& tiles,
                           const LearnSettings& settings, LearnStats* stats = nullptr);
 
-// Cells whose learned distribution is, by the independent halves even/odd, worth less than
-// settings.classic_below_gain over classic (1 = sample classic). Weighted sums: pooled, cells x tiles.
+// Cells (1 = sample classic) where even a perfect tile distribution would gain less than
+// classic_below_gain over classic: sum_t f_t^2 / c_t, f the cell's normalised tile integrand, estimated
+// from the independent halves (even and odd rounds) as sum a_t b_t / c_t, which learning noise does not
+// inflate. even, odd: pooled weights, cells x tiles; classic: the classic tile distribution.
 std::vector<uint8_t> choose_classic_cells(const std::vector<double>& pooled_even, const std::vector<double>& pooled_odd,
-                                          const std::vector<double>& learned_distribution,
                                           const std::vector<double>& classic_distribution, int cells, int tiles,
                                           double classic_below_gain);
 

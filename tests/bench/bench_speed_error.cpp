@@ -234,9 +234,12 @@ int main(int argc, char** argv) {
       LearnSettings s = ls;
       s.gi = c.gi;
       AdaptiveLight light = AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
-      std::printf("prepass %s: %llu paths in %.3f s, %d/%d grid cells learned (median %llu lit samples), grid %.2f MB",
-                  gi_name(c.gi), (unsigned long long)s.paths, light.stats.seconds, light.stats.learned_cells, s.grid.cells(),
-                  (unsigned long long)light.stats.median_hits, light.grid->memory_bytes() / 1e6);
+      std::printf("prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
+                  "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
+                  gi_name(c.gi), (unsigned long long)s.paths, light.stats.rounds, learn_round_count(s.paths),
+                  light.stats.seconds, light.stats.learned_cells, s.grid.cells(), (unsigned long long)light.stats.median_hits,
+                  light.stats.classic_cells, light.grid->memory_bytes() / 1e6, light.sampler->memory_bytes() / 1e6,
+                  light.blob.size() / 1e6);
       if (light.cache)
         std::printf("; light cache %zu cells, %.2f MB in memory, blob %.2f MB", light.cache->entries().size(),
                     light.cache->memory_bytes() / 1e6, light.blob.size() / 1e6);
@@ -387,10 +390,15 @@ int main(int argc, char** argv) {
         const bool against_baseline = base.gi == GiMode::brute && base.sampler == SamplerKind::classic;
         const bool same_gi = base.gi == c.gi && base.sampler == SamplerKind::classic && c.sampler == SamplerKind::adaptive;
         if (!against_baseline && !same_gi) continue;
+        // Time per sample over every measured spp (both configurations render the same spp list).
+        double render_c = 0, render_base = 0;
+        for (const Point& p : c.points) render_c += p.seconds - c.prepass_seconds;
+        for (const Point& p : base.points) render_base += p.seconds - base.prepass_seconds;
         const Point& big = c.points.back();
-        std::printf("SUMMARY %s %s vs %s: prepass %.3f s = %.1f%% of its largest render; time per sample %.2fx\n", label.c_str(),
-                    c.name.c_str(), base.name.c_str(), c.prepass_seconds, 100.0 * c.prepass_seconds / std::max(1e-9, big.seconds),
-                    (big.seconds - c.prepass_seconds) / std::max(1e-9, base.points.back().seconds - base.prepass_seconds));
+        std::printf("SUMMARY %s %s vs %s: prepass %.3f s = %.1f%% of its largest render; time per sample %.3fx\n", label.c_str(),
+                    c.name.c_str(), base.name.c_str(), c.prepass_seconds,
+                    100.0 * c.prepass_seconds / std::max(1e-9, big.seconds - c.prepass_seconds),
+                    render_c / std::max(1e-9, render_base));
         summary(base, c, false);
         summary(base, c, true);
       }
