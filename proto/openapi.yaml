@@ -739,8 +739,7 @@ components:
           format: int64
           minimum: 1
           maximum: 10000000000
-          default: 1000000
-          description: Prepass camera paths (the CLI's --lc-paths or --learn-paths), feeding the light grid and, with gi = lightcache, the light cache.
+          description: Prepass camera paths, the budget (the CLI's --lc-paths or --learn-paths), feeding the light grid and, with gi = lightcache, the light cache. Absent = 5 % of width x height x spp, clamped to [16384, 1000000]. Learned in 8 rounds; with gi = brute learning stops after a round that changed the cells' distributions by less than 0.05.
         gi:
           type: string
           enum: [brute, lightcache]

@@ -35,9 +35,10 @@ namespace {
 constexpr uint64_t kLearnSalt = 0x4c6561726e47726bULL;  // keeps learning paths apart from render paths
 
 struct Accumulator {
-  std::vector<uint64_t> values;  // cells x tiles fixed point
-  std::vector<uint64_t> hits;    // per cell: learning samples that added something (unoccluded, lit)
-  uint64_t cap;
+  uint64_t* values = nullptr;  // cells x tiles fixed point
+  uint64_t* hits = nullptr;    // per cell: learning samples that added something (unoccluded, lit)
+  uint64_t* odd = nullptr;     // the odd rounds' values too (nullptr: not an odd round, or not tracked)
+  uint64_t cap = 0;
   std::atomic<uint64_t> saturated{0};
   void add(size_t cell, size_t index, double value_fixed) {
     uint64_t v;
@@ -50,6 +51,7 @@ struct Accumulator {
     if (v) {
       std::atomic_ref<uint64_t>(values[index]).fetch_add(v, std::memory_order_relaxed);
       std::atomic_ref<uint64_t>(hits[cell]).fetch_add(1, std::memory_order_relaxed);
+      if (odd) std::atomic_ref<uint64_t>(odd[index]).fetch_add(v, std::memory_order_relaxed);
     }
   }
 };
@@ -269,23 +271,21 @@ void LearnPartial::add(const LearnPartial& o) {
   cache.add(o.cache);
 }
 
-LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
-                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
-                           uint64_t path_begin, uint64_t path_end, int threads,
-                           const std::function<void(size_t, size_t)>& progress) {
-  auto start = std::chrono::steady_clock::now();
-  check_settings(s, tiles);
-  if (path_begin > path_end || path_end > s.paths)
-    throw std::invalid_argument("learning paths [" + std::to_string(path_begin) + ", " + std::to_string(path_end) +
-                                ") are not inside the " + std::to_string(s.paths) + " paths of the frame");
-  const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
-  const CellMapper mapper(camera, s.grid);
+namespace {
 
+// Adds the paths [path_begin, path_end) to `into` in place (sums, counters, light-cache records, time),
+// and their values to odd_values too when it is not null; into.path_end is the caller's.
+void learn_into(LearnPartial& into, uint64_t* odd_values, const Scene& scene, const Camera& camera, int width, int height,
+                const EnvironmentMap& env, const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
+                uint64_t path_begin, uint64_t path_end, int threads, const std::function<void(size_t, size_t)>& progress) {
+  auto start = std::chrono::steady_clock::now();
+  const CellMapper mapper(camera, s.grid);
   // Luminance integral of the map: contributions are stored relative to it.
   const double energy = env.luminance_integral();
   Accumulator acc;
-  acc.values.assign(cells * T, 0);
-  acc.hits.assign(cells, 0);
+  acc.values = into.values.data();
+  acc.hits = into.hits.data();
+  acc.odd = odd_values;
   // The cap depends on the whole run's paths, not this part's, so that parts add up without overflow.
   const double max_samples = std::max(1.0, double(s.paths) * double(s.max_depth + 1));
   acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
@@ -312,19 +312,36 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
                      per_thread[size_t(thread)], out);
       },
       progress);
+  for (const auto& m : per_thread) {
+    into.vertices += m.vertices;
+    into.shadow_rays += m.shadow;
+    into.rays += m.rays;
+  }
+  into.saturated += acc.saturated.load();
+  if (caching) {
+    LightCacheSums sums;
+    for (auto& m : maps) m.drain_into(sums);
+    into.cache.add(sums);
+  }
+  into.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
+                           uint64_t path_begin, uint64_t path_end, int threads,
+                           const std::function<void(size_t, size_t)>& progress) {
+  check_settings(s, tiles);
+  if (path_begin > path_end || path_end > s.paths)
+    throw std::invalid_argument("learning paths [" + std::to_string(path_begin) + ", " + std::to_string(path_end) +
+                                ") are not inside the " + std::to_string(s.paths) + " paths of the frame");
   LearnPartial out;
   out.path_begin = path_begin;
   out.path_end = path_end;
-  for (const auto& m : per_thread) {
-    out.vertices += m.vertices;
-    out.shadow_rays += m.shadow;
-    out.rays += m.rays;
-  }
-  out.saturated = acc.saturated.load();
-  for (auto& m : maps) m.drain_into(out.cache);
-  out.values = std::move(acc.values);
-  out.hits = std::move(acc.hits);
-  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  out.values.assign(size_t(s.grid.cells()) * size_t(tiles.count()), 0);
+  out.hits.assign(size_t(s.grid.cells()), 0);
+  learn_into(out, nullptr, scene, camera, width, height, env, classic, tiles, s, path_begin, path_end, threads, progress);
   return out;
 }
 
@@ -349,20 +366,43 @@ std::vector<double> pooled_weights(const std::vector<uint64_t>& values, const st
 
 }  // namespace
 
-double learned_change(const LearnPartial& all, const std::vector<double>& previous, const LearnSettings& s, int tiles,
-                      std::vector<double>& distribution) {
+double learned_change(const LearnPartial& all, std::vector<double>& distribution, const LearnSettings& s, int tiles) {
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles);
-  distribution = pooled_weights(all.values, all.hits, s, tiles);
-  normalise_cells(distribution, cells, T);
-  if (previous.size() != distribution.size()) return 1.0;
+  const bool first = distribution.size() != cells * T;
+  if (first) distribution.assign(cells * T, 0.0);
+  std::vector<double> row(T);
   double weighted = 0, weight = 0;
-  for (size_t c = 0; c < cells; ++c) {
-    if (all.hits[c] == 0) continue;
-    double tv = 0;
-    for (size_t t = 0; t < T; ++t) tv += std::fabs(distribution[c * T + t] - previous[c * T + t]);
-    weighted += double(all.hits[c]) * 0.5 * tv;
-    weight += double(all.hits[c]);
-  }
+  for (int gy = 0; gy < s.grid.y; ++gy)
+    for (int gx = 0; gx < s.grid.x; ++gx) {
+      const size_t cell = size_t(gy) * s.grid.x + gx;
+      if (all.hits[cell] == 0) continue;  // cells that learned nothing stay 0 (pooling adds only to learned cells)
+      // The cell's pooled values, as pool_neighbour_cells gives them, for this cell alone.
+      const uint64_t* own = &all.values[cell * T];
+      for (size_t t = 0; t < T; ++t) row[t] = double(own[t]);
+      double own_sum = 0;
+      for (size_t t = 0; t < T; ++t) own_sum += row[t];
+      if (own_sum > 0 && s.neighbour_weight > 0) {
+        const double w = s.neighbour_weight * std::min(1.0, s.pool_full_below_hits / std::max(1.0, double(all.hits[cell])));
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int ny = gy + dy, nx = (gx + dx + s.grid.x) % s.grid.x;
+            if ((dx == 0 && dy == 0) || ny < 0 || ny >= s.grid.y || (nx == gx && dy == 0)) continue;
+            const uint64_t* in = &all.values[(size_t(ny) * s.grid.x + nx) * T];
+            for (size_t t = 0; t < T; ++t) row[t] += w * double(in[t]);
+          }
+      }
+      double sum = 0;
+      for (size_t t = 0; t < T; ++t) sum += row[t];
+      double tv = 0;
+      double* previous = &distribution[cell * T];
+      for (size_t t = 0; t < T; ++t) {
+        const double p = sum > 0 ? row[t] / sum : 0.0;
+        tv += std::fabs(p - previous[t]);
+        previous[t] = p;
+      }
+      weighted += double(all.hits[cell]) * 0.5 * (first ? 2.0 : tv);
+      weight += double(all.hits[cell]);
+    }
   return weight > 0 ? weighted / weight : 0.0;
 }
 
@@ -383,15 +423,27 @@ bool LearnRounds::add_round(const LearnPartial& round) {
                                 std::to_string(round.path_begin) + ", " + std::to_string(round.path_end) +
                                 "), not [" + std::to_string(begin) + ", " + std::to_string(end) + ")");
   all_.add(round);
-  all_.path_begin = 0;
-  all_.path_end = end;
   if (rounds_ % 2 == 1)
     for (size_t i = 0; i < odd_.size(); ++i) odd_[i] += round.values[i];
+  return close_round(end);
+}
+
+bool LearnRounds::learn_round(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                              const ClassicEnvSampler& classic, const EnvTiles& tiles, int threads,
+                              const std::function<void(size_t, size_t)>& progress) {
+  if (done_) throw std::logic_error("learning rounds: a round after learning stopped");
+  const uint64_t begin = learn_round_begin(settings_.paths, rounds_), end = learn_round_begin(settings_.paths, rounds_ + 1);
+  learn_into(all_, rounds_ % 2 == 1 ? odd_.data() : nullptr, scene, camera, width, height, env, classic, tiles, settings_,
+             begin, end, threads, progress);
+  return close_round(end);
+}
+
+bool LearnRounds::close_round(uint64_t end) {
+  all_.path_begin = 0;
+  all_.path_end = end;
   ++rounds_;
-  std::vector<double> distribution;
-  const double change = learned_change(all_, previous_, settings_, tiles_, distribution);
+  const double change = learned_change(all_, previous_, settings_, tiles_);
   if (rounds_ > 1) changes_.push_back(change);
-  previous_ = std::move(distribution);
   const bool budget_spent = end >= settings_.paths;
   // With the light cache the prepass runs every round: the cache's error keeps falling with paths after
   // the grid's distributions have settled (LightCache.ErrorFallsWithSampleSizeAndPrepass measured it).
@@ -494,7 +546,7 @@ LearnRounds learn_in_rounds(const Scene& scene, const Camera& camera, int width,
         const double f = total ? double(done) / double(total) : 1.0;
         progress(size_t(double(begin) + f * double(end - begin)), size_t(budget));
       };
-    rounds.add_round(learn_partial(scene, camera, width, height, env, classic, tiles, s, begin, end, threads, round_progress));
+    rounds.learn_round(scene, camera, width, height, env, classic, tiles, threads, round_progress);
   }
   if (progress) progress(size_t(budget), size_t(budget));
   return rounds;

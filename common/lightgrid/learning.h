@@ -112,6 +112,10 @@ class LearnRounds {
  public:
   LearnRounds(const LearnSettings& settings, const EnvTiles& tiles);
   bool add_round(const LearnPartial& round);  // rounds must come in order, each whole
+  // Learns the next round in place (no per-round copy of the sums); the same bits as add_round.
+  bool learn_round(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
+                   const ClassicEnvSampler& classic, const EnvTiles& tiles, int threads,
+                   const std::function<void(size_t, size_t)>& progress = {});
   int rounds() const { return rounds_; }
   bool done() const { return done_; }
   const LearnPartial& all() const { return all_; }
@@ -119,6 +123,7 @@ class LearnRounds {
   const std::vector<double>& changes() const { return changes_; }  // per round from the second: the change
 
  private:
+  bool close_round(uint64_t end);
   LearnSettings settings_;
   int tiles_;
   int rounds_ = 0;
@@ -129,10 +134,10 @@ class LearnRounds {
   std::vector<double> changes_;
 };
 
-// The distribution change between rounds (hits-weighted mean over cells of the total variation
-// between normalised pooled distributions); distribution: out, this round's.
-double learned_change(const LearnPartial& all, const std::vector<double>& previous, const LearnSettings& s, int tiles,
-                      std::vector<double>& distribution);
+// The distribution change between rounds: the hits-weighted mean over learned cells of the total
+// variation between the normalised pooled distributions of now and of `distribution` (the previous
+// round's, empty at the first: change 1), which is then overwritten with now's.
+double learned_change(const LearnPartial& all, std::vector<double>& distribution, const LearnSettings& s, int tiles);
 
 // The summed rounds [0, k) -> neighbour pooling, defensive mix, quantised CDFs, and each learned cell's
 // choice of classic (odd: the odd rounds' sums; empty = no classic choice).

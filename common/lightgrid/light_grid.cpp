@@ -82,10 +82,11 @@ bool AdaptiveEnvSampler::sample_learned(int cell, uint64_t bits, float u1, float
   if (!grid_->sample_tile(cell, bits, tile, count)) return false;
   // Fresh bits for the texel: the tile choice used both halves of the product of `bits`.
   int x, y;
-  if (!texels_.sample(tile, mix64(bits ^ 0x5851f42d4c957f2dULL), x, y)) return false;
+  uint32_t texel_count;
+  if (!texels_.sample(tile, mix64(bits ^ 0x5851f42d4c957f2dULL), x, y, texel_count)) return false;
   out.direction = map_->direction_in_texel(x, y, u1, u2);
   out.radiance = map_->texel(x, y) * map_->intensity();
-  out.pdf = learned_pdf(count, cell, tile, x, y);
+  out.pdf = learned_pdf(count, cell, tile, texel_count, y);
   return true;
 }
 
@@ -95,7 +96,7 @@ float AdaptiveEnvSampler::pdf_learned(int cell, Vec3 world_dir) const {
   const int tile = tiles_->tile_of_texel(x, y);
   const uint32_t count = grid_->tile_count(cell, tile);
   if (count == 0) return 0.0f;  // exactly 0: BSDF sampling takes this tile with full weight
-  return learned_pdf(count, cell, tile, x, y);
+  return learned_pdf(count, cell, tile, map_->sat().texel(x, y), y);
 }
 
 }  // namespace envgrid

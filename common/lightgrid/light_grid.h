@@ -162,9 +162,9 @@ class AdaptiveEnvSampler {
   bool sample_learned(int cell, uint64_t bits, float u1, float u2, EnvSample& out) const;
   float pdf_learned(int cell, Vec3 world_dir) const;
   // p_cj q_i / Q_j / dOmega_i: one expression for the sample and the pdf, so they agree bit for bit.
-  float learned_pdf(uint32_t tile_count, int cell, int tile, int x, int y) const {
+  float learned_pdf(uint32_t tile_count, int cell, int tile, uint32_t texel_count, int y) const {
     const double p_tile = double(tile_count) / double(grid_->cell_total(cell));
-    return float(p_tile * double(map_->sat().texel(x, y)) / double(tiles_->sum(tile)) / map_->texel_solid_angle(y));
+    return float(p_tile * double(texel_count) / double(tiles_->sum(tile)) / map_->texel_solid_angle(y));
   }
 
   const EnvironmentMap* map_;

@@ -106,7 +106,8 @@ TEST(TileTexelSampler, ChiSquareAgainstTheSatsCountsInEveryTileShape) {
       const TexelRect r = tiles.rect(tile);
       int x = -1, y = -1;
       if (tiles.sum(tile) == 0) {
-        EXPECT_FALSE(sampler.sample(tile, draw.next_u64(), x, y)) << s.name << " tile " << tile;
+        uint32_t count;
+        EXPECT_FALSE(sampler.sample(tile, draw.next_u64(), x, y, count)) << s.name << " tile " << tile;
         continue;
       }
       const int n = 20000 + 40 * (r.x1 - r.x0) * (r.y1 - r.y0);
@@ -114,8 +115,10 @@ TEST(TileTexelSampler, ChiSquareAgainstTheSatsCountsInEveryTileShape) {
       for (int yy = r.y0; yy < r.y1; ++yy)
         for (int xx = r.x0; xx < r.x1; ++xx) exp[yy * W + xx] = n * double(map.sat().texel(xx, yy)) / tiles.sum(tile);
       for (int k = 0; k < n; ++k) {
-        ASSERT_TRUE(sampler.sample(tile, draw.next_u64(), x, y));
+        uint32_t count = 0;
+        ASSERT_TRUE(sampler.sample(tile, draw.next_u64(), x, y, count));
         ASSERT_TRUE(x >= r.x0 && x < r.x1 && y >= r.y0 && y < r.y1) << s.name << ": outside its tile";
+        ASSERT_EQ(count, map.sat().texel(x, y)) << s.name << ": the bucket's count is not the SAT's";
         obs[y * W + x] += 1;
       }
       const auto c = chi_square(obs, exp);
