@@ -73,9 +73,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     parse_grid_blob(read_file_bytes(ENVGRID_SOURCE_DIR "/tests/fuzz/corpus/grid_blob/valid.blob"), &p);
     return p;
   }();
+  static const EnvironmentMap map(frame.env_width, frame.env_height,
+                                  std::vector<Vec3>(size_t(frame.env_width) * size_t(frame.env_height), Vec3(1)));
+  static const EnvTiles tiles(map, frame.tiles_u, frame.tiles_v);
+  static const LearnSettings settings = [] {
+    LearnSettings s;
+    s.paths = frame.learn_paths;
+    s.max_depth = frame.learn_max_depth;
+    s.grid = frame.grid;
+    s.tiles_u = frame.tiles_u;
+    s.tiles_v = frame.tiles_v;
+    return s;
+  }();
   try {
     inspect_learn_part(bytes, "part");
-    merge_learn_parts({bytes}, {"part"}, frame);
+    parse_learn_part(bytes, frame, "part");
+    merge_learn_parts({bytes}, {"part"}, frame, settings, tiles);
   } catch (const std::runtime_error&) {
   }
 #endif

@@ -44,7 +44,7 @@ struct.pack_into("<Q", hc, 192, len(lc_payload))
 hc[200:232] = hashlib.sha256(lc_payload).digest()
 put("grid_blob", "lightcache.blob", bytes(hc) + lc_payload)
 
-# Learning part (proto/learn_part.md) of the frame that blob was learned for: paths [0, 50) of 100. Its
+# Learning part (proto/learn_part.md) of the frame that blob was learned for: paths [0, 13) of 100. Its
 # provenance digest is that of the blob header with the payload fields zeroed; the fuzz target expects it.
 prov = bytearray(h)
 prov[192:232] = bytes(40)
@@ -52,7 +52,7 @@ part_payload = struct.pack("<IQ", 0, 5) + struct.pack("<IQIQ", 0, 123, 1, 456)
 lp = bytearray(192)
 lp[0:8] = b"ENVGLRNP"
 struct.pack_into("<4I", lp, 8, 2, 192, 1, 2)  # format version 2 (no light-cache bytes at 168)
-struct.pack_into("<9Q", lp, 24, 100, 0, 50, 7, 6, 13, 0, 1, 2)
+struct.pack_into("<9Q", lp, 24, 100, 0, 13, 7, 6, 13, 0, 1, 2)  # paths [0, 13): learning round 0 of 100 paths
 struct.pack_into("<d", lp, 96, 0.125)
 lp[104:136] = hashlib.sha256(bytes(prov)).digest()
 lp[136:168] = hashlib.sha256(part_payload).digest()

@@ -413,7 +413,7 @@ TEST(Learning, FuzzSeedIsAValidPartOfTheBlobSeedsFrame) {
   GridProvenance frame;
   parse_grid_blob(read_file_bytes(dir + "grid_blob/valid.blob"), &frame);
   LearnPartial part = parse_learn_part(read_file_bytes(dir + "learn_part/valid.part"), frame, "seed");
-  EXPECT_EQ(part.path_end, 50u);
+  EXPECT_EQ(part.path_end, 13u);  // one whole learning round (round 0 of 100 paths is [0, 13))
   EXPECT_EQ(part.hits[0], 5u);
   EXPECT_EQ(part.values[1], 456u);
 }
