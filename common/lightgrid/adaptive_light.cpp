@@ -36,7 +36,8 @@ AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int
                                    const std::string& env_digest, const LearnSettings& ls, int threads,
                                    const std::function<void(size_t, size_t)>& progress) {
   const EnvTiles tiles(env, ls.tiles_u, ls.tiles_v);
-  return finish(learn_in_rounds(scene, camera, width, height, env, classic, tiles, ls, threads, progress), ls, make_provenance(ls, env, width, height, scene.digest, env_digest, camera), scene, env, camera, width,
+  return finish(learn_in_rounds(scene, camera, width, height, env, classic, tiles, ls, threads, progress), ls,
+                make_provenance(ls, env, width, height, scene.digest, env_digest, camera), scene, env, camera, width,
                 height);
 }
 

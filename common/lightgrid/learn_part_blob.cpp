@@ -180,9 +180,7 @@ LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, co
       round = std::move(part);
       round_open = true;
     } else {
-      const uint64_t begin = round.path_begin;
-      round.add(part);
-      round.path_begin = begin;
+      round.add(part);  // sums and counters; the range grows by the part
       round.path_end = part.path_end;
     }
     if (round.path_end == learn_round_begin(expected.learn_paths, rounds.rounds() + 1)) {

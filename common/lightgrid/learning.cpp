@@ -205,29 +205,47 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
 
 }  // namespace
 
-std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
-                                         GridSize grid, int tiles, double weight, double full_below_hits) {
-  std::vector<double> out(weights);
-  if (weight <= 0) return out;
+namespace {
+
+// One cell's pooled values (out: tiles values): its own plus w_c times each of its 8 neighbours', w_c as
+// pool_neighbour_cells documents; a cell with nothing of its own gets nothing added.
+template <class Value>
+void pool_cell(const Value* values, const std::vector<uint64_t>& hits, GridSize grid, size_t T, int gx, int gy,
+               double weight, double full_below_hits, double* out) {
+  const size_t cell = size_t(gy) * grid.x + gx;
+  double own = 0;
+  for (size_t t = 0; t < T; ++t) {
+    out[t] = double(values[cell * T + t]);
+    own += out[t];
+  }
+  if (!(own > 0) || weight <= 0) return;
+  // A cell that learned from many samples needs its neighbours less (and is blurred less).
+  const double w = weight * std::min(1.0, full_below_hits / std::max(1.0, double(hits[cell])));
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      const int ny = gy + dy, nx = (gx + dx + grid.x) % grid.x;
+      if ((dx == 0 && dy == 0) || ny < 0 || ny >= grid.y || (nx == gx && dy == 0)) continue;
+      const Value* in = &values[(size_t(ny) * grid.x + nx) * T];
+      for (size_t t = 0; t < T; ++t) out[t] += w * double(in[t]);
+    }
+}
+
+template <class Value>
+std::vector<double> pool_all_cells(const std::vector<Value>& values, const std::vector<uint64_t>& hits, GridSize grid,
+                                   int tiles, double weight, double full_below_hits) {
+  std::vector<double> out(values.size());
   const size_t T = size_t(tiles);
   for (int gy = 0; gy < grid.y; ++gy)
-    for (int gx = 0; gx < grid.x; ++gx) {
-      const size_t cell = size_t(gy) * grid.x + gx;
-      double own = 0;
-      for (size_t t = 0; t < T; ++t) own += weights[cell * T + t];
-      if (!(own > 0)) continue;
-      // A cell that learned from many samples needs its neighbours less (and is blurred less).
-      const double w = weight * std::min(1.0, full_below_hits / std::max(1.0, double(hits[cell])));
-      double* o = &out[cell * T];
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int ny = gy + dy, nx = (gx + dx + grid.x) % grid.x;
-          if ((dx == 0 && dy == 0) || ny < 0 || ny >= grid.y || (nx == gx && dy == 0)) continue;
-          const double* in = &weights[(size_t(ny) * grid.x + nx) * T];
-          for (size_t t = 0; t < T; ++t) o[t] += w * in[t];
-        }
-    }
+    for (int gx = 0; gx < grid.x; ++gx)
+      pool_cell(values.data(), hits, grid, T, gx, gy, weight, full_below_hits, &out[(size_t(gy) * grid.x + gx) * T]);
   return out;
+}
+
+}  // namespace
+
+std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
+                                         GridSize grid, int tiles, double weight, double full_below_hits) {
+  return pool_all_cells(weights, hits, grid, tiles, weight, full_below_hits);
 }
 
 namespace {
@@ -347,21 +365,10 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
 
 namespace {
 
-// Per cell: the pooled weights normalised to sum 1 (zero rows stay zero).
-void normalise_cells(std::vector<double>& w, size_t cells, size_t T) {
-  for (size_t c = 0; c < cells; ++c) {
-    double sum = 0;
-    for (size_t t = 0; t < T; ++t) sum += w[c * T + t];
-    if (sum > 0)
-      for (size_t t = 0; t < T; ++t) w[c * T + t] /= sum;
-  }
-}
-
+// The learned sums pooled as finish_learning pools them (straight from the integers, no dense copy).
 std::vector<double> pooled_weights(const std::vector<uint64_t>& values, const std::vector<uint64_t>& hits,
                                    const LearnSettings& s, int tiles) {
-  std::vector<double> weights(values.size());
-  for (size_t i = 0; i < weights.size(); ++i) weights[i] = double(values[i]);
-  return pool_neighbour_cells(weights, hits, s.grid, tiles, s.neighbour_weight, s.pool_full_below_hits);
+  return pool_all_cells(values, hits, s.grid, tiles, s.neighbour_weight, s.pool_full_below_hits);
 }
 
 }  // namespace
@@ -376,21 +383,7 @@ double learned_change(const LearnPartial& all, std::vector<double>& distribution
     for (int gx = 0; gx < s.grid.x; ++gx) {
       const size_t cell = size_t(gy) * s.grid.x + gx;
       if (all.hits[cell] == 0) continue;  // cells that learned nothing stay 0 (pooling adds only to learned cells)
-      // The cell's pooled values, as pool_neighbour_cells gives them, for this cell alone.
-      const uint64_t* own = &all.values[cell * T];
-      for (size_t t = 0; t < T; ++t) row[t] = double(own[t]);
-      double own_sum = 0;
-      for (size_t t = 0; t < T; ++t) own_sum += row[t];
-      if (own_sum > 0 && s.neighbour_weight > 0) {
-        const double w = s.neighbour_weight * std::min(1.0, s.pool_full_below_hits / std::max(1.0, double(all.hits[cell])));
-        for (int dy = -1; dy <= 1; ++dy)
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int ny = gy + dy, nx = (gx + dx + s.grid.x) % s.grid.x;
-            if ((dx == 0 && dy == 0) || ny < 0 || ny >= s.grid.y || (nx == gx && dy == 0)) continue;
-            const uint64_t* in = &all.values[(size_t(ny) * s.grid.x + nx) * T];
-            for (size_t t = 0; t < T; ++t) row[t] += w * double(in[t]);
-          }
-      }
+      pool_cell(all.values.data(), all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, row.data());
       double sum = 0;
       for (size_t t = 0; t < T; ++t) sum += row[t];
       double tv = 0;
@@ -443,7 +436,6 @@ bool LearnRounds::close_round(uint64_t end) {
   all_.path_end = end;
   ++rounds_;
   const double change = learned_change(all_, previous_, settings_, tiles_);
-  if (rounds_ > 1) changes_.push_back(change);
   const bool budget_spent = end >= settings_.paths;
   // With the light cache the prepass runs every round: the cache's error keeps falling with paths after
   // the grid's distributions have settled (LightCache.ErrorFallsWithSampleSizeAndPrepass measured it).

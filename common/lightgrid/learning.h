@@ -120,7 +120,6 @@ class LearnRounds {
   bool done() const { return done_; }
   const LearnPartial& all() const { return all_; }
   const std::vector<uint64_t>& odd() const { return odd_; }  // sums of the odd rounds only
-  const std::vector<double>& changes() const { return changes_; }  // per round from the second: the change
 
  private:
   bool close_round(uint64_t end);
@@ -131,7 +130,6 @@ class LearnRounds {
   LearnPartial all_;
   std::vector<uint64_t> odd_;
   std::vector<double> previous_;  // the cells' normalised pooled distributions after the previous round
-  std::vector<double> changes_;
 };
 
 // The distribution change between rounds: the hits-weighted mean over learned cells of the total

@@ -9,30 +9,37 @@
 namespace envgrid {
 
 LightGrid::LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::vector<uint8_t> modes)
-    : grid_(grid), tiles_(tiles), cdf_(std::move(cdf)), modes_(std::move(modes)) {
-  if (grid.x <= 0 || grid.y <= 0 || tiles <= 0 || cdf_.size() != size_t(grid.cells()) * tiles ||
+    : grid_(grid), tiles_(tiles), modes_(std::move(modes)) {
+  if (grid.x <= 0 || grid.y <= 0 || tiles <= 0 || cdf.size() != size_t(grid.cells()) * tiles ||
       modes_.size() != size_t(grid.cells()))
     throw std::invalid_argument("light grid: arrays do not match the grid and tile counts");
   const size_t T = size_t(tiles);
-  entries_.resize(cdf_.size());
+  entries_.resize(cdf.size());
   totals_.resize(size_t(grid.cells()));
   std::vector<uint32_t> counts(T);
-  std::vector<AliasBucket> buckets(T);
   for (int c = 0; c < grid.cells(); ++c) {
     if (modes_[size_t(c)] > uint8_t(CellMode::classic_chosen))
       throw std::invalid_argument("light grid: cell " + std::to_string(c) + " has an unknown mode " +
                                   std::to_string(modes_[size_t(c)]));
-    const uint32_t* cell_cdf = &cdf_[size_t(c) * T];
+    const uint32_t* cell_cdf = &cdf[size_t(c) * T];
     for (size_t t = 0; t < T; ++t) {
       if (t > 0 && cell_cdf[t] < cell_cdf[t - 1])
         throw std::invalid_argument("light grid: cell " + std::to_string(c) + " has a decreasing CDF");
       counts[t] = t == 0 ? cell_cdf[0] : cell_cdf[t] - cell_cdf[t - 1];
     }
     totals_[size_t(c)] = cell_cdf[T - 1];
-    TileEntry* e = &entries_[size_t(c) * T];
-    if (!build_alias_buckets(counts.data(), T, buckets.data())) buckets.assign(T, {0, 0});
-    for (size_t t = 0; t < T; ++t) e[t] = {buckets[t].threshold, buckets[t].alias, counts[t], counts[buckets[t].alias]};
+    // An empty cell keeps zero buckets (sample_tile refuses it by its total); pdfs read own_count.
+    build_alias_buckets(counts.data(), T, &entries_[size_t(c) * T]);
   }
+}
+
+std::vector<uint32_t> LightGrid::cdf() const {
+  std::vector<uint32_t> out(entries_.size());
+  for (size_t c = 0; c < size_t(grid_.cells()); ++c) {
+    uint32_t running = 0;
+    for (size_t t = 0; t < size_t(tiles_); ++t) out[c * tiles_ + t] = running += entries_[c * tiles_ + t].own_count;
+  }
+  return out;
 }
 
 LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<double>& weights,

@@ -79,12 +79,12 @@ class LightGrid {
 
   GridSize grid() const { return grid_; }
   int tiles() const { return tiles_; }
-  const std::vector<uint32_t>& cdf() const { return cdf_; }
+  std::vector<uint32_t> cdf() const;  // the cumulative counts the grid was built from (the blob's layout)
   const std::vector<uint8_t>& modes() const { return modes_; }
   CellMode mode(int cell) const { return CellMode(modes_[size_t(cell)]); }
   bool samples_classic(int cell) const { return modes_[size_t(cell)] != uint8_t(CellMode::learned); }
   size_t memory_bytes() const {
-    return cdf_.size() * sizeof(uint32_t) + modes_.size() + entries_.size() * sizeof(TileEntry) +
+    return modes_.size() + entries_.size() * sizeof(AliasBucket) +
            totals_.size() * sizeof(uint32_t);
   }
 
@@ -95,13 +95,9 @@ class LightGrid {
   bool sample_tile(int cell, uint64_t random_bits, int& tile, uint32_t& count) const {
     const uint32_t total = totals_[size_t(cell)];
     if (total == 0) return false;
-    const TileEntry* e = &entries_[size_t(cell) * tiles_];
-    const unsigned __int128 scaled = static_cast<unsigned __int128>(random_bits) * uint32_t(tiles_);
-    const uint32_t bucket = uint32_t(scaled >> 64);
-    const TileEntry b = e[bucket];
-    const bool own = uniform_below(uint64_t(scaled), total) < b.threshold;
-    tile = int(own ? bucket : b.alias);
-    count = own ? b.own_count : b.alias_count;
+    const AliasDraw d = draw_alias(&entries_[size_t(cell) * tiles_], uint32_t(tiles_), total, random_bits);
+    tile = int(d.index);
+    count = d.count;
     return true;
   }
 
@@ -112,16 +108,10 @@ class LightGrid {
                                 const std::vector<uint8_t>& classic_chosen = {});
 
  private:
-  // One 16-byte entry per (cell, tile): the alias bucket of the tile's slot and the counts of both
-  // indices it can answer, so a draw reads one cache line and the pdf reads own_count of the same integers.
-  struct TileEntry {
-    uint32_t threshold, alias, own_count, alias_count;
-  };
   GridSize grid_;
   int tiles_;
-  std::vector<uint32_t> cdf_;
   std::vector<uint8_t> modes_;
-  std::vector<TileEntry> entries_;
+  std::vector<AliasBucket> entries_;  // per cell, one bucket per tile: a draw reads one cache line
   std::vector<uint32_t> totals_;
 };
 

@@ -19,24 +19,20 @@ TileTexelSampler::TileTexelSampler(const EnvironmentMap& map, const EnvTiles& ti
     rows += l.height;
     texels += uint64_t(l.width) * l.height;
   }
-  row_buckets_.assign(rows, {0, 0});
+  row_buckets_.assign(rows, {0, 0, 0, 0});
   row_totals_.assign(rows, 0);
   column_buckets_.assign(texels, {0, 0, 0, 0});
   std::vector<uint32_t> counts;
-  std::vector<AliasBucket> buckets;
   for (int t = 0; t < tiles.count(); ++t) {
     const TileLayout& l = layout_[size_t(t)];
     if (l.total == 0) continue;
     counts.resize(l.width);
-    buckets.resize(l.width);
     for (uint32_t row = 0; row < l.height; ++row) {
       const int y = l.y0 + int(row);
       for (uint32_t c = 0; c < l.width; ++c) counts[c] = sat.texel(l.x0 + int(c), y);
       row_totals_[l.row_offset + row] = sat.rect_sum({l.x0, y, l.x0 + int(l.width), y + 1});
-      TexelBucket* out = &column_buckets_[l.texel_offset + uint64_t(row) * l.width];
-      if (!build_alias_buckets(counts.data(), l.width, buckets.data())) continue;  // a black row: never drawn
-      for (uint32_t c = 0; c < l.width; ++c)
-        out[c] = {buckets[c].threshold, buckets[c].alias, counts[c], counts[buckets[c].alias]};
+      // A black row keeps zero buckets: its count is 0, so it is never drawn.
+      build_alias_buckets(counts.data(), l.width, &column_buckets_[l.texel_offset + uint64_t(row) * l.width]);
     }
     build_alias_buckets(&row_totals_[l.row_offset], l.height, &row_buckets_[l.row_offset]);
   }

@@ -28,7 +28,7 @@ bool build_alias_buckets(const uint32_t* counts, size_t n, AliasBucket* out) {
   while (small_top > 0 && large_top > large_bottom) {
     const uint32_t s = stack[--small_top];
     const uint32_t g = stack[large_top - 1];
-    out[s] = {uint32_t(mass[s]), g};  // mass[s] < total: fits 32 bits
+    out[s] = {uint32_t(mass[s]), g, counts[s], counts[g]};  // mass[s] < total: fits 32 bits
     mass[g] -= total - mass[s];
     if (mass[g] < total) {
       --large_top;
@@ -39,21 +39,21 @@ bool build_alias_buckets(const uint32_t* counts, size_t n, AliasBucket* out) {
   // Integer arithmetic leaves every remaining index with exactly `total`: a full bucket of its own.
   while (large_top > large_bottom) {
     const uint32_t g = stack[--large_top];
-    out[g] = {uint32_t(total), g};
+    out[g] = {uint32_t(total), g, counts[g], counts[g]};
   }
   while (small_top > 0) {  // unreachable with exact sums; kept so a bucket is never left unset
     const uint32_t s = stack[--small_top];
-    out[s] = {uint32_t(mass[s]), s};
+    out[s] = {uint32_t(mass[s]), s, counts[s], counts[s]};
   }
   return true;
 }
 
-AliasTable::AliasTable(std::vector<uint32_t> counts) : counts_(std::move(counts)), buckets_(counts_.size()) {
+AliasTable::AliasTable(const std::vector<uint32_t>& counts) : buckets_(counts.size(), AliasBucket{0, 0, 0, 0}) {
   uint64_t total = 0;
-  for (uint32_t c : counts_) total += c;
+  for (uint32_t c : counts) total += c;
   if (total > 0xffffffffull) throw std::invalid_argument("alias table: counts sum beyond 32 bits");
   total_ = uint32_t(total);
-  if (!build_alias_buckets(counts_.data(), counts_.size(), buckets_.data())) buckets_.assign(counts_.size(), {0, 0});
+  build_alias_buckets(counts.data(), counts.size(), buckets_.data());
 }
 
 }  // namespace envgrid

@@ -15,43 +15,48 @@
 
 namespace envgrid {
 
+// One bucket, with the counts of both indices it can answer: a draw reads one 16-byte bucket and gets
+// the drawn index's count with it (the caller's pdf then needs no second look-up).
 struct AliasBucket {
   uint32_t threshold;  // draws u in [0, Q): u < threshold keeps the bucket's own index, else its alias
   uint32_t alias;
+  uint32_t own_count, alias_count;
 };
 
 // Builds the n buckets of `counts` into `out` (out[0..n)); false, with out untouched, when the total is 0.
 // The total must be below 2^32 (the quantisers guarantee it).
 bool build_alias_buckets(const uint32_t* counts, size_t n, AliasBucket* out);
 
+struct AliasDraw {
+  uint32_t index, count;
+};
+
 // One draw from n buckets of total Q > 0 with 64 random bits: the bucket from the bits' high part, the
 // threshold test from the remainder of the same product (its fraction is uniform given the bucket).
-inline uint32_t draw_alias(const AliasBucket* buckets, uint32_t n, uint32_t total, uint64_t random_bits) {
+inline AliasDraw draw_alias(const AliasBucket* buckets, uint32_t n, uint32_t total, uint64_t random_bits) {
   const unsigned __int128 scaled = static_cast<unsigned __int128>(random_bits) * n;
   const uint32_t bucket = uint32_t(scaled >> 64);
-  const uint32_t u = uniform_below(uint64_t(scaled), total);
   const AliasBucket b = buckets[bucket];
-  return u < b.threshold ? bucket : b.alias;
+  return uniform_below(uint64_t(scaled), total) < b.threshold ? AliasDraw{bucket, b.own_count}
+                                                              : AliasDraw{b.alias, b.alias_count};
 }
 
-// An alias table that owns its buckets and keeps its counts (for tests and small distributions).
+// An alias table that owns its buckets (for tests and small distributions).
 class AliasTable {
  public:
   AliasTable() = default;
-  explicit AliasTable(std::vector<uint32_t> counts);
+  explicit AliasTable(const std::vector<uint32_t>& counts);
   uint32_t total() const { return total_; }
-  size_t size() const { return counts_.size(); }
-  uint32_t count(size_t i) const { return counts_[i]; }
+  size_t size() const { return buckets_.size(); }
   const std::vector<AliasBucket>& buckets() const { return buckets_; }
   // False when the total is 0.
-  bool sample(uint64_t random_bits, uint32_t& index) const {
+  bool sample(uint64_t random_bits, AliasDraw& draw) const {
     if (total_ == 0) return false;
-    index = draw_alias(buckets_.data(), uint32_t(buckets_.size()), total_, random_bits);
+    draw = draw_alias(buckets_.data(), uint32_t(buckets_.size()), total_, random_bits);
     return true;
   }
 
  private:
-  std::vector<uint32_t> counts_;
   std::vector<AliasBucket> buckets_;
   uint32_t total_ = 0;
 };

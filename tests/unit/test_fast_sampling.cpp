@@ -61,9 +61,9 @@ TEST(AliasTable, EveryIndexGetsExactlyItsCountsShare) {
       ASSERT_EQ(mass[i], uint64_t(counts[i]) * counts.size()) << "index " << i << " of " << counts.size();
   }
   const AliasTable empty(std::vector<uint32_t>(16, 0));
-  uint32_t index = 99;
-  EXPECT_FALSE(empty.sample(12345, index));
-  EXPECT_EQ(index, 99u);
+  AliasDraw draw{99, 99};
+  EXPECT_FALSE(empty.sample(12345, draw));
+  EXPECT_EQ(draw.index, 99u);
 }
 
 TEST(AliasTable, ChiSquareOfDrawsAgainstCounts) {
@@ -74,9 +74,10 @@ TEST(AliasTable, ChiSquareOfDrawsAgainstCounts) {
     for (size_t i = 0; i < counts.size(); ++i) exp[i] = n * double(counts[i]) / t.total();
     PixelRng rng(9, uint32_t(counts.size()), 0, 0);
     for (int k = 0; k < n; ++k) {
-      uint32_t i;
-      ASSERT_TRUE(t.sample(rng.next_u64(), i));
-      obs[i] += 1;
+      AliasDraw d;
+      ASSERT_TRUE(t.sample(rng.next_u64(), d));
+      ASSERT_EQ(d.count, counts[d.index]) << "the bucket's count is not the drawn index's";
+      obs[d.index] += 1;
     }
     const auto r = chi_square(obs, exp);
     EXPECT_EQ(r.outside_mass, 0) << counts.size() << ": an index of count 0 was drawn";
