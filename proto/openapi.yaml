@@ -855,7 +855,7 @@ components:
         learn_parts_total:
           type: integer
           minimum: 0
-          description: learn_part tasks of this job (0 when the grid came from the cache, or when the job has the classic sampler and gi = brute and so no prepass).
+          description: learn_part tasks of this job (0 when the grid came from the cache, or when the job has the classic sampler and gi = brute and so no prepass); it shrinks when learning stops early and the later rounds' parts are dropped.
         learn_parts_done:
           type: integer
           minimum: 0
@@ -953,7 +953,10 @@ components:
         `--learn-parts`, 8 by default), which any workers run at once, each tracing the learning paths
         `paths` [begin, end) and returning their integer sums; then one `learn` task adds the parts named
         in `parts` (digests, in path order) and returns the light-grid blob; tile tasks wait for it. The
-        sums are exact integers, so the blob is the same bits for any split. `rect` is present for `tile`
+        sums are exact integers, so the blob is the same bits for any split. Parts lie inside learning
+        rounds (8 per frame); with gi = brute the server releases a round's parts only when the rounds
+        before it are in and the stopping rule asks for more, and drops the rest unleased when it does not
+        (learn_parts_total then shrinks). `rect` is present for `tile`
         tasks only. `grid_digest` is the learned light-grid blob to use for tile tasks of adaptive jobs,
         otherwise null.
       required: [task_id, lease_id, lease_seconds, kind, job_id, job]

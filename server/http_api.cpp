@@ -485,6 +485,14 @@ Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(s
   impl_->cfg = config_;
   impl_->assets = std::make_unique<AssetStore>((fs::path(config_.state_dir) / "assets").string());
   impl_->jobs = std::make_unique<JobStore>((fs::path(config_.state_dir) / "state.sqlite").string(), config_.lease);
+  // Learning's stopping rule after each round, on the parts' integer sums: the merge applies the same
+  // rule, so the farm learns only the rounds the one-pass learner would (and gets its bytes).
+  impl_->jobs->set_learning_stop_rule([impl = impl_.get()](const json& request, const std::vector<std::string>& digests) {
+    const LearnSettings settings = job_request_from_json(request).frame.learn_settings();
+    std::vector<std::vector<uint8_t>> parts;
+    for (const auto& d : digests) parts.push_back(impl->assets->read(d, impl->cfg.max_asset_bytes));
+    return learning_stops_after(parts, settings);
+  });
   impl_->http.new_task_queue = [n = config_.http_threads] { return new httplib::ThreadPool(size_t(n)); };
   impl_->http.set_payload_max_length(size_t(config_.max_asset_bytes));
   impl_->http.set_read_timeout(60, 0);

@@ -96,11 +96,16 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
         for (uint64_t k = 0; k < parts; ++k)
           ranges.push_back({begin + k * (end - begin) / parts, begin + (k + 1) * (end - begin) / parts});
       }
-      for (size_t k = 0; k < ranges.size(); ++k)
-        db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, x1, state) VALUES(?,?,?,?,?,?,?)",
+      // With gi = brute learning may stop early: rounds from kLearnMinRounds on wait ('blocked', y0 = the
+      // round) until the rounds before them are in and the stopping rule asks for more (complete()).
+      const bool may_stop = r.frame.gi == "brute";
+      for (size_t k = 0; k < ranges.size(); ++k) {
+        const int round = int(ranges[k].first / learn_round_paths(paths));
+        db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?)",
                   {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"),
-                   int64_t(k) - int64_t(ranges.size()) - 1, int64_t(ranges[k].first), int64_t(ranges[k].second),
-                   std::string("queued")});
+                   int64_t(k) - int64_t(ranges.size()) - 1, int64_t(ranges[k].first), int64_t(round),
+                   int64_t(ranges[k].second), std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
+      }
       db_.query("INSERT INTO tasks(id, job_id, kind, ord, state) VALUES(?,?,?,?,?)",
                 {id + "-learn", id, std::string("learn"), int64_t(-1), std::string("blocked")});
     }
@@ -293,6 +298,37 @@ int JobStore::heartbeat(const std::string& task_id, const std::string& worker_id
   return 200;
 }
 
+void JobStore::learning_rounds_in_locked(const std::string& job_id, const json& request) {
+  // Every released part is done: either learning stops here (the unreleased rounds are dropped) or the
+  // next round is released. Decided inside the completion's transaction, so a crash cannot lose it.
+  const bool waiting = !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked' LIMIT 1",
+                                  {job_id}).empty();
+  bool stop = !waiting;
+  if (waiting && learning_stops_) {
+    std::vector<std::string> parts;
+    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' AND state='done' "
+                                   "ORDER BY x0", {job_id}))
+      parts.push_back(SqliteDb::as_text(p[0]));
+    try {
+      stop = learning_stops_(request, parts);
+    } catch (const std::exception& e) {
+      // The merge will name the problem; meanwhile learning goes on as if the rule had asked for more.
+      log_error("learning: the stopping rule could not read the parts", {{"job", job_id}, {"error", e.what()}});
+    }
+  }
+  if (stop) {
+    if (waiting) {
+      db_.query("DELETE FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked'", {job_id});
+      log_info("learning converged", {{"job", job_id}, {"parts_skipped", std::to_string(db_.changes())}});
+    }
+    db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn' AND state='blocked'", {job_id});
+  } else {
+    db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn_part' AND state='blocked' AND y0 = "
+              "(SELECT MIN(y0) FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked')",
+              {job_id, job_id});
+  }
+}
+
 JobStore::Completion JobStore::complete(
     const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& result,
     double seconds, int64_t samples,
@@ -337,10 +373,9 @@ JobStore::Completion JobStore::complete(
     db_.query("UPDATE tasks SET state='done', result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=?",
               {result, worker_id, seconds, samples, task_id});
     if (kind == "learn_part") {
-      // The last part done releases the merge.
-      if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='learn_part' AND state!='done'",
-                                     {job_id})[0][0]) == 0)
-        db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn' AND state='blocked'", {job_id});
+      if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='learn_part' "
+                                     "AND state NOT IN ('done','blocked')", {job_id})[0][0]) == 0)
+        learning_rounds_in_locked(job_id, request);
     } else if (kind == "learn") {
       // Learning's cost is the compute time of its parts and the merge (the parts ran side by side).
       const double learn_seconds =

@@ -71,6 +71,11 @@ class JobStore {
                       const std::function<std::string(const std::string&, const nlohmann::json&, const PixelRect&,
                                                       const PathRange&, const std::string&)>& validate);
   int fail(const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& message);
+  // Whether learning stops after these parts (result digests of whole rounds, in path order); unset, or
+  // throwing, means learn the next round.
+  void set_learning_stop_rule(std::function<bool(const nlohmann::json&, const std::vector<std::string>&)> rule) {
+    learning_stops_ = std::move(rule);
+  }
 
   std::vector<TileRecord> finished_tiles(const std::string& job_id);
   void set_assembled(const std::string& job_id, const std::string& image_digest);
@@ -84,7 +89,9 @@ class JobStore {
  private:
   int expire_leases_locked();
   void refresh_job_state_locked(const std::string& job_id);
+  void learning_rounds_in_locked(const std::string& job_id, const nlohmann::json& request);
   SqliteDb db_;
+  std::function<bool(const nlohmann::json&, const std::vector<std::string>&)> learning_stops_;
   LeasePolicy policy_;
   std::mutex mutex_;
 };

@@ -127,7 +127,9 @@ int run_render(const RenderOptions& o) {
         bar.finish();
         const LearnStats& st = frame.light.stats;
         log_info("learned light grid",
-                 {{"paths", std::to_string(frame.params.learn_paths)}, {"seconds", std::to_string(st.seconds)},
+                 {{"paths", std::to_string(frame.params.learn_paths)},
+                  {"rounds", std::to_string(st.rounds) + "/" + std::to_string(learn_round_count(frame.params.learn_paths))},
+                  {"classic_cells", std::to_string(st.classic_cells)}, {"seconds", std::to_string(st.seconds)},
                   {"learned_cells", std::to_string(st.learned_cells) + "/" + std::to_string(frame.params.grid_x * frame.params.grid_y)},
                   {"median_lit_samples_per_cell", std::to_string(st.median_hits)},
                   {"shadow_rays", std::to_string(st.shadow_rays)}, {"saturated", std::to_string(st.saturated)},

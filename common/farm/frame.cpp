@@ -101,6 +101,7 @@ ImageMetadata LoadedFrame::metadata(double render_seconds) const {
     m.push_back({"tiles", std::to_string(params.tiles_u) + "x" + std::to_string(params.tiles_v)});
     m.push_back({"grid", std::to_string(params.grid_x) + "x" + std::to_string(params.grid_y)});
     m.push_back({"learnPaths", std::to_string(params.learn_paths)});
+    if (light.stats.rounds > 0) m.push_back({"learnRounds", std::to_string(light.stats.rounds)});
     m.push_back({"learnSeconds", std::to_string(light.stats.seconds)});
     m.push_back({"gridDigest", light.blob_digest});
   }

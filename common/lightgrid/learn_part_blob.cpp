@@ -98,12 +98,20 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& b, const std::strin
 }
 
 LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenance& expected, const std::string& name) {
+  if (inspect_learn_part(b, name).provenance_digest != provenance_digest(expected))
+    throw std::runtime_error(name + ": learning part refused: learned for another frame (scene, map, camera, image "
+                             "size or learning parameters differ)");
+  return parse_learn_part_sums(b, LearnPartShape{expected.grid, expected.tiles_u * expected.tiles_v,
+                                                  expected.learn_paths, expected.gi},
+                               name);
+}
+
+LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPartShape& expected,
+                                   const std::string& name) {
   auto fail = [&](const std::string& why) { throw std::runtime_error(name + ": learning part refused: " + why); };
   const LearnPartInfo info = inspect_learn_part(b, name);
-  if (info.provenance_digest != provenance_digest(expected))
-    fail("learned for another frame (scene, map, camera, image size or learning parameters differ)");
-  const uint64_t cells = uint64_t(expected.grid.cells()), tiles = uint64_t(expected.tiles_u) * uint64_t(expected.tiles_v);
-  if (info.cells != cells || info.tiles != tiles || info.total_paths != expected.learn_paths)
+  const uint64_t cells = uint64_t(expected.grid.cells()), tiles = uint64_t(expected.tiles);
+  if (info.cells != cells || info.tiles != tiles || info.total_paths != expected.paths)
     fail("grid, tile or path counts differ from the frame's");
   const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries), value_entries = get_field<uint64_t>(b, kOffValueEntries);
   LearnPartial part;
@@ -146,29 +154,34 @@ LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenanc
   return part;
 }
 
-LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
-                              const GridProvenance& expected, const LearnSettings& settings, const EnvTiles& tiles) {
+namespace {
+
+// The parts in path order, added round by round through the stopping rule until it stops or the parts
+// end (not an error here: the server asks this after every round). parse(i) parses part i.
+template <class Parse>
+LearnRounds add_up_rounds(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
+                          uint64_t total_paths, const LearnSettings& settings, int tile_count, const Parse& parse,
+                          uint64_t* covered_out) {
   if (parts.empty()) throw std::runtime_error("no learning parts to merge");
   auto name_of = [&](size_t i) { return i < names.size() ? names[i] : "part " + std::to_string(i); };
   // Parts in path order; each must lie inside one round (the server splits rounds, never across them).
   std::vector<std::pair<uint64_t, size_t>> order;
+  const uint64_t round_paths = learn_round_paths(total_paths);
   for (size_t i = 0; i < parts.size(); ++i) {
     const LearnPartInfo info = inspect_learn_part(parts[i], name_of(i));
-    const uint64_t round_paths = learn_round_paths(expected.learn_paths);
-    if (info.path_end > info.path_begin && round_paths > 0 &&
-        info.path_begin / round_paths != (info.path_end - 1) / round_paths)
+    if (round_paths > 0 && info.path_begin / round_paths != (info.path_end - 1) / round_paths)
       throw std::runtime_error(name_of(i) + ": learning part refused: paths [" + std::to_string(info.path_begin) + ", " +
                                std::to_string(info.path_end) + ") span more than one learning round");
     order.push_back({info.path_begin, i});
   }
   std::sort(order.begin(), order.end());
-  LearnRounds rounds(settings, tiles);
+  LearnRounds rounds(settings, tile_count);
   LearnPartial round;
   bool round_open = false;
   uint64_t covered = 0;
   for (size_t k = 0; k < order.size() && !rounds.done(); ++k) {
     const size_t i = order[k].second;
-    LearnPartial part = parse_learn_part(parts[i], expected, name_of(i));
+    LearnPartial part = parse(i, name_of(i));
     if (part.path_begin != covered)
       throw std::runtime_error("learning parts do not cover the frame's paths once: " +
                                (part.path_begin > covered ? "paths [" + std::to_string(covered) + ", " +
@@ -183,17 +196,44 @@ LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, co
       round.add(part);  // sums and counters; the range grows by the part
       round.path_end = part.path_end;
     }
-    if (round.path_end == learn_round_begin(expected.learn_paths, rounds.rounds() + 1)) {
+    if (round.path_end == learn_round_begin(total_paths, rounds.rounds() + 1)) {
       rounds.add_round(round);
       round_open = false;
     }
   }
+  *covered_out = covered;
+  return rounds;
+}
+
+}  // namespace
+
+LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
+                              const GridProvenance& expected, const LearnSettings& settings, const EnvTiles& tiles) {
+  uint64_t covered = 0;
+  LearnRounds rounds = add_up_rounds(
+      parts, names, expected.learn_paths, settings, tiles.count(),
+      [&](size_t i, const std::string& name) { return parse_learn_part(parts[i], expected, name); }, &covered);
   if (!rounds.done())
     throw std::runtime_error("learning parts end at path " + std::to_string(covered) + " of " +
                              std::to_string(expected.learn_paths) + ", before learning converged (round " +
                              std::to_string(rounds.rounds()) + " of " + std::to_string(learn_round_count(expected.learn_paths)) +
                              ")");
   return rounds;
+}
+
+bool learning_stops_after(const std::vector<std::vector<uint8_t>>& parts, const LearnSettings& settings) {
+  const std::string digest = parts.empty() ? "" : inspect_learn_part(parts[0], "part 0").provenance_digest;
+  uint64_t covered = 0;
+  const LearnPartShape expected{settings.grid, settings.tiles_u * settings.tiles_v, settings.paths, settings.gi};
+  const LearnRounds rounds = add_up_rounds(
+      parts, {}, settings.paths, settings, expected.tiles,
+      [&](size_t i, const std::string& name) {
+        if (inspect_learn_part(parts[i], name).provenance_digest != digest)
+          throw std::runtime_error(name + ": learning part refused: learned for another frame than part 0");
+        return parse_learn_part_sums(parts[i], expected, name);
+      },
+      &covered);
+  return rounds.done();
 }
 
 }  // namespace envgrid

@@ -30,11 +30,26 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& bytes, const std::s
 // of range or out of order, another frame's provenance, a path range outside the frame's).
 LearnPartial parse_learn_part(const std::vector<uint8_t>& bytes, const GridProvenance& expected, const std::string& name);
 
+// The counts a part must match when no provenance is at hand (the server has the job, not the frame).
+struct LearnPartShape {
+  GridSize grid;
+  int tiles = 0;
+  uint64_t paths = 0;
+  GiMode gi = GiMode::brute;
+};
+// parse_learn_part without the provenance check: sizes, counts, order and checksum only.
+LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& bytes, const LearnPartShape& expected,
+                                   const std::string& name);
+
 // Parses and adds serialised parts, in any order, round by round through the stopping rule (LearnRounds):
 // the parts must cover the frame's paths from 0 exactly once, each inside one round, at least up to the
 // round where learning stops (parts of later rounds are ignored). Throws naming the bad part, the gap or
 // overlap, or the round learning had not finished.
 LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names,
                               const GridProvenance& expected, const LearnSettings& settings, const EnvTiles& tiles);
+
+// The server's question after the parts of whole rounds are in: does learning stop there (the same rule,
+// on the same integers, as the merge)? Parts must share one provenance; throws as the merge does.
+bool learning_stops_after(const std::vector<std::vector<uint8_t>>& parts, const LearnSettings& settings);
 
 }  // namespace envgrid

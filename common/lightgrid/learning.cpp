@@ -250,12 +250,12 @@ std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, con
 
 namespace {
 
-void check_settings(const LearnSettings& s, const EnvTiles& tiles) {
+void check_settings(const LearnSettings& s, int tile_count) {
   if (s.grid.x <= 0 || s.grid.y <= 0 || s.grid.x > 4096 || s.grid.y > 4096)
     throw std::invalid_argument("grid: " + std::to_string(s.grid.x) + "x" + std::to_string(s.grid.y) + " is out of range");
-  if (size_t(s.grid.cells()) * size_t(tiles.count()) > (size_t(1) << 28))
+  if (tile_count <= 0 || size_t(s.grid.cells()) * size_t(tile_count) > (size_t(1) << 28))
     throw std::invalid_argument("grid x tiles: too many cells x tiles (" + std::to_string(s.grid.cells()) + " x " +
-                                std::to_string(tiles.count()) + ")");
+                                std::to_string(tile_count) + ")");
   if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1))
     throw std::invalid_argument("learning classic fraction (--learn-classic-fraction) must be in [0, 1], got " +
                                 std::to_string(s.classic_fraction));
@@ -350,7 +350,7 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
                            uint64_t path_begin, uint64_t path_end, int threads,
                            const std::function<void(size_t, size_t)>& progress) {
-  check_settings(s, tiles);
+  check_settings(s, tiles.count());
   if (path_begin > path_end || path_end > s.paths)
     throw std::invalid_argument("learning paths [" + std::to_string(path_begin) + ", " + std::to_string(path_end) +
                                 ") are not inside the " + std::to_string(s.paths) + " paths of the frame");
@@ -399,9 +399,9 @@ double learned_change(const LearnPartial& all, std::vector<double>& distribution
   return weight > 0 ? weighted / weight : 0.0;
 }
 
-LearnRounds::LearnRounds(const LearnSettings& s, const EnvTiles& tiles) : settings_(s), tiles_(tiles.count()) {
-  check_settings(s, tiles);
-  const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
+LearnRounds::LearnRounds(const LearnSettings& s, int tile_count) : settings_(s), tiles_(tile_count) {
+  check_settings(s, tile_count);
+  const size_t cells = size_t(s.grid.cells()), T = size_t(tile_count);
   all_.values.assign(cells * T, 0);
   all_.hits.assign(cells, 0);
   odd_.assign(cells * T, 0);
@@ -475,7 +475,7 @@ std::vector<uint8_t> choose_classic_cells(const std::vector<double>& even, const
 LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& odd, const EnvTiles& tiles,
                           const LearnSettings& s, LearnStats* stats) {
   auto start = std::chrono::steady_clock::now();
-  check_settings(s, tiles);
+  check_settings(s, tiles.count());
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles.count());
   if (all.values.size() != cells * T || all.hits.size() != cells || (!odd.empty() && odd.size() != cells * T))
     throw std::invalid_argument("learned sums do not match the grid and tile counts");
@@ -526,7 +526,7 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
 LearnRounds learn_in_rounds(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                             const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
                             const std::function<void(size_t, size_t)>& progress) {
-  LearnRounds rounds(s, tiles);
+  LearnRounds rounds(s, tiles.count());
   // Progress counts paths of the whole budget; a stop early jumps to the end.
   const uint64_t budget = std::max<uint64_t>(1, s.paths);
   while (!rounds.done()) {

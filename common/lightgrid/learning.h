@@ -110,7 +110,7 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
 // it returns true (converged, or the budget is spent); then finish with all() and odd().
 class LearnRounds {
  public:
-  LearnRounds(const LearnSettings& settings, const EnvTiles& tiles);
+  LearnRounds(const LearnSettings& settings, int tile_count);
   bool add_round(const LearnPartial& round);  // rounds must come in order, each whole
   // Learns the next round in place (no per-round copy of the sums); the same bits as add_round.
   bool learn_round(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,

@@ -3,7 +3,7 @@
 
 usage: test_farm.py BIN_DIR [unittest args]   (python3 standard library only)
 """
-import hashlib, json, os, re, shutil, signal, socket, subprocess, sys, tempfile, time, unittest
+import hashlib, json, os, re, shutil, signal, socket, struct, subprocess, sys, tempfile, time, unittest
 import urllib.error, urllib.request
 
 BIN = None
@@ -104,6 +104,18 @@ class Farm:
         raise AssertionError("job %s did not finish: %s" % (job_id, job))
 
 
+def exr_string_attribute(path, name):
+    """A string attribute of an OpenEXR header (name\0 "string"\0 int32 size, value), or None."""
+    data = open(path, "rb").read(1 << 16)
+    key = name.encode() + b"\0string\0"
+    at = data.find(key)
+    if at < 0:
+        return None
+    at += len(key)
+    size = struct.unpack("<i", data[at:at + 4])[0]
+    return data[at + 4:at + 4 + size].decode()
+
+
 def run(*args, check=True):
     r = subprocess.run(list(args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if check and r.returncode != 0:
@@ -176,7 +188,11 @@ class FarmTest(unittest.TestCase):
         status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
         self.assertEqual(job["state"], "completed")
         self.assertEqual(job["tiles_done"], job["tiles_total"])
-        self.assertEqual((job["learn_parts_done"], job["learn_parts_total"], job["learn_progress"]), (8, 8, 1.0))
+        # Learning stopped early (the local render's rounds): the farm learned only those rounds' parts,
+        # one per round with the server's 8 parts, and dropped the rest unleased.
+        rounds = int(exr_string_attribute(self.local_render(), "envgrid:learnRounds"))
+        self.assertLess(rounds, 8, "this frame must stop early, or the test sees nothing")
+        self.assertEqual((job["learn_parts_done"], job["learn_parts_total"], job["learn_progress"]), (rounds, rounds, 1.0))
         self.assertFalse(job["grid"]["cache_hit"])
         # The same learning inputs again: the stored blob is reused, no second learning task runs.
         job2, text = self.submit(farm, os.path.join(farm.root, "farm2.exr"))
@@ -184,11 +200,11 @@ class FarmTest(unittest.TestCase):
         self.assert_identical(os.path.join(farm.root, "farm2.exr"), out)
         learned = sum(open(log).read().count('task=%s-learn' % j) for _, log in farm.workers for j in (job_id, job2))
         self.assertGreaterEqual(learned, 1)
-        # Learning ran as the server's 8 parts (any worker) and one merge, and the image above is still
+        # Learning ran as those parts (any worker) and one merge, and the image above is still
         # bit-identical to the one-pass local render.
         logs = "".join(open(log).read() for _, log in farm.workers)
         parts = set(re.findall(r"task=(%s-learn-part-\d+)" % re.escape(job_id), logs))
-        self.assertEqual(len(parts), 8, sorted(parts))
+        self.assertEqual(len(parts), rounds, sorted(parts))
         self.assertIn("task=%s-learn " % job_id, logs)
         self.assertEqual(sum(open(log).read().count("%s-learn" % job2) for _, log in farm.workers), 0)
         _, metrics = farm.http.call("GET", "/metrics")

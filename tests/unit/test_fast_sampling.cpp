@@ -287,6 +287,15 @@ TEST(Learning, EarlyStopIsDeterministicForThreadsAndParts) {
         AdaptiveLight::finish(merge_learn_parts(parts, {}, prov, ls, tiles), ls, prov, *scene, env, cam, W, H);
     EXPECT_EQ(merged.stats.rounds, one.stats.rounds) << per_round << " parts a round";
     EXPECT_TRUE(merged.blob == one.blob) << per_round << " parts a round";
+    if (per_round == 3) {
+      // The server's question after each round: stop exactly where the one-pass learner stopped.
+      for (int r = 1; r <= one.stats.rounds; ++r) {
+        std::vector<std::vector<uint8_t>> first;
+        for (size_t k = 0; k + 1 < cuts.size(); ++k)
+          if (cuts[k + 1] <= learn_round_begin(ls.paths, r)) first.push_back(parts[parts.size() - 1 - k]);
+        EXPECT_EQ(learning_stops_after(first, ls), r == one.stats.rounds) << "after round " << r;
+      }
+    }
   }
   LearnSettings all = ls;
   all.stop_change = 0;
