@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 
 #include "common/lightcache/path_records.h"
@@ -73,13 +74,24 @@ struct CacheOutput {
   CacheRecordMap* map;
 };
 
+// The pixel of learning path i is (i mod pixels) x stride mod pixels, the stride coprime to the pixel
+// count and near pixels / golden ratio: consecutive paths spread over the whole image, so every round,
+// and any budget below one path per pixel, samples the whole frame. In pixel order a round of a small
+// budget was a band of rows: rounds compared bands, and a stop after two left the rest unlearned.
+uint64_t learning_pixel_stride(uint64_t pixels) {
+  uint64_t stride = std::max<uint64_t>(1, uint64_t(double(pixels) * 0.6180339887498949));
+  while (std::gcd(stride, pixels) != 1) ++stride;
+  return stride;
+}
+
 void learn_path(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                 const ClassicEnvSampler& classic, const EnvTiles& tiles, const CellMapper& cells,
-                const LearnSettings& s, double inv_energy, uint64_t path_index, Accumulator& acc, PathCounters& pc,
+                const LearnSettings& s, double inv_energy, uint64_t pixel_stride, uint64_t path_index, Accumulator& acc,
+                PathCounters& pc,
                 const CacheOutput* cache) {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   const uint64_t pixels = uint64_t(width) * uint64_t(height);
-  const uint64_t pixel = path_index % pixels;
+  const uint64_t pixel = uint64_t((static_cast<unsigned __int128>(path_index % pixels) * pixel_stride) % pixels);
   PixelRng rng(s.seed ^ kLearnSalt, uint32_t(pixel % width), uint32_t(pixel / width), uint32_t(path_index / pixels));
   Vec3 origin, direction;
   float jx = rng.next_float(), jy = rng.next_float();
@@ -308,6 +320,7 @@ void learn_into(LearnPartial& into, uint64_t* odd_values, const Scene& scene, co
   const double max_samples = std::max(1.0, double(s.paths) * double(s.max_depth + 1));
   acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
   const double inv_energy = energy > 0 ? 1.0 / energy : 0.0;
+  const uint64_t pixel_stride = learning_pixel_stride(uint64_t(width) * uint64_t(height));
 
   threads = resolve_threads(threads);
   constexpr uint64_t kChunk = 2048;
@@ -326,7 +339,7 @@ void learn_into(LearnPartial& into, uint64_t* odd_values, const Scene& scene, co
         const uint64_t end = std::min(path_end, path_begin + (c + 1) * kChunk);
         const CacheOutput* out = caching ? &outputs[size_t(thread)] : nullptr;
         for (uint64_t p = path_begin + c * kChunk; p < end; ++p)
-          learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, p, acc,
+          learn_path(scene, camera, width, height, env, classic, tiles, mapper, s, inv_energy, pixel_stride, p, acc,
                      per_thread[size_t(thread)], out);
       },
       progress);
@@ -396,7 +409,7 @@ double learned_change(const LearnPartial& all, std::vector<double>& distribution
       weighted += double(all.hits[cell]) * 0.5 * (first ? 2.0 : tv);
       weight += double(all.hits[cell]);
     }
-  return weight > 0 ? weighted / weight : 0.0;
+  return weight > 0 ? weighted / weight : 1.0;  // nothing learned yet: no sign of convergence
 }
 
 LearnRounds::LearnRounds(const LearnSettings& s, int tile_count) : settings_(s), tiles_(tile_count) {

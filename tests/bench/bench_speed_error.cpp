@@ -113,6 +113,10 @@ int main(int argc, char** argv) {
   app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")->capture_default_str();
   app.add_option("--learn-pool-hits", ls.pool_full_below_hits, "Cells with more hits than this pool proportionally less")
       ->capture_default_str();
+  app.add_option("--learn-stop", ls.stop_change, "Learning stops after a round that changed the cells by less (0 = never)")
+      ->capture_default_str();
+  app.add_option("--classic-below-gain", ls.classic_below_gain, "Cells that could gain less than this sample classic (0 = never)")
+      ->capture_default_str();
   std::string gi_list = "brute,lightcache", sampler_list = "classic,adaptive";
   int floor_factor = 4;
   app.add_option("--gi", gi_list, "Secondary GI modes to measure, comma-separated (brute, lightcache)")->capture_default_str();

@@ -306,3 +306,25 @@ TEST(Learning, EarlyStopIsDeterministicForThreadsAndParts) {
   const AdaptiveLight more = AdaptiveLight::learn(*scene, cam, W, H, env, classic, env_digest, lower, 2);
   EXPECT_GT(more.stats.rounds, one.stats.rounds);
 }
+
+// A round of a budget below one path per pixel still samples the whole frame: the first round's learned
+// cells lie above and below the image centre (in pixel order, a round was a band of rows from the top).
+TEST(Learning, EveryRoundSamplesTheWholeFrame) {
+  const auto dir = temp_dir("round_spread");
+  auto scene = load_gltf_scene(write_demo_scene(dir.string()));
+  const EnvironmentMap env(128, 64, make_sun_sky_texels(128, 64));
+  const ClassicEnvSampler classic(env);
+  const EnvTiles tiles(env, 32, 16);
+  const Camera& cam = scene->cameras[0];
+  const int W = 64, H = 48;
+  LearnSettings ls;
+  ls.paths = 8192;  // 1024 paths a round for 3072 pixels
+  ls.max_depth = 0;  // camera hits only: a cell is where a pixel looks
+  const LearnPartial first = learn_partial(*scene, cam, W, H, env, classic, tiles, ls, 0, learn_round_begin(ls.paths, 1), 2);
+  int above = 0, below = 0;
+  for (int c = 0; c < ls.grid.cells(); ++c)
+    if (first.hits[size_t(c)] > 0) (c / ls.grid.x < ls.grid.y / 2 ? above : below) += 1;
+  std::printf("[round spread] first round: %d learned cells above the centre, %d below\n", above, below);
+  EXPECT_GT(above, 2);
+  EXPECT_GT(below, 2) << "the first round learned only the top of the frame";
+}
