@@ -51,6 +51,15 @@ std::vector<std::vector<uint32_t>> count_cases() {
   return cases;
 }
 
+// The demo room with a small analytic sky, its classic sampler and 32 x 16 tiles.
+struct DemoFrame {
+  std::unique_ptr<Scene> scene;
+  EnvironmentMap env{128, 64, make_sun_sky_texels(128, 64)};
+  ClassicEnvSampler classic{env};
+  EnvTiles tiles{env, 32, 16};
+  explicit DemoFrame(const std::string& name) : scene(load_gltf_scene(write_demo_scene(temp_dir(name).string()))) {}
+};
+
 }  // namespace
 
 TEST(AliasTable, EveryIndexGetsExactlyItsCountsShare) {
@@ -166,11 +175,11 @@ TEST(AdaptiveSampler, SamplePdfEqualsPdfDirectionBitForBitOnAMillionDirections) 
 // Direct light only, so a pixel reads only its camera hit's cell: the left half renders bit for bit as
 // the classic sampler, the right half does not.
 TEST(AdaptiveSampler, ClassicCellRendersBitIdenticallyToTheClassicSampler) {
-  const auto dir = temp_dir("classic_cells");
-  auto scene = load_gltf_scene(write_demo_scene(dir.string()));
-  const EnvironmentMap env(128, 64, make_sun_sky_texels(128, 64));
-  const ClassicEnvSampler classic(env);
-  const EnvTiles tiles(env, 32, 16);
+  const DemoFrame f("classic_cells");
+  const Scene* scene = f.scene.get();
+  const EnvironmentMap& env = f.env;
+  const ClassicEnvSampler& classic = f.classic;
+  const EnvTiles& tiles = f.tiles;
   const int T = tiles.count();
   std::vector<double> w(2 * size_t(T)), fallback(T);
   PixelRng rng(2, 0, 0, 0);
@@ -310,11 +319,11 @@ TEST(Learning, EarlyStopIsDeterministicForThreadsAndParts) {
 // A round of a budget below one path per pixel still samples the whole frame: the first round's learned
 // cells lie above and below the image centre (in pixel order, a round was a band of rows from the top).
 TEST(Learning, EveryRoundSamplesTheWholeFrame) {
-  const auto dir = temp_dir("round_spread");
-  auto scene = load_gltf_scene(write_demo_scene(dir.string()));
-  const EnvironmentMap env(128, 64, make_sun_sky_texels(128, 64));
-  const ClassicEnvSampler classic(env);
-  const EnvTiles tiles(env, 32, 16);
+  const DemoFrame f("round_spread");
+  const Scene* scene = f.scene.get();
+  const EnvironmentMap& env = f.env;
+  const ClassicEnvSampler& classic = f.classic;
+  const EnvTiles& tiles = f.tiles;
   const Camera& cam = scene->cameras[0];
   const int W = 64, H = 48;
   LearnSettings ls;
