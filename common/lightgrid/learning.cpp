@@ -221,13 +221,16 @@ namespace {
 
 // One cell's pooled values (out: tiles values): its own plus w_c times each of its 8 neighbours', w_c as
 // pool_neighbour_cells documents; a cell with nothing of its own gets nothing added.
-template <class Value>
-void pool_cell(const Value* values, const std::vector<uint64_t>& hits, GridSize grid, size_t T, int gx, int gy,
+// One cell's pooled values (out: tiles values): its own plus w_c times each of its 8 neighbours', w_c as
+// pool_neighbour_cells documents; a cell with nothing of its own gets nothing added. value(i) reads the
+// weight at index i (cell x tiles + tile) of whatever sums are pooled.
+template <class ValueAt>
+void pool_cell(const ValueAt& value, const std::vector<uint64_t>& hits, GridSize grid, size_t T, int gx, int gy,
                double weight, double full_below_hits, double* out) {
   const size_t cell = size_t(gy) * grid.x + gx;
   double own = 0;
   for (size_t t = 0; t < T; ++t) {
-    out[t] = double(values[cell * T + t]);
+    out[t] = double(value(cell * T + t));
     own += out[t];
   }
   if (!(own > 0) || weight <= 0) return;
@@ -237,19 +240,25 @@ void pool_cell(const Value* values, const std::vector<uint64_t>& hits, GridSize 
     for (int dx = -1; dx <= 1; ++dx) {
       const int ny = gy + dy, nx = (gx + dx + grid.x) % grid.x;
       if ((dx == 0 && dy == 0) || ny < 0 || ny >= grid.y || (nx == gx && dy == 0)) continue;
-      const Value* in = &values[(size_t(ny) * grid.x + nx) * T];
-      for (size_t t = 0; t < T; ++t) out[t] += w * double(in[t]);
+      const size_t in = (size_t(ny) * grid.x + nx) * T;
+      for (size_t t = 0; t < T; ++t) out[t] += w * double(value(in + t));
     }
 }
 
+// Every cell pooled; learned_only skips cells without hits (learning's own sums: no hits, no values),
+// whose rows stay 0.
 template <class Value>
 std::vector<double> pool_all_cells(const std::vector<Value>& values, const std::vector<uint64_t>& hits, GridSize grid,
-                                   int tiles, double weight, double full_below_hits) {
+                                   int tiles, double weight, double full_below_hits, bool learned_only) {
   std::vector<double> out(values.size());
   const size_t T = size_t(tiles);
+  const auto value = [&](size_t i) { return values[i]; };
   for (int gy = 0; gy < grid.y; ++gy)
-    for (int gx = 0; gx < grid.x; ++gx)
-      pool_cell(values.data(), hits, grid, T, gx, gy, weight, full_below_hits, &out[(size_t(gy) * grid.x + gx) * T]);
+    for (int gx = 0; gx < grid.x; ++gx) {
+      const size_t cell = size_t(gy) * grid.x + gx;
+      if (learned_only && hits[cell] == 0) continue;
+      pool_cell(value, hits, grid, T, gx, gy, weight, full_below_hits, &out[cell * T]);
+    }
   return out;
 }
 
@@ -257,7 +266,7 @@ std::vector<double> pool_all_cells(const std::vector<Value>& values, const std::
 
 std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
                                          GridSize grid, int tiles, double weight, double full_below_hits) {
-  return pool_all_cells(weights, hits, grid, tiles, weight, full_below_hits);
+  return pool_all_cells(weights, hits, grid, tiles, weight, full_below_hits, false);
 }
 
 namespace {
@@ -381,7 +390,7 @@ namespace {
 // The learned sums pooled as finish_learning pools them (straight from the integers, no dense copy).
 std::vector<double> pooled_weights(const std::vector<uint64_t>& values, const std::vector<uint64_t>& hits,
                                    const LearnSettings& s, int tiles) {
-  return pool_all_cells(values, hits, s.grid, tiles, s.neighbour_weight, s.pool_full_below_hits);
+  return pool_all_cells(values, hits, s.grid, tiles, s.neighbour_weight, s.pool_full_below_hits, true);
 }
 
 }  // namespace
@@ -396,7 +405,8 @@ double learned_change(const LearnPartial& all, std::vector<double>& distribution
     for (int gx = 0; gx < s.grid.x; ++gx) {
       const size_t cell = size_t(gy) * s.grid.x + gx;
       if (all.hits[cell] == 0) continue;  // cells that learned nothing stay 0 (pooling adds only to learned cells)
-      pool_cell(all.values.data(), all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, row.data());
+      pool_cell([&](size_t i) { return all.values[i]; }, all.hits, s.grid, T, gx, gy, s.neighbour_weight,
+                s.pool_full_below_hits, row.data());
       double sum = 0;
       for (size_t t = 0; t < T; ++t) sum += row[t];
       double tv = 0;
@@ -459,29 +469,31 @@ bool LearnRounds::close_round(uint64_t end) {
   return done_;
 }
 
+bool cell_gains_too_little(const double* a, const double* b, const double* classic, int tiles, double classic_below_gain) {
+  if (!(classic_below_gain > 0)) return false;
+  const size_t T = size_t(tiles);
+  double sum_a = 0, sum_b = 0;
+  for (size_t t = 0; t < T; ++t) {
+    sum_a += a[t];
+    sum_b += b[t];
+  }
+  if (!(sum_a > 0 && sum_b > 0)) return false;  // one half saw nothing: no estimate, keep what was learned
+  // The second moment of the cell's tile-level integrand f (normalised) under the classic distribution,
+  // sum f^2 / c, estimated without bias by the product of independent halves: 1 when f is the classic
+  // distribution, and the most any tile distribution can gain over classic (a perfect one has 1).
+  double m_classic = 0;
+  for (size_t t = 0; t < T; ++t)
+    if (classic[t] > 0) m_classic += (a[t] / sum_a) * (b[t] / sum_b) / classic[t];
+  return m_classic < classic_below_gain;
+}
+
 std::vector<uint8_t> choose_classic_cells(const std::vector<double>& even, const std::vector<double>& odd,
                                           const std::vector<double>& classic, int cells, int tiles,
                                           double classic_below_gain) {
   std::vector<uint8_t> out(size_t(cells), 0);
-  if (!(classic_below_gain > 0)) return out;
-  const size_t T = size_t(tiles);
-  for (size_t c = 0; c < size_t(cells); ++c) {
-    const double* a = &even[c * T];
-    const double* b = &odd[c * T];
-    double sum_a = 0, sum_b = 0;
-    for (size_t t = 0; t < T; ++t) {
-      sum_a += a[t];
-      sum_b += b[t];
-    }
-    if (!(sum_a > 0 && sum_b > 0)) continue;  // one half saw nothing: no estimate, keep what was learned
-    // The second moment of the cell's tile-level integrand f (normalised) under the classic distribution,
-    // sum f^2 / c, estimated without bias by the product of independent halves: 1 when f is the classic
-    // distribution, and the most any tile distribution can gain over classic (a perfect one has 1).
-    double m_classic = 0;
-    for (size_t t = 0; t < T; ++t)
-      if (classic[t] > 0) m_classic += (a[t] / sum_a) * (b[t] / sum_b) / classic[t];
-    if (m_classic < classic_below_gain) out[c] = 1;
-  }
+  for (size_t c = 0; c < size_t(cells); ++c)
+    out[c] = cell_gains_too_little(&even[c * size_t(tiles)], &odd[c * size_t(tiles)], classic.data(), tiles,
+                                   classic_below_gain);
   return out;
 }
 
@@ -503,16 +515,24 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
   for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
   std::vector<uint8_t> classic_chosen;
   if (!odd.empty() && s.classic_below_gain > 0) {
-    // The halves: even rounds = all - odd. Pooling is linear, so pool each half with the same weights.
-    std::vector<uint64_t> even(all.values.size());
-    for (size_t i = 0; i < even.size(); ++i) even[i] = all.values[i] - odd[i];
-    const std::vector<double> pooled_even = pooled_weights(even, all.hits, s, int(T));
-    const std::vector<double> pooled_odd = pooled_weights(odd, all.hits, s, int(T));
+    // The halves: even rounds = all - odd. Pooling is linear, so pool each half with the same weights;
+    // cell by cell, learned cells only (the others have nothing to choose).
     double fallback_sum = 0;
     for (double f : fallback) fallback_sum += f;
-    std::vector<double> classic(T, 0.0);
+    std::vector<double> classic(T, 0.0), even_row(T), odd_row(T);
     for (size_t t = 0; t < T; ++t) classic[t] = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
-    classic_chosen = choose_classic_cells(pooled_even, pooled_odd, classic, int(cells), int(T), s.classic_below_gain);
+    classic_chosen.assign(cells, 0);
+    const auto even = [&](size_t i) { return all.values[i] - odd[i]; };
+    const auto odd_at = [&](size_t i) { return odd[i]; };
+    for (int gy = 0; gy < s.grid.y; ++gy)
+      for (int gx = 0; gx < s.grid.x; ++gx) {
+        const size_t cell = size_t(gy) * s.grid.x + gx;
+        if (all.hits[cell] == 0) continue;
+        pool_cell(even, all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, even_row.data());
+        pool_cell(odd_at, all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, odd_row.data());
+        classic_chosen[cell] = cell_gains_too_little(even_row.data(), odd_row.data(), classic.data(), int(T),
+                                                     s.classic_below_gain);
+      }
   }
   LightGrid grid = LightGrid::from_weights(s.grid, int(T), pooled, fallback, s.defensive_mix, classic_chosen);
   if (stats) {

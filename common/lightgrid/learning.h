@@ -146,6 +146,8 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
 // classic_below_gain over classic: sum_t f_t^2 / c_t, f the cell's normalised tile integrand, estimated
 // from the independent halves (even and odd rounds) as sum a_t b_t / c_t, which learning noise does not
 // inflate. even, odd: pooled weights, cells x tiles; classic: the classic tile distribution.
+bool cell_gains_too_little(const double* pooled_even, const double* pooled_odd, const double* classic_distribution,
+                           int tiles, double classic_below_gain);  // one cell of choose_classic_cells
 std::vector<uint8_t> choose_classic_cells(const std::vector<double>& pooled_even, const std::vector<double>& pooled_odd,
                                           const std::vector<double>& classic_distribution, int cells, int tiles,
                                           double classic_below_gain);

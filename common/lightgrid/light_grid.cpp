@@ -28,8 +28,12 @@ LightGrid::LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::v
       counts[t] = t == 0 ? cell_cdf[0] : cell_cdf[t] - cell_cdf[t - 1];
     }
     totals_[size_t(c)] = cell_cdf[T - 1];
-    // An empty cell keeps zero buckets (sample_tile refuses it by its total); pdfs read own_count.
-    build_alias_buckets(counts.data(), T, &entries_[size_t(c) * T]);
+    // Only learned cells are drawn from (the others call the classic sampler): they get alias buckets;
+    // the rest keep their counts alone (tile_count, the blob). An empty cell is refused by its total.
+    AliasBucket* e = &entries_[size_t(c) * T];
+    if (modes_[size_t(c)] == uint8_t(CellMode::learned)) build_alias_buckets(counts.data(), T, e);
+    else
+      for (size_t t = 0; t < T; ++t) e[t] = {0, 0, counts[t], 0};
   }
 }
 
@@ -51,19 +55,8 @@ LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<do
   double fallback_sum = 0;
   for (double f : fallback) fallback_sum += f;
   std::vector<double> w(tiles);
-  for (int c = 0; c < cells; ++c) {
-    const double* v = &weights[size_t(c) * tiles];
-    double sum = 0;
-    for (int t = 0; t < tiles; ++t) sum += v[t];
-    learned[c] = uint8_t(!(sum > 0)                                         ? CellMode::classic_empty
-                         : !classic_chosen.empty() && classic_chosen[size_t(c)] ? CellMode::classic_chosen
-                                                                              : CellMode::learned);
-    for (int t = 0; t < tiles; ++t) {
-      // Tiles without energy in the map stay impossible whatever was learned or mixed in.
-      if (fallback[t] <= 0) { w[t] = 0; continue; }
-      double classic = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
-      w[t] = sum > 0 ? (1 - defensive_mix) * (v[t] / sum) + defensive_mix * classic : classic;
-    }
+  // Quantises w into cell c's CDF row.
+  auto quantise_row = [&](int c) {
     double wsum = 0;
     for (double x : w) wsum += x;
     const double scale = quantization_scale(wsum, size_t(tiles));
@@ -72,6 +65,33 @@ LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<do
       running += quantize_weight(w[t], scale);
       cdf[size_t(c) * tiles + t] = running;
     }
+  };
+  // The classic tile distribution's row, the same for every cell that learned nothing: built once.
+  std::vector<uint32_t> classic_row;
+  for (int c = 0; c < cells; ++c) {
+    const double* v = &weights[size_t(c) * tiles];
+    double sum = 0;
+    for (int t = 0; t < tiles; ++t) sum += v[t];
+    learned[c] = uint8_t(!(sum > 0)                                         ? CellMode::classic_empty
+                         : !classic_chosen.empty() && classic_chosen[size_t(c)] ? CellMode::classic_chosen
+                                                                              : CellMode::learned);
+    if (!(sum > 0)) {
+      if (classic_row.empty()) {
+        for (int t = 0; t < tiles; ++t) w[t] = fallback[t] > 0 && fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
+        quantise_row(c);
+        classic_row.assign(cdf.begin() + long(size_t(c) * tiles), cdf.begin() + long(size_t(c + 1) * tiles));
+      } else {
+        std::copy(classic_row.begin(), classic_row.end(), cdf.begin() + long(size_t(c) * tiles));
+      }
+      continue;
+    }
+    for (int t = 0; t < tiles; ++t) {
+      // Tiles without energy in the map stay impossible whatever was learned or mixed in.
+      if (fallback[t] <= 0) { w[t] = 0; continue; }
+      const double classic = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
+      w[t] = (1 - defensive_mix) * (v[t] / sum) + defensive_mix * classic;
+    }
+    quantise_row(c);
   }
   return LightGrid(grid, tiles, std::move(cdf), std::move(learned));
 }
