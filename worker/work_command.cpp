@@ -169,6 +169,7 @@ class Worker {
     const std::string task_id = task["task_id"], lease_id = task["lease_id"], kind = task["kind"];
     const std::string job_id = task["job_id"];
     const double lease_seconds = task["lease_seconds"].get<double>();
+    log_info("task started", {{"task", task_id}, {"kind", kind}, {"job", job_id}});
     std::atomic<bool> lost{false}, done{false};
     std::atomic<double> progress{0.0};
     auto report = [&progress](size_t d, size_t t) { progress = t ? double(d) / double(t) : 0.0; };

@@ -244,12 +244,12 @@ class FarmTest(unittest.TestCase):
         victim = farm.start_worker("victim")
         farm.start_worker("survivor")
         job_id, _ = self.submit(farm, os.path.join(farm.root, "x.exr"), heavy, wait=False)
-        # Kill the victim while it holds a lease on a tile (not between learning rounds, when it may hold
-        # nothing: the next round's parts wait until the rounds before are in).
+        # Kill the victim while it holds a lease on a tile: it logs "task started" once leased (between
+        # tasks, or between learning rounds whose next parts wait, it may hold nothing).
         end = time.time() + 60
         while time.time() < end:
             log = open(farm.workers[0][1]).read()
-            if "-tile-" in log:
+            if re.search(r"task started.*-tile-", log):
                 break
             time.sleep(0.05)
         victim.send_signal(signal.SIGKILL)
