@@ -98,7 +98,7 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
       }
       // With gi = brute learning may stop early: rounds from kLearnMinRounds on wait ('blocked', y0 = the
       // round) until the rounds before them are in and the stopping rule asks for more (complete()).
-      const bool may_stop = r.frame.gi == "brute";
+      const bool may_stop = learning_may_stop_early(r.frame.learn_settings());
       for (size_t k = 0; k < ranges.size(); ++k) {
         const int round = int(ranges[k].first / learn_round_paths(paths));
         db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?)",

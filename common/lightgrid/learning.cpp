@@ -395,6 +395,8 @@ std::vector<double> pooled_weights(const std::vector<uint64_t>& values, const st
 
 }  // namespace
 
+bool learning_may_stop_early(const LearnSettings& s) { return s.gi == GiMode::brute && s.stop_change > 0; }
+
 double learned_change(const LearnPartial& all, std::vector<double>& distribution, const LearnSettings& s, int tiles) {
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles);
   const bool first = distribution.size() != cells * T;
@@ -460,10 +462,8 @@ bool LearnRounds::close_round(uint64_t end) {
   ++rounds_;
   const double change = learned_change(all_, previous_, settings_, tiles_);
   const bool budget_spent = end >= settings_.paths;
-  // With the light cache the prepass runs every round: the cache's error keeps falling with paths after
-  // the grid's distributions have settled (LightCache.ErrorFallsWithSampleSizeAndPrepass measured it).
-  const bool converged = settings_.gi == GiMode::brute && settings_.stop_change > 0 && rounds_ >= kLearnMinRounds &&
-                         change < settings_.stop_change;
+  const bool converged =
+      learning_may_stop_early(settings_) && rounds_ >= kLearnMinRounds && change < settings_.stop_change;
   done_ = budget_spent || converged;
   if (done_) previous_ = {};
   return done_;

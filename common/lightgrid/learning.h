@@ -72,6 +72,9 @@ inline int learn_round_count(uint64_t paths) {
 inline uint64_t learn_round_begin(uint64_t paths, int round) {
   return std::min(paths, uint64_t(round) * learn_round_paths(paths));
 }
+// Whether learning may stop before its budget: with the light cache every round runs (the cache's error
+// kept falling with paths after the grid had settled: LightCache.ErrorFallsWithSampleSizeAndPrepass).
+bool learning_may_stop_early(const LearnSettings& settings);
 
 // Fixed point: contributions are measured in units of the map's luminance integral E = sum(lum dOmega),
 // times 2^28. One sample saturates at cap = (2^64 - 1) / (paths * (max_depth + 1)) so that no cell
