@@ -18,7 +18,7 @@ class ClassicEnvSampler {
     int x, y;
     if (!map_->sat().sample(whole_, texel_bits, x, y)) return false;
     out.direction = map_->direction_in_texel(x, y, u1, u2);
-    out.radiance = map_->texel(x, y) * map_->intensity();
+    set_sample_texel(*map_, x, y, out);
     out.pdf = texel_pdf(x, y);
     return true;
   }
@@ -38,6 +38,7 @@ class ClassicEnvSampler {
     return sample_direction(texel_bits, u1, u2, out);
   }
   float pdf_direction(Context, Vec3 world_dir) const { return pdf_direction(world_dir); }
+  void prefetch(Vec3 /*position*/, uint64_t /*bits*/) const {}  // its search's first steps stay cached
 
   float texel_pdf(int x, int y) const {
     if (total_ == 0) return 0.0f;

@@ -63,11 +63,22 @@ class EnvironmentMap {
   float cos_r_, sin_r_;
 };
 
-// Plain-data environment sample: direction, radiance and solid-angle pdf, all from the same texel.
+// Plain-data environment sample: direction and solid-angle pdf, and where the texel's radiance lies.
+// The radiance is read only when it is needed (after the shadow ray, which is occluded more often than
+// not indoors); the samplers prefetch it, so the read does not stall the draw's chain of cache misses.
 struct EnvSample {
   Vec3 direction;
-  Vec3 radiance;
   float pdf = 0;
+  const Vec3* texel = nullptr;
+  float intensity = 1;
+  Vec3 radiance() const { return *texel * intensity; }
 };
+
+// Fills out's radiance source from texel (x, y) and starts loading it into the cache.
+inline void set_sample_texel(const EnvironmentMap& map, int x, int y, EnvSample& out) {
+  out.texel = &map.texel(x, y);
+  out.intensity = map.intensity();
+  __builtin_prefetch(out.texel);
+}
 
 }  // namespace envgrid

@@ -110,9 +110,9 @@ bool AdaptiveEnvSampler::sample_learned(int cell, uint64_t bits, float u1, float
   // Fresh bits for the texel: the tile choice used both halves of the product of `bits`.
   int x, y;
   uint32_t texel_count;
-  if (!texels_.sample(tile, mix64(bits ^ 0x5851f42d4c957f2dULL), x, y, texel_count)) return false;
+  if (!texels_.sample(tile, texel_bits(bits), x, y, texel_count)) return false;
   out.direction = map_->direction_in_texel(x, y, u1, u2);
-  out.radiance = map_->texel(x, y) * map_->intensity();
+  set_sample_texel(*map_, x, y, out);
   out.pdf = learned_pdf(count, cell, tile, texel_count, y);
   return true;
 }

@@ -137,6 +137,15 @@ class AdaptiveEnvSampler {
     return c.cell < 0 ? classic_->pdf_direction(world_dir) : pdf_learned(c.cell, world_dir);
   }
   Vec3 eval(Vec3 world_dir) const { return map_->eval(world_dir); }
+  // Starts loading the two buckets that sample_direction(context(position), bits, ...) will read: the
+  // tile's, then (once it arrives, while the caller shades the hit) the texel's.
+  void prefetch(Vec3 position, uint64_t bits) const {
+    const int cell = cells_.cell_of(position);
+    if (grid_->samples_classic(cell)) return;
+    int tile;
+    uint32_t count;
+    if (grid_->sample_tile(cell, bits, tile, count)) texels_.prefetch(tile, texel_bits(bits));
+  }
 
   // For tests: the pdf in a given cell, and a sample from it (classic cells included).
   float pdf_in_cell(int cell, Vec3 world_dir) const {
@@ -151,6 +160,7 @@ class AdaptiveEnvSampler {
  private:
   bool sample_learned(int cell, uint64_t bits, float u1, float u2, EnvSample& out) const;
   float pdf_learned(int cell, Vec3 world_dir) const;
+  static uint64_t texel_bits(uint64_t bits) { return mix64(bits ^ 0x5851f42d4c957f2dULL); }
   // p_cj q_i / Q_j / dOmega_i: one expression for the sample and the pdf, so they agree bit for bit.
   float learned_pdf(uint32_t tile_count, int cell, int tile, uint32_t texel_count, int y) const {
     const double p_tile = double(tile_count) / double(grid_->cell_total(cell));

@@ -4,8 +4,8 @@
 // "max bounces" does: 0 = direct lighting only (the camera vertex scatters once more only to find light).
 //
 // Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls. The light
-// provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&) and
-// pdf_direction(context, direction).
+// provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&),
+// pdf_direction(context, direction) and prefetch(position, bits) (a cache hint, no effect on values).
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -73,6 +73,9 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       radiance += throughput * le * weight;
       break;
     }
+    // The light sample's first table read misses the cache; start it now, from the hit's position and
+    // the bits that sample will draw (a hint only: a wrong guess costs a wasted load, never a value).
+    light.prefetch(origin + direction * hit.t, rng.peek_u64());
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
@@ -113,11 +116,13 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       EnvSample ls;
       if (light.sample_direction(context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
         Vec3 f = bsdf.eval(wo, ls.direction);
-        if (!is_black(f) && !is_black(ls.radiance)) {
+        // A drawn texel has a count > 0, so its radiance is not black (unless the intensity is 0, and then
+        // this adds zeros): it is read only if the shadow ray escapes.
+        if (!is_black(f)) {
           ++counters.shadow;
           if (!scene.occluded(above, ls.direction, kInf)) {
             float w = power_heuristic(ls.pdf, bsdf.pdf(wo, ls.direction));
-            radiance += throughput * f * ls.radiance * (w / ls.pdf);
+            radiance += throughput * f * ls.radiance() * (w / ls.pdf);
           }
         }
       }

@@ -33,9 +33,14 @@ struct AliasDraw {
 
 // One draw from n buckets of total Q > 0 with 64 random bits: the bucket from the bits' high part, the
 // threshold test from the remainder of the same product (its fraction is uniform given the bucket).
+// The bucket a draw from n buckets with these bits reads (for prefetching it).
+inline uint32_t alias_bucket_of(uint32_t n, uint64_t random_bits) {
+  return uint32_t((static_cast<unsigned __int128>(random_bits) * n) >> 64);
+}
+
 inline AliasDraw draw_alias(const AliasBucket* buckets, uint32_t n, uint32_t total, uint64_t random_bits) {
   const unsigned __int128 scaled = static_cast<unsigned __int128>(random_bits) * n;
-  const uint32_t bucket = uint32_t(scaled >> 64);
+  const uint32_t bucket = uint32_t(scaled >> 64);  // = alias_bucket_of(n, random_bits)
   const AliasBucket b = buckets[bucket];
   return uniform_below(uint64_t(scaled), total) < b.threshold ? AliasDraw{bucket, b.own_count}
                                                               : AliasDraw{b.alias, b.alias_count};

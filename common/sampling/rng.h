@@ -26,6 +26,8 @@ class PixelRng {
   uint64_t next_u64() { return mix64(key_ + (++dimension_) * 0x9e3779b97f4a7c15ULL); }
   // Uniform float in [0, 1).
   float next_float() { return float(next_u64() >> 40) * 0x1.0p-24f; }
+  // The bits next_u64 will return `ahead` draws from now, without drawing them (for prefetch hints).
+  uint64_t peek_u64(uint32_t ahead = 1) const { return mix64(key_ + (dimension_ + ahead) * 0x9e3779b97f4a7c15ULL); }
   uint32_t dimension() const { return dimension_; }
 
  private:

@@ -56,7 +56,7 @@ void sweep(const EnvironmentMap& map, const EnvTiles& tiles, int n, SampleFn sam
     if (!sample(bits, u1, u2, es)) { ++bad; continue; }
     const float len = length(es.direction);
     if (!is_finite(es.direction) || std::abs(len - 1) > 1e-5f || !(es.pdf > 0) || !std::isfinite(es.pdf) ||
-        !is_finite(es.radiance)) { ++bad; continue; }
+        !is_finite(es.radiance())) { ++bad; continue; }
     if (pdf(es.direction) != es.pdf) ++pdf_differs;
     int x, y;
     map.texel_of(es.direction, x, y);
@@ -170,7 +170,7 @@ TEST(HardMaps, HugeDynamicRangeSamplesCleanly) {
       ASSERT_TRUE(s.sample_direction(rng.next_u64(), rng.next_float(), rng.next_float(), es));
       ASSERT_TRUE(std::isfinite(es.pdf) && es.pdf > 0);
       ASSERT_TRUE(is_finite(es.direction));
-      if (es.radiance.x > 2) ++in_sun;
+      if (es.radiance().x > 2) ++in_sun;
     }
     // The share of samples in the sun is its share of the integer weights (binomial, 5 sigma).
     double p_sun = 0;
