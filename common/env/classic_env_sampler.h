@@ -38,7 +38,9 @@ class ClassicEnvSampler {
     return sample_direction(texel_bits, u1, u2, out);
   }
   float pdf_direction(Context, Vec3 world_dir) const { return pdf_direction(world_dir); }
-  void prefetch(Vec3 /*position*/, uint64_t /*bits*/) const {}  // its search's first steps stay cached
+  // Cache hints: none, its search's first steps stay cached.
+  void prefetch_at(Vec3 /*position*/, uint64_t /*bits*/) const {}
+  void prefetch_sample(Context, uint64_t /*bits*/) const {}
 
   float texel_pdf(int x, int y) const {
     if (total_ == 0) return 0.0f;

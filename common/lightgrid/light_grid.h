@@ -101,6 +101,12 @@ class LightGrid {
     return true;
   }
 
+  // A cache hint for sample_tile(cell, random_bits, ...): starts loading the bucket it will read.
+  void prefetch_tile_draw(int cell, uint64_t random_bits) const {
+    if (modes_[size_t(cell)] != uint8_t(CellMode::learned)) return;
+    __builtin_prefetch(&entries_[size_t(cell) * tiles_ + alias_bucket_of(uint32_t(tiles_), random_bits)]);
+  }
+
   // Per-cell weights -> quantised CDFs (cells that learned nothing get the fallback weights and mode
   // classic_empty). classic_chosen: cells to mark classic_chosen (empty = none).
   static LightGrid from_weights(GridSize grid, int tiles, const std::vector<double>& weights,
@@ -137,14 +143,14 @@ class AdaptiveEnvSampler {
     return c.cell < 0 ? classic_->pdf_direction(world_dir) : pdf_learned(c.cell, world_dir);
   }
   Vec3 eval(Vec3 world_dir) const { return map_->eval(world_dir); }
-  // Starts loading the two buckets that sample_direction(context(position), bits, ...) will read: the
-  // tile's, then (once it arrives, while the caller shades the hit) the texel's.
-  void prefetch(Vec3 position, uint64_t bits) const {
-    const int cell = cells_.cell_of(position);
-    if (grid_->samples_classic(cell)) return;
+  // Cache hints (no effect on values). At the hit: starts loading the tile bucket that
+  // sample_direction(context(position), bits, ...) reads first. Before the light sample: reads it and
+  // starts loading the texel bucket it leads to.
+  void prefetch_at(Vec3 position, uint64_t bits) const { grid_->prefetch_tile_draw(cells_.cell_of(position), bits); }
+  void prefetch_sample(Context c, uint64_t bits) const {
     int tile;
     uint32_t count;
-    if (grid_->sample_tile(cell, bits, tile, count)) texels_.prefetch(tile, texel_bits(bits));
+    if (c.cell >= 0 && grid_->sample_tile(c.cell, bits, tile, count)) texels_.prefetch(tile, texel_bits(bits));
   }
 
   // For tests: the pdf in a given cell, and a sample from it (classic cells included).

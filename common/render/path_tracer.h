@@ -5,7 +5,8 @@
 //
 // Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls. The light
 // provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&),
-// pdf_direction(context, direction) and prefetch(position, bits) (a cache hint, no effect on values).
+// pdf_direction(context, direction), and two cache hints with no effect on values: prefetch_at(position,
+// bits) at the hit and prefetch_sample(context, bits) before the light sample.
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -75,7 +76,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     }
     // The light sample's first table read misses the cache; start it now, from the hit's position and
     // the bits that sample will draw (a hint only: a wrong guess costs a wasted load, never a value).
-    light.prefetch(origin + direction * hit.t, rng.peek_u64());
+    light.prefetch_at(origin + direction * hit.t, rng.peek_u64());
     ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
@@ -112,7 +113,14 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     const typename EnvLight::Context context = light.context(sp.position);
     uint64_t light_bits = rng.next_u64();
     float lu1 = rng.next_float(), lu2 = rng.next_float();
-    if (bsdf.has_non_delta()) {
+    const bool samples_light = bsdf.has_non_delta();
+    if (samples_light) light.prefetch_sample(context, light_bits);
+    // The continuation's BSDF sample does not depend on the light sample: taken first, it gives the light
+    // table's read (started just above) time to arrive. Same random numbers, same values.
+    BsdfSample bs;
+    float bu0 = rng.next_float(), bu1 = rng.next_float(), bu2 = rng.next_float();
+    const bool continues = bsdf.sample(wo, bu0, bu1, bu2, bs);
+    if (samples_light) {
       EnvSample ls;
       if (light.sample_direction(context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
         Vec3 f = bsdf.eval(wo, ls.direction);
@@ -127,10 +135,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         }
       }
     }
-
-    BsdfSample bs;
-    float bu0 = rng.next_float(), bu1 = rng.next_float(), bu2 = rng.next_float();
-    if (!bsdf.sample(wo, bu0, bu1, bu2, bs)) break;
+    if (!continues) break;
     throughput *= bs.weight;
     if (!is_finite(throughput) || is_black(throughput)) break;
     previous_delta = bs.delta;
