@@ -34,6 +34,15 @@ class Loader {
 
   [[noreturn]] void fail(const std::string& what) const { throw LoadError(path_ + ": " + what); }
 
+  // glTF indices are >= 0 and tinygltf reads an absent one as -1; any other value outside the file's
+  // `count` objects is refused, named by its path in the file. True when the index is present.
+  bool present_index(int value, size_t count, const std::string& json_path, const char* kind) const {
+    if (value == -1) return false;
+    if (value < 0 || size_t(value) >= count)
+      fail(json_path + " = " + std::to_string(value) + " is not one of the file's " + std::to_string(count) + " " + kind);
+    return true;
+  }
+
   // Reads an accessor as `components` floats per element (normalised integers are converted).
   std::vector<float> read_floats(int accessor_index, int components, const std::string& what) const {
     const auto& acc = accessor(accessor_index, what);
@@ -71,10 +80,11 @@ class Loader {
     load_textures();
     load_materials();
     prototype_of_mesh_.assign(model_.meshes.size(), -2);
-    int scene_index = model_.defaultScene >= 0 ? model_.defaultScene : 0;
+    const int scene_index = present_index(model_.defaultScene, model_.scenes.size(), "scene", "scenes") ? model_.defaultScene : 0;
     if (!model_.scenes.empty()) {
-      if (scene_index >= int(model_.scenes.size())) fail("defaultScene " + std::to_string(scene_index) + " does not exist");
-      for (int root : model_.scenes[scene_index].nodes) visit(root, Mat4(), 0);
+      const auto& roots = model_.scenes[scene_index].nodes;
+      for (size_t r = 0; r < roots.size(); ++r)
+        visit(roots[r], Mat4(), 0, "scenes[" + std::to_string(scene_index) + "].nodes[" + std::to_string(r) + "]");
     }
     if (skipped_ > 0)
       log_warn("skipped non-triangle primitives", {{"file", path_}, {"count", std::to_string(skipped_)}});
@@ -99,14 +109,20 @@ class Loader {
   // Checks that the accessor's elements lie inside its buffer view and buffer, before anything is
   // allocated for them (a header may claim any count).
   ElementRange elements(const tinygltf::Accessor& acc, int index, const std::string& what) const {
+    const std::string acc_path = "accessors[" + std::to_string(index) + "]";
+    if (acc.componentType < TINYGLTF_COMPONENT_TYPE_BYTE || acc.componentType > TINYGLTF_COMPONENT_TYPE_FLOAT ||
+        acc.componentType == TINYGLTF_COMPONENT_TYPE_INT)
+      fail(acc_path + ".componentType = " + std::to_string(acc.componentType) + " is not a glTF component type");
     if (acc.count == 0) return {};
+    if (acc.bufferView < -1) present_index(acc.bufferView, model_.bufferViews.size(), acc_path + ".bufferView", "bufferViews");
     if (acc.bufferView < 0) fail(what + ": accessor " + std::to_string(index) + " has no bufferView");
     if (acc.bufferView >= int(model_.bufferViews.size()))
       fail(what + ": accessor " + std::to_string(index) + " names bufferView " + std::to_string(acc.bufferView) +
            " which does not exist");
     const auto& view = model_.bufferViews[acc.bufferView];
     if (view.buffer < 0 || view.buffer >= int(model_.buffers.size()))
-      fail(what + ": bufferView " + std::to_string(acc.bufferView) + " names a buffer that does not exist");
+      fail("bufferViews[" + std::to_string(acc.bufferView) + "].buffer = " + std::to_string(view.buffer) +
+           " is not one of the file's " + std::to_string(model_.buffers.size()) + " buffers");
     const auto& buffer = model_.buffers[view.buffer];
     const int comp_size = tinygltf::GetComponentSizeInBytes(acc.componentType);
     const int ncomp = tinygltf::GetNumComponentsInType(acc.type);
@@ -141,17 +157,18 @@ class Loader {
   }
 
   // One decoded Texture per (glTF texture, colour space); created on first use by a material.
-  int texture_slot(const tinygltf::TextureInfo& info, bool srgb, const std::string& what) {
-    return texture_slot_index(info.index, info.texCoord, srgb, what);
+  int texture_slot(const tinygltf::TextureInfo& info, bool srgb, const std::string& what, const std::string& json_path) {
+    return texture_slot_index(info.index, info.texCoord, srgb, what, json_path);
   }
-  int texture_slot_index(int index, int texcoord, bool srgb, const std::string& what) {
-    if (index < 0) return -1;
-    if (index >= int(model_.textures.size())) fail(what + ": texture " + std::to_string(index) + " does not exist");
+  int texture_slot_index(int index, int texcoord, bool srgb, const std::string& what, const std::string& json_path) {
+    if (!present_index(index, model_.textures.size(), json_path + ".index", "textures")) return -1;
+    if (texcoord < 0) fail(json_path + ".texCoord = " + std::to_string(texcoord) + " is negative");
     if (texcoord != 0) fail(what + ": texCoord " + std::to_string(texcoord) + " is not supported (only TEXCOORD_0)");
     auto key = std::make_pair(index, srgb);
     if (auto it = texture_cache_.find(key); it != texture_cache_.end()) return it->second;
     const auto& tex = model_.textures[index];
-    if (tex.source < 0 || tex.source >= int(model_.images.size()))
+    const std::string tex_path = "textures[" + std::to_string(index) + "]";
+    if (!present_index(tex.source, model_.images.size(), tex_path + ".source", "images"))
       fail(what + ": texture " + std::to_string(index) + " has no image");
     const auto& img = model_.images[tex.source];
     std::string img_name = img.uri.empty() ? "image " + std::to_string(tex.source) : img.uri;
@@ -159,13 +176,24 @@ class Loader {
       fail(what + ": image '" + img_name + "' could not be loaded or decoded");
     if (img.component < 1 || img.component > 4) fail("image '" + img_name + "' has an unsupported channel count");
     WrapMode ws = WrapMode::repeat, wt = WrapMode::repeat;
-    if (tex.sampler >= 0 && tex.sampler < int(model_.samplers.size())) {
-      auto mode = [](int m) {
-        return m == TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE ? WrapMode::clamp
-               : m == TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT ? WrapMode::mirror : WrapMode::repeat;
+    if (present_index(tex.sampler, model_.samplers.size(), tex_path + ".sampler", "samplers")) {
+      const std::string sampler_path = "samplers[" + std::to_string(tex.sampler) + "]";
+      const auto& sampler = model_.samplers[tex.sampler];
+      auto mode = [&](int m, const char* field) {
+        if (m == TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE) return WrapMode::clamp;
+        if (m == TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT) return WrapMode::mirror;
+        if (m == TINYGLTF_TEXTURE_WRAP_REPEAT) return WrapMode::repeat;
+        fail(sampler_path + "." + field + " = " + std::to_string(m) + " is not 33071, 33648 or 10497");
       };
-      ws = mode(model_.samplers[tex.sampler].wrapS);
-      wt = mode(model_.samplers[tex.sampler].wrapT);
+      ws = mode(sampler.wrapS, "wrapS");
+      wt = mode(sampler.wrapT, "wrapT");
+      for (const auto& [field, value] : {std::pair<const char*, int>{"magFilter", sampler.magFilter}, {"minFilter", sampler.minFilter}}) {
+        const bool mag = field[1] == 'a';
+        const bool known = value == -1 || value == TINYGLTF_TEXTURE_FILTER_NEAREST || value == TINYGLTF_TEXTURE_FILTER_LINEAR ||
+                           (!mag && value >= TINYGLTF_TEXTURE_FILTER_NEAREST_MIPMAP_NEAREST &&
+                            value <= TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR);
+        if (!known) fail(sampler_path + "." + field + " = " + std::to_string(value) + " is not a glTF filter");
+      }
     }
     size_t expected = size_t(img.width) * img.height * img.component * (img.bits == 16 ? 2 : 1);
     if (img.image.size() < expected) fail("image '" + img_name + "' has fewer bytes than its size says");
@@ -191,6 +219,7 @@ class Loader {
     for (size_t i = 0; i < model_.materials.size(); ++i) {
       const auto& gm = model_.materials[i];
       std::string what = "material " + std::to_string(i) + " '" + gm.name + "'";
+      const std::string json_path = "materials[" + std::to_string(i) + "]";
       Material m;
       m.name = gm.name;
       const auto& pbr = gm.pbrMetallicRoughness;
@@ -198,15 +227,21 @@ class Loader {
         m.base_color = Vec3(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
         m.base_alpha = float(pbr.baseColorFactor[3]);
       }
-      m.base_color_texture = {texture_slot(pbr.baseColorTexture, true, what), 0};
+      m.base_color_texture = {texture_slot(pbr.baseColorTexture, true, what, json_path + ".pbrMetallicRoughness.baseColorTexture"), 0};
       m.metallic = float(pbr.metallicFactor);
       m.roughness = float(pbr.roughnessFactor);
-      m.metallic_roughness_texture = {texture_slot(pbr.metallicRoughnessTexture, false, what), 0};
-      m.normal_texture = {texture_slot_index(gm.normalTexture.index, gm.normalTexture.texCoord, false, what), 0};
+      m.metallic_roughness_texture = {
+          texture_slot(pbr.metallicRoughnessTexture, false, what, json_path + ".pbrMetallicRoughness.metallicRoughnessTexture"), 0};
+      m.normal_texture = {
+          texture_slot_index(gm.normalTexture.index, gm.normalTexture.texCoord, false, what, json_path + ".normalTexture"), 0};
+      // Occlusion is not rendered (a path tracer computes it), but its index must still be one of the file's.
+      present_index(gm.occlusionTexture.index, model_.textures.size(), json_path + ".occlusionTexture.index", "textures");
       m.normal_scale = float(gm.normalTexture.scale);
       if (gm.emissiveFactor.size() == 3)
         m.emissive = Vec3(float(gm.emissiveFactor[0]), float(gm.emissiveFactor[1]), float(gm.emissiveFactor[2]));
-      m.emissive_texture = {texture_slot(gm.emissiveTexture, true, what), 0};
+      m.emissive_texture = {texture_slot(gm.emissiveTexture, true, what, json_path + ".emissiveTexture"), 0};
+      if (gm.alphaMode != "OPAQUE" && gm.alphaMode != "MASK" && gm.alphaMode != "BLEND")
+        fail(json_path + ".alphaMode = '" + gm.alphaMode + "' is not OPAQUE, MASK or BLEND");
       m.alpha_mode = gm.alphaMode == "MASK" ? AlphaMode::mask : gm.alphaMode == "BLEND" ? AlphaMode::blend : AlphaMode::opaque;
       m.alpha_cutoff = float(gm.alphaCutoff);
       m.double_sided = gm.doubleSided;
@@ -260,16 +295,16 @@ class Loader {
     return t * r * s;
   }
 
-  void visit(int node_index, const Mat4& parent, int depth) {
+  void visit(int node_index, const Mat4& parent, int depth, const std::string& json_path) {
     if (node_index < 0 || node_index >= int(model_.nodes.size()))
-      fail("node " + std::to_string(node_index) + " does not exist");
+      fail(json_path + " = " + std::to_string(node_index) + " is not one of the file's " + std::to_string(model_.nodes.size()) +
+           " nodes");
     if (depth > 256) fail("node hierarchy deeper than 256 levels (a cycle?) at node " + std::to_string(node_index));
     if (!on_path_.insert(node_index).second) fail("node " + std::to_string(node_index) + " is its own ancestor (cycle)");
     const auto& node = model_.nodes[node_index];
+    const std::string node_path = "nodes[" + std::to_string(node_index) + "]";
     Mat4 world = parent * node_matrix(node);
-    if (node.mesh >= 0) {
-      if (node.mesh >= int(model_.meshes.size()))
-        fail("node " + std::to_string(node_index) + " names mesh " + std::to_string(node.mesh) + " which does not exist");
+    if (present_index(node.mesh, model_.meshes.size(), node_path + ".mesh", "meshes")) {
       int proto = prototype(node.mesh);
       if (proto >= 0) {
         Instance inst;
@@ -279,14 +314,17 @@ class Loader {
         scene_.instances.push_back(inst);
       }
     }
-    if (node.camera >= 0) add_camera(node, node.camera, world);
-    for (int child : node.children) visit(child, world, depth + 1);
+    if (present_index(node.camera, model_.cameras.size(), node_path + ".camera", "cameras"))
+      add_camera(node, node.camera, world);
+    for (size_t c = 0; c < node.children.size(); ++c)
+      visit(node.children[c], world, depth + 1, node_path + ".children[" + std::to_string(c) + "]");
     on_path_.erase(node_index);
   }
 
   void add_camera(const tinygltf::Node& node, int camera_index, const Mat4& world) {
-    if (camera_index >= int(model_.cameras.size())) fail("camera " + std::to_string(camera_index) + " does not exist");
     const auto& gc = model_.cameras[camera_index];
+    if (gc.type != "perspective" && gc.type != "orthographic")
+      fail("cameras[" + std::to_string(camera_index) + "].type = '" + gc.type + "' is not perspective or orthographic");
     if (gc.type != "perspective") {
       log_warn("skipped a non-perspective camera", {{"file", path_}, {"camera", gc.name}});
       return;
@@ -311,6 +349,13 @@ class Loader {
     for (size_t p = 0; p < gm.primitives.size(); ++p) {
       const auto& gp = gm.primitives[p];
       std::string what = "mesh " + std::to_string(mesh_index) + " '" + gm.name + "' primitive " + std::to_string(p);
+      const std::string prim_path = "meshes[" + std::to_string(mesh_index) + "].primitives[" + std::to_string(p) + "]";
+      if (gp.mode < -1 || gp.mode > TINYGLTF_MODE_TRIANGLE_FAN)
+        fail(prim_path + ".mode = " + std::to_string(gp.mode) + " is not a glTF primitive mode (0 to 6)");
+      present_index(gp.material, model_.materials.size(), prim_path + ".material", "materials");
+      present_index(gp.indices, model_.accessors.size(), prim_path + ".indices", "accessors");
+      for (const auto& [name, index] : gp.attributes)
+        present_index(index, model_.accessors.size(), prim_path + ".attributes." + name, "accessors");
       int mode = gp.mode < 0 ? TINYGLTF_MODE_TRIANGLES : gp.mode;
       if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN) {
         ++skipped_;
@@ -351,12 +396,7 @@ class Loader {
                std::to_string(nv));
       prim.indices = to_triangle_list(idx, mode);
       if (prim.indices.empty()) continue;
-      // -1 is tinygltf's "absent"; any other negative index is out of the schema's range (>= 0).
-      if (gp.material >= int(model_.materials.size()) || gp.material < -1)
-        fail(what + ": meshes[" + std::to_string(mesh_index) + "].primitives[" + std::to_string(p) +
-             "].material = " + std::to_string(gp.material) + " is not one of the file's " +
-             std::to_string(model_.materials.size()) + " materials");
-      prim.material = gp.material;
+      prim.material = gp.material;  // checked above: -1 (absent: the default material) or one of the file's
       if (scene_.material(prim.material).normal_texture.texture >= 0 && !prim.uvs.empty()) compute_tangents(prim);
       proto.primitives.push_back(std::move(prim));
     }
@@ -425,7 +465,7 @@ std::vector<std::string> referenced_files(const std::string& path, const tinyglt
   fs::path dir = fs::path(path).parent_path();
   auto add = [&](const std::string& uri) {
     if (uri.empty() || uri.rfind("data:", 0) == 0) return;
-    fs::path p = dir / uri;
+    fs::path p = dir / decode_uri_path(uri, path + ": uri");
     if (fs::exists(p)) files.push_back(p.string());
   };
   for (const auto& b : model.buffers) add(b.uri);
@@ -469,14 +509,50 @@ bool decode_image_naming_it(tinygltf::Image* image, const int index, std::string
 
 }  // namespace
 
-// Checks the URIs of buffers and images before tinygltf opens anything.
-void check_uris(const std::string& path, const std::string& json_text, const SceneLoadOptions& options) {
+// RFC 3986 percent-decoding of a URI path: "%20" is a space, "+" stays a plus (glTF URIs are URIs, not
+// form fields). Malformed escapes are refused, naming the field.
+std::string decode_uri_path(const std::string& uri, const std::string& what) {
+  auto hex = [](char c) {
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+  };
+  std::string out;
+  for (size_t i = 0; i < uri.size(); ++i) {
+    if (uri[i] != '%') {
+      out += uri[i];
+      continue;
+    }
+    const int hi = i + 2 < uri.size() ? hex(uri[i + 1]) : -1, lo = i + 2 < uri.size() ? hex(uri[i + 2]) : -1;
+    if (hi < 0 || lo < 0)
+      throw std::runtime_error(what + " '" + uri + "': malformed percent-encoding at character " + std::to_string(i));
+    out += char(hi * 16 + lo);
+    i += 2;
+  }
+  return out;
+}
+
+namespace {
+
+// tinygltf 2.7 decodes URIs as form fields ('+' becomes a space, always, with no way to turn it off): a
+// decoded path is handed to it with '%' and '+' escaped, so that its decoding gives the path back.
+std::string escape_for_tinygltf(const std::string& decoded) {
+  std::string out;
+  for (char c : decoded) out += c == '%' ? std::string("%25") : c == '+' ? std::string("%2B") : std::string(1, c);
+  return out;
+}
+
+}  // namespace
+
+// Checks the URIs of buffers and images before tinygltf opens anything (confinement is checked on the
+// decoded path, so "%2e%2e" is ".." too) and returns the JSON with each URI rewritten for tinygltf, or ""
+// when nothing needs rewriting.
+std::string prepare_json(const std::string& path, const std::string& json_text, const SceneLoadOptions& options) {
   nlohmann::json j = nlohmann::json::parse(json_text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return;  // tinygltf reports the syntax error
+  if (j.is_discarded() || !j.is_object()) return "";  // tinygltf reports the syntax error
+  bool rewritten = false;
   for (const char* key : {"buffers", "images"}) {
     if (!j.contains(key) || !j[key].is_array()) continue;
     for (size_t i = 0; i < j[key].size(); ++i) {
-      const auto& e = j[key][i];
+      auto& e = j[key][i];
       if (!e.is_object() || !e.contains("uri") || !e["uri"].is_string()) continue;
       std::string uri = e["uri"].get<std::string>();
       std::string what = std::string(key) + "[" + std::to_string(i) + "].uri";
@@ -486,19 +562,96 @@ void check_uris(const std::string& path, const std::string& json_text, const Sce
                                    std::to_string(options.max_data_uri_bytes) + " bytes");
         continue;
       }
-      if (!options.confine_to_folder) continue;
-      bool bad = uri.empty() || uri[0] == '/' || uri.find(':') != std::string::npos || uri.find('\\') != std::string::npos;
-      for (size_t s = 0; !bad && s <= uri.size();) {
-        size_t e2 = uri.find('/', s);
-        if (e2 == std::string::npos) e2 = uri.size();
-        std::string part = uri.substr(s, e2 - s);
-        if (part == ".." || part.find("%2e%2e") != std::string::npos || part.find("%2E%2E") != std::string::npos) bad = true;
-        s = e2 + 1;
+      const std::string decoded = decode_uri_path(uri, path + ": " + what);
+      if (decoded.find('\0') != std::string::npos)
+        throw std::runtime_error(path + ": " + what + " '" + uri + "' decodes to a path with a NUL byte (refused)");
+      if (options.confine_to_folder) {
+        bool bad = decoded.empty() || decoded[0] == '/' || decoded.find(':') != std::string::npos ||
+                   decoded.find('\\') != std::string::npos;
+        for (size_t s = 0; !bad && s <= decoded.size();) {
+          size_t e2 = decoded.find('/', s);
+          if (e2 == std::string::npos) e2 = decoded.size();
+          if (decoded.compare(s, e2 - s, "..") == 0) bad = true;
+          s = e2 + 1;
+        }
+        if (bad) throw std::runtime_error(path + ": " + what + " '" + uri + "' refers outside the scene's bundle (refused)");
       }
-      if (bad) throw std::runtime_error(path + ": " + what + " '" + uri + "' refers outside the scene's bundle (refused)");
+      const std::string for_tinygltf = escape_for_tinygltf(decoded);
+      if (for_tinygltf != uri) {
+        e["uri"] = for_tinygltf;
+        rewritten = true;
+      }
     }
   }
+  return rewritten ? j.dump() : "";
 }
+
+namespace {
+
+// What a renderer that leaves an extension out loses, in a few words (the default: "the extension").
+std::string ignored_feature(const std::string& ext) {
+  static const std::map<std::string, std::string> kFeatures = {
+      {"KHR_texture_transform", "texture transforms"},   {"KHR_lights_punctual", "lamps"},
+      {"KHR_materials_clearcoat", "clearcoat"},          {"KHR_materials_sheen", "sheen"},
+      {"KHR_materials_volume", "volume absorption"},     {"KHR_materials_iridescence", "iridescence"},
+      {"KHR_materials_anisotropy", "anisotropy"},        {"KHR_materials_unlit", "unlit shading"},
+      {"KHR_materials_variants", "material variants (the default materials render)"},
+      {"KHR_materials_dispersion", "dispersion"},        {"KHR_materials_diffuse_transmission", "diffuse transmission"},
+      {"KHR_materials_pbrSpecularGlossiness", "specular-glossiness materials"},
+      {"KHR_xmp_json_ld", "XMP metadata"},               {"KHR_animation_pointer", "animations"},
+  };
+  auto it = kFeatures.find(ext);
+  return it != kFeatures.end() ? it->second : "the extension";
+}
+
+// Every extension the file uses (listed in extensionsUsed or found on any object) that the loader does
+// not model, with the number of objects of each top-level kind that carry it:
+// "KHR_materials_sheen: sheen ignored on 3 materials".
+std::vector<std::string> ignored_extensions(const std::string& json_text) {
+  nlohmann::json j = nlohmann::json::parse(json_text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return {};
+  std::map<std::string, std::map<std::string, std::set<size_t>>> users;  // extension -> kind -> indices
+  std::set<std::string> used;
+  if (j.contains("extensionsUsed") && j["extensionsUsed"].is_array())
+    for (const auto& e : j["extensionsUsed"])
+      if (e.is_string()) used.insert(e.get<std::string>());
+  std::function<void(const nlohmann::json&, const std::string&, size_t)> walk = [&](const nlohmann::json& v,
+                                                                                    const std::string& kind, size_t index) {
+    if (v.is_object()) {
+      for (auto it = v.begin(); it != v.end(); ++it) {
+        if (it.key() == "extensions" && it.value().is_object())
+          for (auto e = it.value().begin(); e != it.value().end(); ++e) {
+            used.insert(e.key());
+            users[e.key()][kind].insert(index);
+          }
+        walk(it.value(), kind, index);
+      }
+    } else if (v.is_array()) {
+      for (const auto& x : v) walk(x, kind, index);
+    }
+  };
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (it.key() == "extensions" && it.value().is_object()) {
+      for (auto e = it.value().begin(); e != it.value().end(); ++e) used.insert(e.key());
+    } else if (it.value().is_array()) {
+      for (size_t i = 0; i < it.value().size(); ++i) walk(it.value()[i], it.key(), i);
+    }
+  }
+  std::vector<std::string> out;
+  for (const std::string& ext : used) {
+    if (kSupportedExtensions.count(ext)) continue;
+    std::string on;
+    for (const auto& [kind, indices] : users[ext]) {
+      std::string noun = kind;
+      if (indices.size() == 1 && noun.size() > 1 && noun.back() == 's') noun.pop_back();  // "1 material"
+      on += (on.empty() ? "" : ", ") + std::to_string(indices.size()) + " " + noun;
+    }
+    out.push_back(ext + ": " + ignored_feature(ext) + " ignored" + (on.empty() ? "" : " on " + on));
+  }
+  return out;
+}
+
+}  // namespace
 
 std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats, const SceneLoadOptions& options) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": scene file not found");
@@ -507,29 +660,47 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   for (auto& c : ext) c = char(std::tolower(c));
   if (ext != ".gltf" && ext != ".glb") throw std::runtime_error(path + ": not a .gltf or .glb file");
 
+  // The JSON part (all of a .gltf, the first chunk of a .glb) is checked before tinygltf reads files, and
+  // handed to it with its URIs rewritten (see prepare_json).
+  std::string bytes;
   {
-    // The JSON part (all of a .gltf, the first chunk of a .glb) is checked before tinygltf reads files.
     std::ifstream in(path, std::ios::binary);
-    std::string head((std::istreambuf_iterator<char>(in)), {});
-    if (ext == ".glb") {
-      if (head.size() >= 20 && head.compare(0, 4, "glTF") == 0) {
-        uint32_t len;
-        std::memcpy(&len, head.data() + 12, 4);
-        head = head.size() >= 20 + size_t(len) ? head.substr(20, len) : std::string();
-      } else {
-        head.clear();
-      }
+    bytes.assign((std::istreambuf_iterator<char>(in)), {});
+  }
+  const bool glb_framed = ext == ".glb" && bytes.size() >= 20 && bytes.compare(0, 4, "glTF") == 0;
+  uint32_t json_length = 0;
+  if (glb_framed) std::memcpy(&json_length, bytes.data() + 12, 4);
+  const bool json_complete = glb_framed && bytes.size() >= 20 + size_t(json_length);
+  std::string json = ext == ".gltf" ? bytes : json_complete ? bytes.substr(20, json_length) : std::string();
+  const std::string rewritten = prepare_json(path, json, options);
+  if (!rewritten.empty()) {
+    if (ext == ".gltf") {
+      bytes = rewritten;
+    } else {
+      // The same container with the new JSON chunk (padded with spaces to 4 bytes, as the spec asks).
+      std::string chunk = rewritten;
+      while (chunk.size() % 4) chunk += ' ';
+      std::string rest = bytes.substr(20 + size_t(json_length));
+      std::string out = bytes.substr(0, 12);
+      const uint32_t total = uint32_t(12 + 8 + chunk.size() + rest.size()), length = uint32_t(chunk.size());
+      std::memcpy(&out[8], &total, 4);
+      out.append(reinterpret_cast<const char*>(&length), 4);
+      out.append(bytes, 16, 4);  // the chunk type (JSON)
+      out += chunk;
+      out += rest;
+      bytes = std::move(out);
     }
-    check_uris(path, head, options);
   }
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(decode_image_naming_it, nullptr);
   tinygltf::Model model;
   std::string err, warn;
   bool ok = false;
+  const std::string base_dir = fs::path(path).parent_path().string();
   try {
-    ok = ext == ".glb" ? loader.LoadBinaryFromFile(&model, &err, &warn, path)
-                       : loader.LoadASCIIFromFile(&model, &err, &warn, path);
+    ok = ext == ".glb" ? loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
+                                                     unsigned(bytes.size()), base_dir)
+                       : loader.LoadASCIIFromString(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir);
   } catch (const std::exception& e) {
     // tinygltf itself throws on some malformed files (found by fuzzing: a .glb whose JSON leaves
     // `buffers` empty reaches a vector::at), so its exceptions become this file's error too.
@@ -547,6 +718,12 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
 
   auto scene = std::make_unique<Scene>();
   scene->source_path = path;
+  scene->ignored = ignored_extensions(json);
+  if (!scene->ignored.empty()) {
+    std::string list;
+    for (const std::string& i : scene->ignored) list += (list.empty() ? "" : "; ") + i;
+    log_warn("glTF extensions the render leaves out", {{"file", path}, {"ignored", list}});
+  }
   Loader l(path, model, *scene);
   l.load();
   scene->commit();

@@ -22,6 +22,10 @@ struct SceneLoadOptions {
   size_t max_data_uri_bytes = size_t(64) << 20;
 };
 
+// RFC 3986 percent-decoding of a URI path ("%20" is a space, "+" stays a plus); a malformed escape
+// throws std::runtime_error starting with `what`.
+std::string decode_uri_path(const std::string& uri, const std::string& what);
+
 std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats = nullptr,
                                        const SceneLoadOptions& options = {});
 

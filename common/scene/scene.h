@@ -101,6 +101,9 @@ class Scene {
   float ray_offset_near_zero = 1.0f / 65536.0f;
   std::string source_path;
   std::string digest;  // SHA-256 of the scene file and every file it references, in order
+  // What the file uses that the render leaves out, one entry per glTF extension
+  // ("KHR_materials_sheen: sheen ignored on 3 materials"); written to the EXR as envgrid:ignored.
+  std::vector<std::string> ignored;
   size_t triangle_count = 0;
 
  private:

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 
 #include "common/scene/demo_scene.h"
@@ -133,5 +134,130 @@ TEST(GltfLoader, NodeCycleIsAnError) {
     FAIL() << "a node cycle was accepted";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("cycle"), std::string::npos) << e.what();
+  }
+}
+
+namespace {
+// `json` in a .glb container with no BIN chunk (its buffers are external files).
+void write_glb(const std::string& p, const json& j) {
+  std::string chunk = j.dump();
+  while (chunk.size() % 4) chunk += ' ';
+  auto u32 = [](uint32_t v) { return std::string(reinterpret_cast<const char*>(&v), 4); };
+  std::ofstream f(p, std::ios::binary);
+  f << "glTF" << u32(2) << u32(uint32_t(12 + 8 + chunk.size())) << u32(uint32_t(chunk.size())) << "JSON" << chunk;
+}
+std::string load_error(const std::string& p, const SceneLoadOptions& opts = {}) {
+  try {
+    load_gltf_scene(p, nullptr, opts);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+// A 1x1 PNG, for scenes that need a texture to exist.
+const char* kPixelPng =
+    "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==";
+}  // namespace
+
+// glTF URIs are RFC 3986 URIs: "%20" is a space and "+" is a plus (tinygltf alone decodes them as form
+// fields, so "view+X.bin" was opened as "view X.bin"), in .gltf and .glb alike, confined or not.
+TEST(GltfLoader, UrisArePercentDecodedAndKeepAPlus) {
+  const std::string p = quad_scene("uri_plus");
+  const auto dir = std::filesystem::path(p).parent_path();
+  json j = read_json(p);
+  const std::string original = j["buffers"][0]["uri"].get<std::string>();
+  std::filesystem::copy_file(dir / original, dir / "view+X.bin");
+  std::filesystem::copy_file(dir / original, dir / "a b+c%.bin");
+  std::filesystem::remove(dir / original);
+  SceneLoadOptions confined;
+  confined.confine_to_folder = true;
+  for (const std::string uri : {"view+X.bin", "a%20b+c%25.bin"}) {
+    j["buffers"][0]["uri"] = uri;
+    write_json(p, j);
+    const std::string glb = (dir / "quad.glb").string();
+    write_glb(glb, j);
+    for (const std::string& file : {p, glb})
+      for (const auto& opts : {SceneLoadOptions{}, confined}) {
+        std::unique_ptr<Scene> scene;
+        ASSERT_NO_THROW(scene = load_gltf_scene(file, nullptr, opts)) << file << " with uri " << uri;
+        EXPECT_EQ(scene->meshes.size(), 1u);
+      }
+  }
+  // A "+" read as a space would have found this file instead: it must not be what loads.
+  j["buffers"][0]["uri"] = "view+Y.bin";
+  std::filesystem::copy_file(dir / "view+X.bin", dir / "view Y.bin");
+  write_json(p, j);
+  EXPECT_NE(load_error(p).find("view+Y.bin"), std::string::npos) << load_error(p);
+}
+
+TEST(GltfLoader, MalformedOrEscapingPercentEncodingIsRefused) {
+  const std::string p = quad_scene("uri_bad_percent");
+  json j = read_json(p);
+  j["buffers"][0]["uri"] = "a%zz.bin";
+  write_json(p, j);
+  std::string e = load_error(p);
+  EXPECT_NE(e.find("buffers[0].uri 'a%zz.bin': malformed percent-encoding"), std::string::npos) << e;
+  j["buffers"][0]["uri"] = "a%2";
+  write_json(p, j);
+  EXPECT_NE(load_error(p).find("malformed percent-encoding"), std::string::npos) << load_error(p);
+  // ".." spelled with escapes is ".." once decoded, and a confined load refuses it.
+  SceneLoadOptions confined;
+  confined.confine_to_folder = true;
+  for (const char* uri : {"%2E%2E/%2e%2e/etc/passwd", "sub%2F..%2F..%2Fx.bin", "%2Fetc%2Fpasswd"}) {
+    j["buffers"][0]["uri"] = uri;
+    write_json(p, j);
+    e = load_error(p, confined);
+    EXPECT_NE(e.find("outside the scene's bundle"), std::string::npos) << uri << ": " << e;
+  }
+}
+
+// Every index the loader follows, and every enum it reads, is checked against the schema: out of
+// range (negative included) is an error naming the path in the file, never silently "absent".
+TEST(GltfLoader, EveryIndexAndEnumOutOfRangeNamesItsPath) {
+  const std::string p = quad_scene("bad_indices");
+  json base = read_json(p);
+  base["images"] = {{{"uri", kPixelPng}}};
+  base["samplers"] = {json::object()};
+  base["textures"] = {{{"source", 0}, {"sampler", 0}}};
+  base["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", 0}};
+  base["cameras"] = {{{"type", "perspective"}, {"perspective", {{"yfov", 0.8}, {"znear", 0.01}}}}};
+  base["nodes"].push_back({{"camera", 0}, {"translation", {0, 0, 5}}});
+  base["scenes"][0]["nodes"].push_back(int(base["nodes"].size()) - 1);
+  write_json(p, base);
+  ASSERT_NO_THROW(load_gltf_scene(p)) << "the valid base scene must load";
+  struct Case {
+    std::function<void(json&)> edit;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {[](json& j) { j["meshes"][0]["primitives"][0]["material"] = -5; }, "meshes[0].primitives[0].material = -5 is not one of the file's 1 materials"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["indices"] = -3; }, "meshes[0].primitives[0].indices = -3 is not one of"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["mode"] = 9; }, "meshes[0].primitives[0].mode = 9 is not a glTF primitive mode"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 77; }, "meshes[0].primitives[0].attributes.TEXCOORD_0 = 77 is not one of"},
+      {[](json& j) { j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["index"] = -2; }, "materials[0].pbrMetallicRoughness.baseColorTexture.index = -2 is not one of the file's 1 textures"},
+      {[](json& j) { j["materials"][0]["normalTexture"] = {{"index", 4}}; }, "materials[0].normalTexture.index = 4 is not one of"},
+      {[](json& j) { j["materials"][0]["occlusionTexture"] = {{"index", -7}}; }, "materials[0].occlusionTexture.index = -7"},
+      {[](json& j) { j["materials"][0]["emissiveTexture"] = {{"index", 0}, {"texCoord", -1}}; }, "materials[0].emissiveTexture.texCoord = -1 is negative"},
+      {[](json& j) { j["materials"][0]["alphaMode"] = "opaque"; }, "materials[0].alphaMode = 'opaque' is not OPAQUE, MASK or BLEND"},
+      {[](json& j) { j["textures"][0]["sampler"] = 3; }, "textures[0].sampler = 3 is not one of the file's 1 samplers"},
+      {[](json& j) { j["textures"][0]["source"] = -4; }, "textures[0].source = -4 is not one of the file's 1 images"},
+      {[](json& j) { j["samplers"][0]["wrapS"] = 1234; }, "samplers[0].wrapS = 1234 is not 33071, 33648 or 10497"},
+      {[](json& j) { j["samplers"][0]["magFilter"] = 9987; }, "samplers[0].magFilter = 9987 is not a glTF filter"},
+      {[](json& j) { j["nodes"][0]["mesh"] = -2; }, "nodes[0].mesh = -2 is not one of the file's 1 meshes"},
+      {[](json& j) { j["nodes"][0]["camera"] = 5; }, "nodes[0].camera = 5 is not one of the file's 1 cameras"},
+      {[](json& j) { j["nodes"][0]["children"] = {40}; }, "nodes[0].children[0] = 40 is not one of the file's"},
+      {[](json& j) { j["scenes"][0]["nodes"][0] = -9; }, "scenes[0].nodes[0] = -9 is not one of the file's"},
+      {[](json& j) { j["scene"] = -6; }, "scene = -6 is not one of the file's 1 scenes"},
+      {[](json& j) { j["cameras"][0]["type"] = "fisheye"; }, "Invalid camera type: \"fisheye\""},
+      {[](json& j) { j["accessors"][0]["componentType"] = 5124; }, "accessors[0].componentType = 5124 is not a glTF component type"},
+      {[](json& j) { j["bufferViews"][0]["buffer"] = 8; }, "bufferViews[0].buffer = 8 is not one of the file's 1 buffers"},
+  };
+  for (const Case& c : cases) {
+    json j = base;
+    c.edit(j);
+    write_json(p, j);
+    const std::string e = load_error(p);
+    EXPECT_NE(e.find(c.expected), std::string::npos) << "expected '" << c.expected << "', got '" << e << "'";
+    EXPECT_NE(e.find("quad.gltf"), std::string::npos) << e;
   }
 }
