@@ -96,6 +96,12 @@ int main(int argc, char** argv) {
   app.add_option("--reference-b", reference_b_path, "Second, independent half of the reference (its noise is then subtracted)");
   app.add_option("--ref-spp", ref_spp, "Samples per pixel of the rendered reference")->capture_default_str();
   app.add_option("--spp-list", spp_list, "Sample counts to measure, comma-separated")->capture_default_str();
+  int seeds = 1;
+  app.add_option("--seeds", seeds,
+                 "Seeds per measurement: relMSE and time are their means (the median is printed too); open scenes "
+                 "with glossy highlights of a sun need many, one seed's error is decided by a few fireflies")
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
   app.add_option("--width", width)->capture_default_str();
   app.add_option("--height", height)->capture_default_str();
   app.add_option("--max-depth", max_depth)->capture_default_str();
@@ -281,17 +287,33 @@ int main(int argc, char** argv) {
       for (Config& c : configs) {
         set_up(c);
         job.spp = spp;
-        job.seed = 7;
-        FrameStats st;
-        Image img = render_frame(job, 32, threads, &st);
-        Point pt{c.name, st.seconds + c.prepass_seconds, rel_mse(img, reference), c.prepass_seconds, spp,
-                 rel_mse(img, reference, exposure)};
-        pt.mean_ratio = mean_ratio(img);
-        pt.rays_per_sample = double(st.rays) / double(std::max<uint64_t>(1, st.samples));
+        // Seeds 7, 8, ...: the mean over seeds estimates the MSE; the median shows how much of it a few
+        // fireflies make.
+        double seconds = 0, mse = 0, mse_exposed = 0, mean = 0, rays_per_sample = 0;
+        std::vector<double> per_seed;
+        Image img;
+        for (int k = seeds - 1; k >= 0; --k) {  // seed 7 last: its image is the one kept
+          job.seed = 7 + uint64_t(k);
+          FrameStats st;
+          img = render_frame(job, 32, threads, &st);
+          per_seed.push_back(rel_mse(img, reference));
+          seconds += st.seconds / seeds;
+          mse += per_seed.back() / seeds;
+          mse_exposed += rel_mse(img, reference, exposure) / seeds;
+          mean += mean_ratio(img) / seeds;
+          rays_per_sample += double(st.rays) / double(std::max<uint64_t>(1, st.samples)) / seeds;
+        }
+        std::sort(per_seed.begin(), per_seed.end());
+        const double median = per_seed[per_seed.size() / 2];
+        Point pt{c.name, seconds + c.prepass_seconds, mse, c.prepass_seconds, spp, mse_exposed};
+        pt.mean_ratio = mean;
+        pt.rays_per_sample = rays_per_sample;
         c.points.push_back(pt);
-        std::printf("%-20s spp %4d  %8.3f s (+%.3f s prepass)  relMSE %.4g  exposed %.4g  mean/ref %.4f  rays/sample %.3f\n",
-                    c.name.c_str(), spp, st.seconds, c.prepass_seconds, pt.rel_mse, pt.rel_mse_exposed, pt.mean_ratio,
+        std::printf("%-20s spp %4d  %8.3f s (+%.3f s prepass)  relMSE %.4g  exposed %.4g  mean/ref %.4f  rays/sample %.3f",
+                    c.name.c_str(), spp, seconds, c.prepass_seconds, pt.rel_mse, pt.rel_mse_exposed, pt.mean_ratio,
                     pt.rays_per_sample);
+        if (seeds > 1) std::printf("  (mean of %d seeds; median %.4g)", seeds, median);
+        std::printf("\n");
         if (spp == spps.back()) write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
         std::fflush(stdout);
       }
