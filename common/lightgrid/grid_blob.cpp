@@ -85,7 +85,7 @@ std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProven
   put_field<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
   put_field<uint32_t>(b, kOffGridY, uint32_t(grid.grid().y));
   put_field<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
-  const std::vector<uint32_t> cdf = grid.cdf();
+  const std::vector<uint32_t>& cdf = grid.cdf();
   std::memcpy(b.data() + kGridBlobHeaderBytes, cdf.data(), cells * tiles * 4);
   std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4, grid.modes().data(), cells);
   if (!section.empty()) std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4 + cells, section.data(), section.size());

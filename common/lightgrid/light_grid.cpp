@@ -14,36 +14,32 @@ LightGrid::LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::v
       modes_.size() != size_t(grid.cells()))
     throw std::invalid_argument("light grid: arrays do not match the grid and tile counts");
   const size_t T = size_t(tiles);
-  entries_.resize(cdf.size());
   totals_.resize(size_t(grid.cells()));
-  std::vector<uint32_t> counts(T);
+  entry_row_.assign(size_t(grid.cells()), kNoEntries);
+  size_t learned = 0;
   for (int c = 0; c < grid.cells(); ++c) {
     if (modes_[size_t(c)] > uint8_t(CellMode::classic_chosen))
       throw std::invalid_argument("light grid: cell " + std::to_string(c) + " has an unknown mode " +
                                   std::to_string(modes_[size_t(c)]));
     const uint32_t* cell_cdf = &cdf[size_t(c) * T];
-    for (size_t t = 0; t < T; ++t) {
-      if (t > 0 && cell_cdf[t] < cell_cdf[t - 1])
+    for (size_t t = 1; t < T; ++t)
+      if (cell_cdf[t] < cell_cdf[t - 1])
         throw std::invalid_argument("light grid: cell " + std::to_string(c) + " has a decreasing CDF");
-      counts[t] = t == 0 ? cell_cdf[0] : cell_cdf[t] - cell_cdf[t - 1];
-    }
     totals_[size_t(c)] = cell_cdf[T - 1];
-    // Only learned cells are drawn from (the others call the classic sampler): they get alias buckets;
-    // the rest keep their counts alone (tile_count, the blob). An empty cell is refused by its total.
-    AliasBucket* e = &entries_[size_t(c) * T];
-    if (modes_[size_t(c)] == uint8_t(CellMode::learned)) build_alias_buckets(counts.data(), T, e);
-    else
-      for (size_t t = 0; t < T; ++t) e[t] = {0, 0, counts[t], 0};
+    if (modes_[size_t(c)] == uint8_t(CellMode::learned)) entry_row_[size_t(c)] = uint32_t(learned++);
   }
-}
-
-std::vector<uint32_t> LightGrid::cdf() const {
-  std::vector<uint32_t> out(entries_.size());
-  for (size_t c = 0; c < size_t(grid_.cells()); ++c) {
-    uint32_t running = 0;
-    for (size_t t = 0; t < size_t(tiles_); ++t) out[c * tiles_ + t] = running += entries_[c * tiles_ + t].own_count;
+  // Only learned cells are drawn from (the others call the classic sampler): only they get alias
+  // buckets, so an open scene's grid (a few dozen learned cells) does not allocate 40 MB of them. An
+  // empty cell is refused by its total.
+  entries_.resize(learned * T);
+  std::vector<uint32_t> counts(T);
+  for (int c = 0; c < grid.cells(); ++c) {
+    if (entry_row_[size_t(c)] == kNoEntries) continue;
+    const uint32_t* cell_cdf = &cdf[size_t(c) * T];
+    for (size_t t = 0; t < T; ++t) counts[t] = t == 0 ? cell_cdf[0] : cell_cdf[t] - cell_cdf[t - 1];
+    build_alias_buckets(counts.data(), T, &entries_[size_t(entry_row_[size_t(c)]) * T]);
   }
-  return out;
+  cdf_ = std::move(cdf);
 }
 
 LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<double>& weights,

@@ -79,23 +79,27 @@ class LightGrid {
 
   GridSize grid() const { return grid_; }
   int tiles() const { return tiles_; }
-  std::vector<uint32_t> cdf() const;  // the cumulative counts the grid was built from (the blob's layout)
+  const std::vector<uint32_t>& cdf() const { return cdf_; }  // the cumulative counts it was built from (the blob's layout)
   const std::vector<uint8_t>& modes() const { return modes_; }
   CellMode mode(int cell) const { return CellMode(modes_[size_t(cell)]); }
   bool samples_classic(int cell) const { return modes_[size_t(cell)] != uint8_t(CellMode::learned); }
   size_t memory_bytes() const {
     return modes_.size() + entries_.size() * sizeof(AliasBucket) +
-           totals_.size() * sizeof(uint32_t);
+           (cdf_.size() + totals_.size() + entry_row_.size()) * sizeof(uint32_t);
   }
 
   uint32_t cell_total(int cell) const { return totals_[size_t(cell)]; }
-  uint32_t tile_count(int cell, int tile) const { return entries_[size_t(cell) * tiles_ + tile].own_count; }
+  uint32_t tile_count(int cell, int tile) const {
+    const size_t i = size_t(cell) * tiles_ + tile;
+    return tile == 0 ? cdf_[i] : cdf_[i] - cdf_[i - 1];
+  }
   // A tile with probability tile_count / cell_total, and that count, in one bucket read (an integer
   // alias table per cell); false when the cell is empty (no energy anywhere).
+  // (Learned cells only: the others have no buckets.)
   bool sample_tile(int cell, uint64_t random_bits, int& tile, uint32_t& count) const {
     const uint32_t total = totals_[size_t(cell)];
-    if (total == 0) return false;
-    const AliasDraw d = draw_alias(&entries_[size_t(cell) * tiles_], uint32_t(tiles_), total, random_bits);
+    if (total == 0 || entry_row_[size_t(cell)] == kNoEntries) return false;
+    const AliasDraw d = draw_alias(learned_buckets(cell), uint32_t(tiles_), total, random_bits);
     tile = int(d.index);
     count = d.count;
     return true;
@@ -104,7 +108,7 @@ class LightGrid {
   // A cache hint for sample_tile(cell, random_bits, ...): starts loading the bucket it will read.
   void prefetch_tile_draw(int cell, uint64_t random_bits) const {
     if (modes_[size_t(cell)] != uint8_t(CellMode::learned)) return;
-    __builtin_prefetch(&entries_[size_t(cell) * tiles_ + alias_bucket_of(uint32_t(tiles_), random_bits)]);
+    __builtin_prefetch(learned_buckets(cell) + alias_bucket_of(uint32_t(tiles_), random_bits));
   }
 
   // Per-cell weights -> quantised CDFs (cells that learned nothing get the fallback weights and mode
@@ -117,8 +121,12 @@ class LightGrid {
   GridSize grid_;
   int tiles_;
   std::vector<uint8_t> modes_;
-  std::vector<AliasBucket> entries_;  // per cell, one bucket per tile: a draw reads one cache line
-  std::vector<uint32_t> totals_;
+  static constexpr uint32_t kNoEntries = 0xffffffffu;
+  const AliasBucket* learned_buckets(int cell) const { return &entries_[size_t(entry_row_[size_t(cell)]) * tiles_]; }
+  std::vector<uint32_t> cdf_;         // cells x tiles cumulative counts, every cell (the blob's layout)
+  std::vector<uint32_t> totals_;      // per cell: its total count
+  std::vector<uint32_t> entry_row_;   // per cell: its row of buckets in entries_, kNoEntries if not learned
+  std::vector<AliasBucket> entries_;  // per learned cell, one bucket per tile: a draw reads one of them
 };
 
 // The render-phase sampler: the integrator's light interface, like ClassicEnvSampler's. Cells marked
