@@ -21,7 +21,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const std::set<std::string> kSupportedExtensions = {"KHR_materials_emissive_strength", "KHR_materials_transmission",
+const std::set<std::string> kSupportedExtensions = {"KHR_texture_transform", "KHR_materials_emissive_strength",
+                                                    "KHR_materials_transmission",
                                                     "KHR_materials_ior", "KHR_materials_specular"};
 
 struct LoadError : std::runtime_error {
@@ -157,13 +158,44 @@ class Loader {
   }
 
   // One decoded Texture per (glTF texture, colour space); created on first use by a material.
-  int texture_slot(const tinygltf::TextureInfo& info, bool srgb, const std::string& what, const std::string& json_path) {
-    return texture_slot_index(info.index, info.texCoord, srgb, what, json_path);
+  // A texture reference with its uv set and KHR_texture_transform (whose texCoord, when given, overrides
+  // the reference's, as the extension says).
+  template <class Info>
+  TextureSlot texture_slot(const Info& info, bool srgb, const std::string& what, const std::string& json_path) {
+    int texcoord = info.texCoord;
+    float offset[2] = {0, 0}, scale[2] = {1, 1}, rotation = 0;
+    if (auto it = info.extensions.find("KHR_texture_transform"); it != info.extensions.end()) {
+      const tinygltf::Value& t = it->second;
+      const std::string tpath = json_path + ".extensions.KHR_texture_transform";
+      auto pair = [&](const char* key, float out[2]) {
+        if (!t.Has(key)) return;
+        const auto& v = t.Get(key);
+        if (!v.IsArray() || v.ArrayLen() != 2 || !v.Get(0).IsNumber() || !v.Get(1).IsNumber())
+          fail(tpath + "." + key + " is not an array of 2 numbers");
+        out[0] = float(v.Get(0).GetNumberAsDouble());
+        out[1] = float(v.Get(1).GetNumberAsDouble());
+      };
+      pair("offset", offset);
+      pair("scale", scale);
+      if (t.Has("rotation")) {
+        if (!t.Get("rotation").IsNumber()) fail(tpath + ".rotation is not a number");
+        rotation = float(t.Get("rotation").GetNumberAsDouble());
+      }
+      if (t.Has("texCoord")) {
+        if (!t.Get("texCoord").IsInt()) fail(tpath + ".texCoord is not an integer");
+        texcoord = t.Get("texCoord").GetNumberAsInt();
+      }
+      if (!std::isfinite(offset[0]) || !std::isfinite(offset[1]) || !std::isfinite(scale[0]) || !std::isfinite(scale[1]) ||
+          !std::isfinite(rotation))
+        fail(tpath + " is not finite");
+    }
+    const int texture = texture_slot_index(info.index, texcoord, srgb, what, json_path);
+    return TextureSlot::with_transform(texture, texcoord, offset, rotation, scale);
   }
   int texture_slot_index(int index, int texcoord, bool srgb, const std::string& what, const std::string& json_path) {
     if (!present_index(index, model_.textures.size(), json_path + ".index", "textures")) return -1;
     if (texcoord < 0) fail(json_path + ".texCoord = " + std::to_string(texcoord) + " is negative");
-    if (texcoord != 0) fail(what + ": texCoord " + std::to_string(texcoord) + " is not supported (only TEXCOORD_0)");
+    if (texcoord > 1) fail(what + ": texCoord " + std::to_string(texcoord) + " is not supported (TEXCOORD_0 and TEXCOORD_1 are)");
     auto key = std::make_pair(index, srgb);
     if (auto it = texture_cache_.find(key); it != texture_cache_.end()) return it->second;
     const auto& tex = model_.textures[index];
@@ -227,19 +259,18 @@ class Loader {
         m.base_color = Vec3(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
         m.base_alpha = float(pbr.baseColorFactor[3]);
       }
-      m.base_color_texture = {texture_slot(pbr.baseColorTexture, true, what, json_path + ".pbrMetallicRoughness.baseColorTexture"), 0};
+      m.base_color_texture = texture_slot(pbr.baseColorTexture, true, what, json_path + ".pbrMetallicRoughness.baseColorTexture");
       m.metallic = float(pbr.metallicFactor);
       m.roughness = float(pbr.roughnessFactor);
-      m.metallic_roughness_texture = {
-          texture_slot(pbr.metallicRoughnessTexture, false, what, json_path + ".pbrMetallicRoughness.metallicRoughnessTexture"), 0};
-      m.normal_texture = {
-          texture_slot_index(gm.normalTexture.index, gm.normalTexture.texCoord, false, what, json_path + ".normalTexture"), 0};
+      m.metallic_roughness_texture =
+          texture_slot(pbr.metallicRoughnessTexture, false, what, json_path + ".pbrMetallicRoughness.metallicRoughnessTexture");
+      m.normal_texture = texture_slot(gm.normalTexture, false, what, json_path + ".normalTexture");
       // Occlusion is not rendered (a path tracer computes it), but its index must still be one of the file's.
       present_index(gm.occlusionTexture.index, model_.textures.size(), json_path + ".occlusionTexture.index", "textures");
       m.normal_scale = float(gm.normalTexture.scale);
       if (gm.emissiveFactor.size() == 3)
         m.emissive = Vec3(float(gm.emissiveFactor[0]), float(gm.emissiveFactor[1]), float(gm.emissiveFactor[2]));
-      m.emissive_texture = {texture_slot(gm.emissiveTexture, true, what, json_path + ".emissiveTexture"), 0};
+      m.emissive_texture = texture_slot(gm.emissiveTexture, true, what, json_path + ".emissiveTexture");
       if (gm.alphaMode != "OPAQUE" && gm.alphaMode != "MASK" && gm.alphaMode != "BLEND")
         fail(json_path + ".alphaMode = '" + gm.alphaMode + "' is not OPAQUE, MASK or BLEND");
       m.alpha_mode = gm.alphaMode == "MASK" ? AlphaMode::mask : gm.alphaMode == "BLEND" ? AlphaMode::blend : AlphaMode::opaque;
@@ -383,6 +414,12 @@ class Loader {
         prim.uvs.resize(nv);
         for (size_t i = 0; i < nv; ++i) prim.uvs[i] = Vec2{t[2 * i], t[2 * i + 1]};
       }
+      if (auto it = gp.attributes.find("TEXCOORD_1"); it != gp.attributes.end()) {
+        auto t = read_floats(it->second, 2, what + " TEXCOORD_1");
+        if (t.size() / 2 != nv) fail(what + ": TEXCOORD_1 count differs from POSITION count");
+        prim.uvs1.resize(nv);
+        for (size_t i = 0; i < nv; ++i) prim.uvs1[i] = Vec2{t[2 * i], t[2 * i + 1]};
+      }
       std::vector<uint32_t> idx;
       if (gp.indices >= 0) {
         idx = read_indices(gp.indices, what + " indices");
@@ -397,7 +434,9 @@ class Loader {
       prim.indices = to_triangle_list(idx, mode);
       if (prim.indices.empty()) continue;
       prim.material = gp.material;  // checked above: -1 (absent: the default material) or one of the file's
-      if (scene_.material(prim.material).normal_texture.texture >= 0 && !prim.uvs.empty()) compute_tangents(prim);
+      if (const TextureSlot& normal = scene_.material(prim.material).normal_texture;
+          normal.texture >= 0 && !prim.uv_set(normal.texcoord).empty())
+        compute_tangents(prim, normal);
       proto.primitives.push_back(std::move(prim));
     }
     int result = -1;
@@ -426,14 +465,18 @@ class Loader {
 
   // Per-vertex tangents from UV derivatives (glTF asks for MikkTSpace when TANGENT is absent; this is
   // the same construction without MikkTSpace's splitting rules).
-  static void compute_tangents(Primitive& prim) {
+  // From the normal map's uvs as it samples them (its set, through its transform: a rotated map turns
+  // its tangent frame with it).
+  static void compute_tangents(Primitive& prim, const TextureSlot& normal) {
     size_t nv = prim.positions.size();
+    std::vector<Vec2> uvs = prim.uv_set(normal.texcoord);
+    for (Vec2& uv : uvs) uv = normal.apply(uv);
     std::vector<Vec3> tan(nv), bit(nv);
     for (size_t t = 0; t + 2 < prim.indices.size(); t += 3) {
       uint32_t a = prim.indices[t], b = prim.indices[t + 1], c = prim.indices[t + 2];
       Vec3 e1 = prim.positions[b] - prim.positions[a], e2 = prim.positions[c] - prim.positions[a];
-      float du1 = prim.uvs[b].x - prim.uvs[a].x, dv1 = prim.uvs[b].y - prim.uvs[a].y;
-      float du2 = prim.uvs[c].x - prim.uvs[a].x, dv2 = prim.uvs[c].y - prim.uvs[a].y;
+      float du1 = uvs[b].x - uvs[a].x, dv1 = uvs[b].y - uvs[a].y;
+      float du2 = uvs[c].x - uvs[a].x, dv2 = uvs[c].y - uvs[a].y;
       float det = du1 * dv2 - du2 * dv1;
       if (std::abs(det) < 1e-20f) continue;
       float r = 1.0f / det;

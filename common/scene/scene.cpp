@@ -154,12 +154,16 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
 float Scene::alpha_at(const Primitive& prim, unsigned tri, float u, float v) const {
   const Material& m = material(prim.material);
   float alpha = m.base_alpha;
-  if (m.base_color_texture.texture >= 0 && !prim.uvs.empty()) {
-    const uint32_t* idx = &prim.indices[3 * tri];
-    Vec2 a = prim.uvs[idx[0]], b = prim.uvs[idx[1]], c = prim.uvs[idx[2]];
-    float w = 1 - u - v;
-    Vec2 uv{w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
-    alpha *= textures[m.base_color_texture.texture].sample(uv).a;
+  if (m.base_color_texture.texture >= 0) {
+    const std::vector<Vec2>& uvs = prim.uv_set(m.base_color_texture.texcoord);
+    Vec2 uv{0, 0};
+    if (!uvs.empty()) {
+      const uint32_t* idx = &prim.indices[3 * tri];
+      Vec2 a = uvs[idx[0]], b = uvs[idx[1]], c = uvs[idx[2]];
+      float w = 1 - u - v;
+      uv = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
+    }
+    alpha *= textures[m.base_color_texture.texture].sample(m.base_color_texture.apply(uv)).a;
   }
   return alpha;
 }
@@ -186,6 +190,10 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
     Vec2 a = prim.uvs[idx[0]], b = prim.uvs[idx[1]], c = prim.uvs[idx[2]];
     s.uv = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
   }
+  if (!prim.uvs1.empty()) {
+    Vec2 a = prim.uvs1[idx[0]], b = prim.uvs1[idx[1]], c = prim.uvs1[idx[2]];
+    s.uv1 = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
+  }
   Vec3 ns = s.geometric_normal;
   if (!prim.normals.empty()) {
     Vec3 n = prim.normals[idx[0]] * w + prim.normals[idx[1]] * u + prim.normals[idx[2]] * v;
@@ -193,14 +201,15 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
     if (length(n) > 0.5f && is_finite(n)) ns = n;
   }
   const Material& m = material(prim.material);
-  if (m.normal_texture.texture >= 0 && !prim.tangents.empty() && !prim.uvs.empty()) {
+  // Tangents exist only where the normal map's uv set does (the loader built them from those uvs).
+  if (m.normal_texture.texture >= 0 && !prim.tangents.empty()) {
     Vec3 t = prim.tangents[idx[0]] * w + prim.tangents[idx[1]] * u + prim.tangents[idx[2]] * v;
     t = inst.to_world.vector(t);
     t = normalize(t - ns * dot(ns, t));
     if (length(t) > 0.5f) {
       float sign = prim.tangent_signs[idx[0]];
       Vec3 b = cross(ns, t) * sign;
-      Rgba tex = textures[m.normal_texture.texture].sample(s.uv);
+      Rgba tex = textures[m.normal_texture.texture].sample(m.normal_texture.uv(s.uv, s.uv1));
       Vec3 tn((2 * tex.r - 1) * m.normal_scale, (2 * tex.g - 1) * m.normal_scale, 2 * tex.b - 1);
       Vec3 mapped = normalize(t * tn.x + b * tn.y + ns * tn.z);
       if (length(mapped) > 0.5f && is_finite(mapped)) ns = mapped;

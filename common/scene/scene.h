@@ -19,7 +19,9 @@ class Scene;
 struct Primitive {
   std::vector<Vec3> positions;  // object space; one extra element of padding for Embree
   std::vector<Vec3> normals;    // empty: flat shading
-  std::vector<Vec2> uvs;        // empty: all (0, 0)
+  std::vector<Vec2> uvs;        // TEXCOORD_0; empty: all (0, 0)
+  std::vector<Vec2> uvs1;       // TEXCOORD_1; empty: all (0, 0)
+  const std::vector<Vec2>& uv_set(int set) const { return set == 1 ? uvs1 : uvs; }
   std::vector<Vec3> tangents;   // only when the material has a normal map
   std::vector<float> tangent_signs;
   std::vector<uint32_t> indices;  // triangle list
@@ -62,7 +64,7 @@ struct SurfaceHit {
   Vec3 position;
   Vec3 geometric_normal;  // unit, world space, as the triangle winds (not flipped)
   Vec3 shading_normal;    // unit, interpolated (or = geometric), normal map applied
-  Vec2 uv;
+  Vec2 uv, uv1;  // TEXCOORD_0 and TEXCOORD_1 (0 where the primitive has none)
   int material = -1;
   float error_scale = 0;  // magnitude of the position, for the ray offset
 };

@@ -259,20 +259,21 @@ TEST_F(BadInput, IgnoredExtensionsAreNamedInOneWarningAndInTheExr) {
   auto doc = nlohmann::json::parse(read_file(gltf));
   ASSERT_GE(doc["materials"].size(), 3u);
   doc["extensionsUsed"] = {"KHR_materials_sheen", "KHR_lights_punctual", "KHR_materials_ior", "KHR_texture_transform",
-                           "EXT_made_up"};
+                           "KHR_materials_clearcoat", "EXT_made_up"};
   doc["extensions"]["KHR_lights_punctual"]["lights"] = {{{"type", "point"}, {"intensity", 100}}};
   doc["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
   doc["scenes"][0]["nodes"].push_back(int(doc["nodes"].size()) - 1);
   for (int m : {0, 1, 2}) doc["materials"][m]["extensions"]["KHR_materials_sheen"] = {{"sheenColorFactor", {1, 1, 1}}};
+  doc["materials"][1]["extensions"]["KHR_materials_clearcoat"] = {{"clearcoatFactor", 1}};
   doc["materials"][0]["extensions"]["KHR_materials_ior"] = {{"ior", 1.4}};
   const std::vector<std::string> expected = {"EXT_made_up: the extension ignored",
                                              "KHR_lights_punctual: lamps ignored on 1 node",
-                                             "KHR_materials_sheen: sheen ignored on 3 materials",
-                                             "KHR_texture_transform: texture transforms ignored on 1 material"};
-  // A texture transform sits on a texture reference inside the material: it counts the material.
+                                             "KHR_materials_clearcoat: clearcoat ignored on 1 material",
+                                             "KHR_materials_sheen: sheen ignored on 3 materials"};
+  // A texture transform (modelled) on a texture reference is not reported.
   doc["images"] = {{{"uri", "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg=="}}};
   doc["textures"] = {{{"source", 0}}};
-  doc["materials"][1]["occlusionTexture"] = {{"index", 0}, {"extensions", {{"KHR_texture_transform", {{"scale", {2, 2}}}}}}};
+  doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", 0}, {"extensions", {{"KHR_texture_transform", {{"scale", {2, 2}}}}}}};
   write_file(dir / "room.gltf", doc.dump());
   auto scene = load_gltf_scene(gltf);
   EXPECT_EQ(scene->ignored, expected);
@@ -283,7 +284,8 @@ TEST_F(BadInput, IgnoredExtensionsAreNamedInOneWarningAndInTheExr) {
   for (size_t at = 0; (at = r.output.find("glTF extensions the render leaves out", at)) != std::string::npos; ++at) ++warnings;
   EXPECT_EQ(warnings, 1u) << r.output;
   for (const auto& e : expected) EXPECT_NE(r.output.find(e), std::string::npos) << e << " missing from: " << r.output;
-  EXPECT_EQ(r.output.find("KHR_materials_ior:"), std::string::npos) << "a supported extension was reported: " << r.output;
+  for (const char* supported : {"KHR_materials_ior:", "KHR_texture_transform:"})
+    EXPECT_EQ(r.output.find(supported), std::string::npos) << "a supported extension was reported: " << r.output;
   ImageMetadata meta;
   read_image((dir / "out.exr").string(), &meta);
   std::string ignored;

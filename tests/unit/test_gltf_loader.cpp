@@ -5,6 +5,8 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 
+#include "common/image/image.h"
+#include "common/render/path_tracer.h"
 #include "common/scene/demo_scene.h"
 #include "common/util/log.h"
 #include "tests/unit/fixtures.h"
@@ -260,4 +262,93 @@ TEST(GltfLoader, EveryIndexAndEnumOutOfRangeNamesItsPath) {
     EXPECT_NE(e.find(c.expected), std::string::npos) << "expected '" << c.expected << "', got '" << e << "'";
     EXPECT_NE(e.find("quad.gltf"), std::string::npos) << e;
   }
+}
+
+TEST(TextureTransform, MatchesTheExtensionsFormula) {
+  // KHR_texture_transform: uv' = T(offset) R(rotation) S(scale) uv, R = [cos r, sin r; -sin r, cos r].
+  const float offset[2] = {0.5f, -0.25f}, scale[2] = {2.0f, 3.0f};
+  const float r = 0.7f;
+  const TextureSlot s = TextureSlot::with_transform(0, 0, offset, r, scale);
+  for (Vec2 uv : {Vec2{0.25f, 0.5f}, Vec2{-1.0f, 2.0f}, Vec2{0.0f, 0.0f}}) {
+    const double su = 2.0 * uv.x, sv = 3.0 * uv.y;
+    const double u = std::cos(r) * su + std::sin(r) * sv + 0.5, v = -std::sin(r) * su + std::cos(r) * sv - 0.25;
+    const Vec2 got = s.apply(uv);
+    EXPECT_NEAR(got.x, u, 1e-5);
+    EXPECT_NEAR(got.y, v, 1e-5);
+  }
+  // A quarter turn by hand: (u, v) -> (v, -u) before the offset.
+  const float zero[2] = {0, 0}, one[2] = {1, 1};
+  const Vec2 q = TextureSlot::with_transform(0, 0, zero, float(kPi / 2), one).apply({0.25f, 0.5f});
+  EXPECT_NEAR(q.x, 0.5, 1e-6);
+  EXPECT_NEAR(q.y, -0.25, 1e-6);
+}
+
+namespace {
+// The base colour a ray straight down onto the quad of quad_scene sees at uv (u, v) of TEXCOORD_0 (the
+// quad spans x, y in [-1, 1] with u = (x + 1) / 2, v = (1 - y) / 2).
+Vec3 base_colour_at(const Scene& scene, float u, float v) {
+  RayHit hit;
+  const Vec3 origin(2 * u - 1, 1 - 2 * v, 5);
+  if (!scene.intersect(origin, Vec3(0, 0, -1), 100, hit)) return Vec3(-1);
+  return shade(scene, scene.surface(hit, Vec3(0, 0, -1)), Vec3(0, 0, -1)).bsdf.base_color;
+}
+}  // namespace
+
+// Offset, scale, rotation and the texCoord override of KHR_texture_transform, and TEXCOORD_1, against a
+// 2 x 2 texture sampled at texel centres (bilinear filtering then returns one texel exactly).
+TEST(TextureTransform, SamplesTheTexelsTheTransformNames) {
+  const auto dir = temp_dir("texture_transform");
+  Image tex(2, 2);
+  const Vec3 texels[4] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 1, 1}};  // row 0: red, green; row 1: blue, white
+  for (int i = 0; i < 4; ++i) {
+    tex.rgba[size_t(i) * 4 + 0] = texels[i].x;
+    tex.rgba[size_t(i) * 4 + 1] = texels[i].y;
+    tex.rgba[size_t(i) * 4 + 2] = texels[i].z;
+  }
+  write_preview_png((dir / "checker.png").string(), tex);
+  GltfWriter w;
+  int m = w.add_material({.name = "m", .base_color = {1, 1, 1}, .base_color_texture_uri = "checker.png"});
+  w.add_node({.mesh = w.add_mesh(make_quad({-1, -1, 0}, {2, 0, 0}, {0, 2, 0}), m)});
+  const std::string p = (dir / "quad.gltf").string();
+  w.write(p);
+  json j = read_json(p);
+  auto colour = [&](const json& doc, float u, float v) {
+    write_json(p, doc);
+    return base_colour_at(*load_gltf_scene(p), u, v);
+  };
+  auto expect = [](Vec3 got, Vec3 want, const std::string& what) {
+    EXPECT_NEAR(got.x, want.x, 1e-3) << what;
+    EXPECT_NEAR(got.y, want.y, 1e-3) << what;
+    EXPECT_NEAR(got.z, want.z, 1e-3) << what;
+  };
+  expect(colour(j, 0.25f, 0.25f), texels[0], "no transform: texel (0, 0)");
+  expect(colour(j, 0.75f, 0.75f), texels[3], "no transform: texel (1, 1)");
+  json& info = j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"];
+  info["extensions"]["KHR_texture_transform"] = {{"offset", {0.5, 0.0}}};
+  expect(colour(j, 0.25f, 0.25f), texels[1], "offset (0.5, 0): one texel right");
+  info["extensions"]["KHR_texture_transform"] = {{"scale", {3.0, 1.0}}};
+  expect(colour(j, 0.25f, 0.25f), texels[1], "scale (3, 1): u 0.25 -> 0.75");
+  info["extensions"]["KHR_texture_transform"] = {{"rotation", kPi / 2}};
+  // (u, v) = (0.25, 0.75) -> (v, -u) = (0.75, -0.25), which repeats to (0.75, 0.75): texel (1, 1) where
+  // the untransformed uv reads texel (0, 1).
+  expect(colour(j, 0.25f, 0.75f), texels[3], "quarter turn");
+  // TEXCOORD_1 = (1 - u, v) through the texCoord override: u 0.25 samples texel column 1.
+  const std::string bin_name = j["buffers"][0]["uri"].get<std::string>();
+  std::ofstream bin(dir / bin_name, std::ios::binary | std::ios::app);
+  const size_t at = std::filesystem::file_size(dir / bin_name);
+  const float uv1[8] = {1, 1, 0, 1, 0, 0, 1, 0};  // the quad's TEXCOORD_0 {0,1},{1,1},{1,0},{0,0}, mirrored in u
+  bin.write(reinterpret_cast<const char*>(uv1), sizeof uv1);
+  bin.close();
+  j["buffers"][0]["byteLength"] = at + sizeof uv1;
+  j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", sizeof uv1}});
+  j["accessors"].push_back({{"bufferView", int(j["bufferViews"].size()) - 1}, {"componentType", 5126}, {"count", 4}, {"type", "VEC2"}});
+  j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = int(j["accessors"].size()) - 1;
+  info["extensions"]["KHR_texture_transform"] = {{"texCoord", 1}};
+  expect(colour(j, 0.25f, 0.25f), texels[1], "texCoord override to TEXCOORD_1");
+  info.erase("extensions");
+  info["texCoord"] = 1;
+  expect(colour(j, 0.25f, 0.75f), texels[3], "texCoord 1 without a transform");
+  info["texCoord"] = 2;
+  write_json(p, j);
+  EXPECT_NE(load_error(p).find("texCoord 2 is not supported"), std::string::npos) << load_error(p);
 }
