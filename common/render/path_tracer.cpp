@@ -12,7 +12,7 @@ ShadingPoint shade(const Scene& scene, const SurfaceHit& hit, Vec3 ray_direction
   sp.shading_normal = hit.shading_normal;
   if (dot(sp.shading_normal, sp.geometric_normal) < 0) sp.shading_normal = -sp.shading_normal;
 
-  Vec3 base = m.base_color;
+  Vec3 base = m.base_color * Vec3(hit.color.r, hit.color.g, hit.color.b);  // COLOR_0, white when absent
   if (m.base_color_texture.texture >= 0) base = base * scene.textures[m.base_color_texture.texture].sample(m.base_color_texture.uv(hit.uv, hit.uv1)).rgb();
   float metallic = m.metallic, roughness = m.roughness;
   if (m.metallic_roughness_texture.texture >= 0) {

@@ -414,6 +414,22 @@ class Loader {
         prim.uvs.resize(nv);
         for (size_t i = 0; i < nv; ++i) prim.uvs[i] = Vec2{t[2 * i], t[2 * i + 1]};
       }
+      if (auto it = gp.attributes.find("COLOR_0"); it != gp.attributes.end()) {
+        // VEC3 or VEC4, float or normalised unsigned byte / short (read_floats normalises), linear.
+        const int components = it->second >= 0 && it->second < int(model_.accessors.size())
+                                   ? tinygltf::GetNumComponentsInType(model_.accessors[it->second].type)
+                                   : 0;
+        if (components != 3 && components != 4) fail(what + ": COLOR_0 is not VEC3 or VEC4");
+        auto c = read_floats(it->second, components, what + " COLOR_0");
+        if (c.size() / components != nv) fail(what + ": COLOR_0 count differs from POSITION count");
+        prim.colors.resize(nv);
+        for (size_t i = 0; i < nv; ++i) {
+          const float* v = &c[i * components];
+          prim.colors[i] = {v[0], v[1], v[2], components == 4 ? v[3] : 1.0f};
+          for (int k = 0; k < components; ++k)
+            if (!(v[k] >= 0 && v[k] <= 1)) fail(what + ": COLOR_0 " + std::to_string(i) + " is outside [0, 1]");
+        }
+      }
       if (auto it = gp.attributes.find("TEXCOORD_1"); it != gp.attributes.end()) {
         auto t = read_floats(it->second, 2, what + " TEXCOORD_1");
         if (t.size() / 2 != nv) fail(what + ": TEXCOORD_1 count differs from POSITION count");

@@ -154,6 +154,10 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
 float Scene::alpha_at(const Primitive& prim, unsigned tri, float u, float v) const {
   const Material& m = material(prim.material);
   float alpha = m.base_alpha;
+  if (!prim.colors.empty()) {
+    const uint32_t* idx = &prim.indices[3 * tri];
+    alpha *= (1 - u - v) * prim.colors[idx[0]].a + u * prim.colors[idx[1]].a + v * prim.colors[idx[2]].a;
+  }
   if (m.base_color_texture.texture >= 0) {
     const std::vector<Vec2>& uvs = prim.uv_set(m.base_color_texture.texcoord);
     Vec2 uv{0, 0};
@@ -193,6 +197,11 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   if (!prim.uvs1.empty()) {
     Vec2 a = prim.uvs1[idx[0]], b = prim.uvs1[idx[1]], c = prim.uvs1[idx[2]];
     s.uv1 = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
+  }
+  if (!prim.colors.empty()) {
+    const Rgba &a = prim.colors[idx[0]], &b = prim.colors[idx[1]], &c = prim.colors[idx[2]];
+    s.color = {w * a.r + u * b.r + v * c.r, w * a.g + u * b.g + v * c.g, w * a.b + u * b.b + v * c.b,
+               w * a.a + u * b.a + v * c.a};
   }
   Vec3 ns = s.geometric_normal;
   if (!prim.normals.empty()) {

@@ -21,6 +21,7 @@ struct Primitive {
   std::vector<Vec3> normals;    // empty: flat shading
   std::vector<Vec2> uvs;        // TEXCOORD_0; empty: all (0, 0)
   std::vector<Vec2> uvs1;       // TEXCOORD_1; empty: all (0, 0)
+  std::vector<Rgba> colors;     // COLOR_0 (linear RGBA, alpha 1 for VEC3); empty: all white
   const std::vector<Vec2>& uv_set(int set) const { return set == 1 ? uvs1 : uvs; }
   std::vector<Vec3> tangents;   // only when the material has a normal map
   std::vector<float> tangent_signs;
@@ -65,6 +66,7 @@ struct SurfaceHit {
   Vec3 geometric_normal;  // unit, world space, as the triangle winds (not flipped)
   Vec3 shading_normal;    // unit, interpolated (or = geometric), normal map applied
   Vec2 uv, uv1;  // TEXCOORD_0 and TEXCOORD_1 (0 where the primitive has none)
+  Rgba color{1, 1, 1, 1};  // COLOR_0 (white where the primitive has none): multiplies the base colour
   int material = -1;
   float error_scale = 0;  // magnitude of the position, for the ray offset
 };

@@ -284,6 +284,27 @@ TEST(TextureTransform, MatchesTheExtensionsFormula) {
 }
 
 namespace {
+// Appends `bytes` to the scene's buffer file as a new accessor of 4 elements (the quad's vertices);
+// returns its index.
+int append_accessor(json& j, const std::filesystem::path& dir, const void* bytes, size_t size, int component_type,
+                    const char* type, bool normalized = false) {
+  const std::string bin_name = j["buffers"][0]["uri"].get<std::string>();
+  size_t at = std::filesystem::file_size(dir / bin_name);
+  std::ofstream bin(dir / bin_name, std::ios::binary | std::ios::app);
+  while (at % 4) {  // accessors start on their component size
+    bin.put('\0');
+    ++at;
+  }
+  bin.write(static_cast<const char*>(bytes), std::streamsize(size));
+  bin.close();
+  j["buffers"][0]["byteLength"] = at + size;
+  j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", size}});
+  json acc = {{"bufferView", int(j["bufferViews"].size()) - 1}, {"componentType", component_type}, {"count", 4}, {"type", type}};
+  if (normalized) acc["normalized"] = true;
+  j["accessors"].push_back(acc);
+  return int(j["accessors"].size()) - 1;
+}
+
 // The base colour a ray straight down onto the quad of quad_scene sees at uv (u, v) of TEXCOORD_0 (the
 // quad spans x, y in [-1, 1] with u = (x + 1) / 2, v = (1 - y) / 2).
 Vec3 base_colour_at(const Scene& scene, float u, float v) {
@@ -333,16 +354,9 @@ TEST(TextureTransform, SamplesTheTexelsTheTransformNames) {
   // the untransformed uv reads texel (0, 1).
   expect(colour(j, 0.25f, 0.75f), texels[3], "quarter turn");
   // TEXCOORD_1 = (1 - u, v) through the texCoord override: u 0.25 samples texel column 1.
-  const std::string bin_name = j["buffers"][0]["uri"].get<std::string>();
-  std::ofstream bin(dir / bin_name, std::ios::binary | std::ios::app);
-  const size_t at = std::filesystem::file_size(dir / bin_name);
   const float uv1[8] = {1, 1, 0, 1, 0, 0, 1, 0};  // the quad's TEXCOORD_0 {0,1},{1,1},{1,0},{0,0}, mirrored in u
-  bin.write(reinterpret_cast<const char*>(uv1), sizeof uv1);
-  bin.close();
-  j["buffers"][0]["byteLength"] = at + sizeof uv1;
-  j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", sizeof uv1}});
-  j["accessors"].push_back({{"bufferView", int(j["bufferViews"].size()) - 1}, {"componentType", 5126}, {"count", 4}, {"type", "VEC2"}});
-  j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = int(j["accessors"].size()) - 1;
+  const int uv1_accessor = append_accessor(j, dir, uv1, sizeof uv1, 5126, "VEC2");
+  j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = uv1_accessor;
   info["extensions"]["KHR_texture_transform"] = {{"texCoord", 1}};
   expect(colour(j, 0.25f, 0.25f), texels[1], "texCoord override to TEXCOORD_1");
   info.erase("extensions");
@@ -351,4 +365,31 @@ TEST(TextureTransform, SamplesTheTexelsTheTransformNames) {
   info["texCoord"] = 2;
   write_json(p, j);
   EXPECT_NE(load_error(p).find("texCoord 2 is not supported"), std::string::npos) << load_error(p);
+}
+
+// COLOR_0 multiplies the base colour (factor and texture), as float VEC4 and as normalised unsigned
+// bytes VEC3; colours outside [0, 1] are refused.
+TEST(GltfLoader, VertexColoursMultiplyTheBaseColour) {
+  const std::string p = quad_scene("vertex_colours");
+  const auto dir = std::filesystem::path(p).parent_path();
+  json j = read_json(p);
+  const std::vector<double> factor = j["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"];
+  const float rgba[16] = {0.5f, 0.25f, 1, 1, 0.5f, 0.25f, 1, 1, 0.5f, 0.25f, 1, 1, 0.5f, 0.25f, 1, 1};
+  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = append_accessor(j, dir, rgba, sizeof rgba, 5126, "VEC4");
+  write_json(p, j);
+  Vec3 c = base_colour_at(*load_gltf_scene(p), 0.3f, 0.6f);
+  EXPECT_NEAR(c.x, factor[0] * 0.5, 1e-6);
+  EXPECT_NEAR(c.y, factor[1] * 0.25, 1e-6);
+  EXPECT_NEAR(c.z, factor[2] * 1.0, 1e-6);
+  const uint8_t bytes[12] = {51, 102, 255, 51, 102, 255, 51, 102, 255, 51, 102, 255};  // 0.2, 0.4, 1.0
+  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = append_accessor(j, dir, bytes, sizeof bytes, 5121, "VEC3", true);
+  write_json(p, j);
+  c = base_colour_at(*load_gltf_scene(p), 0.3f, 0.6f);
+  EXPECT_NEAR(c.x, factor[0] * 0.2, 1e-6);
+  EXPECT_NEAR(c.y, factor[1] * 0.4, 1e-6);
+  EXPECT_NEAR(c.z, factor[2] * 1.0, 1e-6);
+  const float bad[12] = {2, 0, 0, 2, 0, 0, 2, 0, 0, 2, 0, 0};
+  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = append_accessor(j, dir, bad, sizeof bad, 5126, "VEC3");
+  write_json(p, j);
+  EXPECT_NE(load_error(p).find("COLOR_0 0 is outside [0, 1]"), std::string::npos) << load_error(p);
 }
