@@ -21,7 +21,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const std::set<std::string> kSupportedExtensions = {"KHR_texture_transform", "KHR_materials_emissive_strength",
+// KHR_mesh_quantization: attributes as (normalised) integers, which read_floats converts anyway.
+const std::set<std::string> kSupportedExtensions = {"KHR_texture_transform", "KHR_mesh_quantization",
+                                                    "KHR_materials_emissive_strength",
                                                     "KHR_materials_transmission",
                                                     "KHR_materials_ior", "KHR_materials_specular"};
 
@@ -51,16 +53,67 @@ class Loader {
       fail(what + ": accessor " + std::to_string(accessor_index) + " has " +
            std::to_string(tinygltf::GetNumComponentsInType(acc.type)) + " components, expected " +
            std::to_string(components));
-    const ElementRange range = elements(acc, accessor_index, what);
-    std::vector<float> out(range.count * components);
-    for_each_element(range, [&](size_t i, const unsigned char* src) {
-      for (int c = 0; c < components; ++c) out[i * components + c] = component_as_float(acc, src, c);
-    });
+    // A sparse accessor without a bufferView starts from zeros (the spec's rule), then takes its
+    // substituted elements.
+    std::vector<float> out;
+    if (acc.sparse.isSparse && acc.bufferView < 0) {
+      if (acc.count >= (size_t(1) << 32)) fail(what + ": accessor " + std::to_string(accessor_index) + " is too large");
+      out.assign(acc.count * components, 0.0f);
+    } else {
+      const ElementRange range = elements(acc, accessor_index, what);
+      out.resize(range.count * components);
+      for_each_element(range, [&](size_t i, const unsigned char* src) {
+        for (int c = 0; c < components; ++c) out[i * components + c] = component_as_float(acc, src, c);
+      });
+    }
+    if (acc.sparse.isSparse) apply_sparse(acc, accessor_index, components, what, out);
     return out;
+  }
+
+  // The substitutions of a sparse accessor (indices strictly increasing and inside the accessor, both
+  // arrays inside their buffer views), written over `out`.
+  void apply_sparse(const tinygltf::Accessor& acc, int accessor_index, int components, const std::string& what,
+                    std::vector<float>& out) const {
+    const std::string path = "accessors[" + std::to_string(accessor_index) + "].sparse";
+    const auto& sp = acc.sparse;
+    if (sp.count <= 0 || size_t(sp.count) > acc.count) fail(path + ".count = " + std::to_string(sp.count) + " is not in [1, " + std::to_string(acc.count) + "]");
+    auto view_bytes = [&](int view_index, int byte_offset, size_t bytes, const std::string& field) {
+      if (view_index < 0 || view_index >= int(model_.bufferViews.size()))
+        fail(path + "." + field + ".bufferView = " + std::to_string(view_index) + " is not one of the file's " +
+             std::to_string(model_.bufferViews.size()) + " bufferViews");
+      const auto& view = model_.bufferViews[view_index];
+      if (view.buffer < 0 || view.buffer >= int(model_.buffers.size())) fail(path + "." + field + ": bufferView names no buffer");
+      const auto& buffer = model_.buffers[view.buffer];
+      if (byte_offset < 0 || view.byteOffset > buffer.data.size() || view.byteLength > buffer.data.size() - view.byteOffset ||
+          size_t(byte_offset) > view.byteLength || bytes > view.byteLength - size_t(byte_offset))
+        fail(path + "." + field + " reads past the end of bufferView " + std::to_string(view_index));
+      return buffer.data.data() + view.byteOffset + size_t(byte_offset);
+    };
+    const int index_size = tinygltf::GetComponentSizeInBytes(sp.indices.componentType);
+    if (sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+        sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+        sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+      fail(path + ".indices.componentType = " + std::to_string(sp.indices.componentType) + " is not an unsigned integer type");
+    const size_t elem_size = size_t(tinygltf::GetComponentSizeInBytes(acc.componentType)) * components;
+    const unsigned char* indices = view_bytes(sp.indices.bufferView, sp.indices.byteOffset, size_t(sp.count) * index_size, "indices");
+    const unsigned char* values = view_bytes(sp.values.bufferView, sp.values.byteOffset, size_t(sp.count) * elem_size, "values");
+    int64_t previous = -1;
+    for (int k = 0; k < sp.count; ++k) {
+      uint32_t i = 0;
+      if (index_size == 1) i = indices[k];
+      else if (index_size == 2) { uint16_t v; std::memcpy(&v, indices + 2 * k, 2); i = v; }
+      else std::memcpy(&i, indices + 4 * size_t(k), 4);
+      if (int64_t(i) <= previous || i >= acc.count)
+        fail(path + ".indices[" + std::to_string(k) + "] = " + std::to_string(i) + " is not increasing inside the accessor's " +
+             std::to_string(acc.count) + " elements");
+      previous = i;
+      for (int c = 0; c < components; ++c) out[size_t(i) * components + c] = component_as_float(acc, values + k * elem_size, c);
+    }
   }
 
   std::vector<uint32_t> read_indices(int accessor_index, const std::string& what) const {
     const auto& acc = accessor(accessor_index, what);
+    if (acc.sparse.isSparse) fail(what + ": accessor " + std::to_string(accessor_index) + " is sparse (indices may not be)");
     if (acc.type != TINYGLTF_TYPE_SCALAR) fail(what + ": index accessor is not SCALAR");
     const ElementRange range = elements(acc, accessor_index, what);
     std::vector<uint32_t> out(range.count);
@@ -97,9 +150,7 @@ class Loader {
   const tinygltf::Accessor& accessor(int index, const std::string& what) const {
     if (index < 0 || index >= int(model_.accessors.size()))
       fail(what + ": accessor " + std::to_string(index) + " does not exist");
-    const auto& acc = model_.accessors[index];
-    if (acc.sparse.isSparse) fail(what + ": sparse accessor " + std::to_string(index) + " is not supported");
-    return acc;
+    return model_.accessors[index];
   }
 
   struct ElementRange {

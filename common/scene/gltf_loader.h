@@ -1,6 +1,7 @@
 // glTF 2.0 (.gltf / .glb) -> Scene, through tinygltf. Loads what the shared scenes use and no more:
-// triangle primitives (lists, strips, fans; any index type or none), node hierarchy (matrix or TRS),
-// perspective cameras, metallic-roughness materials with the extensions in material.h, textures.
+// triangle primitives (lists, strips, fans; any index type or none; attributes quantised or sparse),
+// node hierarchy (matrix or TRS), perspective cameras, metallic-roughness materials with the extensions
+// in material.h, textures (with KHR_texture_transform and two uv sets), vertex colours.
 // Every failure throws std::runtime_error naming the file and the problem.
 #pragma once
 #include <memory>

@@ -393,3 +393,63 @@ TEST(GltfLoader, VertexColoursMultiplyTheBaseColour) {
   write_json(p, j);
   EXPECT_NE(load_error(p).find("COLOR_0 0 is outside [0, 1]"), std::string::npos) << load_error(p);
 }
+
+// KHR_mesh_quantization: integer and normalised-integer attributes load as the floats they stand for;
+// sparse accessors substitute their elements into a base (or into zeros without a bufferView).
+TEST(GltfLoader, QuantizedAndSparseAttributes) {
+  const std::string p = quad_scene("quantized");
+  const auto dir = std::filesystem::path(p).parent_path();
+  json j = read_json(p);
+  const auto reference = load_gltf_scene(p);
+  const Primitive& want = reference->meshes[0].primitives[0];
+  json& attrs = j["meshes"][0]["primitives"][0]["attributes"];
+  const int16_t positions[12] = {-1, -1, 0, 1, -1, 0, 1, 1, 0, -1, 1, 0};  // the quad's corners, as SHORT
+  const int8_t normals[12] = {0, 0, 127, 0, 0, 127, 0, 0, 127, 0, 0, 127};
+  const uint16_t uvs[8] = {0, 65535, 65535, 65535, 65535, 0, 0, 0};
+  attrs["POSITION"] = append_accessor(j, dir, positions, sizeof positions, 5122, "VEC3");
+  j["accessors"][attrs["POSITION"].get<int>()]["min"] = {-1, -1, 0};
+  j["accessors"][attrs["POSITION"].get<int>()]["max"] = {1, 1, 0};
+  attrs["NORMAL"] = append_accessor(j, dir, normals, sizeof normals, 5120, "VEC3", true);
+  attrs["TEXCOORD_0"] = append_accessor(j, dir, uvs, sizeof uvs, 5123, "VEC2", true);
+  j["extensionsUsed"] = {"KHR_mesh_quantization"};
+  j["extensionsRequired"] = {"KHR_mesh_quantization"};
+  write_json(p, j);
+  auto scene = load_gltf_scene(p);
+  const Primitive& got = scene->meshes[0].primitives[0];
+  ASSERT_EQ(got.positions.size(), want.positions.size());
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_EQ(got.positions[i].x, want.positions[i].x) << i;
+    EXPECT_EQ(got.positions[i].y, want.positions[i].y) << i;
+    EXPECT_EQ(got.uvs[i].x, want.uvs[i].x) << i;
+    EXPECT_EQ(got.uvs[i].y, want.uvs[i].y) << i;
+    EXPECT_NEAR(got.normals[i].z, 1.0, 1e-6) << i;
+  }
+  EXPECT_TRUE(scene->ignored.empty());
+
+  // Sparse: zeros, with elements 1 and 3 substituted.
+  const uint8_t indices[2] = {1, 3};
+  const float values[6] = {5, 6, 7, 8, 9, 10};
+  const int index_acc = append_accessor(j, dir, indices, sizeof indices, 5121, "SCALAR");
+  const int value_acc = append_accessor(j, dir, values, sizeof values, 5126, "VEC3");
+  json sparse_acc = {{"componentType", 5126}, {"count", 4}, {"type", "VEC3"},
+                     {"sparse", {{"count", 2},
+                                 {"indices", {{"bufferView", j["accessors"][index_acc]["bufferView"]}, {"componentType", 5121}}},
+                                 {"values", {{"bufferView", j["accessors"][value_acc]["bufferView"]}}}}}};
+  j["accessors"].push_back(sparse_acc);
+  const int sparse_index = int(j["accessors"].size()) - 1;
+  attrs["NORMAL"] = sparse_index;
+  write_json(p, j);
+  scene = load_gltf_scene(p);
+  const auto& n = scene->meshes[0].primitives[0].normals;
+  EXPECT_EQ(n[0].x, 0.0f);
+  EXPECT_EQ(n[1].x, 5.0f);
+  EXPECT_EQ(n[2].z, 0.0f);
+  EXPECT_EQ(n[3].z, 10.0f);
+  // Indices that do not increase are refused, naming the accessor.
+  const uint8_t bad_indices[2] = {3, 1};
+  const int bad_acc = append_accessor(j, dir, bad_indices, sizeof bad_indices, 5121, "SCALAR");
+  j["accessors"][sparse_index]["sparse"]["indices"]["bufferView"] = j["accessors"][bad_acc]["bufferView"];
+  write_json(p, j);
+  const std::string e = load_error(p);
+  EXPECT_NE(e.find(".sparse.indices[1] = 1 is not increasing"), std::string::npos) << e;
+}
