@@ -38,11 +38,13 @@ bool AssetStore::writable() const {
   return true;
 }
 
-AssetStore::PutResult AssetStore::put_stream(const std::string& digest, uint64_t max_bytes,
-                                             const std::function<bool(const std::function<bool(const char*, size_t)>&)>& read) {
+AssetStore::PutResult AssetStore::put_stream(
+    const std::string& digest, uint64_t max_bytes,
+    const std::function<bool(const std::function<bool(const char*, size_t)>&)>& read) {
   static std::atomic<uint64_t> counter{0};
   if (!is_sha256_hex(digest)) return PutResult::digest_mismatch;
-  std::string tmp = (fs::path(dir_) / "tmp" / (digest + "." + std::to_string(::getpid()) + "." + std::to_string(counter++))).string();
+  std::string tmp =
+      (fs::path(dir_) / "tmp" / (digest + "." + std::to_string(::getpid()) + "." + std::to_string(counter++))).string();
   int fd = ::open(tmp.c_str(), O_CREAT | O_WRONLY | O_TRUNC, 0600);
   if (fd < 0) return PutResult::io_error;
   EVP_MD_CTX* ctx = EVP_MD_CTX_new();
@@ -51,12 +53,18 @@ AssetStore::PutResult AssetStore::put_stream(const std::string& digest, uint64_t
   bool too_large = false, io_ok = true;
   bool ok = read([&](const char* data, size_t len) {
     total += len;
-    if (total > max_bytes) { too_large = true; return false; }
+    if (total > max_bytes) {
+      too_large = true;
+      return false;
+    }
     EVP_DigestUpdate(ctx, data, len);
     size_t off = 0;
     while (off < len) {
       ssize_t w = ::write(fd, data + off, len - off);
-      if (w <= 0) { io_ok = false; return false; }
+      if (w <= 0) {
+        io_ok = false;
+        return false;
+      }
       off += size_t(w);
     }
     return true;
@@ -68,17 +76,35 @@ AssetStore::PutResult AssetStore::put_stream(const std::string& digest, uint64_t
   bool synced = ::fsync(fd) == 0;
   ::close(fd);
   auto cleanup = [&] { ::unlink(tmp.c_str()); };
-  if (too_large) { cleanup(); return PutResult::too_large; }
-  if (!ok || !io_ok || !synced) { cleanup(); return PutResult::io_error; }
+  if (too_large) {
+    cleanup();
+    return PutResult::too_large;
+  }
+  if (!ok || !io_ok || !synced) {
+    cleanup();
+    return PutResult::io_error;
+  }
   static const char* hex = "0123456789abcdef";
   std::string got;
-  for (unsigned i = 0; i < mdlen; ++i) { got += hex[md[i] >> 4]; got += hex[md[i] & 15]; }
-  if (got != digest) { cleanup(); return PutResult::digest_mismatch; }
-  if (has(digest)) { cleanup(); return PutResult::already_present; }
+  for (unsigned i = 0; i < mdlen; ++i) {
+    got += hex[md[i] >> 4];
+    got += hex[md[i] & 15];
+  }
+  if (got != digest) {
+    cleanup();
+    return PutResult::digest_mismatch;
+  }
+  if (has(digest)) {
+    cleanup();
+    return PutResult::already_present;
+  }
   fs::create_directories(fs::path(path(digest)).parent_path());
   std::error_code ec;
   fs::rename(tmp, path(digest), ec);
-  if (ec) { cleanup(); return PutResult::io_error; }
+  if (ec) {
+    cleanup();
+    return PutResult::io_error;
+  }
   return PutResult::stored;
 }
 

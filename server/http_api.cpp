@@ -159,34 +159,48 @@ struct Server::Impl {
     const std::string base = parent_of(r.scene.main);
     for (const auto& uri : uris) {
       if (uri.rfind("data:", 0) == 0) {
-        if (uri.size() > cfg.max_data_uri_bytes * 4 / 3 + 64) return "scene " + r.scene.main + ": a data URI exceeds the size limit";
+        if (uri.size() > cfg.max_data_uri_bytes * 4 / 3 + 64)
+          return "scene " + r.scene.main + ": a data URI exceeds the size limit";
         continue;
       }
       std::string full = base + uri;
       if (!is_safe_bundle_path(uri) || !is_safe_bundle_path(full))
-        return "scene " + r.scene.main + " references '" + uri + "', which is outside its bundle (absolute, '..' or a URL): refused";
-      if (!r.scene.files.count(full)) return "scene " + r.scene.main + " references '" + uri + "', which is not in scene.files";
+        return "scene " + r.scene.main + " references '" + uri +
+               "', which is outside its bundle (absolute, '..' or a URL): refused";
+      if (!r.scene.files.count(full))
+        return "scene " + r.scene.main + " references '" + uri + "', which is not in scene.files";
     }
     return "";
   }
 
   static std::string grid_key(const JobRequest& r) {
     const FrameParams& f = r.frame;
-    json k = {{"scene", r.scene.files}, {"main", r.scene.main}, {"env", r.env}, {"camera", f.camera},
+    json k = {{"scene", r.scene.files},
+              {"main", r.scene.main},
+              {"env", r.env},
+              {"camera", f.camera},
               {"look_from", f.look_from ? json{f.look_from->x, f.look_from->y, f.look_from->z} : json(nullptr)},
               {"look_at", f.look_at ? json{f.look_at->x, f.look_at->y, f.look_at->z} : json(nullptr)},
-              {"fov", f.fov}, {"width", f.width}, {"height", f.height}, {"max_depth", f.max_depth}, {"seed", f.seed},
-              {"rotation", f.env_rotation}, {"tiles", {f.tiles_u, f.tiles_v}}, {"grid", {f.grid_x, f.grid_y}},
+              {"fov", f.fov},
+              {"width", f.width},
+              {"height", f.height},
+              {"max_depth", f.max_depth},
+              {"seed", f.seed},
+              {"rotation", f.env_rotation},
+              {"tiles", {f.tiles_u, f.tiles_v}},
+              {"grid", {f.grid_x, f.grid_y}},
               {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}},
-              {"gi", f.gi}, {"lc_sample_size", f.lc_sample_size},
-              {"blob_format", kGridBlobVersion}, {"neighbour_weight", LearnSettings{}.neighbour_weight},
+              {"gi", f.gi},
+              {"lc_sample_size", f.lc_sample_size},
+              {"blob_format", kGridBlobVersion},
+              {"neighbour_weight", LearnSettings{}.neighbour_weight},
               {"pool_full_below_hits", LearnSettings{}.pool_full_below_hits}};
     std::string s = k.dump();
     return sha256_hex(s.data(), s.size());
   }
 
-  std::string validate_result(const std::string& kind, const json& request, const PixelRect& rect, const PathRange& paths,
-                              const std::string& digest) {
+  std::string validate_result(const std::string& kind, const json& request, const PixelRect& rect,
+                              const PathRange& paths, const std::string& digest) {
     if (!assets->has(digest)) return "result " + digest + " has not been uploaded";
     try {
       JobRequest r = job_request_from_json(request);
@@ -194,10 +208,12 @@ struct Server::Impl {
       if (kind == "tile") {
         TileResult t = parse_tile(bytes, "result " + digest);
         if (t.rect.x0 != rect.x0 || t.rect.y0 != rect.y0 || t.rect.x1 != rect.x1 || t.rect.y1 != rect.y1)
-          return "tile result " + digest + " covers pixels [" + std::to_string(t.rect.x0) + "," + std::to_string(t.rect.y0) +
-                 ")-(" + std::to_string(t.rect.x1) + "," + std::to_string(t.rect.y1) + "), the task [" + std::to_string(rect.x0) +
-                 "," + std::to_string(rect.y0) + ")-(" + std::to_string(rect.x1) + "," + std::to_string(rect.y1) + ")";
-        if (t.frame_width != r.frame.width || t.frame_height != r.frame.height || t.spp != r.frame.spp || t.seed != r.frame.seed)
+          return "tile result " + digest + " covers pixels [" + std::to_string(t.rect.x0) + "," +
+                 std::to_string(t.rect.y0) + ")-(" + std::to_string(t.rect.x1) + "," + std::to_string(t.rect.y1) +
+                 "), the task [" + std::to_string(rect.x0) + "," + std::to_string(rect.y0) + ")-(" +
+                 std::to_string(rect.x1) + "," + std::to_string(rect.y1) + ")";
+        if (t.frame_width != r.frame.width || t.frame_height != r.frame.height || t.spp != r.frame.spp ||
+            t.seed != r.frame.seed)
           return "tile result " + digest + " was rendered for other frame parameters (width, height, spp or seed)";
       } else if (kind == "learn_part") {
         // The provenance is checked where the scene and map are loaded: by the merge.
@@ -205,7 +221,8 @@ struct Server::Impl {
         if (info.path_begin != paths.begin || info.path_end != paths.end || info.total_paths != r.frame.learn_paths)
           return "learning part " + digest + " covers paths [" + std::to_string(info.path_begin) + ", " +
                  std::to_string(info.path_end) + ") of " + std::to_string(info.total_paths) + ", the task [" +
-                 std::to_string(paths.begin) + ", " + std::to_string(paths.end) + ") of " + std::to_string(r.frame.learn_paths);
+                 std::to_string(paths.begin) + ", " + std::to_string(paths.end) + ") of " +
+                 std::to_string(r.frame.learn_paths);
         if (info.cells != uint64_t(r.frame.grid_x) * uint64_t(r.frame.grid_y) ||
             info.tiles != uint64_t(r.frame.tiles_u) * uint64_t(r.frame.tiles_v))
           return "learning part " + digest + " has other grid or tile counts than the job";
@@ -215,7 +232,8 @@ struct Server::Impl {
         if (p.grid.x != r.frame.grid_x || p.grid.y != r.frame.grid_y || p.tiles_u != r.frame.tiles_u ||
             p.tiles_v != r.frame.tiles_v || p.image_width != r.frame.width || p.image_height != r.frame.height ||
             p.learn_max_depth != r.frame.max_depth || gi_name(p.gi) != r.frame.gi)
-          return "light-grid blob " + digest + " was learned for other parameters (grid, tiles, image size or max depth)";
+          return "light-grid blob " + digest +
+                 " was learned for other parameters (grid, tiles, image size or max depth)";
       }
     } catch (const std::exception& e) {
       return e.what();
@@ -256,7 +274,8 @@ struct Server::Impl {
                             {"tileCount", std::to_string((*j)["tiles_total"].get<int64_t>())},
                             {"workers", workers}};
       if (!(*j)["grid"]["digest"].is_null()) meta.push_back({"gridDigest", (*j)["grid"]["digest"].get<std::string>()});
-      if (!(*j)["learn_seconds"].is_null()) meta.push_back({"learnSeconds", std::to_string((*j)["learn_seconds"].get<double>())});
+      if (!(*j)["learn_seconds"].is_null())
+        meta.push_back({"learnSeconds", std::to_string((*j)["learn_seconds"].get<double>())});
       fs::path tmp = fs::path(cfg.state_dir) / "tmp";
       fs::create_directories(tmp);
       std::string path = (tmp / (job_id + ".exr")).string();
@@ -299,7 +318,8 @@ void Server::Impl::routes() {
            std::to_string(m["counters"].value("lease_expiries", 0)) + "\n";
     out += "# TYPE envgrid_grid_cache_hits_total counter\nenvgrid_grid_cache_hits_total " +
            std::to_string(m["counters"].value("grid_cache_hits", 0)) + "\n";
-    out += "# TYPE envgrid_bytes_served_total counter\nenvgrid_bytes_served_total " + std::to_string(bytes_served.load()) + "\n";
+    out += "# TYPE envgrid_bytes_served_total counter\nenvgrid_bytes_served_total " +
+           std::to_string(bytes_served.load()) + "\n";
     res.set_content(out, "text/plain; version=0.0.4");
   });
 
@@ -331,10 +351,13 @@ void Server::Impl::routes() {
       return reader([&](const char* data, size_t len) { return sink(data, len); });
     });
     switch (result) {
-      case AssetStore::PutResult::stored: return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
-      case AssetStore::PutResult::already_present: return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
+      case AssetStore::PutResult::stored:
+        return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
+      case AssetStore::PutResult::already_present:
+        return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
       case AssetStore::PutResult::digest_mismatch: return reply_error(res, 400, "body does not hash to " + d);
-      case AssetStore::PutResult::too_large: return reply_error(res, 413, "asset larger than " + std::to_string(cfg.max_asset_bytes) + " bytes");
+      case AssetStore::PutResult::too_large:
+        return reply_error(res, 413, "asset larger than " + std::to_string(cfg.max_asset_bytes) + " bytes");
       default: return reply_error(res, 500, "storage error");
     }
   });
@@ -378,7 +401,8 @@ void Server::Impl::routes() {
     if (!guard(req, res, true, false)) return;
     auto j = jobs->job_json(req.matches[1]);
     if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
-    if ((*j)["state"] != "completed") return reply_error(res, 409, "job is " + (*j)["state"].get<std::string>() + ", not completed");
+    if ((*j)["state"] != "completed")
+      return reply_error(res, 409, "job is " + (*j)["state"].get<std::string>() + ", not completed");
     auto bytes = assets->read((*j)["image_digest"].get<std::string>(), cfg.max_asset_bytes);
     bytes_served += bytes.size();
     res.set_content(std::string(bytes.begin(), bytes.end()), "image/x-exr");
@@ -391,7 +415,8 @@ void Server::Impl::routes() {
     try {
       JobRequest r = job_request_from_json((*j)["request"]);
       Image img = assemble_image(req.matches[1], r.frame.width, r.frame.height);
-      std::string path = (fs::path(cfg.state_dir) / "tmp" / (std::string(req.matches[1]) + "-" + random_hex(4) + ".png")).string();
+      std::string path =
+          (fs::path(cfg.state_dir) / "tmp" / (std::string(req.matches[1]) + "-" + random_hex(4) + ".png")).string();
       write_preview_png(path, img, std::isfinite(exposure) ? exposure : 0.0f);
       auto bytes = read_file_bytes(path);
       fs::remove(path);
@@ -425,47 +450,59 @@ void Server::Impl::routes() {
       res.status = 204;
       return;
     }
-    json task = {{"task_id", t->task_id}, {"lease_id", t->lease_id}, {"lease_seconds", cfg.lease.lease_seconds},
-                 {"kind", t->kind}, {"job_id", t->job_id}, {"job", t->job},
+    json task = {{"task_id", t->task_id},
+                 {"lease_id", t->lease_id},
+                 {"lease_seconds", cfg.lease.lease_seconds},
+                 {"kind", t->kind},
+                 {"job_id", t->job_id},
+                 {"job", t->job},
                  {"grid_digest", t->grid_digest.empty() ? json(nullptr) : json(t->grid_digest)}};
-    if (t->kind == "tile") task["rect"] = {{"x0", t->rect.x0}, {"y0", t->rect.y0}, {"x1", t->rect.x1}, {"y1", t->rect.y1}};
+    if (t->kind == "tile")
+      task["rect"] = {{"x0", t->rect.x0}, {"y0", t->rect.y0}, {"x1", t->rect.x1}, {"y1", t->rect.y1}};
     if (t->kind == "learn_part") task["paths"] = {{"begin", t->paths.begin}, {"end", t->paths.end}};
     if (t->kind == "learn" && !t->parts.empty()) task["parts"] = t->parts;  // none: a job created before split learning
     reply_json(res, 200, task);
   });
-  http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))", [this](const httplib::Request& req, httplib::Response& res) {
-    if (!guard(req, res, false, true)) return;
-    auto body = body_json(req, res);
-    if (!body) return;
-    const std::string task = req.matches[1], verb = req.matches[2];
-    try {
-      if (verb == "heartbeat") {
-        only(*body, {"worker_id", "lease_id", "progress"});
-        int s = jobs->heartbeat(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
-                                field_number(*body, "progress", 0, 1, 0));
-        if (s == 200) return reply_json(res, 200, {{"continue", true}});
-        return reply_error(res, s, (s == 404 ? "unknown task " : s == 410 ? "job canceled, task " : "lease lost on task ") + task);
-      }
-      if (verb == "complete") {
-        only(*body, {"worker_id", "lease_id", "result", "seconds", "samples"});
-        std::string result = field_string(*body, "result");
-        if (!is_sha256_hex(result)) throw std::invalid_argument("result: must be a SHA-256 digest");
-        auto c = jobs->complete(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), result,
-                                field_number(*body, "seconds", 0, 1e9, 0), int64_t(field_number(*body, "samples", 0, 1e18, 0)),
-                                [this](const std::string& k, const json& r, const PixelRect& rect, const PathRange& paths,
-                                       const std::string& d) { return validate_result(k, r, rect, paths, d); });
-        if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble);
-        if (c.status == 200) return reply_json(res, 200, json::object());
-        return reply_error(res, c.status, c.message);
-      }
-      only(*body, {"worker_id", "lease_id", "message"});
-      int s = jobs->fail(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), field_string(*body, "message"));
-      if (s == 200) return reply_json(res, 200, json::object());
-      reply_error(res, s, (s == 404 ? "unknown task " : "lease lost on task ") + task);
-    } catch (const std::invalid_argument& e) {
-      reply_error(res, 400, e.what());
-    }
-  });
+  http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))",
+            [this](const httplib::Request& req, httplib::Response& res) {
+              if (!guard(req, res, false, true)) return;
+              auto body = body_json(req, res);
+              if (!body) return;
+              const std::string task = req.matches[1], verb = req.matches[2];
+              try {
+                if (verb == "heartbeat") {
+                  only(*body, {"worker_id", "lease_id", "progress"});
+                  int s = jobs->heartbeat(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
+                                          field_number(*body, "progress", 0, 1, 0));
+                  if (s == 200) return reply_json(res, 200, {{"continue", true}});
+                  return reply_error(res, s,
+                                     (s == 404   ? "unknown task "
+                                      : s == 410 ? "job canceled, task "
+                                                 : "lease lost on task ") +
+                                         task);
+                }
+                if (verb == "complete") {
+                  only(*body, {"worker_id", "lease_id", "result", "seconds", "samples"});
+                  std::string result = field_string(*body, "result");
+                  if (!is_sha256_hex(result)) throw std::invalid_argument("result: must be a SHA-256 digest");
+                  auto c = jobs->complete(
+                      task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), result,
+                      field_number(*body, "seconds", 0, 1e9, 0), int64_t(field_number(*body, "samples", 0, 1e18, 0)),
+                      [this](const std::string& k, const json& r, const PixelRect& rect, const PathRange& paths,
+                             const std::string& d) { return validate_result(k, r, rect, paths, d); });
+                  if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble);
+                  if (c.status == 200) return reply_json(res, 200, json::object());
+                  return reply_error(res, c.status, c.message);
+                }
+                only(*body, {"worker_id", "lease_id", "message"});
+                int s = jobs->fail(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
+                                   field_string(*body, "message"));
+                if (s == 200) return reply_json(res, 200, json::object());
+                reply_error(res, s, (s == 404 ? "unknown task " : "lease lost on task ") + task);
+              } catch (const std::invalid_argument& e) {
+                reply_error(res, 400, e.what());
+              }
+            });
   http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
     try {
       std::rethrow_exception(ep);
@@ -487,12 +524,13 @@ Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(s
   impl_->jobs = std::make_unique<JobStore>((fs::path(config_.state_dir) / "state.sqlite").string(), config_.lease);
   // Learning's stopping rule after each round, on the parts' integer sums: the merge applies the same
   // rule, so the farm learns only the rounds the one-pass learner would (and gets its bytes).
-  impl_->jobs->set_learning_stop_rule([impl = impl_.get()](const json& request, const std::vector<std::string>& digests) {
-    const LearnSettings settings = job_request_from_json(request).frame.learn_settings();
-    std::vector<std::vector<uint8_t>> parts;
-    for (const auto& d : digests) parts.push_back(impl->assets->read(d, impl->cfg.max_asset_bytes));
-    return learning_stops_after(parts, settings);
-  });
+  impl_->jobs->set_learning_stop_rule(
+      [impl = impl_.get()](const json& request, const std::vector<std::string>& digests) {
+        const LearnSettings settings = job_request_from_json(request).frame.learn_settings();
+        std::vector<std::vector<uint8_t>> parts;
+        for (const auto& d : digests) parts.push_back(impl->assets->read(d, impl->cfg.max_asset_bytes));
+        return learning_stops_after(parts, settings);
+      });
   impl_->http.new_task_queue = [n = config_.http_threads] { return new httplib::ThreadPool(size_t(n)); };
   impl_->http.set_payload_max_length(size_t(config_.max_asset_bytes));
   impl_->http.set_read_timeout(60, 0);

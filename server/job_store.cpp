@@ -1,7 +1,5 @@
 #include "server/job_store.h"
 
-#include "common/lightgrid/learning.h"
-
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -10,6 +8,7 @@
 #include <ctime>
 #include <set>
 
+#include "common/lightgrid/learning.h"
 #include "common/render/renderer.h"
 #include "common/util/log.h"
 
@@ -28,7 +27,10 @@ std::string random_hex(size_t bytes) {
   ::close(fd);
   static const char* d = "0123456789abcdef";
   std::string s;
-  for (unsigned char c : b) { s += d[c >> 4]; s += d[c & 15]; }
+  for (unsigned char c : b) {
+    s += d[c >> 4];
+    s += d[c & 15];
+  }
   return s;
 }
 
@@ -75,11 +77,12 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
   db_.exec("BEGIN IMMEDIATE");
   try {
     int64_t seq = SqliteDb::as_int(db_.query("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs")[0][0]);
-    db_.query("INSERT INTO jobs(id, seq, state, request, priority, grid_key, grid_digest, cache_hit, learn_seconds, created) "
-              "VALUES(?,?,?,?,?,?,?,?,?,?)",
-              {id, seq, std::string("queued"), to_json(r).dump(), int64_t(r.priority), grid_key,
-               cached.empty() ? SqlValue(nullptr) : SqlValue(cached), int64_t(!cached.empty()),
-               cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn), t});
+    db_.query(
+        "INSERT INTO jobs(id, seq, state, request, priority, grid_key, grid_digest, cache_hit, learn_seconds, created) "
+        "VALUES(?,?,?,?,?,?,?,?,?,?)",
+        {id, seq, std::string("queued"), to_json(r).dump(), int64_t(r.priority), grid_key,
+         cached.empty() ? SqlValue(nullptr) : SqlValue(cached), int64_t(!cached.empty()),
+         cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn), t});
     const bool needs_learning = adaptive && cached.empty();
     if (needs_learning) {
       // Learning is split into parts that any workers learn at once (x0, x1 = the part's path range), then
@@ -101,10 +104,11 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
       const bool may_stop = learning_may_stop_early(r.frame.learn_settings());
       for (size_t k = 0; k < ranges.size(); ++k) {
         const int round = int(ranges[k].first / learn_round_paths(paths));
-        db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?)",
-                  {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"),
-                   int64_t(k) - int64_t(ranges.size()) - 1, int64_t(ranges[k].first), int64_t(round),
-                   int64_t(ranges[k].second), std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
+        db_.query(
+            "INSERT INTO tasks(id, job_id, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?)",
+            {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"),
+             int64_t(k) - int64_t(ranges.size()) - 1, int64_t(ranges[k].first), int64_t(round),
+             int64_t(ranges[k].second), std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
       }
       db_.query("INSERT INTO tasks(id, job_id, kind, ord, state) VALUES(?,?,?,?,?)",
                 {id + "-learn", id, std::string("learn"), int64_t(-1), std::string("blocked")});
@@ -117,8 +121,9 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
                  int64_t(b.x1), int64_t(b.y1), std::string(needs_learning ? "blocked" : "queued")});
     }
     if (!cached.empty())
-      db_.query("INSERT INTO counters(name, value) VALUES('grid_cache_hits', 1) "
-                "ON CONFLICT(name) DO UPDATE SET value = value + 1");
+      db_.query(
+          "INSERT INTO counters(name, value) VALUES('grid_cache_hits', 1) "
+          "ON CONFLICT(name) DO UPDATE SET value = value + 1");
     db_.exec("COMMIT");
   } catch (...) {
     db_.exec("ROLLBACK");
@@ -130,8 +135,10 @@ std::string JobStore::create_job(const JobRequest& r, const std::string& grid_ke
 
 std::optional<json> JobStore::job_json(const std::string& id) {
   std::lock_guard<std::mutex> lock(mutex_);
-  auto rows = db_.query("SELECT id, state, request, grid_digest, cache_hit, learn_seconds, image_digest, created, started, "
-                        "finished, error FROM jobs WHERE id=?", {id});
+  auto rows = db_.query(
+      "SELECT id, state, request, grid_digest, cache_hit, learn_seconds, image_digest, created, started, "
+      "finished, error FROM jobs WHERE id=?",
+      {id});
   if (rows.empty()) return std::nullopt;
   const auto& r = rows[0];
   json j;
@@ -145,16 +152,19 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   j["created_at"] = rfc3339(SqliteDb::as_real(r[7]));
   j["started_at"] = SqliteDb::is_null(r[8]) ? json(nullptr) : json(rfc3339(SqliteDb::as_real(r[8])));
   j["finished_at"] = SqliteDb::is_null(r[9]) ? json(nullptr) : json(rfc3339(SqliteDb::as_real(r[9])));
-  auto tiles = db_.query("SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN samples END), 0), "
-                         "COALESCE(SUM(CASE WHEN state='done' THEN seconds END), 0) FROM tasks WHERE job_id=? AND kind='tile'",
-                         {id});
+  auto tiles = db_.query(
+      "SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN samples END), 0), "
+      "COALESCE(SUM(CASE WHEN state='done' THEN seconds END), 0) FROM tasks WHERE job_id=? AND kind='tile'",
+      {id});
   int64_t total = SqliteDb::as_int(tiles[0][0]), done = SqliteDb::as_int(tiles[0][1]);
   double samples = SqliteDb::as_real(tiles[0][2]);
   j["tiles_total"] = total;
   j["tiles_done"] = done;
   // Learning's progress: its parts (finished, and the fractions that running parts reported).
-  auto learn = db_.query("SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN 1 ELSE progress END), 0) "
-                         "FROM tasks WHERE job_id=? AND kind='learn_part'", {id});
+  auto learn = db_.query(
+      "SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN 1 ELSE progress END), 0) "
+      "FROM tasks WHERE job_id=? AND kind='learn_part'",
+      {id});
   const int64_t parts = SqliteDb::as_int(learn[0][0]);
   j["learn_parts_total"] = parts;
   j["learn_parts_done"] = SqliteDb::as_int(learn[0][1]);
@@ -163,15 +173,20 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   double end = SqliteDb::is_null(r[9]) ? now_seconds() : SqliteDb::as_real(r[9]);
   double wall = started > 0 ? std::max(1e-3, end - started) : 0;
   j["samples_per_second"] = wall > 0 ? samples / wall : 0.0;
-  j["eta_seconds"] = (done > 0 && done < total && wall > 0) ? json(wall * double(total - done) / double(done)) : json(nullptr);
+  j["eta_seconds"] =
+      (done > 0 && done < total && wall > 0) ? json(wall * double(total - done) / double(done)) : json(nullptr);
   json workers = json::array();
-  for (const auto& w : db_.query("SELECT DISTINCT worker_id FROM tasks WHERE job_id=? AND state='done' AND worker_id IS NOT NULL", {id}))
+  for (const auto& w : db_.query(
+           "SELECT DISTINCT worker_id FROM tasks WHERE job_id=? AND state='done' AND worker_id IS NOT NULL", {id}))
     workers.push_back(SqliteDb::as_text(w[0]));
   j["workers"] = workers;
   json errors = json::array();
-  for (const auto& e : db_.query("SELECT task_id, worker_id, message FROM task_failures WHERE job_id=? ORDER BY at", {id}))
-    errors.push_back({{"task", SqliteDb::as_text(e[0])}, {"worker", SqliteDb::as_text(e[1])}, {"message", SqliteDb::as_text(e[2])}});
-  if (!SqliteDb::is_null(r[10])) errors.push_back({{"task", ""}, {"worker", ""}, {"message", SqliteDb::as_text(r[10])}});
+  for (const auto& e :
+       db_.query("SELECT task_id, worker_id, message FROM task_failures WHERE job_id=? ORDER BY at", {id}))
+    errors.push_back(
+        {{"task", SqliteDb::as_text(e[0])}, {"worker", SqliteDb::as_text(e[1])}, {"message", SqliteDb::as_text(e[2])}});
+  if (!SqliteDb::is_null(r[10]))
+    errors.push_back({{"task", ""}, {"worker", ""}, {"message", SqliteDb::as_text(r[10])}});
   j["errors"] = errors;
   return j;
 }
@@ -220,8 +235,10 @@ int JobStore::expire_leases_locked() {
             {now_seconds()});
   int n = int(db_.changes());
   if (n > 0) {
-    db_.query("INSERT INTO counters(name, value) VALUES('lease_expiries', ?) "
-              "ON CONFLICT(name) DO UPDATE SET value = value + excluded.value", {int64_t(n)});
+    db_.query(
+        "INSERT INTO counters(name, value) VALUES('lease_expiries', ?) "
+        "ON CONFLICT(name) DO UPDATE SET value = value + excluded.value",
+        {int64_t(n)});
     log_warn("leases expired, tasks back in the queue", {{"count", std::to_string(n)}});
   }
   return n;
@@ -252,13 +269,15 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   t.task_id = SqliteDb::as_text(r[0]);
   t.kind = SqliteDb::as_text(r[1]);
   t.job_id = SqliteDb::as_text(r[2]);
-  t.rect = {int(SqliteDb::as_int(r[3])), int(SqliteDb::as_int(r[4])), int(SqliteDb::as_int(r[5])), int(SqliteDb::as_int(r[6]))};
+  t.rect = {int(SqliteDb::as_int(r[3])), int(SqliteDb::as_int(r[4])), int(SqliteDb::as_int(r[5])),
+            int(SqliteDb::as_int(r[6]))};
   t.job = json::parse(SqliteDb::as_text(r[7]));
   t.grid_digest = SqliteDb::as_text(r[8]);
   t.lease_id = SqliteDb::is_null(r[9]) ? "lease-" + random_hex(8) : SqliteDb::as_text(r[9]);
   if (t.kind == "learn_part") t.paths = {uint64_t(SqliteDb::as_int(r[3])), uint64_t(SqliteDb::as_int(r[5]))};
   if (t.kind == "learn")
-    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' ORDER BY ord", {t.job_id}))
+    for (const auto& p :
+         db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' ORDER BY ord", {t.job_id}))
       t.parts.push_back(SqliteDb::as_text(p[0]));
   double t_now = now_seconds();
   db_.query("UPDATE tasks SET state='leased', lease_id=?, worker_id=?, lease_expires=? WHERE id=?",
@@ -274,10 +293,14 @@ void JobStore::refresh_job_state_locked(const std::string& job_id) {
   std::string state = SqliteDb::as_text(rows[0][0]);
   if (state != "queued" && state != "learning" && state != "rendering") return;
   const bool learning_pending =
-      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind IN ('learn','learn_part') AND state!='done' LIMIT 1", {job_id}).empty();
-  bool any_leased = !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND state IN ('leased','done') LIMIT 1", {job_id}).empty();
+      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind IN ('learn','learn_part') AND state!='done' LIMIT 1",
+                 {job_id})
+           .empty();
+  bool any_leased =
+      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND state IN ('leased','done') LIMIT 1", {job_id}).empty();
   std::string next = learning_pending ? (any_leased ? "learning" : "queued") : (any_leased ? "rendering" : "queued");
-  if (!learning_pending && !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='tile' AND state='done' LIMIT 1", {job_id}).empty())
+  if (!learning_pending &&
+      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='tile' AND state='done' LIMIT 1", {job_id}).empty())
     next = "rendering";
   if (next != state) db_.query("UPDATE jobs SET state=? WHERE id=?", {next, job_id});
 }
@@ -285,8 +308,10 @@ void JobStore::refresh_job_state_locked(const std::string& job_id) {
 int JobStore::heartbeat(const std::string& task_id, const std::string& worker_id, const std::string& lease_id,
                         double progress) {
   std::lock_guard<std::mutex> lock(mutex_);
-  auto rows = db_.query("SELECT t.state, t.lease_id, t.worker_id, j.state FROM tasks t JOIN jobs j ON j.id=t.job_id "
-                        "WHERE t.id=?", {task_id});
+  auto rows = db_.query(
+      "SELECT t.state, t.lease_id, t.worker_id, j.state FROM tasks t JOIN jobs j ON j.id=t.job_id "
+      "WHERE t.id=?",
+      {task_id});
   if (rows.empty()) return 404;
   if (SqliteDb::as_text(rows[0][3]) == "canceled") return 410;
   if (SqliteDb::as_text(rows[0][0]) != "leased" || SqliteDb::as_text(rows[0][1]) != lease_id ||
@@ -301,13 +326,15 @@ int JobStore::heartbeat(const std::string& task_id, const std::string& worker_id
 void JobStore::learning_rounds_in_locked(const std::string& job_id, const json& request) {
   // Every released part is done: either learning stops here (the unreleased rounds are dropped) or the
   // next round is released. Decided inside the completion's transaction, so a crash cannot lose it.
-  const bool waiting = !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked' LIMIT 1",
-                                  {job_id}).empty();
+  const bool waiting =
+      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked' LIMIT 1", {job_id})
+           .empty();
   bool stop = !waiting;
   if (waiting && learning_stops_) {
     std::vector<std::string> parts;
     for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' AND state='done' "
-                                   "ORDER BY x0", {job_id}))
+                                   "ORDER BY x0",
+                                   {job_id}))
       parts.push_back(SqliteDb::as_text(p[0]));
     try {
       stop = learning_stops_(request, parts);
@@ -323,16 +350,18 @@ void JobStore::learning_rounds_in_locked(const std::string& job_id, const json& 
     }
     db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn' AND state='blocked'", {job_id});
   } else {
-    db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn_part' AND state='blocked' AND y0 = "
-              "(SELECT MIN(y0) FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked')",
-              {job_id, job_id});
+    db_.query(
+        "UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn_part' AND state='blocked' AND y0 = "
+        "(SELECT MIN(y0) FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked')",
+        {job_id, job_id});
   }
 }
 
 JobStore::Completion JobStore::complete(
     const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& result,
     double seconds, int64_t samples,
-    const std::function<std::string(const std::string&, const json&, const PixelRect&, const PathRange&, const std::string&)>& validate) {
+    const std::function<std::string(const std::string&, const json&, const PixelRect&, const PathRange&,
+                                    const std::string&)>& validate) {
   Completion c;
   std::string kind, job_id, state, stored;
   json request;
@@ -340,15 +369,18 @@ JobStore::Completion JobStore::complete(
   PathRange paths;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    auto rows = db_.query("SELECT t.state, t.lease_id, t.result, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, j.state "
-                          "FROM tasks t JOIN jobs j ON j.id=t.job_id WHERE t.id=?", {task_id});
+    auto rows = db_.query(
+        "SELECT t.state, t.lease_id, t.result, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, j.state "
+        "FROM tasks t JOIN jobs j ON j.id=t.job_id WHERE t.id=?",
+        {task_id});
     if (rows.empty()) return {404, "unknown task " + task_id, ""};
     const auto& r = rows[0];
     state = SqliteDb::as_text(r[0]);
     stored = SqliteDb::as_text(r[2]);
     kind = SqliteDb::as_text(r[3]);
     job_id = SqliteDb::as_text(r[4]);
-    rect = {int(SqliteDb::as_int(r[5])), int(SqliteDb::as_int(r[6])), int(SqliteDb::as_int(r[7])), int(SqliteDb::as_int(r[8]))};
+    rect = {int(SqliteDb::as_int(r[5])), int(SqliteDb::as_int(r[6])), int(SqliteDb::as_int(r[7])),
+            int(SqliteDb::as_int(r[8]))};
     if (kind == "learn_part") paths = {uint64_t(SqliteDb::as_int(r[5])), uint64_t(SqliteDb::as_int(r[7]))};
     request = json::parse(SqliteDb::as_text(r[9]));
     if (SqliteDb::as_text(r[10]) == "canceled") return {410, "job canceled", ""};
@@ -366,21 +398,24 @@ JobStore::Completion JobStore::complete(
   std::lock_guard<std::mutex> lock(mutex_);
   auto again = db_.query("SELECT state, result FROM tasks WHERE id=?", {task_id});
   if (SqliteDb::as_text(again[0][0]) == "done")
-    return SqliteDb::as_text(again[0][1]) == result ? Completion{200, "already done", ""}
-                                                     : Completion{409, "task " + task_id + " is already done with a different result", ""};
+    return SqliteDb::as_text(again[0][1]) == result
+               ? Completion{200, "already done", ""}
+               : Completion{409, "task " + task_id + " is already done with a different result", ""};
   db_.exec("BEGIN IMMEDIATE");
   try {
     db_.query("UPDATE tasks SET state='done', result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=?",
               {result, worker_id, seconds, samples, task_id});
     if (kind == "learn_part") {
       if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='learn_part' "
-                                     "AND state NOT IN ('done','blocked')", {job_id})[0][0]) == 0)
+                                     "AND state NOT IN ('done','blocked')",
+                                     {job_id})[0][0]) == 0)
         learning_rounds_in_locked(job_id, request);
     } else if (kind == "learn") {
       // Learning's cost is the compute time of its parts and the merge (the parts ran side by side).
       const double learn_seconds =
-          seconds + SqliteDb::as_real(db_.query("SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND kind='learn_part'",
-                                                {job_id})[0][0]);
+          seconds +
+          SqliteDb::as_real(db_.query(
+              "SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND kind='learn_part'", {job_id})[0][0]);
       db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {result, learn_seconds, job_id});
       auto key = db_.query("SELECT grid_key FROM jobs WHERE id=?", {job_id});
       db_.query("INSERT OR REPLACE INTO grid_cache(key, digest, learn_seconds) VALUES(?,?,?)",
@@ -416,21 +451,23 @@ int JobStore::fail(const std::string& task_id, const std::string& worker_id, con
   if (SqliteDb::as_int(distinct[0][0]) >= policy_.max_task_failures) {
     db_.query("UPDATE tasks SET state='failed', lease_id=NULL WHERE id=?", {task_id});
     db_.query("UPDATE jobs SET state='failed', finished=?, error=? WHERE id=?",
-              {now_seconds(), "task " + task_id + " failed on " + std::to_string(policy_.max_task_failures) + " workers",
-               job_id});
+              {now_seconds(),
+               "task " + task_id + " failed on " + std::to_string(policy_.max_task_failures) + " workers", job_id});
     db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')", {job_id});
     log_error("job failed", {{"job", job_id}, {"task", task_id}});
   } else {
     db_.query("UPDATE tasks SET state='queued', lease_id=NULL, worker_id=NULL WHERE id=?", {task_id});
     // No worker left that may take it: fail the job rather than leave it stuck.
     auto eligible = db_.query(
-        "SELECT COUNT(*) FROM workers w WHERE NOT EXISTS (SELECT 1 FROM task_failures f WHERE f.task_id=? AND f.worker_id=w.id) "
+        "SELECT COUNT(*) FROM workers w WHERE NOT EXISTS (SELECT 1 FROM task_failures f WHERE f.task_id=? AND "
+        "f.worker_id=w.id) "
         "AND (SELECT COUNT(*) FROM task_failures f WHERE f.job_id=? AND f.worker_id=w.id) < ? AND w.last_seen > ?",
         {task_id, job_id, int64_t(policy_.max_worker_failures), now_seconds() - 600});
     if (SqliteDb::as_int(eligible[0][0]) == 0) {
       db_.query("UPDATE jobs SET state='failed', finished=?, error=? WHERE id=?",
                 {now_seconds(), std::string("no worker left that may run task ") + task_id, job_id});
-      db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')", {job_id});
+      db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')",
+                {job_id});
     }
   }
   return 200;
@@ -439,15 +476,18 @@ int JobStore::fail(const std::string& task_id, const std::string& worker_id, con
 std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id) {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<TileRecord> out;
-  for (const auto& r : db_.query("SELECT x0, y0, x1, y1, result FROM tasks WHERE job_id=? AND kind='tile' AND state='done'", {job_id}))
-    out.push_back({{int(SqliteDb::as_int(r[0])), int(SqliteDb::as_int(r[1])), int(SqliteDb::as_int(r[2])), int(SqliteDb::as_int(r[3]))},
+  for (const auto& r :
+       db_.query("SELECT x0, y0, x1, y1, result FROM tasks WHERE job_id=? AND kind='tile' AND state='done'", {job_id}))
+    out.push_back({{int(SqliteDb::as_int(r[0])), int(SqliteDb::as_int(r[1])), int(SqliteDb::as_int(r[2])),
+                    int(SqliteDb::as_int(r[3]))},
                    SqliteDb::as_text(r[4])});
   return out;
 }
 
 void JobStore::set_assembled(const std::string& job_id, const std::string& image_digest) {
   std::lock_guard<std::mutex> lock(mutex_);
-  db_.query("UPDATE jobs SET state='completed', image_digest=?, finished=? WHERE id=?", {image_digest, now_seconds(), job_id});
+  db_.query("UPDATE jobs SET state='completed', image_digest=?, finished=? WHERE id=?",
+            {image_digest, now_seconds(), job_id});
   log_info("job completed", {{"job", job_id}, {"image", image_digest}});
 }
 
@@ -461,7 +501,8 @@ void JobStore::set_job_failed(const std::string& job_id, const std::string& mess
 std::vector<std::string> JobStore::jobs_to_assemble() {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<std::string> out;
-  for (const auto& r : db_.query("SELECT id FROM jobs WHERE state='assembling'")) out.push_back(SqliteDb::as_text(r[0]));
+  for (const auto& r : db_.query("SELECT id FROM jobs WHERE state='assembling'"))
+    out.push_back(SqliteDb::as_text(r[0]));
   return out;
 }
 
@@ -470,10 +511,14 @@ json JobStore::metrics() {
   // Every section an object even when empty (a fresh server, no counter bumped yet): readers call
   // value() on them, which throws on null.
   json m = {{"jobs", json::object()}, {"tasks", json::object()}, {"counters", json::object()}};
-  for (const auto& r : db_.query("SELECT state, COUNT(*) FROM jobs GROUP BY state")) m["jobs"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
-  for (const auto& r : db_.query("SELECT state, COUNT(*) FROM tasks GROUP BY state")) m["tasks"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
-  m["workers"] = SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM workers WHERE last_seen > ?", {now_seconds() - 120})[0][0]);
-  for (const auto& r : db_.query("SELECT name, value FROM counters")) m["counters"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
+  for (const auto& r : db_.query("SELECT state, COUNT(*) FROM jobs GROUP BY state"))
+    m["jobs"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
+  for (const auto& r : db_.query("SELECT state, COUNT(*) FROM tasks GROUP BY state"))
+    m["tasks"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
+  m["workers"] =
+      SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM workers WHERE last_seen > ?", {now_seconds() - 120})[0][0]);
+  for (const auto& r : db_.query("SELECT name, value FROM counters"))
+    m["counters"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
   return m;
 }
 

@@ -20,9 +20,9 @@ namespace envgrid {
 
 struct LeasePolicy {
   double lease_seconds = 60;
-  int max_task_failures = 3;     // different workers
-  int max_worker_failures = 3;   // per job, before the worker is kept away from it
-  int learn_parts = 8;           // learning of a frame is split into this many tasks (any split gives the same grid)
+  int max_task_failures = 3;    // different workers
+  int max_worker_failures = 3;  // per job, before the worker is kept away from it
+  int learn_parts = 8;          // learning of a frame is split into this many tasks (any split gives the same grid)
 };
 
 // The learning paths [begin, end) of a learn_part task.
@@ -33,7 +33,7 @@ struct PathRange {
 struct LeasedTask {
   std::string task_id, lease_id, kind, job_id, grid_digest;
   PixelRect rect;
-  nlohmann::json job;  // the JobRequest
+  nlohmann::json job;              // the JobRequest
   PathRange paths;                 // learn_part tasks
   std::vector<std::string> parts;  // learn (merge) tasks: the digests of the finished parts, in path order
 };
@@ -70,7 +70,8 @@ class JobStore {
                       const std::string& result, double seconds, int64_t samples,
                       const std::function<std::string(const std::string&, const nlohmann::json&, const PixelRect&,
                                                       const PathRange&, const std::string&)>& validate);
-  int fail(const std::string& task_id, const std::string& worker_id, const std::string& lease_id, const std::string& message);
+  int fail(const std::string& task_id, const std::string& worker_id, const std::string& lease_id,
+           const std::string& message);
   // Whether learning stops after these parts (result digests of whole rounds, in path order); unset, or
   // throwing, means learn the next round.
   void set_learning_stop_rule(std::function<bool(const nlohmann::json&, const std::vector<std::string>&)> rule) {

@@ -49,11 +49,17 @@ int main(int argc, char** argv) {
   auto* serve = app.add_subcommand("serve", "Run the job server");
   serve->add_option("--listen", listen, "HOST:PORT to listen on (port 0 = any free port)")->capture_default_str();
   serve->add_option("--state-dir", cfg.state_dir, "Database, assets and tokens")->capture_default_str();
-  serve->add_option("--local-workers", local_workers, "Start N worker processes on this machine")->capture_default_str();
-  serve->add_option("--worker-threads", worker_threads, "Threads per local worker (0 = cores / N)")->capture_default_str();
-  serve->add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")->capture_default_str()->check(CLI::Range(1.0, 86400.0));
-  serve->add_option("--learn-parts", cfg.lease.learn_parts,
-                    "Split each frame's learning into this many tasks, learned by any workers at once (the grid is the same for any split)")
+  serve->add_option("--local-workers", local_workers, "Start N worker processes on this machine")
+      ->capture_default_str();
+  serve->add_option("--worker-threads", worker_threads, "Threads per local worker (0 = cores / N)")
+      ->capture_default_str();
+  serve->add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 86400.0));
+  serve
+      ->add_option("--learn-parts", cfg.lease.learn_parts,
+                   "Split each frame's learning into this many tasks, learned by any workers at once (the grid is the "
+                   "same for any split)")
       ->capture_default_str()
       ->check(CLI::Range(1, 256));
   serve->add_option("--admin-token", cfg.admin_token, "Admin token (default: DIR/admin.token, created on first start)");
@@ -98,8 +104,8 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     std::vector<pid_t> workers;
     if (local_workers > 0) {
-      int threads = worker_threads > 0 ? worker_threads
-                                       : std::max(1, int(std::thread::hardware_concurrency()) / local_workers);
+      int threads =
+          worker_threads > 0 ? worker_threads : std::max(1, int(std::thread::hardware_concurrency()) / local_workers);
       workers = start_local_workers(local_workers, url, cfg.state_dir, threads);
     }
     server.serve_bound();

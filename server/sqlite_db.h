@@ -27,10 +27,13 @@ class SqliteDb {
 
   static int64_t as_int(const SqlValue& v) { return std::holds_alternative<int64_t>(v) ? std::get<int64_t>(v) : 0; }
   static double as_real(const SqlValue& v) {
-    return std::holds_alternative<double>(v) ? std::get<double>(v)
-           : std::holds_alternative<int64_t>(v) ? double(std::get<int64_t>(v)) : 0.0;
+    return std::holds_alternative<double>(v)    ? std::get<double>(v)
+           : std::holds_alternative<int64_t>(v) ? double(std::get<int64_t>(v))
+                                                : 0.0;
   }
-  static std::string as_text(const SqlValue& v) { return std::holds_alternative<std::string>(v) ? std::get<std::string>(v) : ""; }
+  static std::string as_text(const SqlValue& v) {
+    return std::holds_alternative<std::string>(v) ? std::get<std::string>(v) : "";
+  }
   static bool is_null(const SqlValue& v) { return std::holds_alternative<std::nullptr_t>(v); }
 
  private:

@@ -1,8 +1,8 @@
 #include "server/submit.h"
 
-#include <algorithm>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -73,7 +73,8 @@ void upload(const HttpClient& http, const std::string& local, std::string& diges
   auto head = http.with_retries([&] { return http.head("/v1/assets/" + d); });
   if (head.status == 200) return;
   auto r = http.with_retries([&] { return http.put_bytes("/v1/assets/" + d, bytes.data(), bytes.size()); });
-  if (r.status != 200 && r.status != 201) throw std::runtime_error(local + ": upload refused (" + std::to_string(r.status) + "): " + r.body);
+  if (r.status != 200 && r.status != 201)
+    throw std::runtime_error(local + ": upload refused (" + std::to_string(r.status) + "): " + r.body);
   log_info("uploaded", {{"file", local}, {"sha256", d}, {"bytes", std::to_string(bytes.size())}});
 }
 
@@ -87,7 +88,8 @@ int run_submit(const SubmitOptions& o) {
     for (const auto& [bundle_path, local] : bundle_files(o.render.scene, main_name)) {
       // A path outside the bundle is not uploaded: the server sees it in the scene and refuses the job.
       if (!is_safe_bundle_path(bundle_path)) continue;
-      if (!fs::exists(local)) throw std::runtime_error(o.render.scene + ": references " + bundle_path + ", which does not exist");
+      if (!fs::exists(local))
+        throw std::runtime_error(o.render.scene + ": references " + bundle_path + ", which does not exist");
       std::string d;
       upload(http, local, d);
       req.scene.files[bundle_path] = d;
@@ -107,16 +109,19 @@ int run_submit(const SubmitOptions& o) {
     }
     json job = json::parse(r.body);
     const std::string id = job["id"];
-    std::printf("job %s submitted (grid cache %s)\n", id.c_str(), job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
+    std::printf("job %s submitted (grid cache %s)\n", id.c_str(),
+                job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
     std::fflush(stdout);
     if (o.no_wait) return 0;
-    const auto mode = o.render.quiet ? ProgressBar::Mode::silent
-                                     : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log;
+    const auto mode = o.render.quiet          ? ProgressBar::Mode::silent
+                      : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar
+                                              : ProgressBar::Mode::log;
     // Learning first (its parts, in thousandths), then the tiles.
     ProgressBar learn_bar("learning " + id, mode), bar("job " + id, mode);
     for (;;) {
       auto s = http.with_retries([&] { return http.get("/v1/jobs/" + id); });
-      if (s.status != 200) throw std::runtime_error("job " + id + ": status request failed (" + std::to_string(s.status) + ")");
+      if (s.status != 200)
+        throw std::runtime_error("job " + id + ": status request failed (" + std::to_string(s.status) + ")");
       job = json::parse(s.body);
       std::string state = job["state"];
       if (job.value("learn_parts_total", int64_t(0)) > 0 && job["learn_progress"].is_number()) {
@@ -124,23 +129,26 @@ int run_submit(const SubmitOptions& o) {
         learn_bar.update(size_t(f * 1000), 1000);
         if (job.value("learn_parts_done", int64_t(0)) == job["learn_parts_total"].get<int64_t>()) learn_bar.finish();
       }
-      bar.update(size_t(job["tiles_done"].get<int64_t>()), size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
+      bar.update(size_t(job["tiles_done"].get<int64_t>()),
+                 size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
       if (state == "completed") break;
       if (state == "failed" || state == "canceled") {
         bar.finish();
         std::fprintf(stderr, "error: job %s %s\n", id.c_str(), state.c_str());
         for (const auto& e : job["errors"])
-          std::fprintf(stderr, "  %s %s: %s\n", e["task"].get<std::string>().c_str(), e["worker"].get<std::string>().c_str(),
-                       e["message"].get<std::string>().c_str());
+          std::fprintf(stderr, "  %s %s: %s\n", e["task"].get<std::string>().c_str(),
+                       e["worker"].get<std::string>().c_str(), e["message"].get<std::string>().c_str());
         return 4;
       }
       sleep_seconds(0.3);
     }
     bar.finish();
     auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
-    if (img.status != 200) throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
+    if (img.status != 200)
+      throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
     write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
-    if (!o.render.preview.empty()) write_preview_png(o.render.preview, read_image(o.render.output), o.render.preview_exposure);
+    if (!o.render.preview.empty())
+      write_preview_png(o.render.preview, read_image(o.render.output), o.render.preview_exposure);
     std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s -> %s\n", id.c_str(),
                 (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
                 job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),

@@ -4,16 +4,16 @@
 
 #include <chrono>
 #include <cmath>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <sstream>
 
 #include "common/env/classic_env_sampler.h"
 #include "common/farm/frame.h"
+#include "common/farm/frame_params.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
-#include "common/farm/frame_params.h"
 #include "common/render/renderer.h"
 #include "common/scene/demo_scene.h"
 #include "common/scene/gltf_loader.h"
@@ -42,38 +42,63 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("--height", o.height, "Image height in pixels")->capture_default_str()->check(CLI::Range(1, 65536));
   cmd.add_option("--spp", o.spp, "Samples per pixel")->capture_default_str()->check(CLI::Range(1, 1 << 24));
   cmd.add_option("--max-depth", o.max_depth, "Maximum bounces, as Blender's max bounces (0 = direct light only)")
-      ->capture_default_str()->check(CLI::Range(0, 1024));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1024));
   cmd.add_option("--seed", o.seed, "Random seed")->capture_default_str();
-  cmd.add_option("--threads", o.threads, "Render threads (0 = all cores)")->capture_default_str()->check(CLI::Range(0, 1024));
+  cmd.add_option("--threads", o.threads, "Render threads (0 = all cores)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1024));
   cmd.add_option("--bucket", o.bucket, "Bucket size in pixels")->capture_default_str()->check(CLI::Range(1, 4096));
   cmd.add_option("--camera", o.camera, "Scene camera by name or index (default: the first one)");
   cmd.add_option("--look-from", o.look_from, "Camera position X,Y,Z (overrides the scene camera)");
   cmd.add_option("--look-at", o.look_at, "Camera target X,Y,Z (with --look-from)");
   cmd.add_option("--fov", o.fov, "Vertical field of view in degrees (with --look-from or auto framing)")
-      ->capture_default_str()->check(CLI::Range(0.01, 179.0))->check(kFinite);
-  cmd.add_option("--env-rotation", o.env_rotation, "Rotate the environment by DEG about +Y (right-handed)")->capture_default_str()->check(kFinite);
-  cmd.add_option("--env-intensity", o.env_intensity, "Environment radiance multiplier")->capture_default_str()->check(CLI::Range(0.0, 1e30))->check(kFinite);
-  cmd.add_option("--sampler", o.sampler, "Environment sampler: classic (whole-map SAT) or adaptive (learned light grid)")
-      ->capture_default_str()->check(CLI::IsMember({"classic", "adaptive"}));
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 179.0))
+      ->check(kFinite);
+  cmd.add_option("--env-rotation", o.env_rotation, "Rotate the environment by DEG about +Y (right-handed)")
+      ->capture_default_str()
+      ->check(kFinite);
+  cmd.add_option("--env-intensity", o.env_intensity, "Environment radiance multiplier")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1e30))
+      ->check(kFinite);
+  cmd.add_option("--sampler", o.sampler,
+                 "Environment sampler: classic (whole-map SAT) or adaptive (learned light grid)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"classic", "adaptive"}));
   cmd.add_option("--tiles", o.tiles, "Environment tiles UxV: U across the azimuth (map columns), V in elevation (rows)")
       ->capture_default_str();
-  cmd.add_option("--grid", o.grid, "Light grid cells XxY: X in azimuth around the camera, Y in polar angle")->capture_default_str();
-  cmd.add_option("--gi", o.gi, "Secondary GI: brute (path tracing) or lightcache (the prepass's cache answers bounces after the first)")
-      ->capture_default_str()->check(CLI::IsMember({"brute", "lightcache"}));
+  cmd.add_option("--grid", o.grid, "Light grid cells XxY: X in azimuth around the camera, Y in polar angle")
+      ->capture_default_str();
+  cmd.add_option(
+         "--gi", o.gi,
+         "Secondary GI: brute (path tracing) or lightcache (the prepass's cache answers bounces after the first)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"brute", "lightcache"}));
   cmd.add_option("--lc-sample-size", o.lc_sample_size,
                  "Light-cache cell size as a fraction of the image width at the point's distance")
-      ->capture_default_str()->check(CLI::Range(1e-4, 1.0))->check(kFinite);
+      ->capture_default_str()
+      ->check(CLI::Range(1e-4, 1.0))
+      ->check(kFinite);
   cmd.add_option("--lc-paths,--learn-paths", o.learn_paths,
-                 "Prepass camera paths: learning and light cache (default 1e6)")->check(CLI::Range(int64_t(1), int64_t(1) << 40));
+                 "Prepass camera paths: learning and light cache (default 1e6)")
+      ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
   cmd.add_option("--learn-contribution", o.learn_contribution, "What a learning sample adds: radiance, cosine or bsdf")
-      ->capture_default_str()->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));
+      ->capture_default_str()
+      ->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));
   cmd.add_option("--learn-classic-fraction", o.learn_classic_fraction,
                  "Share of learning samples from the classic sampler (the rest: cosine around the normal)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0))->check(kFinite);
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0))
+      ->check(kFinite);
   cmd.add_option("--learn-mix", o.learn_mix, "Defensive share of the classic tile distribution in every learned cell")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0))->check(kFinite);
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0))
+      ->check(kFinite);
   cmd.add_option("--save-grid", o.save_grid, "Write the learned light-grid blob to FILE (its SHA-256 is printed)");
-  cmd.add_option("--load-grid", o.load_grid, "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
+  cmd.add_option("--load-grid", o.load_grid,
+                 "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
   cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str()->check(kFinite);
   cmd.add_flag("--half", o.half, "Write half-float EXR channels (default: float)");
@@ -111,12 +136,16 @@ int run_render(const RenderOptions& o) {
     auto t0 = std::chrono::steady_clock::now();
     LoadedFrame frame = LoadedFrame::load(o.scene, o.env, frame_params_from(o));
     double load_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    log_info("loaded", {{"scene", o.scene}, {"triangles", std::to_string(frame.scene->triangle_count)},
+    log_info("loaded", {{"scene", o.scene},
+                        {"triangles", std::to_string(frame.scene->triangle_count)},
                         {"instances", std::to_string(frame.load_stats.instances)},
-                        {"prototypes", std::to_string(frame.load_stats.prototypes)}, {"env", o.env},
+                        {"prototypes", std::to_string(frame.load_stats.prototypes)},
+                        {"env", o.env},
                         {"env_size", std::to_string(frame.env->width()) + "x" + std::to_string(frame.env->height())},
                         {"seconds", std::to_string(load_seconds)}});
-    const auto mode = o.quiet ? ProgressBar::Mode::silent : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar : ProgressBar::Mode::log;
+    const auto mode = o.quiet                 ? ProgressBar::Mode::silent
+                      : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar
+                                              : ProgressBar::Mode::log;
     if (frame.needs_prepass()) {
       if (!o.load_grid.empty()) {
         frame.use_blob(read_file_bytes(o.load_grid), o.load_grid);
@@ -126,14 +155,18 @@ int run_render(const RenderOptions& o) {
         frame.learn(o.threads, [&](size_t d, size_t t) { bar.update(d, t); });
         bar.finish();
         const LearnStats& st = frame.light.stats;
-        log_info("learned light grid",
-                 {{"paths", std::to_string(frame.params.learn_paths)},
-                  {"rounds", std::to_string(st.rounds) + "/" + std::to_string(learn_round_count(frame.params.learn_paths))},
-                  {"classic_cells", std::to_string(st.classic_cells)}, {"seconds", std::to_string(st.seconds)},
-                  {"learned_cells", std::to_string(st.learned_cells) + "/" + std::to_string(frame.params.grid_x * frame.params.grid_y)},
-                  {"median_lit_samples_per_cell", std::to_string(st.median_hits)},
-                  {"shadow_rays", std::to_string(st.shadow_rays)}, {"saturated", std::to_string(st.saturated)},
-                  {"grid_bytes", std::to_string(frame.light.grid->memory_bytes())}});
+        log_info(
+            "learned light grid",
+            {{"paths", std::to_string(frame.params.learn_paths)},
+             {"rounds", std::to_string(st.rounds) + "/" + std::to_string(learn_round_count(frame.params.learn_paths))},
+             {"classic_cells", std::to_string(st.classic_cells)},
+             {"seconds", std::to_string(st.seconds)},
+             {"learned_cells",
+              std::to_string(st.learned_cells) + "/" + std::to_string(frame.params.grid_x * frame.params.grid_y)},
+             {"median_lit_samples_per_cell", std::to_string(st.median_hits)},
+             {"shadow_rays", std::to_string(st.shadow_rays)},
+             {"saturated", std::to_string(st.saturated)},
+             {"grid_bytes", std::to_string(frame.light.grid->memory_bytes())}});
         if (frame.light.cache) {
           const LightCache& c = *frame.light.cache;
           log_info("light cache", {{"cells", std::to_string(c.entries().size())},
@@ -152,16 +185,20 @@ int run_render(const RenderOptions& o) {
     RenderJob job = frame.job();
     ProgressBar bar("render", mode);
     FrameStats stats;
-    Image image = render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
+    Image image =
+        render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
     write_exr(o.output, image, frame.metadata(stats.seconds), o.half);
     if (frame.lightcache())
-      log_info("light cache lookups", {{"queries", std::to_string(stats.cache_queries)}, {"answered", std::to_string(stats.cache_hits)},
-                                       {"per_sample", std::to_string(double(stats.cache_hits) / double(std::max<uint64_t>(1, stats.samples)))}});
+      log_info(
+          "light cache lookups",
+          {{"queries", std::to_string(stats.cache_queries)},
+           {"answered", std::to_string(stats.cache_hits)},
+           {"per_sample", std::to_string(double(stats.cache_hits) / double(std::max<uint64_t>(1, stats.samples)))}});
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
-    std::printf("render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays) -> %s\n", stats.seconds, sps, rps,
-                (unsigned long long)stats.samples, (unsigned long long)stats.rays, o.output.c_str());
+    std::printf("render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays) -> %s\n", stats.seconds, sps,
+                rps, (unsigned long long)stats.samples, (unsigned long long)stats.rays, o.output.c_str());
     return 0;
   } catch (const std::exception& e) {
     log_error(e.what());

@@ -1,9 +1,8 @@
 // `envgrid-worker render`: one frame on this machine, from files to an EXR.
 #pragma once
+#include <CLI/CLI.hpp>
 #include <optional>
 #include <string>
-
-#include <CLI/CLI.hpp>
 
 namespace envgrid {
 
@@ -15,7 +14,7 @@ struct RenderOptions {
   float env_rotation = 0, env_intensity = 1, preview_exposure = 0, fov = 50;
   std::string sampler = "adaptive";
   std::string tiles = "32x16", grid = "100x50";  // tiles: azimuth x elevation; grid: azimuth x polar
-  int64_t learn_paths = -1;                        // -1: the documented default (docs/adaptive_sampling.md)
+  int64_t learn_paths = -1;                      // -1: the documented default (docs/adaptive_sampling.md)
   std::string learn_contribution = "bsdf";
   float learn_classic_fraction = 0.5f, learn_mix = 0.2f;
   std::string gi = "brute";

@@ -48,7 +48,8 @@ class Worker {
     if (worker_id_.empty()) return 0;  // stopped before the server answered
     double idle_wait = o_.poll_seconds;
     while (!g_stop) {
-      auto r = http_.with_retries([&] { return http_.post_json("/v1/workers/" + worker_id_ + "/lease", "{}"); }, 0, &g_stop);
+      auto r =
+          http_.with_retries([&] { return http_.post_json("/v1/workers/" + worker_id_ + "/lease", "{}"); }, 0, &g_stop);
       if (g_stop) break;
       if (r.status == 403) {  // the server forgot us (new state dir): register again
         register_self();
@@ -68,7 +69,8 @@ class Worker {
       json task = json::parse(r.body, nullptr, false);
       if (std::string missing = task_fields_missing(task); !missing.empty()) {
         // A server of another version, or a proxy's error page: say so and keep polling.
-        log_error("server sent a task this worker cannot read", {{"problem", missing}, {"body", r.body.substr(0, 200)}});
+        log_error("server sent a task this worker cannot read",
+                  {{"problem", missing}, {"body", r.body.substr(0, 200)}});
         sleep_seconds(5);
         continue;
       }
@@ -83,7 +85,8 @@ class Worker {
     if (!t.is_object()) return "not a JSON object";
     for (const char* k : {"task_id", "lease_id", "kind", "job_id"})
       if (!t.contains(k) || !t[k].is_string()) return std::string(k) + ": missing or not a string";
-    if (!t.contains("lease_seconds") || !t["lease_seconds"].is_number()) return "lease_seconds: missing or not a number";
+    if (!t.contains("lease_seconds") || !t["lease_seconds"].is_number())
+      return "lease_seconds: missing or not a number";
     if (!t.contains("job") || !t["job"].is_object()) return "job: missing or not an object";
     if (t["kind"] == "tile" && (!t.contains("rect") || !t["rect"].is_object())) return "rect: missing for a tile task";
     return "";
@@ -111,8 +114,10 @@ class Worker {
       return p.string();
     }
     auto r = http_.with_retries([&] { return http_.get("/v1/assets/" + digest); }, 600, &g_stop);
-    if (r.status != 200) throw std::runtime_error("asset " + digest + ": download failed (" + std::to_string(r.status) + ")");
-    if (sha256_hex(r.body.data(), r.body.size()) != digest) throw std::runtime_error("asset " + digest + ": digest mismatch");
+    if (r.status != 200)
+      throw std::runtime_error("asset " + digest + ": download failed (" + std::to_string(r.status) + ")");
+    if (sha256_hex(r.body.data(), r.body.size()) != digest)
+      throw std::runtime_error("asset " + digest + ": digest mismatch");
     write_file_bytes(p.string(), std::vector<uint8_t>(r.body.begin(), r.body.end()));
     evict();
     return p.string();
@@ -180,7 +185,8 @@ class Worker {
       std::unique_lock<std::mutex> lock(m);
       while (!done) {
         if (cv.wait_for(lock, std::chrono::duration<double>(every), [&] { return done.load(); })) break;
-        json hb = {{"worker_id", worker_id_}, {"lease_id", lease_id}, {"progress", std::clamp(progress.load(), 0.0, 1.0)}};
+        json hb = {
+            {"worker_id", worker_id_}, {"lease_id", lease_id}, {"progress", std::clamp(progress.load(), 0.0, 1.0)}};
         auto r = http_.post_json("/v1/tasks/" + task_id + "/heartbeat", hb.dump());
         if (r.status == 409 || r.status == 410) lost = true;
       }
@@ -223,7 +229,8 @@ class Worker {
       } else {
         if (frame.needs_prepass()) {
           std::string grid = task["grid_digest"].is_string() ? task["grid_digest"].get<std::string>() : "";
-          if (grid.empty()) throw std::runtime_error("tile task of an adaptive or light-cache job names no light-grid blob");
+          if (grid.empty())
+            throw std::runtime_error("tile task of an adaptive or light-cache job names no light-grid blob");
           if (frame.light.blob_digest != grid) frame.use_blob(read_file_bytes(fetch(grid)), "blob " + grid);
         }
         PixelRect rect{task["rect"]["x0"], task["rect"]["y0"], task["rect"]["x1"], task["rect"]["y1"]};
@@ -258,13 +265,19 @@ class Worker {
     const std::string digest = sha256_hex(bytes.data(), bytes.size());
     // Finished work is not lost to a server outage: retry until the server is back (bounded after SIGTERM).
     const double give_up = g_stop ? 120 : 0;
-    auto put = http_.with_retries([&] { return http_.put_bytes("/v1/assets/" + digest, bytes.data(), bytes.size()); }, give_up);
+    auto put = http_.with_retries([&] { return http_.put_bytes("/v1/assets/" + digest, bytes.data(), bytes.size()); },
+                                  give_up);
     if (put.status != 200 && put.status != 201) {
       log_error("result upload failed", {{"task", task_id}, {"status", std::to_string(put.status)}});
       return;
     }
-    json c = {{"worker_id", worker_id_}, {"lease_id", lease_id}, {"result", digest}, {"seconds", seconds}, {"samples", samples}};
-    auto r = http_.with_retries([&] { return http_.post_json("/v1/tasks/" + task_id + "/complete", c.dump()); }, give_up);
+    json c = {{"worker_id", worker_id_},
+              {"lease_id", lease_id},
+              {"result", digest},
+              {"seconds", seconds},
+              {"samples", samples}};
+    auto r =
+        http_.with_retries([&] { return http_.post_json("/v1/tasks/" + task_id + "/complete", c.dump()); }, give_up);
     if (r.status == 422) {
       // The server refused the result (it does not match the task): report it as this worker's failure so
       // that the job's failure policy sees it, rather than letting the lease expire and the task loop.
@@ -275,11 +288,13 @@ class Worker {
       return;
     }
     if (r.status != 200) {
-      log_error("task completion not accepted", {{"task", task_id}, {"status", std::to_string(r.status)},
-                                                  {"error", server_error_text(r)}});
+      log_error("task completion not accepted",
+                {{"task", task_id}, {"status", std::to_string(r.status)}, {"error", server_error_text(r)}});
       return;
     }
-    log_info("task done", {{"task", task_id}, {"status", std::to_string(r.status)}, {"seconds", std::to_string(seconds)},
+    log_info("task done", {{"task", task_id},
+                           {"status", std::to_string(r.status)},
+                           {"seconds", std::to_string(seconds)},
                            {"result", digest.substr(0, 12)}});
   }
 
@@ -304,7 +319,8 @@ void add_work_options(CLI::App& cmd, WorkOptions& o) {
   cmd.add_option("--server", o.server, "Server URL")->capture_default_str();
   cmd.add_option("--token-file", o.token_file, "File holding the worker token (DIR/worker.token)")->required();
   cmd.add_option("--cache-dir", o.cache_dir, "Local content-addressed cache")->capture_default_str();
-  cmd.add_option("--cache-max-bytes", o.cache_max_bytes, "Cache size limit (least recently used files go first)")->capture_default_str();
+  cmd.add_option("--cache-max-bytes", o.cache_max_bytes, "Cache size limit (least recently used files go first)")
+      ->capture_default_str();
   cmd.add_option("--name", o.name, "Worker name shown by the server");
   cmd.add_option("--threads", o.threads, "Render threads (0 = all cores)")->capture_default_str();
 }

@@ -3,9 +3,8 @@
 // its threads, heartbeats while it works, uploads results with retries. SIGTERM: finish the current
 // task (upload included), then exit.
 #pragma once
-#include <string>
-
 #include <CLI/CLI.hpp>
+#include <string>
 
 namespace envgrid {
 

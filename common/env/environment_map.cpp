@@ -10,16 +10,19 @@
 
 namespace envgrid {
 
-EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, float rotation_degrees,
-                               float intensity)
-    : width_(width), height_(height), texels_(std::move(texels)), rotation_degrees_(rotation_degrees),
+EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, float rotation_degrees, float intensity)
+    : width_(width),
+      height_(height),
+      texels_(std::move(texels)),
+      rotation_degrees_(rotation_degrees),
       intensity_(intensity) {
   if (width <= 0 || height <= 0 || texels_.size() != size_t(width) * size_t(height))
     throw std::invalid_argument("environment map: texel count does not match " + std::to_string(width) + "x" +
                                 std::to_string(height));
   if (!std::isfinite(intensity) || intensity < 0)
-    throw std::invalid_argument("environment map: intensity (--env-intensity / env_intensity) must be finite and >= 0, got " +
-                                std::to_string(intensity));
+    throw std::invalid_argument(
+        "environment map: intensity (--env-intensity / env_intensity) must be finite and >= 0, got " +
+        std::to_string(intensity));
   double r = double(rotation_degrees) * kPiD / 180.0;
   cos_r_ = float(std::cos(r));
   sin_r_ = float(std::sin(r));
@@ -27,7 +30,10 @@ EnvironmentMap::EnvironmentMap(int width, int height, std::vector<Vec3> texels, 
   for (Vec3& t : texels_) {
     bool bad = false;
     for (int c = 0; c < 3; ++c)
-      if (!std::isfinite(t[c]) || t[c] < 0) { t[c] = 0; bad = true; }
+      if (!std::isfinite(t[c]) || t[c] < 0) {
+        t[c] = 0;
+        bad = true;
+      }
     sanitized_ += bad;
   }
 
@@ -64,7 +70,8 @@ EnvironmentMap EnvironmentMap::load(const std::string& path, float rotation_degr
   const int w = spec.width, h = spec.height, nc = spec.nchannels;
   if (w <= 0 || h <= 0) throw std::runtime_error(path + ": image has no pixels");
   if (size_t(w) * size_t(h) > (size_t(1) << 30))  // the 32-bit SAT's limit (e.g. 32768 x 16384 + 1 row)
-    throw std::runtime_error(path + ": image of " + std::to_string(w) + "x" + std::to_string(h) + " texels is too large (the limit is 2^30 texels, e.g. 32768 x 16384)");
+    throw std::runtime_error(path + ": image of " + std::to_string(w) + "x" + std::to_string(h) +
+                             " texels is too large (the limit is 2^30 texels, e.g. 32768 x 16384)");
   std::vector<float> pixels(size_t(w) * h * nc);
   if (!in->read_image(0, 0, 0, nc, OIIO::TypeDesc::FLOAT, pixels.data()))
     throw std::runtime_error(path + ": failed to decode (" + in->geterror() + ")");

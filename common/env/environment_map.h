@@ -29,10 +29,12 @@ class EnvironmentMap {
   const Vec3& texel(int x, int y) const { return texels_[size_t(y) * width_ + x]; }
 
   // World direction -> the map's own frame (undoes the rotation) and back.
-  Vec3 to_map(Vec3 world_dir) const { return {cos_r_ * world_dir.x - sin_r_ * world_dir.z, world_dir.y,
-                                              sin_r_ * world_dir.x + cos_r_ * world_dir.z}; }
-  Vec3 to_world(Vec3 map_dir) const { return {cos_r_ * map_dir.x + sin_r_ * map_dir.z, map_dir.y,
-                                              -sin_r_ * map_dir.x + cos_r_ * map_dir.z}; }
+  Vec3 to_map(Vec3 world_dir) const {
+    return {cos_r_ * world_dir.x - sin_r_ * world_dir.z, world_dir.y, sin_r_ * world_dir.x + cos_r_ * world_dir.z};
+  }
+  Vec3 to_world(Vec3 map_dir) const {
+    return {cos_r_ * map_dir.x + sin_r_ * map_dir.z, map_dir.y, -sin_r_ * map_dir.x + cos_r_ * map_dir.z};
+  }
 
   // Texel seen in a world direction (nearest lookup).
   void texel_of(Vec3 world_dir, int& x, int& y) const;

@@ -45,12 +45,13 @@ std::vector<uint8_t> LoadedFrame::learn_part(uint64_t path_begin, uint64_t path_
                                              const std::function<void(size_t, size_t)>& progress) const {
   const LearnSettings ls = params.learn_settings();
   const EnvTiles tiles(*env, ls.tiles_u, ls.tiles_v);
-  return serialize_learn_part(
-      learn_partial(*scene, camera, params.width, params.height, *env, *classic, tiles, ls, path_begin, path_end, threads, progress),
-      expected_provenance());
+  return serialize_learn_part(learn_partial(*scene, camera, params.width, params.height, *env, *classic, tiles, ls,
+                                            path_begin, path_end, threads, progress),
+                              expected_provenance());
 }
 
-void LoadedFrame::merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names) {
+void LoadedFrame::merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts,
+                                    const std::vector<std::string>& names) {
   const GridProvenance expected = expected_provenance();
   const LearnSettings ls = params.learn_settings();
   const EnvTiles tiles(*env, ls.tiles_u, ls.tiles_v);

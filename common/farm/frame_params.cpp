@@ -32,7 +32,8 @@ bool is_sha256_hex(const std::string& s) {
 }
 
 bool is_safe_bundle_path(const std::string& p) {
-  if (p.empty() || p.size() > 1024 || p[0] == '/' || p.find('\\') != std::string::npos || p.find(':') != std::string::npos)
+  if (p.empty() || p.size() > 1024 || p[0] == '/' || p.find('\\') != std::string::npos ||
+      p.find(':') != std::string::npos)
     return false;
   size_t start = 0;
   while (start <= p.size()) {
@@ -58,7 +59,9 @@ std::pair<int, int> parse_size_pair(const std::string& text, const std::string& 
 
 namespace {
 
-[[noreturn]] void bad(const std::string& field, const std::string& why) { throw std::invalid_argument(field + ": " + why); }
+[[noreturn]] void bad(const std::string& field, const std::string& why) {
+  throw std::invalid_argument(field + ": " + why);
+}
 
 void only_fields(const json& j, const std::string& where, const std::set<std::string>& allowed) {
   if (!j.is_object()) bad(where.empty() ? "request" : where, "must be a JSON object");
@@ -73,7 +76,8 @@ T integer(const json& j, const std::string& key, T lo, T hi, T fallback) {
   if (!v.is_number_integer()) bad(key, "must be an integer, got " + v.dump());
   if (v.is_number_unsigned()) {
     uint64_t u = v.get<uint64_t>();
-    if (u > uint64_t(hi) || (lo > 0 && u < uint64_t(lo))) bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
+    if (u > uint64_t(hi) || (lo > 0 && u < uint64_t(lo)))
+      bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
     return T(u);
   }
   int64_t x = v.get<int64_t>();
@@ -87,7 +91,8 @@ double number(const json& j, const std::string& key, double lo, double hi, doubl
   const json& v = j[key];
   if (!v.is_number()) bad(key, "must be a number, got " + v.dump());
   double x = v.get<double>();
-  if (!(x >= lo && x <= hi)) bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
+  if (!(x >= lo && x <= hi))
+    bad(key, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + v.dump());
   return x;
 }
 
@@ -100,7 +105,8 @@ std::string text(const json& j, const std::string& key, const std::string& fallb
   return s;
 }
 
-std::string one_of(const json& j, const std::string& key, const std::set<std::string>& values, const std::string& fallback) {
+std::string one_of(const json& j, const std::string& key, const std::set<std::string>& values,
+                   const std::string& fallback) {
   std::string s = text(j, key, fallback);
   if (!values.count(s)) {
     std::string list;
@@ -126,10 +132,13 @@ std::optional<Vec3> vec3(const json& j, const std::string& key) {
 }  // namespace
 
 JobRequest job_request_from_json(const json& j) {
-  only_fields(j, "", {"scene", "env", "env_name", "camera", "look_from", "look_at", "fov", "width", "height", "spp",
-                      "max_depth", "seed", "sampler", "tiles", "grid", "learn_paths", "learn_contribution",
-                      "learn_classic_fraction", "learn_mix", "env_rotation", "env_intensity", "bucket", "priority",
-                      "gi", "lc_sample_size"});
+  only_fields(
+      j, "",
+      {"scene",         "env",          "env_name",      "camera",      "look_from",          "look_at",
+       "fov",           "width",        "height",        "spp",         "max_depth",          "seed",
+       "sampler",       "tiles",        "grid",          "learn_paths", "learn_contribution", "learn_classic_fraction",
+       "learn_mix",     "env_rotation", "env_intensity", "bucket",      "priority",           "gi",
+       "lc_sample_size"});
   JobRequest r;
   if (!j.contains("scene")) bad("scene", "required");
   const json& sc = j["scene"];
@@ -139,7 +148,8 @@ JobRequest job_request_from_json(const json& j) {
   if (!sc.contains("files") || !sc["files"].is_object() || sc["files"].empty() || sc["files"].size() > 10000)
     bad("scene.files", "required object of 1 to 10000 path -> sha256 entries");
   for (const auto& [path, digest] : sc["files"].items()) {
-    if (!is_safe_bundle_path(path)) bad("scene.files", "path '" + path + "' leaves the bundle (absolute, '..', or a URL)");
+    if (!is_safe_bundle_path(path))
+      bad("scene.files", "path '" + path + "' leaves the bundle (absolute, '..', or a URL)");
     if (!digest.is_string() || !is_sha256_hex(digest.get<std::string>()))
       bad("scene.files." + path, "must be a 64-character lowercase hex SHA-256");
     r.scene.files[path] = digest.get<std::string>();
@@ -152,7 +162,8 @@ JobRequest job_request_from_json(const json& j) {
   r.env = text(j, "env", "");
   if (!is_sha256_hex(r.env)) bad("env", "must be a 64-character lowercase hex SHA-256");
   r.env_name = text(j, "env_name", "env.exr");
-  if (!is_safe_bundle_path(r.env_name) || r.env_name.find('/') != std::string::npos) bad("env_name", "must be a plain file name");
+  if (!is_safe_bundle_path(r.env_name) || r.env_name.find('/') != std::string::npos)
+    bad("env_name", "must be a plain file name");
   FrameParams& f = r.frame;
   f.camera = text(j, "camera", "");
   f.look_from = vec3(j, "look_from");

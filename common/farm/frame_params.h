@@ -35,8 +35,8 @@ struct FrameParams {
 };
 
 struct SceneBundle {
-  std::string main;                           // file name of the .gltf/.glb inside the bundle
-  std::map<std::string, std::string> files;   // relative path -> SHA-256
+  std::string main;                          // file name of the .gltf/.glb inside the bundle
+  std::map<std::string, std::string> files;  // relative path -> SHA-256
 };
 
 struct JobRequest {

@@ -11,9 +11,9 @@
 namespace envgrid {
 
 struct HttpResponse {
-  long status = 0;          // 0 = no response (connection failed)
+  long status = 0;  // 0 = no response (connection failed)
   std::string body;
-  std::string error;        // curl's message when status == 0
+  std::string error;  // curl's message when status == 0
 };
 
 class HttpClient {
@@ -48,7 +48,8 @@ HttpResponse HttpClient::with_retries(F&& call, double give_up_after_s, const st
     // Say why we wait: on the first failure, then every 30 s.
     if (monotonic_seconds() - last_log >= 30) {
       last_log = monotonic_seconds();
-      log_warn("server not answering, retrying", {{"server", base_}, {"status", std::to_string(r.status)},
+      log_warn("server not answering, retrying", {{"server", base_},
+                                                  {"status", std::to_string(r.status)},
                                                   {"error", r.status == 0 ? r.error : r.body.substr(0, 200)},
                                                   {"waited_s", std::to_string(int(last_log - start))}});
     }

@@ -37,7 +37,8 @@ Image read_image(const std::string& path, ImageMetadata* metadata) {
     throw std::runtime_error(path + ": decode failed (" + in->geterror() + ")");
   for (size_t i = 0; i < size_t(spec.width) * spec.height; ++i)
     for (int c = 0; c < 4; ++c)
-      img.rgba[i * 4 + c] = c < spec.nchannels ? buf[i * spec.nchannels + c] : (c == 3 ? 1.0f : buf[i * spec.nchannels]);
+      img.rgba[i * 4 + c] =
+          c < spec.nchannels ? buf[i * spec.nchannels + c] : (c == 3 ? 1.0f : buf[i * spec.nchannels]);
   if (metadata)
     for (const auto& p : spec.extra_attribs) metadata->push_back({p.name().string(), p.get_string()});
   return img;

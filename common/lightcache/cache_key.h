@@ -16,9 +16,9 @@ namespace envgrid {
 
 struct CacheKey {
   int32_t ix = 0, iy = 0, iz = 0;
-  int16_t level = 0;    // cell size 2^level world units
-  uint8_t normal = 0;   // 0..5: axis * 2 + (component < 0)
-  uint8_t side = 0;     // bit k: the sample does not see the cell's probe point k
+  int16_t level = 0;   // cell size 2^level world units
+  uint8_t normal = 0;  // 0..5: axis * 2 + (component < 0)
+  uint8_t side = 0;    // bit k: the sample does not see the cell's probe point k
   bool operator==(const CacheKey& o) const {
     return ix == o.ix && iy == o.iy && iz == o.iz && level == o.level && normal == o.normal && side == o.side;
   }

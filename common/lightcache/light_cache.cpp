@@ -48,7 +48,8 @@ void LightCacheSums::add(const LightCacheSums& o) {
       CacheEntry e = entries[i++];
       const CacheEntry& f = o.entries[j++];
       for (int w = 0; w < kCacheWindows; ++w)
-        for (int c = 0; c < 3; ++c) e.sum[w][c] += f.sum[w][c];  // cannot wrap: every record was capped for the whole run
+        for (int c = 0; c < 3; ++c)
+          e.sum[w][c] += f.sum[w][c];  // cannot wrap: every record was capped for the whole run
       e.count += f.count;
       merged.push_back(e);
     }
@@ -91,7 +92,8 @@ void CacheRecordMap::drain_into(LightCacheSums& sums) {
   mine.entries.reserve(used_);
   for (const CacheEntry& e : slots_)
     if (e.count != 0) mine.entries.push_back(e);
-  std::sort(mine.entries.begin(), mine.entries.end(), [](const CacheEntry& a, const CacheEntry& b) { return a.key < b.key; });
+  std::sort(mine.entries.begin(), mine.entries.end(),
+            [](const CacheEntry& a, const CacheEntry& b) { return a.key < b.key; });
   mine.records = records;
   mine.saturated = saturated;
   sums.add(mine);
@@ -145,7 +147,7 @@ namespace {
 
 constexpr char kCacheMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'S', '1'};
 constexpr char kSumsMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'P', '1'};
-constexpr size_t kEntryBytes = 16 + kCacheWindows * 24 + 8;  // key, sums, count: 96
+constexpr size_t kEntryBytes = 16 + kCacheWindows * 24 + 8;              // key, sums, count: 96
 constexpr size_t kCacheHeaderBytes = 8 + 8 + 8 + 5 * 4 + 5 * 4 + 3 * 8;  // 88
 constexpr size_t kSumsHeaderBytes = 8 + 3 * 8;
 
@@ -164,7 +166,8 @@ void put_entries(std::vector<uint8_t>& b, size_t off, const std::vector<CacheEnt
   }
 }
 
-std::vector<CacheEntry> get_entries(const std::vector<uint8_t>& b, size_t off, uint64_t count, const std::string& name) {
+std::vector<CacheEntry> get_entries(const std::vector<uint8_t>& b, size_t off, uint64_t count,
+                                    const std::string& name) {
   std::vector<CacheEntry> out(count);
   for (uint64_t i = 0; i < count; ++i, off += kEntryBytes) {
     CacheEntry& e = out[i];
@@ -178,9 +181,11 @@ std::vector<CacheEntry> get_entries(const std::vector<uint8_t>& b, size_t off, u
       for (int c = 0; c < 3; ++c) e.sum[w][c] = get_field<uint64_t>(b, off + 16 + 24 * w + 8 * c);
     e.count = get_field<uint64_t>(b, off + 16 + 24 * kCacheWindows);
     if (e.key.normal > 5 || e.key.side > 3 || e.count == 0)
-      throw std::runtime_error(name + ": light-cache entry " + std::to_string(i) + " is malformed (normal class, side or count)");
+      throw std::runtime_error(name + ": light-cache entry " + std::to_string(i) +
+                               " is malformed (normal class, side or count)");
     if (i > 0 && !(out[i - 1].key < e.key))
-      throw std::runtime_error(name + ": light-cache entries are not in strictly increasing key order at entry " + std::to_string(i));
+      throw std::runtime_error(name + ": light-cache entries are not in strictly increasing key order at entry " +
+                               std::to_string(i));
   }
   return out;
 }
@@ -213,9 +218,11 @@ void append_cache_section(std::vector<uint8_t>& out, const LightCache& c) {
 }
 
 LightCache parse_cache_section(const uint8_t* data, size_t size, const std::string& name) {
-  if (size < kCacheHeaderBytes) throw std::runtime_error(name + ": light-cache section truncated (" + std::to_string(size) + " bytes)");
+  if (size < kCacheHeaderBytes)
+    throw std::runtime_error(name + ": light-cache section truncated (" + std::to_string(size) + " bytes)");
   const std::vector<uint8_t> b = copy_bytes(data, size);
-  if (std::memcmp(b.data(), kCacheMagic, 8) != 0) throw std::runtime_error(name + ": light-cache section has a bad magic");
+  if (std::memcmp(b.data(), kCacheMagic, 8) != 0)
+    throw std::runtime_error(name + ": light-cache section has a bad magic");
   size_t o = 8;
   CacheFixedPoint fp;
   fp.unit = get_field<double>(b, o), o += 8;
@@ -260,7 +267,8 @@ void append_sums_section(std::vector<uint8_t>& out, const LightCacheSums& sums) 
 }
 
 LightCacheSums parse_sums_section(const uint8_t* data, size_t size, const std::string& name) {
-  if (size < kSumsHeaderBytes) throw std::runtime_error(name + ": light-cache sums truncated (" + std::to_string(size) + " bytes)");
+  if (size < kSumsHeaderBytes)
+    throw std::runtime_error(name + ": light-cache sums truncated (" + std::to_string(size) + " bytes)");
   const std::vector<uint8_t> b = copy_bytes(data, size);
   if (std::memcmp(b.data(), kSumsMagic, 8) != 0) throw std::runtime_error(name + ": light-cache sums have a bad magic");
   LightCacheSums s;

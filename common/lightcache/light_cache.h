@@ -17,14 +17,14 @@ const char* gi_name(GiMode m);
 GiMode parse_gi(const std::string& name);  // throws std::invalid_argument naming the value
 
 struct LightCacheSettings {
-  float sample_size = 0.02f;   // fraction of the image width at a point's distance (--lc-sample-size)
+  float sample_size = 0.02f;  // fraction of the image width at a point's distance (--lc-sample-size)
   // Vertices at least this rough are cached and read. Measured (docs/lightcache.md): 0.2 against SHaRC's
   // 0.4 halved the error at equal spp on the demo room (mean vs brute force 1.0005 against 1.0040) and
   // cut it 1.45x on grey_white_room (mean unchanged), and is faster.
   float roughness = 0.2f;
-  float retrace = 1.0f;        // a segment shorter than retrace * sqrt(3) * cell size is traced for real
-  uint32_t min_samples = 5;    // a cell with fewer records is traced for real (V-Ray's Nearest N)
-  bool separate = true;        // normal classes and side probes (CacheGeometry); off only in the leak test
+  float retrace = 1.0f;      // a segment shorter than retrace * sqrt(3) * cell size is traced for real
+  uint32_t min_samples = 5;  // a cell with fewer records is traced for real (V-Ray's Nearest N)
+  bool separate = true;      // normal classes and side probes (CacheGeometry); off only in the leak test
 };
 
 // Vertices the cache records and answers for: opaque and at least as rough as the threshold.

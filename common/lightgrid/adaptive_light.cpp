@@ -41,9 +41,9 @@ AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int
                 height);
 }
 
-AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettings& ls, const GridProvenance& provenance,
-                                    const Scene& scene, const EnvironmentMap& env, const Camera& camera, int width,
-                                    int height) {
+AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettings& ls,
+                                    const GridProvenance& provenance, const Scene& scene, const EnvironmentMap& env,
+                                    const Camera& camera, int width, int height) {
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
   a.grid = std::make_unique<LightGrid>(finish_learning(rounds.all(), rounds.odd(), *a.tiles, ls, &a.stats));

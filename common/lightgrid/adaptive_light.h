@@ -22,9 +22,9 @@ struct AdaptiveLight {
   std::unique_ptr<AdaptiveEnvSampler> sampler;
   std::unique_ptr<LightCache> cache;  // gi = lightcache: the prepass's light cache, shipped in the same blob
   GridProvenance provenance;
-  LearnStats stats;            // zero when loaded from a blob
-  std::vector<uint8_t> blob;   // the serialised grid
-  std::string blob_digest;     // SHA-256 of blob
+  LearnStats stats;           // zero when loaded from a blob
+  std::vector<uint8_t> blob;  // the serialised grid
+  std::string blob_digest;    // SHA-256 of blob
 
   static AdaptiveLight learn(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                              const ClassicEnvSampler& classic, const std::string& env_digest,
@@ -32,8 +32,9 @@ struct AdaptiveLight {
                              const std::function<void(size_t, size_t)>& progress = {});
   // The grid (and the light cache) from the prepass sums of the rounds learning used (one process, or
   // merged farm parts); odd: the odd rounds' sums.
-  static AdaptiveLight finish(const LearnRounds& rounds, const LearnSettings& settings, const GridProvenance& provenance,
-                              const Scene& scene, const EnvironmentMap& env, const Camera& camera, int width, int height);
+  static AdaptiveLight finish(const LearnRounds& rounds, const LearnSettings& settings,
+                              const GridProvenance& provenance, const Scene& scene, const EnvironmentMap& env,
+                              const Camera& camera, int width, int height);
   // Refuses (std::runtime_error) a blob that is malformed or was learned for something else.
   static AdaptiveLight from_blob(std::vector<uint8_t> blob, const GridProvenance& expected, const EnvironmentMap& env,
                                  const Camera& camera, const std::string& name);

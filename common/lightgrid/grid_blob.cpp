@@ -16,11 +16,33 @@ constexpr char kMagic[8] = {'E', 'N', 'V', 'G', 'R', 'I', 'D', 'B'};
 
 // Header offsets (see proto/lightgrid_blob.md).
 enum : size_t {
-  kOffMagic = 0, kOffVersion = 8, kOffHeaderBytes = 12, kOffGridX = 16, kOffGridY = 20, kOffTilesU = 24,
-  kOffTilesV = 28, kOffEnvW = 32, kOffEnvH = 36, kOffImageW = 40, kOffImageH = 44, kOffPaths = 48,
-  kOffDepth = 56, kOffContribution = 60, kOffSeed = 64, kOffClassicFraction = 72, kOffMix = 80,
-  kOffRotation = 88, kOffSceneDigest = 96, kOffEnvDigest = 128, kOffCameraDigest = 160, kOffPayloadBytes = 192,
-  kOffPayloadDigest = 200, kOffNeighbourWeight = 232, kOffPoolHits = 240, kOffGi = 248, kOffCacheSampleSize = 252
+  kOffMagic = 0,
+  kOffVersion = 8,
+  kOffHeaderBytes = 12,
+  kOffGridX = 16,
+  kOffGridY = 20,
+  kOffTilesU = 24,
+  kOffTilesV = 28,
+  kOffEnvW = 32,
+  kOffEnvH = 36,
+  kOffImageW = 40,
+  kOffImageH = 44,
+  kOffPaths = 48,
+  kOffDepth = 56,
+  kOffContribution = 60,
+  kOffSeed = 64,
+  kOffClassicFraction = 72,
+  kOffMix = 80,
+  kOffRotation = 88,
+  kOffSceneDigest = 96,
+  kOffEnvDigest = 128,
+  kOffCameraDigest = 160,
+  kOffPayloadBytes = 192,
+  kOffPayloadDigest = 200,
+  kOffNeighbourWeight = 232,
+  kOffPoolHits = 240,
+  kOffGi = 248,
+  kOffCacheSampleSize = 252
 };
 
 }  // namespace
@@ -88,19 +110,25 @@ std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProven
   const std::vector<uint32_t>& cdf = grid.cdf();
   std::memcpy(b.data() + kGridBlobHeaderBytes, cdf.data(), cells * tiles * 4);
   std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4, grid.modes().data(), cells);
-  if (!section.empty()) std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4 + cells, section.data(), section.size());
+  if (!section.empty())
+    std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4 + cells, section.data(), section.size());
   put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kGridBlobHeaderBytes, payload));
   return b;
 }
 
-LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, const std::string& name, LightCache* cache) {
-  auto fail = [&](const std::string& why) -> void { throw std::runtime_error(name + ": light-grid blob refused: " + why); };
+LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, const std::string& name,
+                          LightCache* cache) {
+  auto fail = [&](const std::string& why) -> void {
+    throw std::runtime_error(name + ": light-grid blob refused: " + why);
+  };
   if (b.size() < kGridBlobHeaderBytes)
-    fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " + std::to_string(kGridBlobHeaderBytes) + ")");
+    fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " +
+         std::to_string(kGridBlobHeaderBytes) + ")");
   if (std::memcmp(b.data(), kMagic, 8) != 0) fail("bad magic (not an envgrid light-grid blob)");
   const uint32_t version = get_field<uint32_t>(b, kOffVersion);
   if (version != kGridBlobVersion)
-    fail("format version " + std::to_string(version) + " is not supported (this build reads " + std::to_string(kGridBlobVersion) + ")");
+    fail("format version " + std::to_string(version) + " is not supported (this build reads " +
+         std::to_string(kGridBlobVersion) + ")");
   if (get_field<uint32_t>(b, kOffHeaderBytes) != kGridBlobHeaderBytes) fail("unexpected header size");
   GridProvenance p;
   p.grid = {int(get_field<uint32_t>(b, kOffGridX)), int(get_field<uint32_t>(b, kOffGridY))};
@@ -118,7 +146,8 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
     fail("payload size " + std::to_string(payload) + " does not match the grid and tile counts" +
          (gi == 1 ? " and a light-cache section" : ""));
   if (b.size() != kGridBlobHeaderBytes + payload)
-    fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " + std::to_string(kGridBlobHeaderBytes + payload));
+    fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " +
+         std::to_string(kGridBlobHeaderBytes + payload));
   if (sha256_hex(b.data() + kGridBlobHeaderBytes, payload) != get_digest_field(b, kOffPayloadDigest))
     fail("payload checksum mismatch (corrupted)");
   p.env_width = int(get_field<uint32_t>(b, kOffEnvW));
@@ -147,7 +176,8 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
                                b.begin() + kGridBlobHeaderBytes + grid_payload);
   if (gi == 1) {
     try {
-      LightCache parsed = parse_cache_section(b.data() + kGridBlobHeaderBytes + grid_payload, payload - grid_payload, name);
+      LightCache parsed =
+          parse_cache_section(b.data() + kGridBlobHeaderBytes + grid_payload, payload - grid_payload, name);
       if (cache) *cache = std::move(parsed);
     } catch (const std::exception& e) {
       fail(e.what());
@@ -170,8 +200,10 @@ void check_provenance(const GridProvenance& b, const GridProvenance& e, const st
   auto num = [](auto v) { return std::to_string(v); };
   if (b.scene_digest != e.scene_digest) differ("scene", b.scene_digest, e.scene_digest);
   if (b.env_digest != e.env_digest) differ("environment map", b.env_digest, e.env_digest);
-  if (b.camera_digest != e.camera_digest) differ("camera (placement, fov, image size)", b.camera_digest, e.camera_digest);
-  if (b.env_rotation_degrees != e.env_rotation_degrees) differ("env rotation", num(b.env_rotation_degrees), num(e.env_rotation_degrees));
+  if (b.camera_digest != e.camera_digest)
+    differ("camera (placement, fov, image size)", b.camera_digest, e.camera_digest);
+  if (b.env_rotation_degrees != e.env_rotation_degrees)
+    differ("env rotation", num(b.env_rotation_degrees), num(e.env_rotation_degrees));
   if (b.grid.x != e.grid.x || b.grid.y != e.grid.y)
     differ("grid", num(b.grid.x) + "x" + num(b.grid.y), num(e.grid.x) + "x" + num(e.grid.y));
   if (b.tiles_u != e.tiles_u || b.tiles_v != e.tiles_v)
@@ -179,10 +211,12 @@ void check_provenance(const GridProvenance& b, const GridProvenance& e, const st
   if (b.env_width != e.env_width || b.env_height != e.env_height)
     differ("map size", num(b.env_width) + "x" + num(b.env_height), num(e.env_width) + "x" + num(e.env_height));
   if (b.image_width != e.image_width || b.image_height != e.image_height)
-    differ("image size", num(b.image_width) + "x" + num(b.image_height), num(e.image_width) + "x" + num(e.image_height));
+    differ("image size", num(b.image_width) + "x" + num(b.image_height),
+           num(e.image_width) + "x" + num(e.image_height));
   if (b.learn_max_depth != e.learn_max_depth) differ("max depth", num(b.learn_max_depth), num(e.learn_max_depth));
   if (b.gi != e.gi) differ("gi", gi_name(b.gi), gi_name(e.gi));
-  if (b.lc_sample_size != e.lc_sample_size) differ("light-cache sample size", num(b.lc_sample_size), num(e.lc_sample_size));
+  if (b.lc_sample_size != e.lc_sample_size)
+    differ("light-cache sample size", num(b.lc_sample_size), num(e.lc_sample_size));
   if (b.learn_paths != e.learn_paths) differ("prepass paths", num(b.learn_paths), num(e.learn_paths));
 }
 

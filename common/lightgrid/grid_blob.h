@@ -25,8 +25,8 @@ struct GridProvenance {
   uint64_t learn_seed = 0;
   double classic_fraction = 0, defensive_mix = 0, neighbour_weight = 0, pool_full_below_hits = 0;
   double env_rotation_degrees = 0;
-  GiMode gi = GiMode::brute;    // lightcache: the blob also carries the frame's light cache
-  float lc_sample_size = 0;     // the cache's sample size (0 with gi = brute)
+  GiMode gi = GiMode::brute;                            // lightcache: the blob also carries the frame's light cache
+  float lc_sample_size = 0;                             // the cache's sample size (0 with gi = brute)
   std::string scene_digest, env_digest, camera_digest;  // 64 hex characters each
 };
 
@@ -43,8 +43,8 @@ std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProven
                                          const LightCache* cache = nullptr);
 // Throws std::runtime_error naming the problem (bad magic, version, truncation, checksum, inconsistent sizes).
 // `cache` receives the light cache when the blob carries one.
-LightGrid parse_grid_blob(const std::vector<uint8_t>& bytes, GridProvenance* provenance, const std::string& name = "blob",
-                          LightCache* cache = nullptr);
+LightGrid parse_grid_blob(const std::vector<uint8_t>& bytes, GridProvenance* provenance,
+                          const std::string& name = "blob", LightCache* cache = nullptr);
 // Throws std::runtime_error naming the first field that differs ("blob was learned for scene X, this render is Y").
 void check_provenance(const GridProvenance& blob, const GridProvenance& expected, const std::string& name = "blob");
 

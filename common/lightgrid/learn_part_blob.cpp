@@ -14,9 +14,24 @@ constexpr char kMagic[8] = {'E', 'N', 'V', 'G', 'L', 'R', 'N', 'P'};
 
 // Header offsets (proto/learn_part.md).
 enum : size_t {
-  kOffMagic = 0, kOffVersion = 8, kOffHeaderBytes = 12, kOffCells = 16, kOffTiles = 20, kOffTotalPaths = 24,
-  kOffBegin = 32, kOffEnd = 40, kOffVertices = 48, kOffShadow = 56, kOffRays = 64, kOffSaturated = 72,
-  kOffHitEntries = 80, kOffValueEntries = 88, kOffSeconds = 96, kOffProvenance = 104, kOffPayloadDigest = 136, kOffCacheBytes = 168
+  kOffMagic = 0,
+  kOffVersion = 8,
+  kOffHeaderBytes = 12,
+  kOffCells = 16,
+  kOffTiles = 20,
+  kOffTotalPaths = 24,
+  kOffBegin = 32,
+  kOffEnd = 40,
+  kOffVertices = 48,
+  kOffShadow = 56,
+  kOffRays = 64,
+  kOffSaturated = 72,
+  kOffHitEntries = 80,
+  kOffValueEntries = 88,
+  kOffSeconds = 96,
+  kOffProvenance = 104,
+  kOffPayloadDigest = 136,
+  kOffCacheBytes = 168
 };
 constexpr size_t kEntryBytes = 12;  // u32 index, u64 value
 
@@ -61,49 +76,53 @@ std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridPr
   put_entries(b, off, part.values);
   b.insert(b.end(), cache.begin(), cache.end());
   put_field<uint64_t>(b, kOffCacheBytes, uint64_t(cache.size()));
-  put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes));
+  put_digest_field(b, kOffPayloadDigest,
+                   sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes));
   return b;
 }
 
 LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& b, const std::string& name) {
   auto fail = [&](const std::string& why) { throw std::runtime_error(name + ": learning part refused: " + why); };
   if (b.size() < kLearnPartHeaderBytes)
-    fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " + std::to_string(kLearnPartHeaderBytes) + ")");
+    fail("truncated (" + std::to_string(b.size()) + " bytes, the header alone is " +
+         std::to_string(kLearnPartHeaderBytes) + ")");
   if (std::memcmp(b.data(), kMagic, 8) != 0) fail("bad magic (not an envgrid learning part)");
   if (get_field<uint32_t>(b, kOffVersion) != kLearnPartVersion)
-    fail("format version " + std::to_string(get_field<uint32_t>(b, kOffVersion)) + " is not supported (this build reads " +
-         std::to_string(kLearnPartVersion) + ")");
+    fail("format version " + std::to_string(get_field<uint32_t>(b, kOffVersion)) +
+         " is not supported (this build reads " + std::to_string(kLearnPartVersion) + ")");
   if (get_field<uint32_t>(b, kOffHeaderBytes) != kLearnPartHeaderBytes) fail("unexpected header size");
   LearnPartInfo info;
   info.cells = get_field<uint32_t>(b, kOffCells);
   info.tiles = get_field<uint32_t>(b, kOffTiles);
   if (info.cells == 0 || info.tiles == 0 || uint64_t(info.cells) * info.tiles > (uint64_t(1) << 28))
     fail("grid or tile counts out of range");
-  const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries), value_entries = get_field<uint64_t>(b, kOffValueEntries);
+  const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries),
+                 value_entries = get_field<uint64_t>(b, kOffValueEntries);
   const uint64_t cache_bytes = get_field<uint64_t>(b, kOffCacheBytes);
   if (hit_entries > info.cells || value_entries > uint64_t(info.cells) * info.tiles || cache_bytes > b.size() ||
       b.size() != kLearnPartHeaderBytes + (hit_entries + value_entries) * kEntryBytes + cache_bytes)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes for " + std::to_string(hit_entries) + " + " +
          std::to_string(value_entries) + " entries and " + std::to_string(cache_bytes) + " bytes of light cache");
-  if (sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes) != get_digest_field(b, kOffPayloadDigest))
+  if (sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes) !=
+      get_digest_field(b, kOffPayloadDigest))
     fail("payload checksum mismatch (corrupted)");
   info.total_paths = get_field<uint64_t>(b, kOffTotalPaths);
   info.path_begin = get_field<uint64_t>(b, kOffBegin);
   info.path_end = get_field<uint64_t>(b, kOffEnd);
   if (info.path_begin >= info.path_end || info.path_end > info.total_paths)
-    fail("path range [" + std::to_string(info.path_begin) + ", " + std::to_string(info.path_end) + ") is not a part of " +
-         std::to_string(info.total_paths) + " learning paths");
+    fail("path range [" + std::to_string(info.path_begin) + ", " + std::to_string(info.path_end) +
+         ") is not a part of " + std::to_string(info.total_paths) + " learning paths");
   info.provenance_digest = get_digest_field(b, kOffProvenance);
   return info;
 }
 
 LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenance& expected, const std::string& name) {
   if (inspect_learn_part(b, name).provenance_digest != provenance_digest(expected))
-    throw std::runtime_error(name + ": learning part refused: learned for another frame (scene, map, camera, image "
+    throw std::runtime_error(name +
+                             ": learning part refused: learned for another frame (scene, map, camera, image "
                              "size or learning parameters differ)");
-  return parse_learn_part_sums(b, LearnPartShape{expected.grid, expected.tiles_u * expected.tiles_v,
-                                                  expected.learn_paths, expected.gi},
-                               name);
+  return parse_learn_part_sums(
+      b, LearnPartShape{expected.grid, expected.tiles_u * expected.tiles_v, expected.learn_paths, expected.gi}, name);
 }
 
 LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPartShape& expected,
@@ -113,7 +132,8 @@ LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPar
   const uint64_t cells = uint64_t(expected.grid.cells()), tiles = uint64_t(expected.tiles);
   if (info.cells != cells || info.tiles != tiles || info.total_paths != expected.paths)
     fail("grid, tile or path counts differ from the frame's");
-  const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries), value_entries = get_field<uint64_t>(b, kOffValueEntries);
+  const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries),
+                 value_entries = get_field<uint64_t>(b, kOffValueEntries);
   LearnPartial part;
   part.path_begin = info.path_begin;
   part.path_end = info.path_end;
@@ -170,8 +190,8 @@ LearnRounds add_up_rounds(const std::vector<std::vector<uint8_t>>& parts, const 
   for (size_t i = 0; i < parts.size(); ++i) {
     const LearnPartInfo info = inspect_learn_part(parts[i], name_of(i));
     if (round_paths > 0 && info.path_begin / round_paths != (info.path_end - 1) / round_paths)
-      throw std::runtime_error(name_of(i) + ": learning part refused: paths [" + std::to_string(info.path_begin) + ", " +
-                               std::to_string(info.path_end) + ") span more than one learning round");
+      throw std::runtime_error(name_of(i) + ": learning part refused: paths [" + std::to_string(info.path_begin) +
+                               ", " + std::to_string(info.path_end) + ") span more than one learning round");
     order.push_back({info.path_begin, i});
   }
   std::sort(order.begin(), order.end());
@@ -183,11 +203,11 @@ LearnRounds add_up_rounds(const std::vector<std::vector<uint8_t>>& parts, const 
     const size_t i = order[k].second;
     LearnPartial part = parse(i, name_of(i));
     if (part.path_begin != covered)
-      throw std::runtime_error("learning parts do not cover the frame's paths once: " +
-                               (part.path_begin > covered ? "paths [" + std::to_string(covered) + ", " +
-                                                                std::to_string(part.path_begin) + ") are missing"
-                                                          : "paths from " + std::to_string(part.path_begin) +
-                                                                " are learned twice"));
+      throw std::runtime_error(
+          "learning parts do not cover the frame's paths once: " +
+          (part.path_begin > covered
+               ? "paths [" + std::to_string(covered) + ", " + std::to_string(part.path_begin) + ") are missing"
+               : "paths from " + std::to_string(part.path_begin) + " are learned twice"));
     covered = part.path_end;
     if (!round_open) {
       round = std::move(part);
@@ -216,8 +236,8 @@ LearnRounds merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, co
   if (!rounds.done())
     throw std::runtime_error("learning parts end at path " + std::to_string(covered) + " of " +
                              std::to_string(expected.learn_paths) + ", before learning converged (round " +
-                             std::to_string(rounds.rounds()) + " of " + std::to_string(learn_round_count(expected.learn_paths)) +
-                             ")");
+                             std::to_string(rounds.rounds()) + " of " +
+                             std::to_string(learn_round_count(expected.learn_paths)) + ")");
   return rounds;
 }
 

@@ -28,7 +28,8 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& bytes, const std::s
 
 // Throws std::runtime_error naming `name` and the problem (bad magic or version, truncation, an entry out
 // of range or out of order, another frame's provenance, a path range outside the frame's).
-LearnPartial parse_learn_part(const std::vector<uint8_t>& bytes, const GridProvenance& expected, const std::string& name);
+LearnPartial parse_learn_part(const std::vector<uint8_t>& bytes, const GridProvenance& expected,
+                              const std::string& name);
 
 // The counts a part must match when no provenance is at hand (the server has the job, not the frame).
 struct LearnPartShape {

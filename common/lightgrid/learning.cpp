@@ -87,8 +87,7 @@ uint64_t learning_pixel_stride(uint64_t pixels) {
 void learn_path(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                 const ClassicEnvSampler& classic, const EnvTiles& tiles, const CellMapper& cells,
                 const LearnSettings& s, double inv_energy, uint64_t pixel_stride, uint64_t path_index, Accumulator& acc,
-                PathCounters& pc,
-                const CacheOutput* cache) {
+                PathCounters& pc, const CacheOutput* cache) {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   const uint64_t pixels = uint64_t(width) * uint64_t(height);
   const uint64_t pixel = uint64_t((static_cast<unsigned __int128>(path_index % pixels) * pixel_stride) % pixels);
@@ -117,8 +116,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     ++pc.rays;
     if (!scene.intersect(origin, direction, kInf, hit)) {
       if (records.count() > 0) {
-        const float w = previous_delta ? 1.0f
-                                       : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
+        const float w =
+            previous_delta ? 1.0f : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
         records.add_found(bounce, env.eval(direction) * w);
       }
       break;
@@ -145,7 +144,10 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       bool have = false;
       if (pick < s.classic_fraction) {
         EnvSample es;
-        if (classic.sample_direction(bits, u1, u2, es)) { d = es.direction; have = true; }
+        if (classic.sample_direction(bits, u1, u2, es)) {
+          d = es.direction;
+          have = true;
+        }
       } else {
         float r = std::sqrt(u1), phi = 2 * kPi * u2;
         Frame f = Frame::from_normal(sp.shading_normal);
@@ -158,7 +160,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         int tx, ty;
         env.texel_of(d, tx, ty);
         const Vec3 le_rgb = env.texel(tx, ty) * env.intensity();  // radiance, as env.eval gives it
-        const double le = luminance(env.texel(tx, ty));          // learning's weights: intensity-free
+        const double le = luminance(env.texel(tx, ty));           // learning's weights: intensity-free
         double g = 0;
         Vec3 f(0);
         const bool want_cache = records.count() > 0;
@@ -209,7 +211,9 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       throughput = throughput / survive;
       records.scale(1.0f / survive);
     }
-    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
+    origin = dot(bs.wi, sp.geometric_normal) > 0
+                 ? above
+                 : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;
   }
   if (caching) records.flush(*cache->map, *cache->fixed);
@@ -273,7 +277,8 @@ namespace {
 
 void check_settings(const LearnSettings& s, int tile_count) {
   if (s.grid.x <= 0 || s.grid.y <= 0 || s.grid.x > 4096 || s.grid.y > 4096)
-    throw std::invalid_argument("grid: " + std::to_string(s.grid.x) + "x" + std::to_string(s.grid.y) + " is out of range");
+    throw std::invalid_argument("grid: " + std::to_string(s.grid.x) + "x" + std::to_string(s.grid.y) +
+                                " is out of range");
   if (tile_count <= 0 || size_t(s.grid.cells()) * size_t(tile_count) > (size_t(1) << 28))
     throw std::invalid_argument("grid x tiles: too many cells x tiles (" + std::to_string(s.grid.cells()) + " x " +
                                 std::to_string(tile_count) + ")");
@@ -286,12 +291,14 @@ void check_settings(const LearnSettings& s, int tile_count) {
     throw std::invalid_argument("light-cache sample size (--lc-sample-size) must be in (0, 1], got " +
                                 std::to_string(s.cache.sample_size));
   if (!(s.stop_change >= 0 && s.stop_change <= 1))
-    throw std::invalid_argument("learning stop change (--learn-stop) must be in [0, 1], got " + std::to_string(s.stop_change));
+    throw std::invalid_argument("learning stop change (--learn-stop) must be in [0, 1], got " +
+                                std::to_string(s.stop_change));
   if (!(s.classic_below_gain >= 0 && s.classic_below_gain <= 100))
     throw std::invalid_argument("classic-cell gain (--classic-below-gain) must be in [0, 100], got " +
                                 std::to_string(s.classic_below_gain));
   if (!(s.defensive_mix >= 0 && s.defensive_mix <= 1))
-    throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " + std::to_string(s.defensive_mix));
+    throw std::invalid_argument("defensive mix (--learn-mix) must be in [0, 1], got " +
+                                std::to_string(s.defensive_mix));
 }
 
 }  // namespace
@@ -314,9 +321,10 @@ namespace {
 
 // Adds the paths [path_begin, path_end) to `into` in place (sums, counters, light-cache records, time),
 // and their values to odd_values too when it is not null; into.path_end is the caller's.
-void learn_into(LearnPartial& into, uint64_t* odd_values, const Scene& scene, const Camera& camera, int width, int height,
-                const EnvironmentMap& env, const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
-                uint64_t path_begin, uint64_t path_end, int threads, const std::function<void(size_t, size_t)>& progress) {
+void learn_into(LearnPartial& into, uint64_t* odd_values, const Scene& scene, const Camera& camera, int width,
+                int height, const EnvironmentMap& env, const ClassicEnvSampler& classic, const EnvTiles& tiles,
+                const LearnSettings& s, uint64_t path_begin, uint64_t path_end, int threads,
+                const std::function<void(size_t, size_t)>& progress) {
   auto start = std::chrono::steady_clock::now();
   const CellMapper mapper(camera, s.grid);
   // Luminance integral of the map: contributions are stored relative to it.
@@ -381,7 +389,8 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
   out.path_end = path_end;
   out.values.assign(size_t(s.grid.cells()) * size_t(tiles.count()), 0);
   out.hits.assign(size_t(s.grid.cells()), 0);
-  learn_into(out, nullptr, scene, camera, width, height, env, classic, tiles, s, path_begin, path_end, threads, progress);
+  learn_into(out, nullptr, scene, camera, width, height, env, classic, tiles, s, path_begin, path_end, threads,
+             progress);
   return out;
 }
 
@@ -435,24 +444,26 @@ LearnRounds::LearnRounds(const LearnSettings& s, int tile_count) : settings_(s),
 
 bool LearnRounds::add_round(const LearnPartial& round) {
   if (done_) throw std::logic_error("learning rounds: a round after learning stopped");
-  const uint64_t begin = learn_round_begin(settings_.paths, rounds_), end = learn_round_begin(settings_.paths, rounds_ + 1);
+  const uint64_t begin = learn_round_begin(settings_.paths, rounds_),
+                 end = learn_round_begin(settings_.paths, rounds_ + 1);
   if (round.path_begin != begin || round.path_end != end)
     throw std::invalid_argument("learning round " + std::to_string(rounds_) + " covers paths [" +
-                                std::to_string(round.path_begin) + ", " + std::to_string(round.path_end) +
-                                "), not [" + std::to_string(begin) + ", " + std::to_string(end) + ")");
+                                std::to_string(round.path_begin) + ", " + std::to_string(round.path_end) + "), not [" +
+                                std::to_string(begin) + ", " + std::to_string(end) + ")");
   all_.add(round);
   if (rounds_ % 2 == 1)
     for (size_t i = 0; i < odd_.size(); ++i) odd_[i] += round.values[i];
   return close_round(end);
 }
 
-bool LearnRounds::learn_round(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
-                              const ClassicEnvSampler& classic, const EnvTiles& tiles, int threads,
-                              const std::function<void(size_t, size_t)>& progress) {
+bool LearnRounds::learn_round(const Scene& scene, const Camera& camera, int width, int height,
+                              const EnvironmentMap& env, const ClassicEnvSampler& classic, const EnvTiles& tiles,
+                              int threads, const std::function<void(size_t, size_t)>& progress) {
   if (done_) throw std::logic_error("learning rounds: a round after learning stopped");
-  const uint64_t begin = learn_round_begin(settings_.paths, rounds_), end = learn_round_begin(settings_.paths, rounds_ + 1);
-  learn_into(all_, rounds_ % 2 == 1 ? odd_.data() : nullptr, scene, camera, width, height, env, classic, tiles, settings_,
-             begin, end, threads, progress);
+  const uint64_t begin = learn_round_begin(settings_.paths, rounds_),
+                 end = learn_round_begin(settings_.paths, rounds_ + 1);
+  learn_into(all_, rounds_ % 2 == 1 ? odd_.data() : nullptr, scene, camera, width, height, env, classic, tiles,
+             settings_, begin, end, threads, progress);
   return close_round(end);
 }
 
@@ -469,7 +480,8 @@ bool LearnRounds::close_round(uint64_t end) {
   return done_;
 }
 
-bool cell_gains_too_little(const double* a, const double* b, const double* classic, int tiles, double classic_below_gain) {
+bool cell_gains_too_little(const double* a, const double* b, const double* classic, int tiles,
+                           double classic_below_gain) {
   if (!(classic_below_gain > 0)) return false;
   const size_t T = size_t(tiles);
   double sum_a = 0, sum_b = 0;
@@ -530,8 +542,8 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
         if (all.hits[cell] == 0) continue;
         pool_cell(even, all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, even_row.data());
         pool_cell(odd_at, all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, odd_row.data());
-        classic_chosen[cell] = cell_gains_too_little(even_row.data(), odd_row.data(), classic.data(), int(T),
-                                                     s.classic_below_gain);
+        classic_chosen[cell] =
+            cell_gains_too_little(even_row.data(), odd_row.data(), classic.data(), int(T), s.classic_below_gain);
       }
   }
   LightGrid grid = LightGrid::from_weights(s.grid, int(T), pooled, fallback, s.defensive_mix, classic_chosen);
@@ -557,8 +569,8 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
 }
 
 LearnRounds learn_in_rounds(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
-                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s, int threads,
-                            const std::function<void(size_t, size_t)>& progress) {
+                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& s,
+                            int threads, const std::function<void(size_t, size_t)>& progress) {
   LearnRounds rounds(s, tiles.count());
   // Progress counts paths of the whole budget; a stop early jumps to the end.
   const uint64_t budget = std::max<uint64_t>(1, s.paths);
@@ -586,7 +598,8 @@ CacheFixedPoint cache_fixed_point(const Scene& scene, const EnvironmentMap& env,
   // emitter's luminance.
   const double energy = env.luminance_integral() * double(env.intensity());
   double emitter = 0;
-  for (const Material& m : scene.materials) emitter = std::max(emitter, double(luminance(m.emissive * m.emissive_strength)));
+  for (const Material& m : scene.materials)
+    emitter = std::max(emitter, double(luminance(m.emissive * m.emissive_strength)));
   double unit = energy + kPiD * emitter;
   if (!(unit > 0) || !std::isfinite(unit)) unit = 1;
   return CacheFixedPoint::for_frame(unit, s.paths, kCachedPathVertices);
@@ -596,8 +609,10 @@ LightCache finish_light_cache(const LearnPartial& all, const Scene& scene, const
                               const EnvironmentMap& env, const LearnSettings& s) {
   if (all.path_begin != 0 || all.path_end == 0 || all.path_end > s.paths)
     throw std::invalid_argument("light-cache sums cover paths [" + std::to_string(all.path_begin) + ", " +
-                                std::to_string(all.path_end) + "), not rounds of the frame's " + std::to_string(s.paths));
-  return LightCache(all.cache, cache_geometry(scene, camera, width, height, s), cache_fixed_point(scene, env, s), s.cache);
+                                std::to_string(all.path_end) + "), not rounds of the frame's " +
+                                std::to_string(s.paths));
+  return LightCache(all.cache, cache_geometry(scene, camera, width, height, s), cache_fixed_point(scene, env, s),
+                    s.cache);
 }
 
 LightGrid learn_light_grid(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,

@@ -22,12 +22,14 @@ LearnContribution parse_contribution(const std::string& name);  // throws on an 
 
 struct LearnSettings {
   uint64_t paths = 1000000;
-  int max_depth = 8;               // bounces of a learning path (the render's max depth)
+  int max_depth = 8;  // bounces of a learning path (the render's max depth)
   uint64_t seed = 0;
   LearnContribution contribution = LearnContribution::bsdf;
-  float classic_fraction = 0.5f;   // share of learning samples drawn by the classic sampler; the rest by cosine
-  double defensive_mix = 0.2;      // share of the classic tile distribution mixed into every learned cell (measured, docs/adaptive_sampling.md)
-  double neighbour_weight = 0.25;  // each of a learned cell's 8 neighbours adds this share of its values (measured, docs/adaptive_sampling.md)
+  float classic_fraction = 0.5f;      // share of learning samples drawn by the classic sampler; the rest by cosine
+  double defensive_mix = 0.2;         // share of the classic tile distribution mixed into every learned cell (measured,
+                                      // docs/adaptive_sampling.md)
+  double neighbour_weight = 0.25;     // each of a learned cell's 8 neighbours adds this share of its values (measured,
+                                      // docs/adaptive_sampling.md)
   double pool_full_below_hits = 100;  // ... times min(1, this / the cell's lit samples): well-learned cells pool less
   GridSize grid;
   int tiles_u = 32, tiles_v = 16;  // azimuth x elevation
@@ -51,7 +53,7 @@ struct LearnStats {
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
   int learned_cells = 0, classic_cells = 0;  // classic: learned, but sampling classic (classic_below_gain)
   int rounds = 0;                            // learning rounds used (of kLearnRounds)
-  uint64_t median_hits = 0;  // over cells that learned: samples that added something
+  uint64_t median_hits = 0;                  // over cells that learned: samples that added something
 };
 
 // Default learning budget: 5 % of the render's planned samples (a learning path costs about what a
@@ -99,8 +101,8 @@ struct LearnPartial {
   std::vector<uint64_t> values;  // cells x tiles, fixed point
   std::vector<uint64_t> hits;    // cells: learning samples that added something
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
-  double seconds = 0;            // compute time of the part(s)
-  LightCacheSums cache;          // the light-cache records of these paths (gi = lightcache), sorted by key
+  double seconds = 0;                   // compute time of the part(s)
+  LightCacheSums cache;                 // the light-cache records of these paths (gi = lightcache), sorted by key
   void add(const LearnPartial& other);  // sizes must match; ranges are the caller's to check
 };
 

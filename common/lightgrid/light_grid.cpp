@@ -68,9 +68,9 @@ LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<do
     const double* v = &weights[size_t(c) * tiles];
     double sum = 0;
     for (int t = 0; t < tiles; ++t) sum += v[t];
-    learned[c] = uint8_t(!(sum > 0)                                         ? CellMode::classic_empty
+    learned[c] = uint8_t(!(sum > 0)                                             ? CellMode::classic_empty
                          : !classic_chosen.empty() && classic_chosen[size_t(c)] ? CellMode::classic_chosen
-                                                                              : CellMode::learned);
+                                                                                : CellMode::learned);
     if (!(sum > 0)) {
       if (classic_row.empty()) {
         for (int t = 0; t < tiles; ++t) w[t] = fallback[t] > 0 && fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
@@ -83,7 +83,10 @@ LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<do
     }
     for (int t = 0; t < tiles; ++t) {
       // Tiles without energy in the map stay impossible whatever was learned or mixed in.
-      if (fallback[t] <= 0) { w[t] = 0; continue; }
+      if (fallback[t] <= 0) {
+        w[t] = 0;
+        continue;
+      }
       const double classic = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
       w[t] = (1 - defensive_mix) * (v[t] / sum) + defensive_mix * classic;
     }
@@ -95,7 +98,8 @@ LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<do
 AdaptiveEnvSampler::AdaptiveEnvSampler(const EnvironmentMap& map, const EnvTiles& tiles, const LightGrid& grid,
                                        const CellMapper& cells, const ClassicEnvSampler& classic)
     : map_(&map), tiles_(&tiles), grid_(&grid), classic_(&classic), cells_(cells), texels_(map, tiles) {
-  if (tiles.count() != grid.tiles()) throw std::invalid_argument("adaptive sampler: tile counts of map and grid differ");
+  if (tiles.count() != grid.tiles())
+    throw std::invalid_argument("adaptive sampler: tile counts of map and grid differ");
   if (&classic.map() != &map) throw std::invalid_argument("adaptive sampler: the classic sampler is of another map");
 }
 

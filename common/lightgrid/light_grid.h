@@ -16,8 +16,8 @@
 #include <string>
 #include <vector>
 
-#include "common/env/environment_map.h"
 #include "common/env/classic_env_sampler.h"
+#include "common/env/environment_map.h"
 #include "common/lightgrid/env_tiles.h"
 #include "common/lightgrid/tile_texel_sampler.h"
 #include "common/sampling/quantize.h"
@@ -53,8 +53,9 @@ struct CellMapper {
     Vec3 v = p - origin;
     float cx = dot(v, right), cy = dot(v, up), cz = dot(v, forward);
     const float horizontal = std::sqrt(cx * cx + cz * cz);
-    if (!(horizontal > 0 || std::fabs(cy) > 0)) return (size.y / 2) * size.x + size.x / 2;  // the camera centre: forward
-    const float azimuth = cell_atan2(cx, cz);     // [-pi, pi], 0 = forward
+    if (!(horizontal > 0 || std::fabs(cy) > 0))
+      return (size.y / 2) * size.x + size.x / 2;     // the camera centre: forward
+    const float azimuth = cell_atan2(cx, cz);        // [-pi, pi], 0 = forward
     const float polar = cell_atan2(horizontal, cy);  // [0, pi], 0 = up
     int gx = int((azimuth + kPi) * (0.5f * kInvPi) * float(size.x));
     int gy = int(polar * kInvPi * float(size.y));
@@ -66,9 +67,9 @@ struct CellMapper {
 
 // What a cell's shading points sample (stored per cell in the blob, so every worker makes the same choice).
 enum class CellMode : uint8_t {
-  classic_empty = 0,    // learned nothing: the classic sampler
-  learned = 1,          // the cell's learned tile distribution
-  classic_chosen = 2,   // learned, but no better than classic within its learning noise: the classic sampler
+  classic_empty = 0,   // learned nothing: the classic sampler
+  learned = 1,         // the cell's learned tile distribution
+  classic_chosen = 2,  // learned, but no better than classic within its learning noise: the classic sampler
 };
 
 class LightGrid {
@@ -79,7 +80,9 @@ class LightGrid {
 
   GridSize grid() const { return grid_; }
   int tiles() const { return tiles_; }
-  const std::vector<uint32_t>& cdf() const { return cdf_; }  // the cumulative counts it was built from (the blob's layout)
+  const std::vector<uint32_t>& cdf() const {
+    return cdf_;
+  }  // the cumulative counts it was built from (the blob's layout)
   const std::vector<uint8_t>& modes() const { return modes_; }
   CellMode mode(int cell) const { return CellMode(modes_[size_t(cell)]); }
   bool samples_classic(int cell) const { return modes_[size_t(cell)] != uint8_t(CellMode::learned); }

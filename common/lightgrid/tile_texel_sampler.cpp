@@ -24,7 +24,8 @@ TileTexelSampler::TileTexelSampler(const EnvironmentMap& map, const EnvTiles& ti
     if (l.total == 0) continue;  // a black tile keeps zero buckets and is never drawn
     counts.resize(size_t(l.width) * l.height);
     for (uint32_t row = 0; row < l.height; ++row)
-      for (uint32_t c = 0; c < l.width; ++c) counts[size_t(row) * l.width + c] = sat.texel(l.x0 + int(c), l.y0 + int(row));
+      for (uint32_t c = 0; c < l.width; ++c)
+        counts[size_t(row) * l.width + c] = sat.texel(l.x0 + int(c), l.y0 + int(row));
     build_alias_buckets(counts.data(), counts.size(), &texel_buckets_[l.texel_offset]);
   }
 }

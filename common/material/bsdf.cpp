@@ -58,12 +58,16 @@ float Bsdf::dielectric_fresnel(float cos_i, float eta) {
 }
 
 Bsdf::Bsdf(const BsdfParams& p, Vec3 shading_normal, Vec3 geometric_normal, bool front_face)
-    : frame_(Frame::from_normal(shading_normal)), ng_(geometric_normal), base_color_(p.base_color),
+    : frame_(Frame::from_normal(shading_normal)),
+      ng_(geometric_normal),
+      base_color_(p.base_color),
       metallic_(std::clamp(p.metallic, 0.0f, 1.0f)),
       alpha_(std::max(kMinAlpha, std::clamp(p.roughness, 0.0f, 1.0f) * std::clamp(p.roughness, 0.0f, 1.0f))),
-      specular_(std::clamp(p.specular, 0.0f, 1.0f)), specular_color_(p.specular_color),
+      specular_(std::clamp(p.specular, 0.0f, 1.0f)),
+      specular_color_(p.specular_color),
       transmission_(std::clamp(p.transmission, 0.0f, 1.0f) * (1 - std::clamp(p.metallic, 0.0f, 1.0f))),
-      eta_(front_face ? p.ior : 1.0f / p.ior), f0_ior_(((p.ior - 1) / (p.ior + 1)) * ((p.ior - 1) / (p.ior + 1))) {}
+      eta_(front_face ? p.ior : 1.0f / p.ior),
+      f0_ior_(((p.ior - 1) / (p.ior + 1)) * ((p.ior - 1) / (p.ior + 1))) {}
 
 Vec3 Bsdf::eval_local(Vec3 wo, Vec3 wi) const {
   if (wo.z <= 0 || wi.z <= 0) return {};

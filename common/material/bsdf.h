@@ -10,8 +10,8 @@ namespace envgrid {
 
 struct BsdfSample {
   Vec3 wi;
-  Vec3 weight;      // f * |cos| / pdf
-  float pdf = 0;    // solid-angle pdf; for a delta lobe, the lobe's discrete probability
+  Vec3 weight;    // f * |cos| / pdf
+  float pdf = 0;  // solid-angle pdf; for a delta lobe, the lobe's discrete probability
   bool delta = false;
 };
 

@@ -15,11 +15,12 @@ enum class AlphaMode { opaque, mask, blend };
 // A texture reference: which texture, which uv set, and the KHR_texture_transform of its uvs as a 2 x 3
 // affine map, uv' = T(offset) R(rotation) S(scale) uv with the extension's R = [cos r, sin r; -sin r, cos r].
 struct TextureSlot {
-  int texture = -1;  // index into Scene::textures, -1 = none
-  int texcoord = 0;  // 0 = TEXCOORD_0, 1 = TEXCOORD_1
+  int texture = -1;                         // index into Scene::textures, -1 = none
+  int texcoord = 0;                         // 0 = TEXCOORD_0, 1 = TEXCOORD_1
   float transform[6] = {1, 0, 0, 0, 1, 0};  // u' = t0 u + t1 v + t2, v' = t3 u + t4 v + t5
 
-  static TextureSlot with_transform(int texture, int texcoord, const float offset[2], float rotation, const float scale[2]) {
+  static TextureSlot with_transform(int texture, int texcoord, const float offset[2], float rotation,
+                                    const float scale[2]) {
     TextureSlot s;
     s.texture = texture;
     s.texcoord = texcoord;
@@ -29,7 +30,8 @@ struct TextureSlot {
     return s;
   }
   Vec2 apply(Vec2 uv) const {
-    return {transform[0] * uv.x + transform[1] * uv.y + transform[2], transform[3] * uv.x + transform[4] * uv.y + transform[5]};
+    return {transform[0] * uv.x + transform[1] * uv.y + transform[2],
+            transform[3] * uv.x + transform[4] * uv.y + transform[5]};
   }
   // The uvs this slot samples at, from the hit's two sets.
   Vec2 uv(Vec2 uv0, Vec2 uv1) const { return apply(texcoord == 1 ? uv1 : uv0); }

@@ -20,8 +20,9 @@ Camera choose_camera(const Scene& scene, const CameraRequest& o) {
   const float fov = o.fov_degrees * kPi / 180.0f;
   if (!o.look_from.empty()) {
     Vec3 from = parse_vec3(o.look_from, "--look-from");
-    Vec3 to = o.look_at.empty() ? (scene.bounds.empty() ? from + Vec3(0, 0, -1) : (scene.bounds.lo + scene.bounds.hi) * 0.5f)
-                                : parse_vec3(o.look_at, "--look-at");
+    Vec3 to = o.look_at.empty()
+                  ? (scene.bounds.empty() ? from + Vec3(0, 0, -1) : (scene.bounds.lo + scene.bounds.hi) * 0.5f)
+                  : parse_vec3(o.look_at, "--look-at");
     if (length(to - from) <= 0) throw std::runtime_error("--look-at: the target equals the camera position");
     return Camera::look_at(from, to, fov);
   }
@@ -32,7 +33,8 @@ Camera choose_camera(const Scene& scene, const CameraRequest& o) {
     long idx = std::strtol(o.camera.c_str(), &end, 10);
     if (end && *end == 0 && idx >= 0 && idx < long(scene.cameras.size())) return scene.cameras[idx];
     std::string names;
-    for (size_t i = 0; i < scene.cameras.size(); ++i) names += (i ? ", " : "") + std::to_string(i) + ":" + scene.cameras[i].name;
+    for (size_t i = 0; i < scene.cameras.size(); ++i)
+      names += (i ? ", " : "") + std::to_string(i) + ":" + scene.cameras[i].name;
     throw std::runtime_error("--camera: no camera '" + o.camera + "' in " + scene.source_path +
                              " (cameras: " + (names.empty() ? "none" : names) + ")");
   }

@@ -10,7 +10,6 @@
 #pragma once
 #include <atomic>
 #include <cstdint>
-
 #include <limits>
 
 #include "common/env/environment_map.h"
@@ -32,7 +31,7 @@ struct PathSettings {
 
 struct RayCounters {
   uint64_t camera = 0, bounce = 0, shadow = 0;
-  uint64_t invalid_samples = 0;  // non-finite path values, dropped (counted, never hidden)
+  uint64_t invalid_samples = 0;                // non-finite path values, dropped (counted, never hidden)
   uint64_t cache_queries = 0, cache_hits = 0;  // gi = lightcache: vertices that asked the cache, and were answered
   uint64_t total() const { return camera + bounce + shadow; }
 };
@@ -70,7 +69,8 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     if (!scene.intersect(origin, direction, kInf, hit)) {
       Vec3 le = env.eval(direction);
       float weight = 1;
-      if (!previous_delta) weight = power_heuristic(previous_bsdf_pdf, light.pdf_direction(previous_context, direction));
+      if (!previous_delta)
+        weight = power_heuristic(previous_bsdf_pdf, light.pdf_direction(previous_context, direction));
       radiance += throughput * le * weight;
       break;
     }
@@ -150,7 +150,9 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       if (rr >= survive) break;
       throughput = throughput / survive;
     }
-    origin = dot(bs.wi, sp.geometric_normal) > 0 ? above : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
+    origin = dot(bs.wi, sp.geometric_normal) > 0
+                 ? above
+                 : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;
     ++counters.bounce;
   }

@@ -34,7 +34,9 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
         Vec3 o, d;
         camera_ray(job.camera, job.width, job.height, float(x) + jx, float(y) + jy, o, d);
         Vec3 l = trace_path(*job.scene, *job.env, light, job.path, o, d, rng, stats.rays);
-        sum[0] += l.x; sum[1] += l.y; sum[2] += l.z;
+        sum[0] += l.x;
+        sum[1] += l.y;
+        sum[2] += l.z;
       }
       float* px = &out[(size_t(y - r.y0) * r.width() + (x - r.x0)) * 4];
       px[0] = float(sum[0]) * inv_spp;
@@ -47,8 +49,10 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
 }  // namespace
 
 std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats) {
-  if (!job.scene || !job.env || !job.classic) throw std::invalid_argument("render_bucket: job is missing scene or environment");
-  if (rect.x0 < 0 || rect.y0 < 0 || rect.x1 > job.width || rect.y1 > job.height || rect.x0 >= rect.x1 || rect.y0 >= rect.y1)
+  if (!job.scene || !job.env || !job.classic)
+    throw std::invalid_argument("render_bucket: job is missing scene or environment");
+  if (rect.x0 < 0 || rect.y0 < 0 || rect.x1 > job.width || rect.y1 > job.height || rect.x0 >= rect.x1 ||
+      rect.y0 >= rect.y1)
     throw std::invalid_argument("render_bucket: rectangle outside the frame");
   if (job.spp <= 0) throw std::invalid_argument("render_bucket: spp must be positive");
   std::vector<float> out(rect.pixel_count() * 4);

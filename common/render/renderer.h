@@ -54,7 +54,8 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
 // One rectangle rendered by `threads` threads (over 16 x 16 sub-rectangles): the same pixels as
 // render_bucket, faster. A farm worker renders its tile this way.
 // progress(done, total) counts finished sub-rectangles; it is called from the render threads.
-std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats = nullptr,
+std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads,
+                                        BucketStats* stats = nullptr,
                                         const std::function<void(size_t, size_t)>& progress = {});
 
 // Splits a frame into bucket_size x bucket_size rectangles, row by row.

@@ -1,9 +1,9 @@
 #include "common/sampling/summed_area_table.h"
 
-#include "common/sampling/quantize.h"
-
 #include <cmath>
 #include <stdexcept>
+
+#include "common/sampling/quantize.h"
 
 namespace envgrid {
 
@@ -15,7 +15,8 @@ void SummedAreaTable::build(const std::vector<double>& weights, int width, int h
   height_ = height;
   double sum = 0;
   for (double w : weights) sum += w;
-  if (weights.size() >= (size_t(1) << 30)) throw std::invalid_argument("SummedAreaTable: too many texels for a 32-bit table");
+  if (weights.size() >= (size_t(1) << 30))
+    throw std::invalid_argument("SummedAreaTable: too many texels for a 32-bit table");
   const double scale = quantization_scale(sum, weights.size());
   table_.assign(size_t(width + 1) * size_t(height + 1), 0u);
   for (int y = 0; y < height; ++y) {
@@ -38,7 +39,8 @@ bool SummedAreaTable::sample(const TexelRect& r, uint64_t random_bits, int& x, i
   int lo = r.x0, hi = r.x1 - 1;
   while (lo < hi) {
     int mid = (lo + hi + 1) / 2;
-    if (column_prefix(mid) <= target) lo = mid; else hi = mid - 1;
+    if (column_prefix(mid) <= target) lo = mid;
+    else hi = mid - 1;
   }
   x = lo;
   target -= column_prefix(x);
@@ -50,7 +52,8 @@ bool SummedAreaTable::sample(const TexelRect& r, uint64_t random_bits, int& x, i
   hi = r.y1 - 1;
   while (lo < hi) {
     int mid = (lo + hi + 1) / 2;
-    if (row_prefix(mid) <= target) lo = mid; else hi = mid - 1;
+    if (row_prefix(mid) <= target) lo = mid;
+    else hi = mid - 1;
   }
   y = lo;
   return true;

@@ -41,10 +41,10 @@ std::string write_demo_scene(const std::string& dir) {
   const float X = 2, Y = 3, Z = 3;
   const float wz0 = -1.2f, wz1 = 1.0f, wy0 = 1.0f, wy1 = 2.3f;
   MeshData walls;
-  append_mesh(walls, make_quad({-X, Y, -Z}, {0, 0, 2 * Z}, {2 * X, 0, 0}));        // ceiling, facing down
-  append_mesh(walls, make_quad({-X, 0, -Z}, {2 * X, 0, 0}, {0, Y, 0}));            // back wall z = -3, facing +z
-  append_mesh(walls, make_quad({X, 0, Z}, {-2 * X, 0, 0}, {0, Y, 0}));             // front wall z = +3, facing -z
-  append_mesh(walls, make_quad({-X, 0, Z}, {0, 0, -2 * Z}, {0, Y, 0}));            // left wall x = -2, facing +x
+  append_mesh(walls, make_quad({-X, Y, -Z}, {0, 0, 2 * Z}, {2 * X, 0, 0}));  // ceiling, facing down
+  append_mesh(walls, make_quad({-X, 0, -Z}, {2 * X, 0, 0}, {0, Y, 0}));      // back wall z = -3, facing +z
+  append_mesh(walls, make_quad({X, 0, Z}, {-2 * X, 0, 0}, {0, Y, 0}));       // front wall z = +3, facing -z
+  append_mesh(walls, make_quad({-X, 0, Z}, {0, 0, -2 * Z}, {0, Y, 0}));      // left wall x = -2, facing +x
   // Window wall x = +2, facing -x, around the opening.
   auto window_wall = [&](float z0, float z1, float y0, float y1) {
     append_mesh(walls, make_quad({X, y0, z0}, {0, 0, z1 - z0}, {0, y1 - y0, 0}));
@@ -60,10 +60,10 @@ std::string write_demo_scene(const std::string& dir) {
   MeshData shell;
   const float o = 0.2f;
   append_mesh(shell, make_quad({-X - o, Y + o, -Z - o}, {2 * X + 2 * o, 0, 0}, {0, 0, 2 * Z + 2 * o}));  // roof, up
-  append_mesh(shell, make_quad({-X - o, -o, -Z - o}, {0, 0, 2 * Z + 2 * o}, {2 * X + 2 * o, 0, 0}));   // bottom, down
-  append_mesh(shell, make_quad({-X - o, -o, -Z - o}, {0, Y + 2 * o, 0}, {2 * X + 2 * o, 0, 0}));       // z-, facing -z
-  append_mesh(shell, make_quad({-X - o, -o, Z + o}, {2 * X + 2 * o, 0, 0}, {0, Y + 2 * o, 0}));        // z+, facing +z
-  append_mesh(shell, make_quad({-X - o, -o, -Z - o}, {0, 0, 2 * Z + 2 * o}, {0, Y + 2 * o, 0}));       // x-, facing -x
+  append_mesh(shell, make_quad({-X - o, -o, -Z - o}, {0, 0, 2 * Z + 2 * o}, {2 * X + 2 * o, 0, 0}));     // bottom, down
+  append_mesh(shell, make_quad({-X - o, -o, -Z - o}, {0, Y + 2 * o, 0}, {2 * X + 2 * o, 0, 0}));  // z-, facing -z
+  append_mesh(shell, make_quad({-X - o, -o, Z + o}, {2 * X + 2 * o, 0, 0}, {0, Y + 2 * o, 0}));   // z+, facing +z
+  append_mesh(shell, make_quad({-X - o, -o, -Z - o}, {0, 0, 2 * Z + 2 * o}, {0, Y + 2 * o, 0}));  // x-, facing -x
   auto outer = [&](float z0, float z1, float y0, float y1) {
     append_mesh(shell, make_quad({X + o, y0, z0}, {0, y1 - y0, 0}, {0, 0, z1 - z0}));  // facing +x
   };
@@ -72,10 +72,10 @@ std::string write_demo_scene(const std::string& dir) {
   outer(wz0, wz1, -o, wy0);
   outer(wz0, wz1, wy1, Y + o);
   // Window reveals (the wall's thickness inside the opening).
-  append_mesh(shell, make_quad({X, wy0, wz0}, {o, 0, 0}, {0, 0, wz1 - wz0}));           // sill, up
-  append_mesh(shell, make_quad({X, wy1, wz0}, {0, 0, wz1 - wz0}, {o, 0, 0}));           // lintel, down
-  append_mesh(shell, make_quad({X, wy0, wz0}, {0, wy1 - wy0, 0}, {o, 0, 0}));           // side, +z
-  append_mesh(shell, make_quad({X, wy0, wz1}, {o, 0, 0}, {0, wy1 - wy0, 0}));           // side, -z
+  append_mesh(shell, make_quad({X, wy0, wz0}, {o, 0, 0}, {0, 0, wz1 - wz0}));  // sill, up
+  append_mesh(shell, make_quad({X, wy1, wz0}, {0, 0, wz1 - wz0}, {o, 0, 0}));  // lintel, down
+  append_mesh(shell, make_quad({X, wy0, wz0}, {0, wy1 - wy0, 0}, {o, 0, 0}));  // side, +z
+  append_mesh(shell, make_quad({X, wy0, wz1}, {o, 0, 0}, {0, wy1 - wy0, 0}));  // side, -z
   int shell_mesh = w.add_mesh(shell, wall, "shell");
   int box_mesh = w.add_mesh(make_box({-0.35f, 0, -0.35f}, {0.35f, 0.7f, 0.35f}), box_red, "box");
   int ball_mesh = w.add_mesh(make_sphere({0, 0.45f, 0}, 0.45f, 24, 48), metal, "ball");
@@ -84,7 +84,8 @@ std::string write_demo_scene(const std::string& dir) {
   w.add_node({.name = "floor", .mesh = floor_mesh});
   w.add_node({.name = "shell", .mesh = shell_mesh});
   // The same box mesh twice: two instances of one prototype.
-  w.add_node({.name = "box_a", .mesh = box_mesh, .translation = {0.6f, 0, -1.6f}, .rotation = {0, 0.2588f, 0, 0.9659f}});
+  w.add_node(
+      {.name = "box_a", .mesh = box_mesh, .translation = {0.6f, 0, -1.6f}, .rotation = {0, 0.2588f, 0, 0.9659f}});
   w.add_node({.name = "box_b", .mesh = box_mesh, .translation = {-0.9f, 0, -2.2f}, .scale = {1, 1.6f, 1}});
   w.add_node({.name = "ball", .mesh = ball_mesh, .translation = {-0.6f, 0, 0.3f}});
   int cam = w.add_camera(60.0f * kPi / 180.0f, "main");

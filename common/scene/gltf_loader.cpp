@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
-#include <nlohmann/json.hpp>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <stdexcept>
 
@@ -22,10 +22,9 @@ namespace {
 namespace fs = std::filesystem;
 
 // KHR_mesh_quantization: attributes as (normalised) integers, which read_floats converts anyway.
-const std::set<std::string> kSupportedExtensions = {"KHR_texture_transform", "KHR_mesh_quantization",
-                                                    "KHR_materials_emissive_strength",
-                                                    "KHR_materials_transmission",
-                                                    "KHR_materials_ior", "KHR_materials_specular"};
+const std::set<std::string> kSupportedExtensions = {
+    "KHR_texture_transform",      "KHR_mesh_quantization", "KHR_materials_emissive_strength",
+    "KHR_materials_transmission", "KHR_materials_ior",     "KHR_materials_specular"};
 
 struct LoadError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -33,7 +32,8 @@ struct LoadError : std::runtime_error {
 
 class Loader {
  public:
-  Loader(const std::string& path, const tinygltf::Model& model, Scene& scene) : path_(path), model_(model), scene_(scene) {}
+  Loader(const std::string& path, const tinygltf::Model& model, Scene& scene)
+      : path_(path), model_(model), scene_(scene) {}
 
   [[noreturn]] void fail(const std::string& what) const { throw LoadError(path_ + ": " + what); }
 
@@ -42,7 +42,8 @@ class Loader {
   bool present_index(int value, size_t count, const std::string& json_path, const char* kind) const {
     if (value == -1) return false;
     if (value < 0 || size_t(value) >= count)
-      fail(json_path + " = " + std::to_string(value) + " is not one of the file's " + std::to_string(count) + " " + kind);
+      fail(json_path + " = " + std::to_string(value) + " is not one of the file's " + std::to_string(count) + " " +
+           kind);
     return true;
   }
 
@@ -66,26 +67,28 @@ class Loader {
         for (int c = 0; c < components; ++c) out[i * components + c] = component_as_float(acc, src, c);
       });
     }
-    if (acc.sparse.isSparse) apply_sparse(acc, accessor_index, components, what, out);
+    if (acc.sparse.isSparse) apply_sparse(acc, accessor_index, components, out);
     return out;
   }
 
   // The substitutions of a sparse accessor (indices strictly increasing and inside the accessor, both
   // arrays inside their buffer views), written over `out`.
-  void apply_sparse(const tinygltf::Accessor& acc, int accessor_index, int components, const std::string& what,
-                    std::vector<float>& out) const {
+  void apply_sparse(const tinygltf::Accessor& acc, int accessor_index, int components, std::vector<float>& out) const {
     const std::string path = "accessors[" + std::to_string(accessor_index) + "].sparse";
     const auto& sp = acc.sparse;
-    if (sp.count <= 0 || size_t(sp.count) > acc.count) fail(path + ".count = " + std::to_string(sp.count) + " is not in [1, " + std::to_string(acc.count) + "]");
+    if (sp.count <= 0 || size_t(sp.count) > acc.count)
+      fail(path + ".count = " + std::to_string(sp.count) + " is not in [1, " + std::to_string(acc.count) + "]");
     auto view_bytes = [&](int view_index, int byte_offset, size_t bytes, const std::string& field) {
       if (view_index < 0 || view_index >= int(model_.bufferViews.size()))
         fail(path + "." + field + ".bufferView = " + std::to_string(view_index) + " is not one of the file's " +
              std::to_string(model_.bufferViews.size()) + " bufferViews");
       const auto& view = model_.bufferViews[view_index];
-      if (view.buffer < 0 || view.buffer >= int(model_.buffers.size())) fail(path + "." + field + ": bufferView names no buffer");
+      if (view.buffer < 0 || view.buffer >= int(model_.buffers.size()))
+        fail(path + "." + field + ": bufferView names no buffer");
       const auto& buffer = model_.buffers[view.buffer];
-      if (byte_offset < 0 || view.byteOffset > buffer.data.size() || view.byteLength > buffer.data.size() - view.byteOffset ||
-          size_t(byte_offset) > view.byteLength || bytes > view.byteLength - size_t(byte_offset))
+      if (byte_offset < 0 || view.byteOffset > buffer.data.size() ||
+          view.byteLength > buffer.data.size() - view.byteOffset || size_t(byte_offset) > view.byteLength ||
+          bytes > view.byteLength - size_t(byte_offset))
         fail(path + "." + field + " reads past the end of bufferView " + std::to_string(view_index));
       return buffer.data.data() + view.byteOffset + size_t(byte_offset);
     };
@@ -93,36 +96,55 @@ class Loader {
     if (sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
         sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
         sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
-      fail(path + ".indices.componentType = " + std::to_string(sp.indices.componentType) + " is not an unsigned integer type");
+      fail(path + ".indices.componentType = " + std::to_string(sp.indices.componentType) +
+           " is not an unsigned integer type");
     const size_t elem_size = size_t(tinygltf::GetComponentSizeInBytes(acc.componentType)) * components;
-    const unsigned char* indices = view_bytes(sp.indices.bufferView, sp.indices.byteOffset, size_t(sp.count) * index_size, "indices");
-    const unsigned char* values = view_bytes(sp.values.bufferView, sp.values.byteOffset, size_t(sp.count) * elem_size, "values");
+    const unsigned char* indices =
+        view_bytes(sp.indices.bufferView, sp.indices.byteOffset, size_t(sp.count) * index_size, "indices");
+    const unsigned char* values =
+        view_bytes(sp.values.bufferView, sp.values.byteOffset, size_t(sp.count) * elem_size, "values");
     int64_t previous = -1;
     for (int k = 0; k < sp.count; ++k) {
       uint32_t i = 0;
       if (index_size == 1) i = indices[k];
-      else if (index_size == 2) { uint16_t v; std::memcpy(&v, indices + 2 * k, 2); i = v; }
-      else std::memcpy(&i, indices + 4 * size_t(k), 4);
+      else if (index_size == 2) {
+        uint16_t v;
+        std::memcpy(&v, indices + 2 * k, 2);
+        i = v;
+      } else std::memcpy(&i, indices + 4 * size_t(k), 4);
       if (int64_t(i) <= previous || i >= acc.count)
-        fail(path + ".indices[" + std::to_string(k) + "] = " + std::to_string(i) + " is not increasing inside the accessor's " +
-             std::to_string(acc.count) + " elements");
+        fail(path + ".indices[" + std::to_string(k) + "] = " + std::to_string(i) +
+             " is not increasing inside the accessor's " + std::to_string(acc.count) + " elements");
       previous = i;
-      for (int c = 0; c < components; ++c) out[size_t(i) * components + c] = component_as_float(acc, values + k * elem_size, c);
+      for (int c = 0; c < components; ++c)
+        out[size_t(i) * components + c] = component_as_float(acc, values + k * elem_size, c);
     }
   }
 
   std::vector<uint32_t> read_indices(int accessor_index, const std::string& what) const {
     const auto& acc = accessor(accessor_index, what);
-    if (acc.sparse.isSparse) fail(what + ": accessor " + std::to_string(accessor_index) + " is sparse (indices may not be)");
+    if (acc.sparse.isSparse)
+      fail(what + ": accessor " + std::to_string(accessor_index) + " is sparse (indices may not be)");
     if (acc.type != TINYGLTF_TYPE_SCALAR) fail(what + ": index accessor is not SCALAR");
     const ElementRange range = elements(acc, accessor_index, what);
     std::vector<uint32_t> out(range.count);
     for_each_element(range, [&](size_t i, const unsigned char* src) {
       switch (acc.componentType) {
         case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: out[i] = *src; break;
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: { uint16_t v; std::memcpy(&v, src, 2); out[i] = v; break; }
-        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: { uint32_t v; std::memcpy(&v, src, 4); out[i] = v; break; }
-        default: fail(what + ": index component type " + std::to_string(acc.componentType) + " is not an unsigned integer");
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+          uint16_t v;
+          std::memcpy(&v, src, 2);
+          out[i] = v;
+          break;
+        }
+        case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+          uint32_t v;
+          std::memcpy(&v, src, 4);
+          out[i] = v;
+          break;
+        }
+        default:
+          fail(what + ": index component type " + std::to_string(acc.componentType) + " is not an unsigned integer");
       }
     });
     return out;
@@ -134,7 +156,8 @@ class Loader {
     load_textures();
     load_materials();
     prototype_of_mesh_.assign(model_.meshes.size(), -2);
-    const int scene_index = present_index(model_.defaultScene, model_.scenes.size(), "scene", "scenes") ? model_.defaultScene : 0;
+    const int scene_index =
+        present_index(model_.defaultScene, model_.scenes.size(), "scene", "scenes") ? model_.defaultScene : 0;
     if (!model_.scenes.empty()) {
       const auto& roots = model_.scenes[scene_index].nodes;
       for (size_t r = 0; r < roots.size(); ++r)
@@ -166,7 +189,8 @@ class Loader {
         acc.componentType == TINYGLTF_COMPONENT_TYPE_INT)
       fail(acc_path + ".componentType = " + std::to_string(acc.componentType) + " is not a glTF component type");
     if (acc.count == 0) return {};
-    if (acc.bufferView < -1) present_index(acc.bufferView, model_.bufferViews.size(), acc_path + ".bufferView", "bufferViews");
+    if (acc.bufferView < -1)
+      present_index(acc.bufferView, model_.bufferViews.size(), acc_path + ".bufferView", "bufferViews");
     if (acc.bufferView < 0) fail(what + ": accessor " + std::to_string(index) + " has no bufferView");
     if (acc.bufferView >= int(model_.bufferViews.size()))
       fail(what + ": accessor " + std::to_string(index) + " names bufferView " + std::to_string(acc.bufferView) +
@@ -198,12 +222,32 @@ class Loader {
 
   static float component_as_float(const tinygltf::Accessor& acc, const unsigned char* src, int c) {
     switch (acc.componentType) {
-      case TINYGLTF_COMPONENT_TYPE_FLOAT: { float v; std::memcpy(&v, src + 4 * c, 4); return v; }
+      case TINYGLTF_COMPONENT_TYPE_FLOAT: {
+        float v;
+        std::memcpy(&v, src + 4 * c, 4);
+        return v;
+      }
       case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return acc.normalized ? src[c] / 255.0f : float(src[c]);
-      case TINYGLTF_COMPONENT_TYPE_BYTE: { int8_t v; std::memcpy(&v, src + c, 1); return acc.normalized ? std::max(v / 127.0f, -1.0f) : float(v); }
-      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: { uint16_t v; std::memcpy(&v, src + 2 * c, 2); return acc.normalized ? v / 65535.0f : float(v); }
-      case TINYGLTF_COMPONENT_TYPE_SHORT: { int16_t v; std::memcpy(&v, src + 2 * c, 2); return acc.normalized ? std::max(v / 32767.0f, -1.0f) : float(v); }
-      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: { uint32_t v; std::memcpy(&v, src + 4 * c, 4); return float(v); }
+      case TINYGLTF_COMPONENT_TYPE_BYTE: {
+        int8_t v;
+        std::memcpy(&v, src + c, 1);
+        return acc.normalized ? std::max(v / 127.0f, -1.0f) : float(v);
+      }
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+        uint16_t v;
+        std::memcpy(&v, src + 2 * c, 2);
+        return acc.normalized ? v / 65535.0f : float(v);
+      }
+      case TINYGLTF_COMPONENT_TYPE_SHORT: {
+        int16_t v;
+        std::memcpy(&v, src + 2 * c, 2);
+        return acc.normalized ? std::max(v / 32767.0f, -1.0f) : float(v);
+      }
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+        uint32_t v;
+        std::memcpy(&v, src + 4 * c, 4);
+        return float(v);
+      }
       default: return 0;
     }
   }
@@ -236,8 +280,8 @@ class Loader {
         if (!t.Get("texCoord").IsInt()) fail(tpath + ".texCoord is not an integer");
         texcoord = t.Get("texCoord").GetNumberAsInt();
       }
-      if (!std::isfinite(offset[0]) || !std::isfinite(offset[1]) || !std::isfinite(scale[0]) || !std::isfinite(scale[1]) ||
-          !std::isfinite(rotation))
+      if (!std::isfinite(offset[0]) || !std::isfinite(offset[1]) || !std::isfinite(scale[0]) ||
+          !std::isfinite(scale[1]) || !std::isfinite(rotation))
         fail(tpath + " is not finite");
     }
     const int texture = texture_slot_index(info.index, texcoord, srgb, what, json_path);
@@ -246,7 +290,8 @@ class Loader {
   int texture_slot_index(int index, int texcoord, bool srgb, const std::string& what, const std::string& json_path) {
     if (!present_index(index, model_.textures.size(), json_path + ".index", "textures")) return -1;
     if (texcoord < 0) fail(json_path + ".texCoord = " + std::to_string(texcoord) + " is negative");
-    if (texcoord > 1) fail(what + ": texCoord " + std::to_string(texcoord) + " is not supported (TEXCOORD_0 and TEXCOORD_1 are)");
+    if (texcoord > 1)
+      fail(what + ": texCoord " + std::to_string(texcoord) + " is not supported (TEXCOORD_0 and TEXCOORD_1 are)");
     auto key = std::make_pair(index, srgb);
     if (auto it = texture_cache_.find(key); it != texture_cache_.end()) return it->second;
     const auto& tex = model_.textures[index];
@@ -270,9 +315,11 @@ class Loader {
       };
       ws = mode(sampler.wrapS, "wrapS");
       wt = mode(sampler.wrapT, "wrapT");
-      for (const auto& [field, value] : {std::pair<const char*, int>{"magFilter", sampler.magFilter}, {"minFilter", sampler.minFilter}}) {
+      for (const auto& [field, value] :
+           {std::pair<const char*, int>{"magFilter", sampler.magFilter}, {"minFilter", sampler.minFilter}}) {
         const bool mag = field[1] == 'a';
-        const bool known = value == -1 || value == TINYGLTF_TEXTURE_FILTER_NEAREST || value == TINYGLTF_TEXTURE_FILTER_LINEAR ||
+        const bool known = value == -1 || value == TINYGLTF_TEXTURE_FILTER_NEAREST ||
+                           value == TINYGLTF_TEXTURE_FILTER_LINEAR ||
                            (!mag && value >= TINYGLTF_TEXTURE_FILTER_NEAREST_MIPMAP_NEAREST &&
                             value <= TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_LINEAR);
         if (!known) fail(sampler_path + "." + field + " = " + std::to_string(value) + " is not a glTF filter");
@@ -282,9 +329,11 @@ class Loader {
     if (img.image.size() < expected) fail("image '" + img_name + "' has fewer bytes than its size says");
     if (img.bits == 16)
       scene_.textures.push_back(Texture::from_16bit(img.width, img.height, img.component,
-                                                    reinterpret_cast<const uint16_t*>(img.image.data()), srgb, ws, wt, img_name));
+                                                    reinterpret_cast<const uint16_t*>(img.image.data()), srgb, ws, wt,
+                                                    img_name));
     else
-      scene_.textures.push_back(Texture::from_8bit(img.width, img.height, img.component, img.image.data(), srgb, ws, wt, img_name));
+      scene_.textures.push_back(
+          Texture::from_8bit(img.width, img.height, img.component, img.image.data(), srgb, ws, wt, img_name));
     int slot = int(scene_.textures.size()) - 1;
     texture_cache_[key] = slot;
     return slot;
@@ -307,24 +356,29 @@ class Loader {
       m.name = gm.name;
       const auto& pbr = gm.pbrMetallicRoughness;
       if (pbr.baseColorFactor.size() == 4) {
-        m.base_color = Vec3(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
+        m.base_color =
+            Vec3(float(pbr.baseColorFactor[0]), float(pbr.baseColorFactor[1]), float(pbr.baseColorFactor[2]));
         m.base_alpha = float(pbr.baseColorFactor[3]);
       }
-      m.base_color_texture = texture_slot(pbr.baseColorTexture, true, what, json_path + ".pbrMetallicRoughness.baseColorTexture");
+      m.base_color_texture =
+          texture_slot(pbr.baseColorTexture, true, what, json_path + ".pbrMetallicRoughness.baseColorTexture");
       m.metallic = float(pbr.metallicFactor);
       m.roughness = float(pbr.roughnessFactor);
-      m.metallic_roughness_texture =
-          texture_slot(pbr.metallicRoughnessTexture, false, what, json_path + ".pbrMetallicRoughness.metallicRoughnessTexture");
+      m.metallic_roughness_texture = texture_slot(pbr.metallicRoughnessTexture, false, what,
+                                                  json_path + ".pbrMetallicRoughness.metallicRoughnessTexture");
       m.normal_texture = texture_slot(gm.normalTexture, false, what, json_path + ".normalTexture");
       // Occlusion is not rendered (a path tracer computes it), but its index must still be one of the file's.
-      present_index(gm.occlusionTexture.index, model_.textures.size(), json_path + ".occlusionTexture.index", "textures");
+      present_index(gm.occlusionTexture.index, model_.textures.size(), json_path + ".occlusionTexture.index",
+                    "textures");
       m.normal_scale = float(gm.normalTexture.scale);
       if (gm.emissiveFactor.size() == 3)
         m.emissive = Vec3(float(gm.emissiveFactor[0]), float(gm.emissiveFactor[1]), float(gm.emissiveFactor[2]));
       m.emissive_texture = texture_slot(gm.emissiveTexture, true, what, json_path + ".emissiveTexture");
       if (gm.alphaMode != "OPAQUE" && gm.alphaMode != "MASK" && gm.alphaMode != "BLEND")
         fail(json_path + ".alphaMode = '" + gm.alphaMode + "' is not OPAQUE, MASK or BLEND");
-      m.alpha_mode = gm.alphaMode == "MASK" ? AlphaMode::mask : gm.alphaMode == "BLEND" ? AlphaMode::blend : AlphaMode::opaque;
+      m.alpha_mode = gm.alphaMode == "MASK"    ? AlphaMode::mask
+                     : gm.alphaMode == "BLEND" ? AlphaMode::blend
+                                               : AlphaMode::opaque;
       m.alpha_cutoff = float(gm.alphaCutoff);
       m.double_sided = gm.doubleSided;
       for (const auto& [name, value] : gm.extensions) {
@@ -335,7 +389,8 @@ class Loader {
           if (value.Has("transmissionTexture")) fail(what + ": transmissionTexture is not supported");
         } else if (name == "KHR_materials_ior") {
           m.ior = float(number_or(value, "ior", 1.5));
-          if (!(m.ior >= 1.0f && m.ior < 10.0f)) fail(what + ": KHR_materials_ior ior " + std::to_string(m.ior) + " is out of range [1, 10)");
+          if (!(m.ior >= 1.0f && m.ior < 10.0f))
+            fail(what + ": KHR_materials_ior ior " + std::to_string(m.ior) + " is out of range [1, 10)");
         } else if (name == "KHR_materials_specular") {
           m.specular = float(number_or(value, "specularFactor", 1.0));
           if (value.Has("specularColorFactor")) {
@@ -367,10 +422,21 @@ class Loader {
     if (n.rotation.size() == 4) {
       double x = n.rotation[0], y = n.rotation[1], z = n.rotation[2], w = n.rotation[3];
       double len = std::sqrt(x * x + y * y + z * z + w * w);
-      if (len > 0) { x /= len; y /= len; z /= len; w /= len; }
-      r.at(0, 0) = float(1 - 2 * (y * y + z * z)); r.at(0, 1) = float(2 * (x * y - z * w)); r.at(0, 2) = float(2 * (x * z + y * w));
-      r.at(1, 0) = float(2 * (x * y + z * w)); r.at(1, 1) = float(1 - 2 * (x * x + z * z)); r.at(1, 2) = float(2 * (y * z - x * w));
-      r.at(2, 0) = float(2 * (x * z - y * w)); r.at(2, 1) = float(2 * (y * z + x * w)); r.at(2, 2) = float(1 - 2 * (x * x + y * y));
+      if (len > 0) {
+        x /= len;
+        y /= len;
+        z /= len;
+        w /= len;
+      }
+      r.at(0, 0) = float(1 - 2 * (y * y + z * z));
+      r.at(0, 1) = float(2 * (x * y - z * w));
+      r.at(0, 2) = float(2 * (x * z + y * w));
+      r.at(1, 0) = float(2 * (x * y + z * w));
+      r.at(1, 1) = float(1 - 2 * (x * x + z * z));
+      r.at(1, 2) = float(2 * (y * z - x * w));
+      r.at(2, 0) = float(2 * (x * z - y * w));
+      r.at(2, 1) = float(2 * (y * z + x * w));
+      r.at(2, 2) = float(1 - 2 * (x * x + y * y));
     }
     if (n.scale.size() == 3)
       for (int i = 0; i < 3; ++i) s.at(i, i) = float(n.scale[i]);
@@ -379,10 +445,11 @@ class Loader {
 
   void visit(int node_index, const Mat4& parent, int depth, const std::string& json_path) {
     if (node_index < 0 || node_index >= int(model_.nodes.size()))
-      fail(json_path + " = " + std::to_string(node_index) + " is not one of the file's " + std::to_string(model_.nodes.size()) +
-           " nodes");
+      fail(json_path + " = " + std::to_string(node_index) + " is not one of the file's " +
+           std::to_string(model_.nodes.size()) + " nodes");
     if (depth > 256) fail("node hierarchy deeper than 256 levels (a cycle?) at node " + std::to_string(node_index));
-    if (!on_path_.insert(node_index).second) fail("node " + std::to_string(node_index) + " is its own ancestor (cycle)");
+    if (!on_path_.insert(node_index).second)
+      fail("node " + std::to_string(node_index) + " is its own ancestor (cycle)");
     const auto& node = model_.nodes[node_index];
     const std::string node_path = "nodes[" + std::to_string(node_index) + "]";
     Mat4 world = parent * node_matrix(node);
@@ -419,7 +486,8 @@ class Loader {
     c.right = normalize(cross(c.forward, c.up));
     c.up = cross(c.right, c.forward);
     c.yfov = float(gc.perspective.yfov);
-    if (!(c.yfov > 0 && c.yfov < kPi)) fail("camera '" + c.name + "' has yfov " + std::to_string(c.yfov) + " outside (0, pi)");
+    if (!(c.yfov > 0 && c.yfov < kPi))
+      fail("camera '" + c.name + "' has yfov " + std::to_string(c.yfov) + " outside (0, pi)");
     scene_.cameras.push_back(c);
   }
 
@@ -439,7 +507,8 @@ class Loader {
       for (const auto& [name, index] : gp.attributes)
         present_index(index, model_.accessors.size(), prim_path + ".attributes." + name, "accessors");
       int mode = gp.mode < 0 ? TINYGLTF_MODE_TRIANGLES : gp.mode;
-      if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP && mode != TINYGLTF_MODE_TRIANGLE_FAN) {
+      if (mode != TINYGLTF_MODE_TRIANGLES && mode != TINYGLTF_MODE_TRIANGLE_STRIP &&
+          mode != TINYGLTF_MODE_TRIANGLE_FAN) {
         ++skipped_;
         continue;
       }
@@ -496,8 +565,8 @@ class Loader {
       }
       for (size_t i = 0; i < idx.size(); ++i)
         if (idx[i] >= nv)
-          fail(what + ": index " + std::to_string(idx[i]) + " at position " + std::to_string(i) + " is past the vertex count " +
-               std::to_string(nv));
+          fail(what + ": index " + std::to_string(idx[i]) + " at position " + std::to_string(i) +
+               " is past the vertex count " + std::to_string(nv));
       prim.indices = to_triangle_list(idx, mode);
       if (prim.indices.empty()) continue;
       prim.material = gp.material;  // checked above: -1 (absent: the default material) or one of the file's
@@ -549,7 +618,10 @@ class Loader {
       float r = 1.0f / det;
       // glTF uv has v pointing down the image; the tangent frame's bitangent follows +v of the texture.
       Vec3 tt = (e1 * dv2 - e2 * dv1) * r, bb = (e2 * du1 - e1 * du2) * r;
-      for (uint32_t v : {a, b, c}) { tan[v] += tt; bit[v] += bb; }
+      for (uint32_t v : {a, b, c}) {
+        tan[v] += tt;
+        bit[v] += bb;
+      }
     }
     prim.tangents.resize(nv);
     prim.tangent_signs.resize(nv);
@@ -606,13 +678,15 @@ bool decode_image_naming_it(tinygltf::Image* image, const int index, std::string
   }
   int w = 0, h = 0, channels = 0;
   if (size > 0 && !stbi_info_from_memory(bytes, size, &w, &h, &channels))
-    return refuse(std::string("cannot decode (") + (stbi_failure_reason() ? stbi_failure_reason() : "unknown format") + ")");
+    return refuse(std::string("cannot decode (") + (stbi_failure_reason() ? stbi_failure_reason() : "unknown format") +
+                  ")");
   if (int64_t(w) * int64_t(h) > kMaxTextureTexels) return too_large(uint64_t(w), uint64_t(h));
   std::string local_err;
   bool ok = tinygltf::LoadImageData(image, index, &local_err, warn, req_w, req_h, bytes, size, user);
   if (!ok && err) {
     while (!local_err.empty() && local_err.back() == '\n') local_err.pop_back();
-    *err += "image " + std::to_string(index) + (image->uri.empty() ? "" : " '" + image->uri + "'") + ": " + local_err + "\n";
+    *err += "image " + std::to_string(index) + (image->uri.empty() ? "" : " '" + image->uri + "'") + ": " + local_err +
+            "\n";
   }
   return ok;
 }
@@ -623,7 +697,10 @@ bool decode_image_naming_it(tinygltf::Image* image, const int index, std::string
 // form fields). Malformed escapes are refused, naming the field.
 std::string decode_uri_path(const std::string& uri, const std::string& what) {
   auto hex = [](char c) {
-    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+    return c >= '0' && c <= '9'   ? c - '0'
+           : c >= 'a' && c <= 'f' ? c - 'a' + 10
+           : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                  : -1;
   };
   std::string out;
   for (size_t i = 0; i < uri.size(); ++i) {
@@ -684,7 +761,8 @@ std::string prepare_json(const std::string& path, const std::string& json_text, 
           if (decoded.compare(s, e2 - s, "..") == 0) bad = true;
           s = e2 + 1;
         }
-        if (bad) throw std::runtime_error(path + ": " + what + " '" + uri + "' refers outside the scene's bundle (refused)");
+        if (bad)
+          throw std::runtime_error(path + ": " + what + " '" + uri + "' refers outside the scene's bundle (refused)");
       }
       const std::string for_tinygltf = escape_for_tinygltf(decoded);
       if (for_tinygltf != uri) {
@@ -701,14 +779,20 @@ namespace {
 // What a renderer that leaves an extension out loses, in a few words (the default: "the extension").
 std::string ignored_feature(const std::string& ext) {
   static const std::map<std::string, std::string> kFeatures = {
-      {"KHR_texture_transform", "texture transforms"},   {"KHR_lights_punctual", "lamps"},
-      {"KHR_materials_clearcoat", "clearcoat"},          {"KHR_materials_sheen", "sheen"},
-      {"KHR_materials_volume", "volume absorption"},     {"KHR_materials_iridescence", "iridescence"},
-      {"KHR_materials_anisotropy", "anisotropy"},        {"KHR_materials_unlit", "unlit shading"},
+      {"KHR_texture_transform", "texture transforms"},
+      {"KHR_lights_punctual", "lamps"},
+      {"KHR_materials_clearcoat", "clearcoat"},
+      {"KHR_materials_sheen", "sheen"},
+      {"KHR_materials_volume", "volume absorption"},
+      {"KHR_materials_iridescence", "iridescence"},
+      {"KHR_materials_anisotropy", "anisotropy"},
+      {"KHR_materials_unlit", "unlit shading"},
       {"KHR_materials_variants", "material variants (the default materials render)"},
-      {"KHR_materials_dispersion", "dispersion"},        {"KHR_materials_diffuse_transmission", "diffuse transmission"},
+      {"KHR_materials_dispersion", "dispersion"},
+      {"KHR_materials_diffuse_transmission", "diffuse transmission"},
       {"KHR_materials_pbrSpecularGlossiness", "specular-glossiness materials"},
-      {"KHR_xmp_json_ld", "XMP metadata"},               {"KHR_animation_pointer", "animations"},
+      {"KHR_xmp_json_ld", "XMP metadata"},
+      {"KHR_animation_pointer", "animations"},
   };
   auto it = kFeatures.find(ext);
   return it != kFeatures.end() ? it->second : "the extension";
@@ -725,21 +809,21 @@ std::vector<std::string> ignored_extensions(const std::string& json_text) {
   if (j.contains("extensionsUsed") && j["extensionsUsed"].is_array())
     for (const auto& e : j["extensionsUsed"])
       if (e.is_string()) used.insert(e.get<std::string>());
-  std::function<void(const nlohmann::json&, const std::string&, size_t)> walk = [&](const nlohmann::json& v,
-                                                                                    const std::string& kind, size_t index) {
-    if (v.is_object()) {
-      for (auto it = v.begin(); it != v.end(); ++it) {
-        if (it.key() == "extensions" && it.value().is_object())
-          for (auto e = it.value().begin(); e != it.value().end(); ++e) {
-            used.insert(e.key());
-            users[e.key()][kind].insert(index);
+  std::function<void(const nlohmann::json&, const std::string&, size_t)> walk =
+      [&](const nlohmann::json& v, const std::string& kind, size_t index) {
+        if (v.is_object()) {
+          for (auto it = v.begin(); it != v.end(); ++it) {
+            if (it.key() == "extensions" && it.value().is_object())
+              for (auto e = it.value().begin(); e != it.value().end(); ++e) {
+                used.insert(e.key());
+                users[e.key()][kind].insert(index);
+              }
+            walk(it.value(), kind, index);
           }
-        walk(it.value(), kind, index);
-      }
-    } else if (v.is_array()) {
-      for (const auto& x : v) walk(x, kind, index);
-    }
-  };
+        } else if (v.is_array()) {
+          for (const auto& x : v) walk(x, kind, index);
+        }
+      };
   for (auto it = j.begin(); it != j.end(); ++it) {
     if (it.key() == "extensions" && it.value().is_object()) {
       for (auto e = it.value().begin(); e != it.value().end(); ++e) used.insert(e.key());
@@ -763,7 +847,8 @@ std::vector<std::string> ignored_extensions(const std::string& json_text) {
 
 }  // namespace
 
-std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats, const SceneLoadOptions& options) {
+std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats,
+                                       const SceneLoadOptions& options) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": scene file not found");
   if (fs::is_directory(path)) throw std::runtime_error(path + ": is a directory, not a scene file");
   std::string ext = fs::path(path).extension().string();
@@ -808,9 +893,10 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   bool ok = false;
   const std::string base_dir = fs::path(path).parent_path().string();
   try {
-    ok = ext == ".glb" ? loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
-                                                     unsigned(bytes.size()), base_dir)
-                       : loader.LoadASCIIFromString(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir);
+    ok = ext == ".glb"
+             ? loader.LoadBinaryFromMemory(&model, &err, &warn, reinterpret_cast<const unsigned char*>(bytes.data()),
+                                           unsigned(bytes.size()), base_dir)
+             : loader.LoadASCIIFromString(&model, &err, &warn, bytes.data(), unsigned(bytes.size()), base_dir);
   } catch (const std::exception& e) {
     // tinygltf itself throws on some malformed files (found by fuzzing: a .glb whose JSON leaves
     // `buffers` empty reaches a vector::at), so its exceptions become this file's error too.

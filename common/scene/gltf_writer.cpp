@@ -35,7 +35,8 @@ MeshData make_box(Vec3 lo, Vec3 hi, bool inward) {
   Vec3 d = hi - lo;
   Vec3 ex(d.x, 0, 0), ey(0, d.y, 0), ez(0, 0, d.z);
   // Six outward faces: corner, two edges with cross(edge_u, edge_v) pointing out.
-  const Vec3 corners[6][3] = {{lo, ey, ez}, {lo + ex, ez, ey}, {lo, ez, ex}, {lo + ey, ex, ez}, {lo, ex, ey}, {lo + ez, ey, ex}};
+  const Vec3 corners[6][3] = {{lo, ey, ez},      {lo + ex, ez, ey}, {lo, ez, ex},
+                              {lo + ey, ex, ez}, {lo, ex, ey},      {lo + ez, ey, ex}};
   for (auto& f : corners) {
     if (inward) append_mesh(m, make_quad(f[0], f[2], f[1]));
     else append_mesh(m, make_quad(f[0], f[1], f[2]));
@@ -156,7 +157,10 @@ void GltfWriter::write(const std::string& gltf_path) const {
     }
     if (!is_black(m.emissive)) jm["emissiveFactor"] = {m.emissive.x, m.emissive.y, m.emissive.z};
     json ext = json::object();
-    if (m.specular) { ext["KHR_materials_specular"] = {{"specularFactor", *m.specular}}; uses_specular = true; }
+    if (m.specular) {
+      ext["KHR_materials_specular"] = {{"specularFactor", *m.specular}};
+      uses_specular = true;
+    }
     if (m.emissive_strength != 1) ext["KHR_materials_emissive_strength"] = {{"emissiveStrength", m.emissive_strength}};
     if (m.transmission > 0) ext["KHR_materials_transmission"] = {{"transmissionFactor", m.transmission}};
     if (!ext.empty()) jm["extensions"] = ext;
@@ -166,17 +170,21 @@ void GltfWriter::write(const std::string& gltf_path) const {
   for (const auto& mr : meshes_) {
     const MeshData& md = mr.data;
     Vec3 lo(1e30f), hi(-1e30f);
-    for (auto p : md.positions) { lo = vmin(lo, p); hi = vmax(hi, p); }
+    for (auto p : md.positions) {
+      lo = vmin(lo, p);
+      hi = vmax(hi, p);
+    }
     json attrs;
-    attrs["POSITION"] = bin.add(md.positions.data(), md.positions.size() * 12, int(md.positions.size()), "VEC3", 5126, 34962,
-                                {lo.x, lo.y, lo.z}, {hi.x, hi.y, hi.z});
+    attrs["POSITION"] = bin.add(md.positions.data(), md.positions.size() * 12, int(md.positions.size()), "VEC3", 5126,
+                                34962, {lo.x, lo.y, lo.z}, {hi.x, hi.y, hi.z});
     if (!md.normals.empty())
       attrs["NORMAL"] = bin.add(md.normals.data(), md.normals.size() * 12, int(md.normals.size()), "VEC3", 5126, 34962);
     if (!md.uvs.empty())
       attrs["TEXCOORD_0"] = bin.add(md.uvs.data(), md.uvs.size() * 8, int(md.uvs.size()), "VEC2", 5126, 34962);
     json prim = {{"attributes", attrs}, {"mode", 4}};
     if (!md.indices.empty())
-      prim["indices"] = bin.add(md.indices.data(), md.indices.size() * 4, int(md.indices.size()), "SCALAR", 5125, 34963);
+      prim["indices"] =
+          bin.add(md.indices.data(), md.indices.size() * 4, int(md.indices.size()), "SCALAR", 5125, 34963);
     if (mr.material >= 0) prim["material"] = mr.material;
     meshes.push_back({{"name", mr.name}, {"primitives", json::array({prim})}});
   }
@@ -207,7 +215,10 @@ void GltfWriter::write(const std::string& gltf_path) const {
   if (!meshes.empty()) j["meshes"] = meshes;
   if (!mats.empty()) j["materials"] = mats;
   if (!cams.empty()) j["cameras"] = cams;
-  if (!images.empty()) { j["images"] = images; j["textures"] = textures; }
+  if (!images.empty()) {
+    j["images"] = images;
+    j["textures"] = textures;
+  }
   if (!bin.bytes.empty()) {
     j["buffers"] = json::array({{{"uri", bin_name}, {"byteLength", bin.bytes.size()}}});
     j["bufferViews"] = bin.views;

@@ -56,7 +56,11 @@ class GltfWriter {
   void write(const std::string& gltf_path) const;
 
  private:
-  struct MeshRecord { MeshData data; int material; std::string name; };
+  struct MeshRecord {
+    MeshData data;
+    int material;
+    std::string name;
+  };
   std::vector<MaterialDesc> materials_;
   std::vector<MeshRecord> meshes_;
   std::vector<std::pair<float, std::string>> cameras_;

@@ -34,7 +34,8 @@ void alpha_filter(const RTCFilterFunctionNArguments* args) {
       // Blend: coverage decided by a hash of the ray and hit point, so it is deterministic.
       uint64_t key = mix64((uint64_t(std::bit_cast<uint32_t>(RTCRayN_dir_x(args->ray, args->N, i))) << 32) ^
                            std::bit_cast<uint32_t>(RTCRayN_org_y(args->ray, args->N, i)));
-      key = mix64(key ^ (uint64_t(tri) << 32) ^ std::bit_cast<uint32_t>(u) ^ (uint64_t(std::bit_cast<uint32_t>(v)) << 16));
+      key = mix64(key ^ (uint64_t(tri) << 32) ^ std::bit_cast<uint32_t>(u) ^
+                  (uint64_t(std::bit_cast<uint32_t>(v)) << 16));
       keep = float(key >> 40) * 0x1.0p-24f < alpha;
     }
     if (!keep) args->valid[i] = 0;
@@ -47,7 +48,8 @@ Camera Camera::look_at(Vec3 from, Vec3 to, float yfov_radians, Vec3 world_up) {
   Camera c;
   c.position = from;
   c.forward = normalize(to - from);
-  if (length(cross(c.forward, world_up)) < 1e-6f) world_up = std::abs(c.forward.z) < 0.9f ? Vec3(0, 0, 1) : Vec3(1, 0, 0);
+  if (length(cross(c.forward, world_up)) < 1e-6f)
+    world_up = std::abs(c.forward.z) < 0.9f ? Vec3(0, 0, 1) : Vec3(1, 0, 0);
   c.right = normalize(cross(c.forward, world_up));
   c.up = cross(c.right, c.forward);
   c.yfov = yfov_radians;
@@ -124,9 +126,18 @@ bool Scene::intersect(Vec3 o, Vec3 d, float tmax, RayHit& hit) const {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   RTCRayHit rh;
-  rh.ray.org_x = o.x; rh.ray.org_y = o.y; rh.ray.org_z = o.z;
-  rh.ray.dir_x = d.x; rh.ray.dir_y = d.y; rh.ray.dir_z = d.z;
-  rh.ray.tnear = 0; rh.ray.tfar = tmax; rh.ray.time = 0; rh.ray.mask = 0xffffffffu; rh.ray.id = 0; rh.ray.flags = 0;
+  rh.ray.org_x = o.x;
+  rh.ray.org_y = o.y;
+  rh.ray.org_z = o.z;
+  rh.ray.dir_x = d.x;
+  rh.ray.dir_y = d.y;
+  rh.ray.dir_z = d.z;
+  rh.ray.tnear = 0;
+  rh.ray.tfar = tmax;
+  rh.ray.time = 0;
+  rh.ray.mask = 0xffffffffu;
+  rh.ray.id = 0;
+  rh.ray.flags = 0;
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
   rtcIntersect1(top_, &ctx, &rh);
@@ -144,9 +155,18 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
   RTCIntersectContext ctx;
   rtcInitIntersectContext(&ctx);
   RTCRay r;
-  r.org_x = o.x; r.org_y = o.y; r.org_z = o.z;
-  r.dir_x = d.x; r.dir_y = d.y; r.dir_z = d.z;
-  r.tnear = 0; r.tfar = tmax; r.time = 0; r.mask = 0xffffffffu; r.id = 0; r.flags = 0;
+  r.org_x = o.x;
+  r.org_y = o.y;
+  r.org_z = o.z;
+  r.dir_x = d.x;
+  r.dir_y = d.y;
+  r.dir_z = d.z;
+  r.tnear = 0;
+  r.tfar = tmax;
+  r.time = 0;
+  r.mask = 0xffffffffu;
+  r.id = 0;
+  r.flags = 0;
   rtcOccluded1(top_, &ctx, &r);
   return r.tfar < 0;
 }
@@ -182,9 +202,9 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   Vec3 p2 = inst.to_world.point(prim.positions[idx[2]]);
   SurfaceHit s;
   s.position = p0 * w + p1 * u + p2 * v;
-  s.error_scale = max_component(vmax(vmax(Vec3(std::abs(p0.x), std::abs(p0.y), std::abs(p0.z)),
-                                          Vec3(std::abs(p1.x), std::abs(p1.y), std::abs(p1.z))),
-                                     Vec3(std::abs(p2.x), std::abs(p2.y), std::abs(p2.z))));
+  s.error_scale = max_component(vmax(
+      vmax(Vec3(std::abs(p0.x), std::abs(p0.y), std::abs(p0.z)), Vec3(std::abs(p1.x), std::abs(p1.y), std::abs(p1.z))),
+      Vec3(std::abs(p2.x), std::abs(p2.y), std::abs(p2.z))));
   Vec3 ng = cross(p1 - p0, p2 - p0);
   float len = length(ng);
   // Degenerate triangle: any normal facing the ray keeps shading finite.

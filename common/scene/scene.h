@@ -23,7 +23,7 @@ struct Primitive {
   std::vector<Vec2> uvs1;       // TEXCOORD_1; empty: all (0, 0)
   std::vector<Rgba> colors;     // COLOR_0 (linear RGBA, alpha 1 for VEC3); empty: all white
   const std::vector<Vec2>& uv_set(int set) const { return set == 1 ? uvs1 : uvs; }
-  std::vector<Vec3> tangents;   // only when the material has a normal map
+  std::vector<Vec3> tangents;  // only when the material has a normal map
   std::vector<float> tangent_signs;
   std::vector<uint32_t> indices;  // triangle list
   int material = -1;              // -1: glTF default material
@@ -47,7 +47,7 @@ struct Camera {
   std::string name;
   Vec3 position;
   Vec3 forward{0, 0, -1}, up{0, 1, 0}, right{1, 0, 0};  // orthonormal
-  float yfov = 0.8f;                                   // radians, vertical
+  float yfov = 0.8f;                                    // radians, vertical
   static Camera look_at(Vec3 from, Vec3 to, float yfov_radians, Vec3 world_up = {0, 1, 0});
 };
 
@@ -63,9 +63,9 @@ struct Bounds {
 // What a ray hit, resolved into shading data.
 struct SurfaceHit {
   Vec3 position;
-  Vec3 geometric_normal;  // unit, world space, as the triangle winds (not flipped)
-  Vec3 shading_normal;    // unit, interpolated (or = geometric), normal map applied
-  Vec2 uv, uv1;  // TEXCOORD_0 and TEXCOORD_1 (0 where the primitive has none)
+  Vec3 geometric_normal;   // unit, world space, as the triangle winds (not flipped)
+  Vec3 shading_normal;     // unit, interpolated (or = geometric), normal map applied
+  Vec2 uv, uv1;            // TEXCOORD_0 and TEXCOORD_1 (0 where the primitive has none)
   Rgba color{1, 1, 1, 1};  // COLOR_0 (white where the primitive has none): multiplies the base colour
   int material = -1;
   float error_scale = 0;  // magnitude of the position, for the ray offset

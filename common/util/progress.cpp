@@ -21,14 +21,16 @@ void ProgressBar::update(size_t done, size_t total) {
     int filled = int(frac * width);
     std::string bar(size_t(filled), '#');
     bar.resize(width, '.');
-    std::fprintf(stderr, "\r%s [%s] %5.1f%% %zu/%zu  %.1fs elapsed  ETA %.1fs ", label_.c_str(), bar.c_str(), 100 * frac,
-                 done, total, elapsed, eta);
+    std::fprintf(stderr, "\r%s [%s] %5.1f%% %zu/%zu  %.1fs elapsed  ETA %.1fs ", label_.c_str(), bar.c_str(),
+                 100 * frac, done, total, elapsed, eta);
     std::fflush(stderr);
   } else {
     int decile = int(frac * 10);
     if (decile > last_logged_decile_) {
       last_logged_decile_ = decile;
-      log_info("progress", {{"task", label_}, {"done", std::to_string(done)}, {"total", std::to_string(total)},
+      log_info("progress", {{"task", label_},
+                            {"done", std::to_string(done)},
+                            {"total", std::to_string(total)},
                             {"eta_s", std::to_string(int(eta + 0.5))}});
     }
   }

@@ -82,7 +82,8 @@ std::vector<int> parse_list(const std::string& s) {
 
 int main(int argc, char** argv) {
   CLI::App app{"envgrid speed-against-error benchmark: classic vs adaptive environment sampling"};
-  std::string scene_path, env_path, out_dir = "bench-out", reference_path, reference_b_path, spp_list = "2,4,8,16,32", label;
+  std::string scene_path, env_path, out_dir = "bench-out", reference_path, reference_b_path, spp_list = "2,4,8,16,32",
+                                    label;
   CameraRequest cam;
   int width = 256, height = 192, ref_spp = 1024, max_depth = 8, threads = 0;
   LearnSettings ls;
@@ -92,8 +93,10 @@ int main(int argc, char** argv) {
   app.add_option("--env", env_path, "Environment map")->required();
   app.add_option("--out", out_dir, "Output folder (CSV, plot, images)")->capture_default_str();
   app.add_option("--label", label, "Name of this case in the output files (default: scene + map names)");
-  app.add_option("--reference", reference_path, "Reference EXR (default: render one with --ref-spp, classic sampler, in two halves)");
-  app.add_option("--reference-b", reference_b_path, "Second, independent half of the reference (its noise is then subtracted)");
+  app.add_option("--reference", reference_path,
+                 "Reference EXR (default: render one with --ref-spp, classic sampler, in two halves)");
+  app.add_option("--reference-b", reference_b_path,
+                 "Second, independent half of the reference (its noise is then subtracted)");
   app.add_option("--ref-spp", ref_spp, "Samples per pixel of the rendered reference")->capture_default_str();
   app.add_option("--spp-list", spp_list, "Sample counts to measure, comma-separated")->capture_default_str();
   int seeds = 1;
@@ -116,23 +119,31 @@ int main(int argc, char** argv) {
   app.add_option("--learn-contribution", contribution)->capture_default_str();
   app.add_option("--learn-classic-fraction", ls.classic_fraction)->capture_default_str();
   app.add_option("--learn-mix", ls.defensive_mix)->capture_default_str();
-  app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")->capture_default_str();
-  app.add_option("--learn-pool-hits", ls.pool_full_below_hits, "Cells with more hits than this pool proportionally less")
+  app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")
       ->capture_default_str();
-  app.add_option("--learn-stop", ls.stop_change, "Learning stops after a round that changed the cells by less (0 = never)")
+  app.add_option("--learn-pool-hits", ls.pool_full_below_hits,
+                 "Cells with more hits than this pool proportionally less")
       ->capture_default_str();
-  app.add_option("--classic-below-gain", ls.classic_below_gain, "Cells that could gain less than this sample classic (0 = never)")
+  app.add_option("--learn-stop", ls.stop_change,
+                 "Learning stops after a round that changed the cells by less (0 = never)")
+      ->capture_default_str();
+  app.add_option("--classic-below-gain", ls.classic_below_gain,
+                 "Cells that could gain less than this sample classic (0 = never)")
       ->capture_default_str();
   std::string gi_list = "brute,lightcache", sampler_list = "classic,adaptive";
   int floor_factor = 4;
-  app.add_option("--gi", gi_list, "Secondary GI modes to measure, comma-separated (brute, lightcache)")->capture_default_str();
+  app.add_option("--gi", gi_list, "Secondary GI modes to measure, comma-separated (brute, lightcache)")
+      ->capture_default_str();
   app.add_option("--samplers", sampler_list, "Environment samplers to measure, comma-separated (classic, adaptive)")
       ->capture_default_str();
   app.add_option("--lc-sample-size", ls.cache.sample_size, "Light-cache sample size")->capture_default_str();
-  app.add_option("--lc-retrace", ls.cache.retrace, "Light-cache retrace threshold (x sqrt(3) x cell size)")->capture_default_str();
-  app.add_option("--lc-roughness", ls.cache.roughness, "Roughness from which vertices are cached and read")->capture_default_str();
+  app.add_option("--lc-retrace", ls.cache.retrace, "Light-cache retrace threshold (x sqrt(3) x cell size)")
+      ->capture_default_str();
+  app.add_option("--lc-roughness", ls.cache.roughness, "Roughness from which vertices are cached and read")
+      ->capture_default_str();
   app.add_option("--lc-min-samples", ls.cache.min_samples, "Records a cell needs to be read")->capture_default_str();
-  app.add_option("--floor-factor", floor_factor, "Light-cache configurations also render at this x the largest spp (0 = no)")
+  app.add_option("--floor-factor", floor_factor,
+                 "Light-cache configurations also render at this x the largest spp (0 = no)")
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
@@ -186,12 +197,15 @@ int main(int argc, char** argv) {
       write_exr(ref_stem + "_a.exr", reference.half_a, meta);
       write_exr(ref_stem + "_b.exr", reference.half_b, meta);
       write_exr(ref_stem + ".exr", reference.mean, {{"spp", std::to_string(2 * job.spp)}, {"sampler", "classic"}});
-      std::printf("reference: 2 x %d spp in %.1f s -> %s{,_a,_b}.exr\n", job.spp, st_a.seconds + st_b.seconds, ref_stem.c_str());
+      std::printf("reference: 2 x %d spp in %.1f s -> %s{,_a,_b}.exr\n", job.spp, st_a.seconds + st_b.seconds,
+                  ref_stem.c_str());
     }
-    std::printf("reference noise %s\n", reference.split() ? "estimated from its two halves and subtracted from every relMSE"
-                                                           : "not subtracted (one reference file; give --reference-b for its other half)");
+    std::printf("reference noise %s\n",
+                reference.split() ? "estimated from its two halves and subtracted from every relMSE"
+                                  : "not subtracted (one reference file; give --reference-b for its other half)");
     const Image& ref_image = reference.mean;
-    if (ref_image.width != width || ref_image.height != height) throw std::runtime_error("reference size differs from --width/--height");
+    if (ref_image.width != width || ref_image.height != height)
+      throw std::runtime_error("reference size differs from --width/--height");
     // The 1e-2 in relMSE's denominator assumes display-range values: on a dark interior in scene-referred
     // radiance (reference median ~0.002) it turns relMSE into plain MSE, weighted to the brightest pixels.
     // So each point is also scored on both images exposed as a photographer would: reference mean
@@ -210,7 +224,8 @@ int main(int argc, char** argv) {
     ls.tiles_u = tu;
     ls.tiles_v = tv;
     ls.grid = {gx, gy};
-    ls.paths = learn_paths > 0 ? uint64_t(learn_paths) : default_learn_paths(width, height, parse_list(spp_list).back());
+    ls.paths =
+        learn_paths > 0 ? uint64_t(learn_paths) : default_learn_paths(width, height, parse_list(spp_list).back());
     ls.max_depth = max_depth;
     ls.contribution = parse_contribution(contribution);
 
@@ -228,7 +243,8 @@ int main(int argc, char** argv) {
       for (const std::string& smp : split_list(sampler_list)) {
         Config c;
         c.gi = parse_gi(g);
-        if (smp != "classic" && smp != "adaptive") throw std::invalid_argument("--samplers: '" + smp + "' is not classic or adaptive");
+        if (smp != "classic" && smp != "adaptive")
+          throw std::invalid_argument("--samplers: '" + smp + "' is not classic or adaptive");
         c.sampler = smp == "classic" ? SamplerKind::classic : SamplerKind::adaptive;
         c.name = g + "+" + smp;
         configs.push_back(c);
@@ -243,13 +259,15 @@ int main(int argc, char** argv) {
       if (prepasses.count(c.gi) || (c.gi == GiMode::brute && c.sampler == SamplerKind::classic)) continue;
       LearnSettings s = ls;
       s.gi = c.gi;
-      AdaptiveLight light = AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
-      std::printf("prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
-                  "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
-                  gi_name(c.gi), (unsigned long long)s.paths, light.stats.rounds, learn_round_count(s.paths),
-                  light.stats.seconds, light.stats.learned_cells, s.grid.cells(), (unsigned long long)light.stats.median_hits,
-                  light.stats.classic_cells, light.grid->memory_bytes() / 1e6, light.sampler->memory_bytes() / 1e6,
-                  light.blob.size() / 1e6);
+      AdaptiveLight light =
+          AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
+      std::printf(
+          "prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
+          "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
+          gi_name(c.gi), (unsigned long long)s.paths, light.stats.rounds, learn_round_count(s.paths),
+          light.stats.seconds, light.stats.learned_cells, s.grid.cells(), (unsigned long long)light.stats.median_hits,
+          light.stats.classic_cells, light.grid->memory_bytes() / 1e6, light.sampler->memory_bytes() / 1e6,
+          light.blob.size() / 1e6);
       if (light.cache)
         std::printf("; light cache %zu cells, %.2f MB in memory, blob %.2f MB", light.cache->entries().size(),
                     light.cache->memory_bytes() / 1e6, light.blob.size() / 1e6);
@@ -309,9 +327,10 @@ int main(int argc, char** argv) {
         pt.mean_ratio = mean;
         pt.rays_per_sample = rays_per_sample;
         c.points.push_back(pt);
-        std::printf("%-20s spp %4d  %8.3f s (+%.3f s prepass)  relMSE %.4g  exposed %.4g  mean/ref %.4f  rays/sample %.3f",
-                    c.name.c_str(), spp, seconds, c.prepass_seconds, pt.rel_mse, pt.rel_mse_exposed, pt.mean_ratio,
-                    pt.rays_per_sample);
+        std::printf(
+            "%-20s spp %4d  %8.3f s (+%.3f s prepass)  relMSE %.4g  exposed %.4g  mean/ref %.4f  rays/sample %.3f",
+            c.name.c_str(), spp, seconds, c.prepass_seconds, pt.rel_mse, pt.rel_mse_exposed, pt.mean_ratio,
+            pt.rays_per_sample);
         if (seeds > 1) std::printf("  (mean of %d seeds; median %.4g)", seeds, median);
         std::printf("\n");
         if (spp == spps.back()) write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
@@ -344,11 +363,12 @@ int main(int argc, char** argv) {
           a += luminance({img.rgba[i], img.rgba[i + 1], img.rgba[i + 2]});
           b += luminance({brute_same_seed.rgba[i], brute_same_seed.rgba[i + 1], brute_same_seed.rgba[i + 2]});
         }
-        std::printf("FLOOR %s %s: %d spp in %.3f s: relMSE %.4g (exposed %.4g), mean/ref %.4f (at %d spp: relMSE %.4g); "
-                    "against brute+classic of the same seed and spp: mean ratio %.4f, relMSE %.4g (exposed %.4g)\n",
-                    label.c_str(), c.name.c_str(), job.spp, st.seconds, rel_mse(img, reference),
-                    rel_mse(img, reference, exposure), mean_ratio(img), spps.back(), c.points.back().rel_mse,
-                    b > 0 ? a / b : 0.0, rel_mse(img, same), rel_mse(img, same, exposure));
+        std::printf(
+            "FLOOR %s %s: %d spp in %.3f s: relMSE %.4g (exposed %.4g), mean/ref %.4f (at %d spp: relMSE %.4g); "
+            "against brute+classic of the same seed and spp: mean ratio %.4f, relMSE %.4g (exposed %.4g)\n",
+            label.c_str(), c.name.c_str(), job.spp, st.seconds, rel_mse(img, reference),
+            rel_mse(img, reference, exposure), mean_ratio(img), spps.back(), c.points.back().rel_mse,
+            b > 0 ? a / b : 0.0, rel_mse(img, same), rel_mse(img, same, exposure));
       }
     }
 
@@ -385,8 +405,8 @@ int main(int argc, char** argv) {
     auto error_at_time = [](const Config& c, double seconds, bool exposed) -> double {
       const auto& p = c.points;
       auto err = [&](const Point& q) { return exposed ? q.rel_mse_exposed : q.rel_mse; };
-      if (seconds <= p.front().seconds) return err(p.front()) * (p.front().seconds - c.prepass_seconds) /
-                                               std::max(1e-9, seconds - c.prepass_seconds);
+      if (seconds <= p.front().seconds)
+        return err(p.front()) * (p.front().seconds - c.prepass_seconds) / std::max(1e-9, seconds - c.prepass_seconds);
       for (size_t i = 1; i < p.size(); ++i)
         if (seconds <= p[i].seconds) {
           const double x0 = std::log(p[i - 1].seconds), x1 = std::log(p[i].seconds);
@@ -405,8 +425,8 @@ int main(int argc, char** argv) {
       char buf[160];
       if (std::isfinite(tc)) std::snprintf(buf, sizeof buf, "%.2fx", tb / tc);
       else std::snprintf(buf, sizeof buf, "never (floor)");
-      std::printf("  %-8s time to %s's final error: %s; error at its final time: %.2fx less\n", exposed ? "exposed" : "relMSE",
-                  base.name.c_str(), buf, eb / ec);
+      std::printf("  %-8s time to %s's final error: %s; error at its final time: %.2fx less\n",
+                  exposed ? "exposed" : "relMSE", base.name.c_str(), buf, eb / ec);
     };
     for (const Config& base : configs)
       for (const Config& c : configs) {
@@ -414,15 +434,16 @@ int main(int argc, char** argv) {
         // The comparisons the method is judged by: everything against brute+classic, and within each gi
         // mode adaptive against classic (prepass included on both sides).
         const bool against_baseline = base.gi == GiMode::brute && base.sampler == SamplerKind::classic;
-        const bool same_gi = base.gi == c.gi && base.sampler == SamplerKind::classic && c.sampler == SamplerKind::adaptive;
+        const bool same_gi =
+            base.gi == c.gi && base.sampler == SamplerKind::classic && c.sampler == SamplerKind::adaptive;
         if (!against_baseline && !same_gi) continue;
         // Time per sample over every measured spp (both configurations render the same spp list).
         double render_c = 0, render_base = 0;
         for (const Point& p : c.points) render_c += p.seconds - c.prepass_seconds;
         for (const Point& p : base.points) render_base += p.seconds - base.prepass_seconds;
         const Point& big = c.points.back();
-        std::printf("SUMMARY %s %s vs %s: prepass %.3f s = %.1f%% of its largest render; time per sample %.3fx\n", label.c_str(),
-                    c.name.c_str(), base.name.c_str(), c.prepass_seconds,
+        std::printf("SUMMARY %s %s vs %s: prepass %.3f s = %.1f%% of its largest render; time per sample %.3fx\n",
+                    label.c_str(), c.name.c_str(), base.name.c_str(), c.prepass_seconds,
                     100.0 * c.prepass_seconds / std::max(1e-9, big.seconds - c.prepass_seconds),
                     render_c / std::max(1e-9, render_base));
         summary(base, c, false);
@@ -432,7 +453,9 @@ int main(int argc, char** argv) {
     std::string png = (fs::path(out_dir) / (label + ".png")).string();
     std::string cmd = "python3 " + plot + " " + csv_path + " " + png + " '" + label + "' >/dev/null 2>&1";
     if (std::system(cmd.c_str()) == 0) std::printf("plot: %s\n", png.c_str());
-    else std::printf("plot: skipped (python3 with matplotlib not found; run %s %s %s)\n", plot.c_str(), csv_path.c_str(), png.c_str());
+    else
+      std::printf("plot: skipped (python3 with matplotlib not found; run %s %s %s)\n", plot.c_str(), csv_path.c_str(),
+                  png.c_str());
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

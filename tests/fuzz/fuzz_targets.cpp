@@ -1,12 +1,13 @@
 // libFuzzer targets for every parser of untrusted bytes. One binary per target, chosen at compile time
 // (ENVGRID_FUZZ_TARGET): grid_blob, tile_result, job_request, gltf, learn_part.
+#include <unistd.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 #include "common/farm/frame_params.h"

@@ -1,12 +1,12 @@
 // Scenes and maps the tests build in code, written to a fresh temporary folder.
 #pragma once
-#include "common/lightgrid/learning.h"
 #include <filesystem>
 #include <functional>
 #include <memory>
 #include <string>
 
 #include "common/env/classic_env_sampler.h"
+#include "common/lightgrid/learning.h"
 #include "common/render/renderer.h"
 #include "common/scene/gltf_loader.h"
 #include "common/scene/gltf_writer.h"
@@ -37,8 +37,8 @@ inline Image checked_render_frame(const RenderJob& job, int bucket, int threads)
 }
 
 // A classic-sampler, brute-force job over a whole frame (tests set the sampler or the cache after).
-inline RenderJob frame_job(const Scene& scene, const Camera& cam, const EnvironmentMap& env, const ClassicEnvSampler& classic,
-                           int w, int h, int spp, int depth, uint64_t seed) {
+inline RenderJob frame_job(const Scene& scene, const Camera& cam, const EnvironmentMap& env,
+                           const ClassicEnvSampler& classic, int w, int h, int spp, int depth, uint64_t seed) {
   RenderJob job;
   job.scene = &scene;
   job.camera = cam;

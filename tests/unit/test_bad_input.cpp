@@ -1,7 +1,6 @@
 // Bad input through the real command line: a clear error naming the file and the problem, a non-zero
 // exit code, no crash.
 #include <gtest/gtest.h>
-
 #include <sys/wait.h>
 
 #include <cstdio>
@@ -74,7 +73,8 @@ class BadInput : public ::testing::Test {
     env = (dir / "sky.exr").string();
   }
   std::string render_args(const std::string& scene, const std::string& map) {
-    return "render " + scene + " --env " + map + " -o " + (dir / "out.exr").string() + " --width 8 --height 8 --spp 1 -q";
+    return "render " + scene + " --env " + map + " -o " + (dir / "out.exr").string() +
+           " --width 8 --height 8 --spp 1 -q";
   }
   std::filesystem::path dir;
   std::string gltf, env;
@@ -149,8 +149,13 @@ std::string huge_png_header(uint32_t width, uint32_t height, char color_type) {
 
 TEST_F(BadInput, TextureWhoseHeaderClaimsTenBillionTexels) {
   // Both are refused by our limit of 2^28 texels, before stb_image sees them.
-  struct Case { uint32_t w, h; char type; const char* says; };
-  for (Case c : {Case{100000, 100000, 6, "100000 x 100000 texels is larger than the limit"}, Case{20000, 20000, 0, "20000 x 20000 texels is larger than the limit"}}) {
+  struct Case {
+    uint32_t w, h;
+    char type;
+    const char* says;
+  };
+  for (Case c : {Case{100000, 100000, 6, "100000 x 100000 texels is larger than the limit"},
+                 Case{20000, 20000, 0, "20000 x 20000 texels is larger than the limit"}}) {
     write_file(dir / "huge.png", huge_png_header(c.w, c.h, c.type));
     GltfWriter w;
     int m = w.add_material({.name = "textured", .base_color_texture_uri = "huge.png"});
@@ -177,9 +182,14 @@ TEST_F(BadInput, NotANumberOptionsAreRefusedByName) {
 // The light cache's options: an unknown gi, a zero or negative sample size and an empty prepass are
 // refused naming the option and the value; a light-cache render of the same frame succeeds.
 TEST_F(BadInput, LightCacheOptionsAreRefusedByName) {
-  struct Case { const char* args; const char* option; const char* value; };
-  for (const Case& c : {Case{"--gi photons", "--gi", "photons"}, Case{"--lc-sample-size 0", "--lc-sample-size", "0"},
-                        Case{"--lc-sample-size -0.1", "--lc-sample-size", "-0.1"}, Case{"--lc-paths 0", "--lc-paths", "0"}}) {
+  struct Case {
+    const char* args;
+    const char* option;
+    const char* value;
+  };
+  for (const Case& c :
+       {Case{"--gi photons", "--gi", "photons"}, Case{"--lc-sample-size 0", "--lc-sample-size", "0"},
+        Case{"--lc-sample-size -0.1", "--lc-sample-size", "-0.1"}, Case{"--lc-paths 0", "--lc-paths", "0"}}) {
     auto r = run_worker(render_args(gltf, env) + " " + c.args);
     EXPECT_FALSE(r.crashed) << c.args;
     EXPECT_NE(r.exit_code, 0) << c.args << ": " << r.output;
@@ -196,9 +206,8 @@ TEST_F(BadInput, EnvironmentMapThatIsNotAnImage) {
 }
 
 TEST_F(BadInput, UnsupportedRequiredExtension) {
-  write_file(dir / "ext.gltf",
-             R"({"asset":{"version":"2.0"},"extensionsUsed":["KHR_draco_mesh_compression"],)"
-             R"("extensionsRequired":["KHR_draco_mesh_compression"],"scenes":[{"nodes":[]}]})");
+  write_file(dir / "ext.gltf", R"({"asset":{"version":"2.0"},"extensionsUsed":["KHR_draco_mesh_compression"],)"
+                               R"("extensionsRequired":["KHR_draco_mesh_compression"],"scenes":[{"nodes":[]}]})");
   expect_clear_error(run_worker(render_args((dir / "ext.gltf").string(), env)), "KHR_draco_mesh_compression",
                      "not supported");
 }
@@ -248,9 +257,11 @@ TEST_F(BadInput, UnknownCameraIsAnErrorListingTheCameras) {
 
 TEST_F(BadInput, GlbOnWhichTinygltfThrowsIsAClearError) {
   // Found by fuzzing (kept in the seed corpus): tinygltf reaches a vector::at on this .glb.
-  const std::string glb = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/gltf/regression-tinygltf-out-of-range.glb";
+  const std::string glb =
+      std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/gltf/regression-tinygltf-out-of-range.glb";
   write_file(dir / "thrown.glb", read_file(glb));
-  expect_clear_error(run_worker(render_args((dir / "thrown.glb").string(), env)), "thrown.glb", "cannot load glTF: malformed file");
+  expect_clear_error(run_worker(render_args((dir / "thrown.glb").string(), env)), "thrown.glb",
+                     "cannot load glTF: malformed file");
 }
 
 // Extensions the render leaves out are named, once per file, with what is ignored and on how many
@@ -258,22 +269,26 @@ TEST_F(BadInput, GlbOnWhichTinygltfThrowsIsAClearError) {
 TEST_F(BadInput, IgnoredExtensionsAreNamedInOneWarningAndInTheExr) {
   auto doc = nlohmann::json::parse(read_file(gltf));
   ASSERT_GE(doc["materials"].size(), 3u);
-  doc["extensionsUsed"] = {"KHR_materials_sheen", "KHR_lights_punctual", "KHR_materials_ior", "KHR_texture_transform",
-                           "KHR_materials_clearcoat", "EXT_made_up"};
+  doc["extensionsUsed"] = {"KHR_materials_sheen",   "KHR_lights_punctual",     "KHR_materials_ior",
+                           "KHR_texture_transform", "KHR_materials_clearcoat", "EXT_made_up"};
   doc["extensions"]["KHR_lights_punctual"]["lights"] = {{{"type", "point"}, {"intensity", 100}}};
   doc["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}});
   doc["scenes"][0]["nodes"].push_back(int(doc["nodes"].size()) - 1);
   for (int m : {0, 1, 2}) doc["materials"][m]["extensions"]["KHR_materials_sheen"] = {{"sheenColorFactor", {1, 1, 1}}};
   doc["materials"][1]["extensions"]["KHR_materials_clearcoat"] = {{"clearcoatFactor", 1}};
   doc["materials"][0]["extensions"]["KHR_materials_ior"] = {{"ior", 1.4}};
-  const std::vector<std::string> expected = {"EXT_made_up: the extension ignored",
-                                             "KHR_lights_punctual: lamps ignored on 1 node",
-                                             "KHR_materials_clearcoat: clearcoat ignored on 1 material",
-                                             "KHR_materials_sheen: sheen ignored on 3 materials"};
+  const std::vector<std::string> expected = {
+      "EXT_made_up: the extension ignored", "KHR_lights_punctual: lamps ignored on 1 node",
+      "KHR_materials_clearcoat: clearcoat ignored on 1 material", "KHR_materials_sheen: sheen ignored on 3 materials"};
   // A texture transform (modelled) on a texture reference is not reported.
-  doc["images"] = {{{"uri", "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg=="}}};
+  doc["images"] = {
+      {{"uri",
+        "data:image/"
+        "png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg="
+        "="}}};
   doc["textures"] = {{{"source", 0}}};
-  doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"] = {{"index", 0}, {"extensions", {{"KHR_texture_transform", {{"scale", {2, 2}}}}}}};
+  doc["materials"][1]["pbrMetallicRoughness"]["baseColorTexture"] = {
+      {"index", 0}, {"extensions", {{"KHR_texture_transform", {{"scale", {2, 2}}}}}}};
   write_file(dir / "room.gltf", doc.dump());
   auto scene = load_gltf_scene(gltf);
   EXPECT_EQ(scene->ignored, expected);
@@ -281,7 +296,8 @@ TEST_F(BadInput, IgnoredExtensionsAreNamedInOneWarningAndInTheExr) {
   auto r = run_worker(render_args(gltf, env));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   size_t warnings = 0;
-  for (size_t at = 0; (at = r.output.find("glTF extensions the render leaves out", at)) != std::string::npos; ++at) ++warnings;
+  for (size_t at = 0; (at = r.output.find("glTF extensions the render leaves out", at)) != std::string::npos; ++at)
+    ++warnings;
   EXPECT_EQ(warnings, 1u) << r.output;
   for (const auto& e : expected) EXPECT_NE(r.output.find(e), std::string::npos) << e << " missing from: " << r.output;
   for (const char* supported : {"KHR_materials_ior:", "KHR_texture_transform:"})

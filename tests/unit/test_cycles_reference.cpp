@@ -63,8 +63,8 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const 
       // Floor of 0.5 % for the known tiny differences (Cycles looks the map up bilinearly, we nearest).
       double sigma = std::sqrt(vo[r] / (n[r] * n[r]) + vr[r] / (n[r] * n[r]) + std::pow(0.005 * mr[r], 2));
       double z = (mo[r] - mr[r]) / sigma;
-      EXPECT_LT(std::abs(z), 4.5) << name << " " << sampler << " gi " << gi << " channel " << ch << " region " << r << ": ours " << mo[r]
-                                  << " cycles " << mr[r];
+      EXPECT_LT(std::abs(z), 4.5) << name << " " << sampler << " gi " << gi << " channel " << ch << " region " << r
+                                  << ": ours " << mo[r] << " cycles " << mr[r];
     }
   }
 }
@@ -79,4 +79,6 @@ TEST(CyclesReference, LambertRoomSoftSkyAdaptive) { expect_agrees_with_cycles({"
 TEST(CyclesReference, LambertRoomThreeBouncesLightCache) {
   expect_agrees_with_cycles({"room", "sky", 3}, "adaptive", "lightcache");
 }
-TEST(CyclesReference, LambertRoomSoftSkyLightCache) { expect_agrees_with_cycles({"room", "soft", 3}, "classic", "lightcache"); }
+TEST(CyclesReference, LambertRoomSoftSkyLightCache) {
+  expect_agrees_with_cycles({"room", "soft", 3}, "classic", "lightcache");
+}

@@ -31,7 +31,8 @@ void expect_sampler_matches_pdf(const EnvironmentMap& map, int n, const char* la
   std::vector<double> observed(size_t(W) * H * 4, 0), expected(size_t(W) * H * 4, 0);
   for (int j = 0; j < H; ++j)
     for (int i = 0; i < W; ++i)
-      for (int k = 0; k < 4; ++k) expected[(size_t(j) * W + i) * 4 + k] = double(n) * map.sat().texel(i, j) / total / 4.0;
+      for (int k = 0; k < 4; ++k)
+        expected[(size_t(j) * W + i) * 4 + k] = double(n) * map.sat().texel(i, j) / total / 4.0;
   PixelRng rng(42, 0, 0, 0);
   size_t pdf_mismatch = 0;
   for (int s = 0; s < n; ++s) {
@@ -168,9 +169,10 @@ TEST(ClassicEnvSampler, ChiSquareNonSquareRotatedMap) {
 
 TEST(ClassicEnvSampler, PdfIntegratesToOneOverTheSphere) {
   for (float rot : {0.0f, 90.0f, 13.0f}) {
-    auto sun = make_map(64, 32, [](int i, int j) { return (i == 40 && j == 9) ? Vec3(1e4f) : Vec3(0.2f + 0.01f * j); }, rot);
+    auto sun = make_map(
+        64, 32, [](int i, int j) { return (i == 40 && j == 9) ? Vec3(1e4f) : Vec3(0.2f + 0.01f * j); }, rot);
     ClassicEnvSampler s(sun);
-        double integral = integrate_pdf_over_sphere(s, 64, 32, rot, 5);
+    double integral = integrate_pdf_over_sphere(s, 64, 32, rot, 5);
     EXPECT_NEAR(integral, 1.0, 1e-4) << "rotation " << rot;
   }
 }
@@ -217,7 +219,8 @@ TEST(EnvironmentMap, DirectionsMapToTheTexelsOfTheConvention) {
   map.texel_of({0, -1, 0}, x, y);
   EXPECT_EQ(y, 3);
   // Rotation by +90 degrees about +Y moves the content at +X to -Z.
-  auto rotated = make_map(8, 4, [](int, int) { return Vec3(1); }, 90.0f);
+  auto rotated = make_map(
+      8, 4, [](int, int) { return Vec3(1); }, 90.0f);
   rotated.texel_of({0, 0.01f, -1}, x, y);
   EXPECT_EQ(x, 4);
 }

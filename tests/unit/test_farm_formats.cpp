@@ -9,7 +9,8 @@ using json = nlohmann::json;
 
 namespace {
 json minimal() {
-  return {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}}, {"env", std::string(64, 'b')}};
+  return {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}},
+          {"env", std::string(64, 'b')}};
 }
 std::string error_of(const json& j) {
   try {
@@ -44,7 +45,8 @@ TEST(JobRequest, ValidationNamesTheField) {
   EXPECT_NE(error_of(with("tiles", "0x16")).find("tiles"), std::string::npos);
   EXPECT_NE(error_of(with("look_at", json::array({1, 2}))).find("look_at"), std::string::npos);
   EXPECT_NE(error_of(with("env", "nothex")).find("env"), std::string::npos);
-  EXPECT_NE(error_of(with("gi", "photons")).find("gi: must be one of brute, lightcache, got 'photons'"), std::string::npos);
+  EXPECT_NE(error_of(with("gi", "photons")).find("gi: must be one of brute, lightcache, got 'photons'"),
+            std::string::npos);
   EXPECT_NE(error_of(with("lc_sample_size", 0)).find("lc_sample_size"), std::string::npos);
   EXPECT_NE(error_of(with("lc_sample_size", -0.5)).find("lc_sample_size"), std::string::npos);
   EXPECT_NE(error_of(with("learn_paths", 0)).find("learn_paths"), std::string::npos);

@@ -38,12 +38,12 @@ std::vector<uint64_t> alias_mass(const AliasTable& t) {
 
 std::vector<std::vector<uint32_t>> count_cases() {
   std::vector<std::vector<uint32_t>> cases;
-  cases.push_back({7});                                       // one entry
-  cases.push_back(std::vector<uint32_t>(512, 0));             // one-hot
+  cases.push_back({7});                            // one entry
+  cases.push_back(std::vector<uint32_t>(512, 0));  // one-hot
   cases.back()[311] = 4000000000u;
-  cases.push_back({0, 0, 5, 0, 1, 0, 0, 9});                  // zeros between
-  cases.push_back(std::vector<uint32_t>(512, 8388607u));      // full and equal: total near 2^32
-  cases.push_back({4294967000u, 1, 1, 1, 1, 1});              // one huge, many tiny
+  cases.push_back({0, 0, 5, 0, 1, 0, 0, 9});              // zeros between
+  cases.push_back(std::vector<uint32_t>(512, 8388607u));  // full and equal: total near 2^32
+  cases.push_back({4294967000u, 1, 1, 1, 1, 1});          // one huge, many tiny
   PixelRng rng(3, 0, 0, 0);
   std::vector<uint32_t> random(1000);
   for (auto& c : random) c = rng.next_float() < 0.3f ? 0 : uint32_t(rng.next_float() * 4e6f);
@@ -105,7 +105,10 @@ TEST(TileTexelSampler, ChiSquareAgainstTheSatsCountsInEveryTileShape) {
   for (int y = 24; y < 32; ++y)
     for (int x = 0; x < 16; ++x) t[y * W + x] = Vec3(0);  // tile (0, 3) of 4 x 4 is black
   const EnvironmentMap map(W, H, std::move(t));
-  struct Shape { int u, v; const char* name; };
+  struct Shape {
+    int u, v;
+    const char* name;
+  };
   for (const Shape s : {Shape{W, H, "1-texel tiles"}, Shape{1, H, "whole-row tiles"}, Shape{4, 4, "16x8 tiles"},
                         Shape{3, 5, "uneven tiles"}}) {
     const EnvTiles tiles(map, s.u, s.v);
@@ -152,8 +155,8 @@ TEST(AdaptiveSampler, SamplePdfEqualsPdfDirectionBitForBitOnAMillionDirections) 
     const int T = tiles.count();
     std::vector<double> w(4 * size_t(T), 0.0), fallback(T);
     for (int k = 0; k < T; ++k) fallback[k] = tiles.sum(k);
-    w[0 * T + 100] = 1;                                        // one-hot
-    for (int k = 0; k < T; k += 3) w[2 * T + k] = 1 + k % 7;   // zero tiles between
+    w[0 * T + 100] = 1;                                       // one-hot
+    for (int k = 0; k < T; k += 3) w[2 * T + k] = 1 + k % 7;  // zero tiles between
     PixelRng rng(8, 0, 0, 0);
     for (int k = 0; k < T; ++k) w[3 * T + k] = rng.next_float();
     const LightGrid grid = LightGrid::from_weights({4, 1}, T, w, fallback, 0.0);
@@ -207,7 +210,8 @@ TEST(AdaptiveSampler, ClassicCellRendersBitIdenticallyToTheClassicSampler) {
       (x < W / 2 ? left_differs : right_differs) += !same;
     }
   EXPECT_EQ(left_differs, 0u) << "pixels of the classic cell differ from the classic sampler";
-  EXPECT_GT(right_differs, size_t(W * H / 16)) << "the learned cell must sample differently (else the test sees nothing)";
+  EXPECT_GT(right_differs, size_t(W * H / 16))
+      << "the learned cell must sample differently (else the test sees nothing)";
 }
 
 // Halves of the rounds that are independent draws from the classic distribution itself must mostly choose
@@ -224,7 +228,10 @@ TEST(Learning, ClassicChoiceIsNotFooledByLearningNoise) {
   std::partial_sum(classic.begin(), classic.end(), cdf.begin());
   std::vector<double> flat(T, 1.0), cosine(T);
   for (int t = 0; t < T; ++t) cosine[t] = std::max(0.0, std::cos(M_PI * (t / 32) / 16.0));  // upper rows only
-  struct Kind { int samples; const std::vector<double>* shape; };
+  struct Kind {
+    int samples;
+    const std::vector<double>* shape;
+  };
   const Kind kinds[] = {{4, &flat}, {30, &flat}, {3000, &flat}, {300, &cosine}, {3000, &cosine}};
   const int K = 5, cells = K * per_kind;
   std::vector<double> even(size_t(cells) * T, 0), odd(size_t(cells) * T, 0);
@@ -234,7 +241,8 @@ TEST(Learning, ClassicChoiceIsNotFooledByLearningNoise) {
     for (auto* half : {&even, &odd})
       for (int n = 0; n < k.samples; ++n) {
         // A sample from classic, weighted by the shape (learning's importance-weighted sums).
-        const int t = std::min(T - 1, int(std::lower_bound(cdf.begin(), cdf.end(), rng.next_float() * cdf.back()) - cdf.begin()));
+        const int t =
+            std::min(T - 1, int(std::lower_bound(cdf.begin(), cdf.end(), rng.next_float() * cdf.back()) - cdf.begin()));
         (*half)[size_t(c) * T + t] += (*k.shape)[t];
       }
     if (c < per_kind) {  // what the combined sums' own second moment would estimate
@@ -327,9 +335,10 @@ TEST(Learning, EveryRoundSamplesTheWholeFrame) {
   const Camera& cam = scene->cameras[0];
   const int W = 64, H = 48;
   LearnSettings ls;
-  ls.paths = 8192;  // 1024 paths a round for 3072 pixels
+  ls.paths = 8192;   // 1024 paths a round for 3072 pixels
   ls.max_depth = 0;  // camera hits only: a cell is where a pixel looks
-  const LearnPartial first = learn_partial(*scene, cam, W, H, env, classic, tiles, ls, 0, learn_round_begin(ls.paths, 1), 2);
+  const LearnPartial first =
+      learn_partial(*scene, cam, W, H, env, classic, tiles, ls, 0, learn_round_begin(ls.paths, 1), 2);
   int above = 0, below = 0;
   for (int c = 0; c < ls.grid.cells(); ++c)
     if (first.hits[size_t(c)] > 0) (c / ls.grid.x < ls.grid.y / 2 ? above : below) += 1;

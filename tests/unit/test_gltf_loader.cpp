@@ -95,7 +95,8 @@ TEST(GltfLoader, UnsignedByteAndShortIndices) {
   std::ofstream(bin_path, std::ios::binary) << bin;
   j["buffers"][0]["byteLength"] = bin.size();
   j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", off}, {"byteLength", 6}});
-  j["accessors"].push_back({{"bufferView", int(j["bufferViews"].size()) - 1}, {"componentType", 5121}, {"count", 6}, {"type", "SCALAR"}});
+  j["accessors"].push_back(
+      {{"bufferView", int(j["bufferViews"].size()) - 1}, {"componentType", 5121}, {"count", 6}, {"type", "SCALAR"}});
   j["meshes"][0]["primitives"][0]["indices"] = int(j["accessors"].size()) - 1;
   write_json(p, j);
   auto scene = load_gltf_scene(p);
@@ -158,7 +159,8 @@ std::string load_error(const std::string& p, const SceneLoadOptions& opts = {}) 
 }
 // A 1x1 PNG, for scenes that need a texture to exist.
 const char* kPixelPng =
-    "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==";
+    "data:image/"
+    "png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==";
 }  // namespace
 
 // glTF URIs are RFC 3986 URIs: "%20" is a space and "+" is a plus (tinygltf alone decodes them as form
@@ -232,15 +234,30 @@ TEST(GltfLoader, EveryIndexAndEnumOutOfRangeNamesItsPath) {
     std::string expected;
   };
   const std::vector<Case> cases = {
-      {[](json& j) { j["meshes"][0]["primitives"][0]["material"] = -5; }, "meshes[0].primitives[0].material = -5 is not one of the file's 1 materials"},
-      {[](json& j) { j["meshes"][0]["primitives"][0]["indices"] = -3; }, "meshes[0].primitives[0].indices = -3 is not one of"},
-      {[](json& j) { j["meshes"][0]["primitives"][0]["mode"] = 9; }, "meshes[0].primitives[0].mode = 9 is not a glTF primitive mode"},
-      {[](json& j) { j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 77; }, "meshes[0].primitives[0].attributes.TEXCOORD_0 = 77 is not one of"},
-      {[](json& j) { j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["index"] = -2; }, "materials[0].pbrMetallicRoughness.baseColorTexture.index = -2 is not one of the file's 1 textures"},
-      {[](json& j) { j["materials"][0]["normalTexture"] = {{"index", 4}}; }, "materials[0].normalTexture.index = 4 is not one of"},
-      {[](json& j) { j["materials"][0]["occlusionTexture"] = {{"index", -7}}; }, "materials[0].occlusionTexture.index = -7"},
-      {[](json& j) { j["materials"][0]["emissiveTexture"] = {{"index", 0}, {"texCoord", -1}}; }, "materials[0].emissiveTexture.texCoord = -1 is negative"},
-      {[](json& j) { j["materials"][0]["alphaMode"] = "opaque"; }, "materials[0].alphaMode = 'opaque' is not OPAQUE, MASK or BLEND"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["material"] = -5; },
+       "meshes[0].primitives[0].material = -5 is not one of the file's 1 materials"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["indices"] = -3; },
+       "meshes[0].primitives[0].indices = -3 is not one of"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["mode"] = 9; },
+       "meshes[0].primitives[0].mode = 9 is not a glTF primitive mode"},
+      {[](json& j) { j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = 77; },
+       "meshes[0].primitives[0].attributes.TEXCOORD_0 = 77 is not one of"},
+      {[](json& j) { j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["index"] = -2; },
+       "materials[0].pbrMetallicRoughness.baseColorTexture.index = -2 is not one of the file's 1 textures"},
+      {[](json& j) {
+         j["materials"][0]["normalTexture"] = {{"index", 4}};
+       },
+       "materials[0].normalTexture.index = 4 is not one of"},
+      {[](json& j) {
+         j["materials"][0]["occlusionTexture"] = {{"index", -7}};
+       },
+       "materials[0].occlusionTexture.index = -7"},
+      {[](json& j) {
+         j["materials"][0]["emissiveTexture"] = {{"index", 0}, {"texCoord", -1}};
+       },
+       "materials[0].emissiveTexture.texCoord = -1 is negative"},
+      {[](json& j) { j["materials"][0]["alphaMode"] = "opaque"; },
+       "materials[0].alphaMode = 'opaque' is not OPAQUE, MASK or BLEND"},
       {[](json& j) { j["textures"][0]["sampler"] = 3; }, "textures[0].sampler = 3 is not one of the file's 1 samplers"},
       {[](json& j) { j["textures"][0]["source"] = -4; }, "textures[0].source = -4 is not one of the file's 1 images"},
       {[](json& j) { j["samplers"][0]["wrapS"] = 1234; }, "samplers[0].wrapS = 1234 is not 33071, 33648 or 10497"},
@@ -251,8 +268,10 @@ TEST(GltfLoader, EveryIndexAndEnumOutOfRangeNamesItsPath) {
       {[](json& j) { j["scenes"][0]["nodes"][0] = -9; }, "scenes[0].nodes[0] = -9 is not one of the file's"},
       {[](json& j) { j["scene"] = -6; }, "scene = -6 is not one of the file's 1 scenes"},
       {[](json& j) { j["cameras"][0]["type"] = "fisheye"; }, "Invalid camera type: \"fisheye\""},
-      {[](json& j) { j["accessors"][0]["componentType"] = 5124; }, "accessors[0].componentType = 5124 is not a glTF component type"},
-      {[](json& j) { j["bufferViews"][0]["buffer"] = 8; }, "bufferViews[0].buffer = 8 is not one of the file's 1 buffers"},
+      {[](json& j) { j["accessors"][0]["componentType"] = 5124; },
+       "accessors[0].componentType = 5124 is not a glTF component type"},
+      {[](json& j) { j["bufferViews"][0]["buffer"] = 8; },
+       "bufferViews[0].buffer = 8 is not one of the file's 1 buffers"},
   };
   for (const Case& c : cases) {
     json j = base;
@@ -299,7 +318,10 @@ int append_accessor(json& j, const std::filesystem::path& dir, const void* bytes
   bin.close();
   j["buffers"][0]["byteLength"] = at + size;
   j["bufferViews"].push_back({{"buffer", 0}, {"byteOffset", at}, {"byteLength", size}});
-  json acc = {{"bufferView", int(j["bufferViews"].size()) - 1}, {"componentType", component_type}, {"count", 4}, {"type", type}};
+  json acc = {{"bufferView", int(j["bufferViews"].size()) - 1},
+              {"componentType", component_type},
+              {"count", 4},
+              {"type", type}};
   if (normalized) acc["normalized"] = true;
   j["accessors"].push_back(acc);
   return int(j["accessors"].size()) - 1;
@@ -382,7 +404,8 @@ TEST(GltfLoader, VertexColoursMultiplyTheBaseColour) {
   EXPECT_NEAR(c.y, factor[1] * 0.25, 1e-6);
   EXPECT_NEAR(c.z, factor[2] * 1.0, 1e-6);
   const uint8_t bytes[12] = {51, 102, 255, 51, 102, 255, 51, 102, 255, 51, 102, 255};  // 0.2, 0.4, 1.0
-  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = append_accessor(j, dir, bytes, sizeof bytes, 5121, "VEC3", true);
+  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] =
+      append_accessor(j, dir, bytes, sizeof bytes, 5121, "VEC3", true);
   write_json(p, j);
   c = base_colour_at(*load_gltf_scene(p), 0.3f, 0.6f);
   EXPECT_NEAR(c.x, factor[0] * 0.2, 1e-6);
@@ -431,10 +454,13 @@ TEST(GltfLoader, QuantizedAndSparseAttributes) {
   const float values[6] = {5, 6, 7, 8, 9, 10};
   const int index_acc = append_accessor(j, dir, indices, sizeof indices, 5121, "SCALAR");
   const int value_acc = append_accessor(j, dir, values, sizeof values, 5126, "VEC3");
-  json sparse_acc = {{"componentType", 5126}, {"count", 4}, {"type", "VEC3"},
-                     {"sparse", {{"count", 2},
-                                 {"indices", {{"bufferView", j["accessors"][index_acc]["bufferView"]}, {"componentType", 5121}}},
-                                 {"values", {{"bufferView", j["accessors"][value_acc]["bufferView"]}}}}}};
+  json sparse_acc = {{"componentType", 5126},
+                     {"count", 4},
+                     {"type", "VEC3"},
+                     {"sparse",
+                      {{"count", 2},
+                       {"indices", {{"bufferView", j["accessors"][index_acc]["bufferView"]}, {"componentType", 5121}}},
+                       {"values", {{"bufferView", j["accessors"][value_acc]["bufferView"]}}}}}};
   j["accessors"].push_back(sparse_acc);
   const int sparse_index = int(j["accessors"].size()) - 1;
   attrs["NORMAL"] = sparse_index;

@@ -79,8 +79,8 @@ TEST(HardGeometry, RoomScaledByTenThousandthAndTenThousandRendersTheSame) {
         if (qy < 0) {
           ASSERT_LT(m.standard_error, 0.015 * ref_mean) << "the test resolves a 7 % difference";
         }
-        EXPECT_NEAR(m.mean, 0.0, 4.5 * m.standard_error) << "scale " << s << " region " << qx << "," << qy
-                                                        << " (reference mean " << ref_mean << ")";
+        EXPECT_NEAR(m.mean, 0.0, 4.5 * m.standard_error)
+            << "scale " << s << " region " << qx << "," << qy << " (reference mean " << ref_mean << ")";
         if (qy < 0) break;
       }
   }
@@ -182,7 +182,11 @@ TEST(HardGeometry, GrazingViewOfALambertPlaneIsItsAlbedo) {
 // exactly 1 (to the noise); lossy ones (single-scattering GGX) at most 1 and not far below.
 TEST(HardGeometry, WhiteFurnacePerLobeAtRoughnessZeroAndOne) {
   auto env = constant_map(Vec3(1.0f), 32, 16);
-  struct Case { const char* name; MaterialDesc mat; double lo, hi; };
+  struct Case {
+    const char* name;
+    MaterialDesc mat;
+    double lo, hi;
+  };
   const double exact = 1.0;
   std::vector<Case> cases = {
       {"lambert", {.base_color = Vec3(1), .metallic = 0, .roughness = 1, .specular = 0.0f}, exact, exact},

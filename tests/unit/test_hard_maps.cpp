@@ -53,10 +53,16 @@ void sweep(const EnvironmentMap& map, const EnvTiles& tiles, int n, SampleFn sam
     EnvSample es;
     uint64_t bits = rng.next_u64();
     float u1 = rng.next_float(), u2 = rng.next_float();
-    if (!sample(bits, u1, u2, es)) { ++bad; continue; }
+    if (!sample(bits, u1, u2, es)) {
+      ++bad;
+      continue;
+    }
     const float len = length(es.direction);
     if (!is_finite(es.direction) || std::abs(len - 1) > 1e-5f || !(es.pdf > 0) || !std::isfinite(es.pdf) ||
-        !is_finite(es.radiance())) { ++bad; continue; }
+        !is_finite(es.radiance())) {
+      ++bad;
+      continue;
+    }
     if (pdf(es.direction) != es.pdf) ++pdf_differs;
     int x, y;
     map.texel_of(es.direction, x, y);
@@ -90,7 +96,10 @@ void check_hard_map(const EnvironmentMap& map, const std::string& label, int n) 
       const double w = double(luminance(map.texel(x, y))) * map.texel_solid_angle(y);
       const uint32_t q = sat.texel(x, y);
       if (w > 0 && q == 0) ++unreachable;
-      if (w > 0 && w * scale < 1) { ++bumped; excess += q - w * scale; }
+      if (w > 0 && w * scale < 1) {
+        ++bumped;
+        excess += q - w * scale;
+      }
       pdf_sum += double(classic.texel_pdf(x, y)) * map.texel_solid_angle(y);
     }
   EXPECT_EQ(unreachable, 0u) << label;
@@ -108,8 +117,10 @@ void check_hard_map(const EnvironmentMap& map, const std::string& label, int n) 
   while (tiles.sum(sky_tile) == 0 || sky_tile == sun_tile) sky_tile = (sky_tile + 1) % tiles.count();
   std::vector<double> classic_share(tiles.count());
   for (int t = 0; t < tiles.count(); ++t) classic_share[t] = double(tiles.sum(t)) / tiles.total();
-  sweep(map, tiles, n, [&](uint64_t b, float u1, float u2, EnvSample& es) { return classic.sample_direction(b, u1, u2, es); },
-        [&](Vec3 d) { return classic.pdf_direction(d); }, classic_share, -1, label + " classic");
+  sweep(
+      map, tiles, n,
+      [&](uint64_t b, float u1, float u2, EnvSample& es) { return classic.sample_direction(b, u1, u2, es); },
+      [&](Vec3 d) { return classic.pdf_direction(d); }, classic_share, -1, label + " classic");
 
   LightGrid grid = hard_cells(tiles, sun_tile, sky_tile);
   ClassicEnvSampler classic_of_map(map);
@@ -122,8 +133,10 @@ void check_hard_map(const EnvironmentMap& map, const std::string& label, int n) 
     if (cell == 3) {
       ASSERT_EQ(grid.tile_count(cell, sky_tile), 0u) << "1e-300 next to 1e300 quantises to zero";
     }
-    sweep(map, tiles, n / 4, [&](uint64_t b, float u1, float u2, EnvSample& es) { return adaptive.sample_in_cell(cell, b, u1, u2, es); },
-          [&](Vec3 d) { return adaptive.pdf_in_cell(cell, d); }, share, only, label + " adaptive " + kinds[cell]);
+    sweep(
+        map, tiles, n / 4,
+        [&](uint64_t b, float u1, float u2, EnvSample& es) { return adaptive.sample_in_cell(cell, b, u1, u2, es); },
+        [&](Vec3 d) { return adaptive.pdf_in_cell(cell, d); }, share, only, label + " adaptive " + kinds[cell]);
   }
 }
 }  // namespace
@@ -189,7 +202,10 @@ TEST(HardMaps, HugeDynamicRangeSamplesCleanly) {
 }
 
 TEST(HardMaps, DegenerateSizesAndEnergies) {
-  struct Case { int w, h; float value; };
+  struct Case {
+    int w, h;
+    float value;
+  };
   for (Case c : {Case{1, 1, 1.0f}, Case{64, 1, 2.0f}, Case{1, 32, 3.0f}, Case{33, 17, 1e-30f}}) {
     EnvironmentMap map(c.w, c.h, std::vector<Vec3>(size_t(c.w) * c.h, Vec3(c.value)));
     ClassicEnvSampler s(map);
@@ -210,13 +226,20 @@ TEST(HardMaps, DegenerateSizesAndEnergies) {
 // The hard maps at 4k and 8k: suns 1e5 and 1e7 brighter than the sky, in the middle, on the pole
 // and across the seam. (16k is HardMapsLarge below.)
 TEST(HardMaps, SunMapsAtFourAndEightKOnThePoleAndTheSeam) {
-  struct Case { int w, h; float ratio; int sx, sy; const char* where; };
+  struct Case {
+    int w, h;
+    float ratio;
+    int sx, sy;
+    const char* where;
+  };
   for (Case c : {Case{4096, 2048, 1e5f, 1500, 700, "middle"}, Case{4096, 2048, 1e7f, 77, 0, "pole"},
                  Case{4096, 2048, 1e7f, 0, 1024, "seam"}, Case{8192, 4096, 1e7f, 3000, 1200, "middle"},
                  Case{8192, 4096, 1e5f, 500, 4095, "south pole"}}) {
     EnvironmentMap map = sun_map(c.w, c.h, c.ratio, c.sx, c.sy, 2);
-    check_hard_map(map, std::to_string(c.w) + "x" + std::to_string(c.h) + " sun " + std::to_string(int(std::log10(c.ratio))) +
-                       " decades " + c.where, 1000000);
+    check_hard_map(map,
+                   std::to_string(c.w) + "x" + std::to_string(c.h) + " sun " +
+                       std::to_string(int(std::log10(c.ratio))) + " decades " + c.where,
+                   1000000);
   }
 }
 

@@ -110,14 +110,14 @@ TEST(LightCache, BytesIdenticalForThreadsAndPartsInAnyOrder) {
   for (const auto& cuts : splits) {
     std::vector<std::vector<uint8_t>> parts;
     for (size_t k = 0; k + 1 < cuts.size(); ++k)
-      parts.push_back(serialize_learn_part(learn_partial(*f.scene, f.camera, W, H, *f.env, *f.classic, tiles, ls, cuts[k],
-                                                         cuts[k + 1], 1 + int(k % 2)),
-                                           prov));
+      parts.push_back(serialize_learn_part(
+          learn_partial(*f.scene, f.camera, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + int(k % 2)),
+          prov));
     // Merged in an order that is neither the paths' nor its reverse.
     std::rotate(parts.begin(), parts.begin() + parts.size() / 2, parts.end());
     if (parts.size() > 2) std::swap(parts[0], parts[parts.size() - 1]);
-    const AdaptiveLight merged =
-        AdaptiveLight::finish(merge_learn_parts(parts, {}, prov, ls, tiles), ls, prov, *f.scene, *f.env, f.camera, W, H);
+    const AdaptiveLight merged = AdaptiveLight::finish(merge_learn_parts(parts, {}, prov, ls, tiles), ls, prov,
+                                                       *f.scene, *f.env, f.camera, W, H);
     ASSERT_EQ(merged.blob.size(), one.blob.size()) << cuts.size() - 1 << " parts";
     EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size())) << cuts.size() - 1 << " parts";
   }
@@ -166,7 +166,8 @@ TEST(LightCache, ClosedFurnaceRendersTheSameMeanWithAndWithoutTheCache) {
   auto dir = temp_dir("lc_furnace");
   GltfWriter w;
   const float albedo = 0.8f, le = 0.5f;
-  int m = w.add_material({.name = "glowing", .base_color = Vec3(albedo), .roughness = 1, .specular = 0.0f, .emissive = Vec3(le)});
+  int m = w.add_material(
+      {.name = "glowing", .base_color = Vec3(albedo), .roughness = 1, .specular = 0.0f, .emissive = Vec3(le)});
   w.add_node({.name = "box", .mesh = w.add_mesh(make_box({-1, -1, -1}, {1, 1, 1}, true), m, "box")});
   w.add_camera_node(w.add_camera(1.2f), {0.2f, -0.1f, 0.6f}, {-0.3f, 0.2f, -1.0f});
   w.write((dir / "box.gltf").string());
@@ -241,8 +242,9 @@ TEST(LightCache, NoLeakThroughAWallThinnerThanACell) {
                        checked_render_frame(f.job(W, H, spp, depth, seed + 1, cache), 8, 2), x0, y0, x1, y1);
   };
   const MeanEstimate brute = measure(nullptr, 10);
-  const MeanEstimate lit_room = region_mean(checked_render_frame(f.job(W, H, spp, depth, 30, nullptr), 8, 2),
-                                            checked_render_frame(f.job(W, H, spp, depth, 31, nullptr), 8, 2), 3, 3, W / 2 - 4, H - 3);
+  const MeanEstimate lit_room =
+      region_mean(checked_render_frame(f.job(W, H, spp, depth, 30, nullptr), 8, 2),
+                  checked_render_frame(f.job(W, H, spp, depth, 31, nullptr), 8, 2), 3, 3, W / 2 - 4, H - 3);
   ASSERT_GT(lit_room.mean, 5 * brute.mean) << "the scene must have a lit and a dark room";
   LearnSettings ls = f.settings(150000, depth);
   const AdaptiveLight guarded = f.prepass(ls, W, H);
@@ -267,10 +269,12 @@ TEST(LightCache, ErrorFallsWithSampleSizeAndPrepass) {
   GltfWriter w;
   const float le = 2.0f, half = 0.6f, panel_y = 0.95f;
   int grey = w.add_material({.name = "grey", .base_color = Vec3(0.6f), .roughness = 1, .specular = 0.0f});
-  int glow = w.add_material({.name = "panel", .base_color = Vec3(0.0f), .roughness = 1, .specular = 0.0f, .emissive = Vec3(le)});
+  int glow = w.add_material(
+      {.name = "panel", .base_color = Vec3(0.0f), .roughness = 1, .specular = 0.0f, .emissive = Vec3(le)});
   w.add_node({.name = "room", .mesh = w.add_mesh(make_box({-1, -1, -1}, {1, 1, 1}, true), grey, "room")});
-  w.add_node({.name = "panel",
-              .mesh = w.add_mesh(make_quad({-half, panel_y, -half}, {0, 0, 2 * half}, {2 * half, 0, 0}), glow, "panel")});
+  w.add_node(
+      {.name = "panel",
+       .mesh = w.add_mesh(make_quad({-half, panel_y, -half}, {0, 0, 2 * half}, {2 * half, 0, 0}), glow, "panel")});
   w.add_camera_node(w.add_camera(1.3f), {0.0f, 0.6f, 0.95f}, {0.0f, -1.0f, -0.3f});
   w.write((dir / "room.gltf").string());
   const CacheFixture f = written_scene((dir / "room.gltf").string());
@@ -288,7 +292,10 @@ TEST(LightCache, ErrorFallsWithSampleSizeAndPrepass) {
       }
     return e;
   };
-  struct Setting { float sample_size; uint64_t paths; };
+  struct Setting {
+    float sample_size;
+    uint64_t paths;
+  };
   const Setting settings[] = {{1.0f, 5000}, {0.25f, 60000}, {0.0625f, 900000}};
   std::vector<double> errors, ratios;
   for (const Setting& s : settings) {
@@ -311,8 +318,11 @@ TEST(LightCache, ErrorFallsWithSampleSizeAndPrepass) {
     ASSERT_GT(answered, asked * 9 / 10) << "sample size " << s.sample_size;
     errors.push_back(std::sqrt(err2 / answered) / (ref / answered));
     ratios.push_back(sum_cached / ref);
-    std::printf("[convergence] sample size %.4f, %llu paths: rms error %.2f %% of the mean irradiance, mean ratio %.4f (%zu cells)\n",
-                s.sample_size, (unsigned long long)s.paths, 100 * errors.back(), sum_cached / ref, light.cache->entries().size());
+    std::printf(
+        "[convergence] sample size %.4f, %llu paths: rms error %.2f %% of the mean irradiance, mean ratio %.4f (%zu "
+        "cells)\n",
+        s.sample_size, (unsigned long long)s.paths, 100 * errors.back(), sum_cached / ref,
+        light.cache->entries().size());
   }
   EXPECT_LT(errors[1], 0.8 * errors[0]);
   EXPECT_LT(errors[2], 0.8 * errors[1]);
@@ -339,8 +349,9 @@ TEST(LightCache, MismatchedTruncatedOrCorruptedCacheIsRefusedByName) {
   // Another frame: gi = brute, or another sample size.
   LearnSettings brute = ls;
   brute.gi = GiMode::brute;
-  EXPECT_NE(refusal(light.blob, make_provenance(brute, *f.env, W, H, f.scene->digest, f.env_digest, f.camera)).find("gi"),
-            std::string::npos);
+  EXPECT_NE(
+      refusal(light.blob, make_provenance(brute, *f.env, W, H, f.scene->digest, f.env_digest, f.camera)).find("gi"),
+      std::string::npos);
   LearnSettings finer = ls;
   finer.cache.sample_size = 0.01f;
   EXPECT_NE(refusal(light.blob, make_provenance(finer, *f.env, W, H, f.scene->digest, f.env_digest, f.camera))
@@ -370,15 +381,17 @@ TEST(LightCache, MismatchedTruncatedOrCorruptedCacheIsRefusedByName) {
   EXPECT_NE(parse_error(magic).find("bad magic"), std::string::npos);
   std::vector<uint8_t> swapped = section;
   const size_t entry = 96, first = section.size() - light.cache->entries().size() * entry;
-  std::swap_ranges(swapped.begin() + long(first), swapped.begin() + long(first + entry), swapped.begin() + long(first + entry));
+  std::swap_ranges(swapped.begin() + long(first), swapped.begin() + long(first + entry),
+                   swapped.begin() + long(first + entry));
   EXPECT_NE(parse_error(swapped).find("order"), std::string::npos) << parse_error(swapped);
   std::vector<uint8_t> short_section(section.begin(), section.end() - long(entry));
   EXPECT_NE(parse_error(short_section).find("truncated"), std::string::npos) << parse_error(short_section);
   // A learning part of a gi = brute frame cannot be merged into a light-cache frame.
   const EnvTiles tiles(*f.env, ls.tiles_u, ls.tiles_v);
   const GridProvenance brute_prov = make_provenance(brute, *f.env, W, H, f.scene->digest, f.env_digest, f.camera);
-  const auto brute_part =
-      serialize_learn_part(learn_partial(*f.scene, f.camera, W, H, *f.env, *f.classic, tiles, brute, 0, learn_round_begin(brute.paths, 1), 1), brute_prov);
+  const auto brute_part = serialize_learn_part(learn_partial(*f.scene, f.camera, W, H, *f.env, *f.classic, tiles, brute,
+                                                             0, learn_round_begin(brute.paths, 1), 1),
+                                               brute_prov);
   try {
     merge_learn_parts({brute_part}, {"brute part"}, expected, ls, tiles);
     ADD_FAILURE() << "a brute part merged into a light-cache frame";

@@ -22,7 +22,7 @@ EnvironmentMap test_map(float rotation = 0) {
   std::vector<Vec3> t(W * H);
   for (int j = 0; j < H; ++j)
     for (int i = 0; i < W; ++i) t[j * W + i] = Vec3(0.2f + 0.05f * (i % 7), 0.3f + 0.02f * j, 0.5f);
-  t[5 * W + 30] = Vec3(5e3f);  // a sun
+  t[5 * W + 30] = Vec3(5e3f);                                // a sun
   for (int i = 0; i < W; ++i) t[(H - 1) * W + i] = Vec3(0);  // a black bottom row
   return EnvironmentMap(W, H, std::move(t), rotation);
 }
@@ -128,9 +128,9 @@ TEST(LightGridCells, FastMappingMatchesExactAnglesAwayFromCellEdges) {
     EXPECT_NEAR(a, std::atan2(std::sin(t), std::cos(t)), 2e-5) << t;  // 1e-5 plus float rounding
   }
   EXPECT_EQ(mapper.cell_of(cam.position + cam.forward * 5.0f), 25 * 100 + 50);  // forward: the middle cell
-  EXPECT_EQ(mapper.cell_of(cam.position + cam.up * 5.0f) / 100, 0);            // up: the top row
-  EXPECT_EQ(mapper.cell_of(cam.position - cam.up * 5.0f) / 100, 49);           // down: the bottom row
-  EXPECT_EQ(mapper.cell_of(cam.position), 25 * 100 + 50);                      // the camera centre itself
+  EXPECT_EQ(mapper.cell_of(cam.position + cam.up * 5.0f) / 100, 0);             // up: the top row
+  EXPECT_EQ(mapper.cell_of(cam.position - cam.up * 5.0f) / 100, 49);            // down: the bottom row
+  EXPECT_EQ(mapper.cell_of(cam.position), 25 * 100 + 50);                       // the camera centre itself
   PixelRng rng(3, 1, 2, 0);
   int checked = 0;
   for (int i = 0; i < 200000; ++i) {
@@ -333,7 +333,8 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
     bytes[k] = serialize_learn_part(
         learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[k], cuts[k + 1], 1 + int(k % 2)), prov);
   std::vector<std::vector<uint8_t>> reversed(bytes.rbegin(), bytes.rend());  // merged in reverse order
-  auto merged = AdaptiveLight::finish(merge_learn_parts(reversed, {}, prov, ls, tiles), ls, prov, *f.scene, *f.env, cam, W, H);
+  auto merged =
+      AdaptiveLight::finish(merge_learn_parts(reversed, {}, prov, ls, tiles), ls, prov, *f.scene, *f.env, cam, W, H);
   ASSERT_EQ(merged.blob.size(), one.blob.size());
   EXPECT_EQ(0, std::memcmp(merged.blob.data(), one.blob.data(), one.blob.size()));
   EXPECT_EQ(merged.stats.shadow_rays, one.stats.shadow_rays);
@@ -379,9 +380,9 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
   LearnSettings other = ls;
   other.seed = 99;
   auto foreign = bytes;
-  foreign[1] = serialize_learn_part(
-      learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, cuts[1], cuts[2], 2),
-      make_provenance(other, *f.env, W, H, f.scene->digest, f.env_digest, cam));
+  foreign[1] =
+      serialize_learn_part(learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, cuts[1], cuts[2], 2),
+                           make_provenance(other, *f.env, W, H, f.scene->digest, f.env_digest, cam));
   refused(foreign, "learned for another frame");
 }
 
@@ -505,10 +506,10 @@ TEST(Learning, NeighbourPoolingAddsNeighboursToLearnedCellsOnly) {
   auto expect = [&](int gx, int gy, std::vector<double> v) {
     for (int t = 0; t < T; ++t) EXPECT_DOUBLE_EQ(at(p, gx, gy)[t], v[t]) << "cell " << gx << "," << gy << " tile " << t;
   };
-  expect(0, 1, {1, 0.5, 1.0});   // its own, plus a quarter of (1,1) and of (3,1) across the seam
+  expect(0, 1, {1, 0.5, 1.0});  // its own, plus a quarter of (1,1) and of (3,1) across the seam
   expect(1, 1, {0.25, 2, 0});
   expect(3, 1, {0.0625, 0, 4});
-  expect(2, 1, {0, 0, 0});       // learned nothing: stays empty, so it keeps the classic fallback
+  expect(2, 1, {0, 0, 0});  // learned nothing: stays empty, so it keeps the classic fallback
   expect(0, 0, {0, 0, 0});
   expect(2, 2, {0, 0, 0});
   EXPECT_EQ(pool_neighbour_cells(w, hits, g, T, 0.0, 10), w);

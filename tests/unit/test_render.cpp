@@ -16,7 +16,8 @@ namespace {
 
 std::unique_ptr<Scene> furnace_sphere_scene(const std::string& dir, float albedo) {
   GltfWriter w;
-  int m = w.add_material({.name = "white", .base_color = Vec3(albedo), .metallic = 0, .roughness = 1, .specular = 0.0f});
+  int m =
+      w.add_material({.name = "white", .base_color = Vec3(albedo), .metallic = 0, .roughness = 1, .specular = 0.0f});
   int mesh = w.add_mesh(make_sphere({0, 0, 0}, 1.0f, 48, 96), m, "sphere");
   w.add_node({.name = "sphere", .mesh = mesh});
   int cam = w.add_camera(0.7f);
@@ -89,17 +90,25 @@ TEST(Render, BucketsAssembleToTheFrame) {
   PixelRect r{5, 3, 17, 11};
   auto px = render_bucket(job, r);
   for (int y = r.y0; y < r.y1; ++y)
-    ASSERT_EQ(0, std::memcmp(&px[size_t(y - r.y0) * r.width() * 4], frame.pixel(r.x0, y), r.width() * 4 * sizeof(float)));
+    ASSERT_EQ(0,
+              std::memcmp(&px[size_t(y - r.y0) * r.width() * 4], frame.pixel(r.x0, y), r.width() * 4 * sizeof(float)));
 }
 
 // Six 90-degree cameras along +-X, +-Y, +-Z see markers painted where ALGORITHM.md §1 puts them.
 TEST(Render, EnvironmentOrientationMatchesTheConvention) {
   const int W = 256, H = 128;
-  struct Marker { Vec3 dir; Vec3 colour; };
+  struct Marker {
+    Vec3 dir;
+    Vec3 colour;
+  };
   // Markers on the axes and one off-axis marker per camera, to catch mirror images.
   std::vector<Marker> markers = {
-      {{1, 0, 0}, {1, 0, 0}},  {{-1, 0, 0}, {0, 1, 0}}, {{0, 1, 0}, {0, 0, 1}},
-      {{0, -1, 0}, {1, 1, 0}}, {{0, 0, 1}, {1, 0, 1}},  {{0, 0, -1}, {0, 1, 1}},
+      {{1, 0, 0}, {1, 0, 0}},
+      {{-1, 0, 0}, {0, 1, 0}},
+      {{0, 1, 0}, {0, 0, 1}},
+      {{0, -1, 0}, {1, 1, 0}},
+      {{0, 0, 1}, {1, 0, 1}},
+      {{0, 0, -1}, {0, 1, 1}},
       {normalize(Vec3(0.5f, 0, -1)), {0.5f, 0.25f, 0}},  // right of the -Z camera
   };
   auto texel_for = [&](Vec3 d, double rotation_deg) {
@@ -127,10 +136,13 @@ TEST(Render, EnvironmentOrientationMatchesTheConvention) {
     EnvironmentMap env(W, H, texels, float(rotation));
     GltfWriter w;  // camera only: no geometry is a valid scene
     int cam = w.add_camera(float(M_PI / 2));
-    struct View { Vec3 forward, up; };
-    std::vector<View> views = {{{1, 0, 0}, {0, 1, 0}}, {{-1, 0, 0}, {0, 1, 0}}, {{0, 1, 0}, {0, 0, -1}},
-                               {{0, -1, 0}, {0, 0, 1}}, {{0, 0, 1}, {0, 1, 0}}, {{0, 0, -1}, {0, 1, 0}}};
-    for (size_t v = 0; v < views.size(); ++v) w.add_camera_node(cam, {0, 0, 0}, views[v].forward, "view" + std::to_string(v));
+    struct View {
+      Vec3 forward, up;
+    };
+    std::vector<View> views = {{{1, 0, 0}, {0, 1, 0}},  {{-1, 0, 0}, {0, 1, 0}}, {{0, 1, 0}, {0, 0, -1}},
+                               {{0, -1, 0}, {0, 0, 1}}, {{0, 0, 1}, {0, 1, 0}},  {{0, 0, -1}, {0, 1, 0}}};
+    for (size_t v = 0; v < views.size(); ++v)
+      w.add_camera_node(cam, {0, 0, 0}, views[v].forward, "view" + std::to_string(v));
     std::string path = temp_dir("orientation") / "cams.gltf";
     w.write(path);
     auto scene = load_gltf_scene(path);
@@ -150,8 +162,8 @@ TEST(Render, EnvironmentOrientationMatchesTheConvention) {
         float px = 0.5f * N * (1 + dot(d, c.right) / depth), py = 0.5f * N * (1 - dot(d, c.up) / depth);
         if (px < 2 || py < 2 || px > N - 2 || py > N - 2) continue;
         const float* got = img.pixel(int(px), int(py));
-        EXPECT_NEAR(got[0], m.colour.x, 0.02) << "rotation " << rotation << " view " << v << " marker " << m.dir.x << ","
-                                             << m.dir.y << "," << m.dir.z;
+        EXPECT_NEAR(got[0], m.colour.x, 0.02)
+            << "rotation " << rotation << " view " << v << " marker " << m.dir.x << "," << m.dir.y << "," << m.dir.z;
         EXPECT_NEAR(got[1], m.colour.y, 0.02);
         EXPECT_NEAR(got[2], m.colour.z, 0.02);
       }

@@ -19,11 +19,15 @@ fs::path shared_scenes() {
 TEST(SharedScenes, EverySceneLoads) {
   fs::path root = shared_scenes();
   if (!fs::exists(root)) GTEST_SKIP() << "no shared scenes at " << root << " (set ENVGRID_SCENES)";
-  const std::vector<std::pair<std::string, size_t>> scenes = {
-      {"grey_white_room/grey_white_room.gltf", 1}, {"modern_hall/staircase2.gltf", 1}, {"godot_room/room.glb", 0},
-      {"zdm2/zdm2.glb", 0}, {"godot_living_room/living_room.glb", 0}, {"damaged_helmet/DamagedHelmet.gltf", 0},
-      {"usd_shaderball/usd_shaderball.glb", 0}, {"lamborghini/lamborghini.glb", 0},
-      {"monobloc_chair/plastic_monobloc_chair_01_1k.gltf", 0}};
+  const std::vector<std::pair<std::string, size_t>> scenes = {{"grey_white_room/grey_white_room.gltf", 1},
+                                                              {"modern_hall/staircase2.gltf", 1},
+                                                              {"godot_room/room.glb", 0},
+                                                              {"zdm2/zdm2.glb", 0},
+                                                              {"godot_living_room/living_room.glb", 0},
+                                                              {"damaged_helmet/DamagedHelmet.gltf", 0},
+                                                              {"usd_shaderball/usd_shaderball.glb", 0},
+                                                              {"lamborghini/lamborghini.glb", 0},
+                                                              {"monobloc_chair/plastic_monobloc_chair_01_1k.gltf", 0}};
   for (const auto& [rel, cameras] : scenes) {
     fs::path p = root / rel;
     if (!fs::exists(p)) {

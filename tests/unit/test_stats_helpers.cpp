@@ -7,9 +7,9 @@ using namespace envgrid::test;
 
 TEST(StatsHelpers, GammaQMatchesKnownChiSquareQuantiles) {
   // chi-square survival function: P(X > x) for k dof = Q(k/2, x/2). Reference values from tables.
-  EXPECT_NEAR(gamma_q(0.5, 3.841 / 2), 0.05, 1e-3);    // 1 dof, 95th percentile
-  EXPECT_NEAR(gamma_q(5.0, 18.307 / 2), 0.05, 1e-3);   // 10 dof
-  EXPECT_NEAR(gamma_q(50.0, 124.342 / 2), 0.05, 1e-3); // 100 dof
+  EXPECT_NEAR(gamma_q(0.5, 3.841 / 2), 0.05, 1e-3);     // 1 dof, 95th percentile
+  EXPECT_NEAR(gamma_q(5.0, 18.307 / 2), 0.05, 1e-3);    // 10 dof
+  EXPECT_NEAR(gamma_q(50.0, 124.342 / 2), 0.05, 1e-3);  // 100 dof
   EXPECT_NEAR(gamma_q(1.0, 2.0), std::exp(-2.0), 1e-12);
 }
 
