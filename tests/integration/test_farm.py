@@ -242,16 +242,22 @@ class FarmTest(unittest.TestCase):
         farm = self.new_farm("killworker", lease_seconds=2)
         heavy = ["--spp", "96"]
         victim = farm.start_worker("victim")
-        farm.start_worker("survivor")
         job_id, _ = self.submit(farm, os.path.join(farm.root, "x.exr"), heavy, wait=False)
         # Kill the victim while it holds a lease on a tile: it logs "task started" once leased (between
-        # tasks, or between learning rounds whose next parts wait, it may hold nothing).
+        # tasks, or between learning rounds whose next parts wait, it may hold nothing). The survivor
+        # starts only then: started with the victim, it could take every tile first (seen under load in
+        # CI once learning got faster), and the victim would never hold one.
         end = time.time() + 60
-        while time.time() < end:
-            log = open(farm.workers[0][1]).read()
-            if re.search(r"task started.*-tile-", log):
-                break
-            time.sleep(0.05)
+        started = False
+        while time.time() < end and not started:
+            with open(farm.workers[0][1]) as f:
+                log = f.read()
+            started = re.search(r"task started.*-tile-", log) is not None
+            if not started:
+                time.sleep(0.05)
+        if not started:
+            self.fail("the victim never started a tile in 60 s; its log:\n%s" % log[-4000:])
+        farm.start_worker("survivor")
         victim.send_signal(signal.SIGKILL)
         job = farm.wait_job(job_id)
         self.assertEqual(job["state"], "completed", job)
