@@ -10,6 +10,7 @@
 #include "common/farm/tile_result.h"
 #include "common/lightgrid/grid_blob.h"
 #include "common/lightgrid/learn_part_blob.h"
+#include "common/scene/gltf_loader.h"
 #include "common/util/log.h"
 #include "common/util/sha256.h"
 
@@ -274,6 +275,15 @@ struct Server::Impl {
                             {"tileCount", std::to_string((*j)["tiles_total"].get<int64_t>())},
                             {"workers", workers}};
       if (!(*j)["grid"]["digest"].is_null()) meta.push_back({"gridDigest", (*j)["grid"]["digest"].get<std::string>()});
+      // What the scene uses that the render left out, as the local render's EXR says it (the workers
+      // loaded the same file; reading it again here keeps the task results as they are).
+      try {
+        const auto main = assets->read(r.scene.files.at(r.scene.main), cfg.max_asset_bytes);
+        const auto ignored = ignored_gltf_extensions(std::string(main.begin(), main.end()));
+        if (!ignored.empty()) meta.push_back({"ignored", ignored_summary(ignored)});
+      } catch (const std::exception& e) {
+        log_warn("cannot list the scene's ignored extensions for the EXR", {{"job", job_id}, {"error", e.what()}});
+      }
       if (!(*j)["learn_seconds"].is_null())
         meta.push_back({"learnSeconds", std::to_string((*j)["learn_seconds"].get<double>())});
       fs::path tmp = fs::path(cfg.state_dir) / "tmp";

@@ -94,11 +94,7 @@ ImageMetadata LoadedFrame::metadata(double render_seconds) const {
                      {"envRotation", std::to_string(params.env_rotation)},
                      {"envIntensity", std::to_string(params.env_intensity)},
                      {"gi", params.gi}};
-  if (!scene->ignored.empty()) {
-    std::string list;
-    for (const std::string& i : scene->ignored) list += (list.empty() ? "" : "; ") + i;
-    m.push_back({"ignored", list});
-  }
+  if (!scene->ignored.empty()) m.push_back({"ignored", ignored_summary(scene->ignored)});
   if (lightcache()) {
     m.push_back({"lcSampleSize", std::to_string(params.lc_sample_size)});
     m.push_back({"lcCells", std::to_string(light.cache ? light.cache->entries().size() : 0)});

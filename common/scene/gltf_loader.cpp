@@ -847,6 +847,22 @@ std::vector<std::string> ignored_extensions(const std::string& json_text) {
 
 }  // namespace
 
+std::vector<std::string> ignored_gltf_extensions(const std::string& file_bytes) {
+  if (file_bytes.size() >= 20 && file_bytes.compare(0, 4, "glTF") == 0) {
+    uint32_t length = 0;
+    std::memcpy(&length, file_bytes.data() + 12, 4);
+    return file_bytes.size() >= 20 + size_t(length) ? ignored_extensions(file_bytes.substr(20, length))
+                                                    : std::vector<std::string>();
+  }
+  return ignored_extensions(file_bytes);
+}
+
+std::string ignored_summary(const std::vector<std::string>& ignored) {
+  std::string out;
+  for (const std::string& i : ignored) out += (out.empty() ? "" : "; ") + i;
+  return out;
+}
+
 std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats,
                                        const SceneLoadOptions& options) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": scene file not found");
@@ -915,11 +931,8 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   auto scene = std::make_unique<Scene>();
   scene->source_path = path;
   scene->ignored = ignored_extensions(json);
-  if (!scene->ignored.empty()) {
-    std::string list;
-    for (const std::string& i : scene->ignored) list += (list.empty() ? "" : "; ") + i;
-    log_warn("glTF extensions the render leaves out", {{"file", path}, {"ignored", list}});
-  }
+  if (!scene->ignored.empty())
+    log_warn("glTF extensions the render leaves out", {{"file", path}, {"ignored", ignored_summary(scene->ignored)}});
   Loader l(path, model, *scene);
   l.load();
   scene->commit();

@@ -6,6 +6,7 @@
 #pragma once
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/scene/scene.h"
 
@@ -22,6 +23,13 @@ struct SceneLoadOptions {
   bool confine_to_folder = false;
   size_t max_data_uri_bytes = size_t(64) << 20;
 };
+
+// The extensions a glTF file (.gltf text or .glb bytes) uses that the render leaves out, one line each
+// ("KHR_materials_sheen: sheen ignored on 3 materials"); what Scene::ignored holds after loading it.
+// The farm's server reads them from the scene's main file for the assembled EXR.
+std::vector<std::string> ignored_gltf_extensions(const std::string& file_bytes);
+// Those lines as one metadata value, separated by "; ".
+std::string ignored_summary(const std::vector<std::string>& ignored);
 
 // RFC 3986 percent-decoding of a URI path ("%20" is a space, "+" stays a plus); a malformed escape
 // throws std::runtime_error starting with `what`.

@@ -365,6 +365,32 @@ class FarmTest(unittest.TestCase):
         self.assertTrue(all("fake.png" in e["message"] for e in job["errors"] if e["worker"]), job["errors"])
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
 
+    def test_assembled_exr_names_the_ignored_extensions(self):
+        # The farm's EXR says what the render left out, as the local render's does.
+        farm = self.new_farm("ignored")
+        h = farm.http
+        scene = json.load(open(self.scene))
+        scene["extensionsUsed"] = ["KHR_materials_sheen"]
+        scene["materials"][0].setdefault("extensions", {})["KHR_materials_sheen"] = {"sheenColorFactor": [1, 1, 1]}
+        files = {"room.gltf": h.upload(json.dumps(scene).encode()),
+                 "room.bin": h.upload(open(os.path.join(self.scene_dir, "room.bin"), "rb").read())}
+        env = h.upload(open(self.env, "rb").read())
+        farm.start_worker("a")
+        status, job = h.json("POST", "/v1/jobs", {"scene": {"main": "room.gltf", "files": files}, "env": env,
+                                                 "width": 32, "height": 24, "spp": 1, "learn_paths": 1000})
+        self.assertEqual(status, 201, job)
+        job = farm.wait_job(job["id"], timeout=120)
+        self.assertEqual(job["state"], "completed", job)
+        status, exr = h.call("GET", "/v1/jobs/%s/image.exr" % job["id"])
+        self.assertEqual(status, 200)
+        out = os.path.join(farm.root, "ignored.exr")
+        open(out, "wb").write(exr)
+        self.assertEqual(exr_string_attribute(out, "envgrid:ignored"), "KHR_materials_sheen: sheen ignored on 1 material")
+        # The demo scene as it is: nothing ignored, no attribute.
+        plain = os.path.join(farm.root, "plain.exr")
+        self.submit(farm, plain, ["--spp", "1"])
+        self.assertIsNone(exr_string_attribute(plain, "envgrid:ignored"))
+
     def test_duplicate_and_late_results_change_nothing(self):
         farm = self.new_farm("dup", lease_seconds=3)
         h = farm.http
