@@ -93,3 +93,31 @@ binc = buf + b"\0" * (-len(buf) % 4)
 glb = b"glTF" + struct.pack("<II", 2, 12 + 8 + len(js) + 8 + len(binc)) + struct.pack("<I", len(js)) + b"JSON" + js + \
       struct.pack("<I", len(binc)) + b"BIN\0" + binc
 put("gltf", "quad.glb", glb)
+# The same quad with what exported scenes add: quantised and sparse attributes, two uv sets, vertex
+# colours, a texture with KHR_texture_transform, and an extension the render leaves out.
+png = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg==")
+uv0 = struct.pack("<8H", 0, 65535, 65535, 65535, 65535, 0, 0, 0)
+uv1 = struct.pack("<8f", 1, 1, 0, 1, 0, 0, 1, 0)
+col = struct.pack("<16B", *([255, 128, 64, 255] * 4))
+sp_idx = struct.pack("<2B", 1, 3) + b"\0\0"
+sp_val = struct.pack("<6f", 0, 0, 1, 0, 0, 1)
+fbuf = pos + idx + uv0 + uv1 + col + sp_idx + sp_val
+offs = [0, 48, 60, 76, 108, 124, 128]
+lens = [48, 12, 16, 32, 16, 2, 24]
+feat = json.loads(json.dumps(gltf))
+feat["extensionsUsed"] = ["KHR_texture_transform", "KHR_mesh_quantization", "KHR_materials_sheen"]
+feat["buffers"] = [{"byteLength": len(fbuf), "uri": "data:application/octet-stream;base64," + base64.b64encode(fbuf).decode()}]
+feat["bufferViews"] = [{"buffer": 0, "byteOffset": o, "byteLength": n} for o, n in zip(offs, lens)]
+feat["accessors"] += [{"bufferView": 2, "componentType": 5123, "normalized": True, "count": 4, "type": "VEC2"},
+                      {"bufferView": 3, "componentType": 5126, "count": 4, "type": "VEC2"},
+                      {"bufferView": 4, "componentType": 5121, "normalized": True, "count": 4, "type": "VEC4"},
+                      {"componentType": 5126, "count": 4, "type": "VEC3",
+                       "sparse": {"count": 2, "indices": {"bufferView": 5, "componentType": 5121}, "values": {"bufferView": 6}}}]
+feat["meshes"][0]["primitives"][0]["attributes"].update({"TEXCOORD_0": 2, "TEXCOORD_1": 3, "COLOR_0": 4, "NORMAL": 5})
+feat["images"] = [{"uri": "data:image/png;base64," + base64.b64encode(png).decode()}]
+feat["samplers"] = [{"wrapS": 33648, "wrapT": 33071, "magFilter": 9729}]
+feat["textures"] = [{"source": 0, "sampler": 0}]
+feat["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {
+    "index": 0, "extensions": {"KHR_texture_transform": {"offset": [0.5, 0], "rotation": 0.3, "scale": [2, 2], "texCoord": 1}}}
+feat["materials"][0]["extensions"] = {"KHR_materials_sheen": {"sheenColorFactor": [1, 1, 1]}}
+put("gltf", "quad_features.gltf", json.dumps(feat).encode())
