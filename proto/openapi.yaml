@@ -78,6 +78,23 @@ paths:
               schema:
                 type: string
 
+  /v1/queue:
+    get:
+      tags: [health]
+      operationId: queue
+      summary: Queue depth, for autoscalers.
+      description: |
+        The work waiting and running, e.g. for KEDA's metrics-api scaler or a script that starts and
+        stops workers: scale on `tasks_queued + tasks_blocked + tasks_running`.
+      security: []
+      responses:
+        "200":
+          description: Counts now.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Queue"
+
   /v1/assets/{digest}:
     parameters:
       - $ref: "#/components/parameters/DigestPath"
@@ -621,6 +638,26 @@ components:
         reason:
           type: string
           description: Why not ready (present when `ready` is false).
+
+    Queue:
+      type: object
+      required: [tasks_queued, tasks_blocked, tasks_running, jobs_active, workers]
+      properties:
+        tasks_queued:
+          type: integer
+          description: Tasks waiting for a worker.
+        tasks_blocked:
+          type: integer
+          description: Tasks waiting for an earlier one (learning rounds, the merge, tiles before the grid).
+        tasks_running:
+          type: integer
+          description: Tasks leased to a worker.
+        jobs_active:
+          type: integer
+          description: Jobs queued, learning, rendering or assembling.
+        workers:
+          type: integer
+          description: Workers seen in the last 120 s.
 
     AssetPut:
       type: object

@@ -333,6 +333,20 @@ void Server::Impl::routes() {
     res.set_content(out, "text/plain; version=0.0.4");
   });
 
+  // For autoscalers (KEDA's metrics-api scaler, a cron script): the work waiting and running, in JSON.
+  http.Get("/v1/queue", [this](const httplib::Request&, httplib::Response& res) {
+    json m = jobs->metrics();
+    const json& t = m["tasks"];
+    const json& j = m["jobs"];
+    reply_json(res, 200,
+               {{"tasks_queued", t.value("queued", int64_t(0))},
+                {"tasks_blocked", t.value("blocked", int64_t(0))},
+                {"tasks_running", t.value("leased", int64_t(0))},
+                {"jobs_active", j.value("queued", int64_t(0)) + j.value("learning", int64_t(0)) +
+                                    j.value("rendering", int64_t(0)) + j.value("assembling", int64_t(0))},
+                {"workers", m["workers"]}});
+  });
+
   const std::string asset_re = R"(/v1/assets/([0-9a-f]{64}))";
   http.Get(asset_re, [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, true)) return;
@@ -543,6 +557,14 @@ Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(s
       });
   impl_->http.new_task_queue = [n = config_.http_threads] { return new httplib::ThreadPool(size_t(n)); };
   impl_->http.set_payload_max_length(size_t(config_.max_asset_bytes));
+  // One structured line per request (an access log): method, path, status, body size, client address.
+  impl_->http.set_logger([](const httplib::Request& req, const httplib::Response& res) {
+    log_info("request", {{"method", req.method},
+                         {"path", req.path},
+                         {"status", std::to_string(res.status)},
+                         {"body_bytes", std::to_string(res.body.size())},  // streamed assets: 0 (see bytes_served)
+                         {"remote", req.remote_addr}});
+  });
   impl_->http.set_read_timeout(60, 0);
   impl_->http.set_write_timeout(60, 0);
   impl_->routes();

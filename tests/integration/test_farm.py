@@ -391,6 +391,27 @@ class FarmTest(unittest.TestCase):
         self.submit(farm, plain, ["--spp", "1"])
         self.assertIsNone(exr_string_attribute(plain, "envgrid:ignored"))
 
+    def test_queue_depth_and_access_log(self):
+        # The autoscaler's endpoint: work waiting and running, before and after a job; and one access-log
+        # line per request in the server's log.
+        farm = self.new_farm("queue")
+        status, q = farm.http.json("GET", "/v1/queue")
+        self.assertEqual(status, 200, q)
+        self.assertEqual((q["tasks_queued"], q["tasks_running"], q["jobs_active"], q["workers"]), (0, 0, 0, 0), q)
+        job_id, _ = self.submit(farm, os.path.join(farm.root, "q.exr"), ["--spp", "1"], wait=False)
+        status, q = farm.http.json("GET", "/v1/queue")
+        self.assertGreater(q["tasks_queued"] + q["tasks_blocked"], 0, q)
+        self.assertEqual((q["tasks_running"], q["jobs_active"]), (0, 1), q)
+        farm.start_worker("a")
+        self.assertEqual(farm.wait_job(job_id)["state"], "completed")
+        status, q = farm.http.json("GET", "/v1/queue")
+        self.assertEqual((q["tasks_queued"], q["tasks_blocked"], q["tasks_running"], q["jobs_active"]), (0, 0, 0, 0), q)
+        self.assertEqual(q["workers"], 1, q)
+        with open(farm.logs[-1]) as f:
+            log = f.read()
+        self.assertRegex(log, r"msg=request method=GET path=/v1/queue status=200 body_bytes=\d+ remote=127\.0\.0\.1")
+        self.assertRegex(log, r"msg=request method=POST path=/v1/jobs status=201")
+
     def test_duplicate_and_late_results_change_nothing(self):
         farm = self.new_farm("dup", lease_seconds=3)
         h = farm.http
