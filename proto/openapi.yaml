@@ -68,7 +68,9 @@ paths:
       description: |
         Prometheus text exposition format. Series: `envgrid_jobs{state}`, `envgrid_tasks{state}`,
         `envgrid_workers`, `envgrid_lease_expiries_total`, `envgrid_bytes_served_total`,
-        `envgrid_grid_cache_hits_total`.
+        `envgrid_grid_cache_hits_total`, `envgrid_database_bytes`, `envgrid_assets_bytes`,
+        `envgrid_assets_count` (the asset store, re-measured at most every 30 s) and
+        `envgrid_state_free_bytes` (free space of the state folder's file system).
       security: []
       responses:
         "200":

@@ -3,8 +3,10 @@
 #include <httplib.h>
 #include <sys/stat.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <thread>
 
 #include "common/farm/tile_result.h"
@@ -242,6 +244,41 @@ struct Server::Impl {
     return "";
   }
 
+  // The state folder's sizes for /metrics: the database (with its journal), the assets (a walk of
+  // the store, cached for 30 s so that scrapes of a large store stay cheap) and the free space.
+  struct StorageSizes {
+    uint64_t database = 0, assets = 0, asset_files = 0, free = 0;
+  };
+  std::mutex sizes_mutex;
+  StorageSizes cached_sizes;
+  std::chrono::steady_clock::time_point sizes_at{};
+  StorageSizes storage_sizes() {
+    std::lock_guard<std::mutex> lock(sizes_mutex);
+    const auto now = std::chrono::steady_clock::now();
+    std::error_code ec;
+    if (sizes_at == std::chrono::steady_clock::time_point{} || now - sizes_at > std::chrono::seconds(30)) {
+      StorageSizes s;
+      for (const char* name : {"state.sqlite", "state.sqlite-wal", "state.sqlite-journal"}) {
+        const auto n = fs::file_size(fs::path(cfg.state_dir) / name, ec);
+        if (!ec) s.database += n;
+      }
+      for (fs::recursive_directory_iterator it(fs::path(cfg.state_dir) / "assets", ec), end; !ec && it != end;
+           it.increment(ec)) {
+        if (!it->is_regular_file(ec)) continue;
+        const auto n = it->file_size(ec);
+        if (!ec) {
+          s.assets += n;
+          ++s.asset_files;
+        }
+      }
+      cached_sizes = s;
+      sizes_at = now;
+    }
+    const auto space = fs::space(cfg.state_dir, ec);
+    cached_sizes.free = ec ? 0 : uint64_t(space.available);
+    return cached_sizes;
+  }
+
   Image assemble_image(const std::string& job_id, int width, int height) {
     Image img(width, height);
     for (const auto& t : jobs->finished_tiles(job_id)) {
@@ -330,6 +367,11 @@ void Server::Impl::routes() {
            std::to_string(m["counters"].value("grid_cache_hits", 0)) + "\n";
     out += "# TYPE envgrid_bytes_served_total counter\nenvgrid_bytes_served_total " +
            std::to_string(bytes_served.load()) + "\n";
+    const StorageSizes sizes = storage_sizes();
+    out += "# TYPE envgrid_database_bytes gauge\nenvgrid_database_bytes " + std::to_string(sizes.database) + "\n";
+    out += "# TYPE envgrid_assets_bytes gauge\nenvgrid_assets_bytes " + std::to_string(sizes.assets) + "\n";
+    out += "# TYPE envgrid_assets_count gauge\nenvgrid_assets_count " + std::to_string(sizes.asset_files) + "\n";
+    out += "# TYPE envgrid_state_free_bytes gauge\nenvgrid_state_free_bytes " + std::to_string(sizes.free) + "\n";
     res.set_content(out, "text/plain; version=0.0.4");
   });
 

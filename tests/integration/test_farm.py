@@ -391,9 +391,9 @@ class FarmTest(unittest.TestCase):
         self.submit(farm, plain, ["--spp", "1"])
         self.assertIsNone(exr_string_attribute(plain, "envgrid:ignored"))
 
-    def test_queue_depth_and_access_log(self):
-        # The autoscaler's endpoint: work waiting and running, before and after a job; and one access-log
-        # line per request in the server's log.
+    def test_queue_depth_storage_metrics_and_access_log(self):
+        # The autoscaler's endpoint: work waiting and running, before and after a job; one access-log
+        # line per request in the server's log; storage sizes in /metrics.
         farm = self.new_farm("queue")
         status, q = farm.http.json("GET", "/v1/queue")
         self.assertEqual(status, 200, q)
@@ -411,6 +411,14 @@ class FarmTest(unittest.TestCase):
             log = f.read()
         self.assertRegex(log, r"msg=request method=GET path=/v1/queue status=200 body_bytes=\d+ remote=127\.0\.0\.1")
         self.assertRegex(log, r"msg=request method=POST path=/v1/jobs status=201")
+        # Storage in /metrics: the database and the assets (at least the map that was uploaded), and the
+        # free space of the state folder.
+        _, metrics = farm.http.call("GET", "/metrics")
+        gauge = lambda name: int(re.search(rb"\n" + name.encode() + rb" (\d+)\n", metrics).group(1))
+        self.assertGreater(gauge("envgrid_database_bytes"), 0, metrics)
+        self.assertGreaterEqual(gauge("envgrid_assets_bytes"), os.path.getsize(self.env), metrics)
+        self.assertGreaterEqual(gauge("envgrid_assets_count"), 4, metrics)  # scene, buffer, map, image at least
+        self.assertGreater(gauge("envgrid_state_free_bytes"), 0, metrics)
 
     def test_duplicate_and_late_results_change_nothing(self):
         farm = self.new_farm("dup", lease_seconds=3)
