@@ -429,6 +429,52 @@ paths:
             application/json:
               schema:
                 $ref: "#/components/schemas/Error"
+        "410":
+          description: The worker is draining (`POST /v1/workers/{id}/drain`); it gets no new task and should exit.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/workers/{id}/drain:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Worker id from registration.
+        schema:
+          type: string
+          minLength: 1
+    post:
+      tags: [workers]
+      operationId: drainWorker
+      summary: Drain a worker.
+      description: |
+        The worker finishes and uploads the task it holds, then its next lease request answers 410 and
+        `envgrid-worker work` exits 0. (SIGTERM on the worker does the same from its side.)
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: Draining.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [worker_id, draining]
+                properties:
+                  worker_id:
+                    type: string
+                  draining:
+                    type: boolean
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          description: Worker unknown.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
 
   /v1/tasks/{id}/heartbeat:
     parameters:

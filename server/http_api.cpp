@@ -511,6 +511,7 @@ void Server::Impl::routes() {
     if (!guard(req, res, false, true)) return;
     std::string worker = req.matches[1];
     if (!jobs->worker_exists(worker)) return reply_error(res, 403, "worker " + worker + " is not registered");
+    if (jobs->worker_draining(worker)) return reply_error(res, 410, "worker " + worker + " is draining: no new tasks");
     auto t = jobs->lease(worker);
     if (!t) {
       res.status = 204;
@@ -528,6 +529,12 @@ void Server::Impl::routes() {
     if (t->kind == "learn_part") task["paths"] = {{"begin", t->paths.begin}, {"end", t->paths.end}};
     if (t->kind == "learn" && !t->parts.empty()) task["parts"] = t->parts;  // none: a job created before split learning
     reply_json(res, 200, task);
+  });
+  http.Post(R"(/v1/workers/([\w-]+)/drain)", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    std::string worker = req.matches[1];
+    if (!jobs->drain_worker(worker)) return reply_error(res, 404, "unknown worker " + worker);
+    reply_json(res, 200, {{"worker_id", worker}, {"draining", true}});
   });
   http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))",
             [this](const httplib::Request& req, httplib::Response& res) {

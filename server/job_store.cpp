@@ -57,6 +57,11 @@ JobStore::JobStore(const std::string& db_path, LeasePolicy policy) : db_(db_path
     CREATE TABLE IF NOT EXISTS grid_cache(key TEXT PRIMARY KEY, digest TEXT NOT NULL, learn_seconds REAL);
     CREATE TABLE IF NOT EXISTS counters(name TEXT PRIMARY KEY, value INTEGER);
   )");
+  // Columns added after the first release: a state folder from before gets them (SQLite has no ADD
+  // COLUMN IF NOT EXISTS).
+  bool has_draining = false;
+  for (const auto& r : db_.query("PRAGMA table_info(workers)")) has_draining |= SqliteDb::as_text(r[1]) == "draining";
+  if (!has_draining) db_.exec("ALTER TABLE workers ADD COLUMN draining INTEGER DEFAULT 0");
 }
 
 std::string JobStore::create_job(const JobRequest& r, const std::string& grid_key) {
@@ -223,6 +228,20 @@ std::string JobStore::register_worker(const std::string& name, int threads) {
             {id, name, int64_t(threads), t, t});
   log_info("worker registered", {{"worker", id}, {"name", name}, {"threads", std::to_string(threads)}});
   return id;
+}
+
+bool JobStore::drain_worker(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (db_.query("SELECT 1 FROM workers WHERE id=?", {id}).empty()) return false;
+  db_.query("UPDATE workers SET draining=1 WHERE id=?", {id});
+  log_info("worker draining", {{"worker", id}});
+  return true;
+}
+
+bool JobStore::worker_draining(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto rows = db_.query("SELECT draining FROM workers WHERE id=?", {id});
+  return !rows.empty() && !SqliteDb::is_null(rows[0][0]) && SqliteDb::as_int(rows[0][0]) != 0;
 }
 
 bool JobStore::worker_exists(const std::string& id) {

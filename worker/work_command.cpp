@@ -51,6 +51,10 @@ class Worker {
       auto r =
           http_.with_retries([&] { return http_.post_json("/v1/workers/" + worker_id_ + "/lease", "{}"); }, 0, &g_stop);
       if (g_stop) break;
+      if (r.status == 410) {  // drained (POST /v1/workers/{id}/drain): the task it held is done, so stop
+        log_info("drained by the server", {{"worker", worker_id_}});
+        break;
+      }
       if (r.status == 403) {  // the server forgot us (new state dir): register again
         register_self();
         continue;

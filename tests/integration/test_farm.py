@@ -271,6 +271,52 @@ class FarmTest(unittest.TestCase):
         open(out, "wb").write(exr)
         self.assert_identical(out, self.local_render(heavy))
 
+    def wait_for_tile_start(self, log_path, after=0, timeout=60):
+        # The task id of the first tile the worker writing log_path starts (after byte `after`).
+        end = time.time() + timeout
+        while time.time() < end:
+            with open(log_path) as f:
+                log = f.read()[after:]
+            m = re.search(r"msg=\"task started\" task=(\S+-tile-\S+)", log)
+            if m:
+                return m.group(1)
+            time.sleep(0.05)
+        self.fail("no tile started in %d s; log:\n%s" % (timeout, log[-3000:]))
+
+    def test_drain_and_sigterm_lose_no_work(self):
+        # A worker drained through the API, and one sent SIGTERM, each finish the tile they hold, upload
+        # it and exit 0; nothing is leased twice (no lease expires) and the image equals the local render.
+        farm = self.new_farm("drain")
+        heavy = ["--spp", "96"]
+        out = os.path.join(farm.root, "drained.exr")
+        a = farm.start_worker("a")
+        job_id, _ = self.submit(farm, out, heavy, wait=False)
+        a_log = farm.workers[-1][1]
+        tile_a = self.wait_for_tile_start(a_log)
+        worker_a = re.search(r"msg=registered worker=(worker-[0-9a-f]+)", open(a_log).read()).group(1)
+        status, body = farm.http.json("POST", "/v1/workers/%s/drain" % worker_a)
+        self.assertEqual((status, body), (200, {"worker_id": worker_a, "draining": True}))
+        self.assertEqual(a.wait(timeout=120), 0)
+        log = open(a_log).read()
+        self.assertRegex(log, r"msg=\"task done\" task=%s status=200" % re.escape(tile_a))
+        self.assertIn("drained by the server", log)
+        b = farm.start_worker("b")
+        b_log = farm.workers[-1][1]
+        tile_b = self.wait_for_tile_start(b_log)
+        b.send_signal(signal.SIGTERM)
+        self.assertEqual(b.wait(timeout=120), 0)
+        self.assertRegex(open(b_log).read(), r"msg=\"task done\" task=%s status=200" % re.escape(tile_b))
+        farm.start_worker("c")
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 0, metrics)
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 200)
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(heavy))
+        self.assertEqual(farm.http.json("POST", "/v1/workers/worker-000000/drain")[0], 404)
+
     def test_server_killed_and_restarted(self):
         farm = self.new_farm("killserver")
         heavy = ["--spp", "48"]
