@@ -17,9 +17,12 @@ add_executable(envgrid-bench bench/bench_speed_error.cpp)
 target_link_libraries(envgrid-bench PRIVATE envgrid_common CLI11::CLI11)
 target_compile_definitions(envgrid-bench PRIVATE ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
-# Deployment files checked where this machine can: the systemd units (skipped without systemd-analyze).
+# Deployment files checked where this machine can: the systemd units (skipped without systemd-analyze) and
+# the Kubernetes manifests (skipped without kubernetes-validate, which .ci/run installs from PyPI).
 add_test(NAME Deploy.systemd_units_verify COMMAND ${CMAKE_SOURCE_DIR}/deploy/systemd/verify.sh ${CMAKE_BINARY_DIR}/bin)
 set_tests_properties(Deploy.systemd_units_verify PROPERTIES SKIP_RETURN_CODE 77)
+add_test(NAME Deploy.kubernetes_manifests_validate COMMAND ${CMAKE_SOURCE_DIR}/deploy/kubernetes/validate.sh)
+set_tests_properties(Deploy.kubernetes_manifests_validate PROPERTIES SKIP_RETURN_CODE 77)
 
 # Integration tests of the render service: real server and worker processes on loopback.
 find_package(Python3 COMPONENTS Interpreter)
