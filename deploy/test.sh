@@ -7,8 +7,9 @@ jobs=$(nproc)
 if [ "${1:-}" = "--sanitize" ]; then
   BUILD_DIR=build-asan BUILD_TYPE=RelWithDebInfo TARGETS=envgrid-unit-tests deploy/build.sh -DENVGRID_SANITIZE=ON
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  # The unit tests (the farm integration tests run real processes and stay in the main run).
-  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\."
+  # The unit tests (the farm integration tests run real processes, and the deployment checks need the
+  # binaries this build does not make: both stay in the main run).
+  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\.|^Deploy\\."
 else
   deploy/build.sh
   ctest --test-dir build --output-on-failure -j "$jobs"
