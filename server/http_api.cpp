@@ -313,10 +313,9 @@ struct Server::Impl {
                             {"workers", workers}};
       if (!(*j)["grid"]["digest"].is_null()) meta.push_back({"gridDigest", (*j)["grid"]["digest"].get<std::string>()});
       // What the scene uses that the render left out, as the local render's EXR says it (the workers
-      // loaded the same file; reading it again here keeps the task results as they are).
+      // loaded the same file; reading its JSON again here keeps the task results as they are).
       try {
-        const auto main = assets->read(r.scene.files.at(r.scene.main), cfg.max_asset_bytes);
-        const auto ignored = ignored_gltf_extensions(std::string(main.begin(), main.end()));
+        const auto ignored = ignored_gltf_extensions_in_file(assets->path(r.scene.files.at(r.scene.main)));
         if (!ignored.empty()) meta.push_back({"ignored", ignored_summary(ignored)});
       } catch (const std::exception& e) {
         log_warn("cannot list the scene's ignored extensions for the EXR", {{"job", job_id}, {"error", e.what()}});
@@ -510,8 +509,11 @@ void Server::Impl::routes() {
   http.Post(R"(/v1/workers/([\w-]+)/lease)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, false, true)) return;
     std::string worker = req.matches[1];
-    if (!jobs->worker_exists(worker)) return reply_error(res, 403, "worker " + worker + " is not registered");
-    if (jobs->worker_draining(worker)) return reply_error(res, 410, "worker " + worker + " is draining: no new tasks");
+    const JobStore::WorkerState state = jobs->worker_state(worker);
+    if (state == JobStore::WorkerState::unknown)
+      return reply_error(res, 403, "worker " + worker + " is not registered");
+    if (state == JobStore::WorkerState::draining)
+      return reply_error(res, 410, "worker " + worker + " is draining: no new tasks");
     auto t = jobs->lease(worker);
     if (!t) {
       res.status = 204;

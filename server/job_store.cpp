@@ -238,15 +238,12 @@ bool JobStore::drain_worker(const std::string& id) {
   return true;
 }
 
-bool JobStore::worker_draining(const std::string& id) {
+JobStore::WorkerState JobStore::worker_state(const std::string& id) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto rows = db_.query("SELECT draining FROM workers WHERE id=?", {id});
-  return !rows.empty() && !SqliteDb::is_null(rows[0][0]) && SqliteDb::as_int(rows[0][0]) != 0;
-}
-
-bool JobStore::worker_exists(const std::string& id) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return !db_.query("SELECT 1 FROM workers WHERE id=?", {id}).empty();
+  if (rows.empty()) return WorkerState::unknown;
+  const bool draining = !SqliteDb::is_null(rows[0][0]) && SqliteDb::as_int(rows[0][0]) != 0;
+  return draining ? WorkerState::draining : WorkerState::active;
 }
 
 int JobStore::expire_leases_locked() {

@@ -55,11 +55,11 @@ class JobStore {
   int cancel_job(const std::string& id);
 
   std::string register_worker(const std::string& name, int threads);
-  bool worker_exists(const std::string& id);
   // Drain: the worker gets no new task (its lease requests answer 410) and finishes the one it holds.
   // False for an unknown worker.
   bool drain_worker(const std::string& id);
-  bool worker_draining(const std::string& id);
+  enum class WorkerState { unknown, active, draining };
+  WorkerState worker_state(const std::string& id);
   std::optional<LeasedTask> lease(const std::string& worker_id);
   // 200 continue, 404 unknown task, 409 lease lost, 410 job canceled.
   int heartbeat(const std::string& task_id, const std::string& worker_id, const std::string& lease_id, double progress);

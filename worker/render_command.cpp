@@ -82,7 +82,8 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
       ->check(CLI::Range(1e-4, 1.0))
       ->check(kFinite);
   cmd.add_option("--lc-paths,--learn-paths", o.learn_paths,
-                 "Prepass camera paths: learning and light cache (default 1e6)")
+                 "Prepass camera paths: learning and light cache (default 5 % of width x height x spp, in "
+                 "[16384, 1e6])")
       ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
   cmd.add_option("--learn-contribution", o.learn_contribution, "What a learning sample adds: radiance, cosine or bsdf")
       ->capture_default_str()

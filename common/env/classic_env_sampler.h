@@ -39,7 +39,7 @@ class ClassicEnvSampler {
   }
   float pdf_direction(Context, Vec3 world_dir) const { return pdf_direction(world_dir); }
   // Cache hints: none, its search's first steps stay cached.
-  void prefetch_at(Vec3 /*position*/, uint64_t /*bits*/) const {}
+  void prefetch_at(Context, uint64_t /*bits*/) const {}
   void prefetch_sample(Context, uint64_t /*bits*/) const {}
 
   float texel_pdf(int x, int y) const {

@@ -224,8 +224,6 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
 namespace {
 
 // One cell's pooled values (out: tiles values): its own plus w_c times each of its 8 neighbours', w_c as
-// pool_neighbour_cells documents; a cell with nothing of its own gets nothing added.
-// One cell's pooled values (out: tiles values): its own plus w_c times each of its 8 neighbours', w_c as
 // pool_neighbour_cells documents; a cell with nothing of its own gets nothing added. value(i) reads the
 // weight at index i (cell x tiles + tile) of whatever sums are pooled.
 template <class ValueAt>

@@ -80,9 +80,8 @@ class LightGrid {
 
   GridSize grid() const { return grid_; }
   int tiles() const { return tiles_; }
-  const std::vector<uint32_t>& cdf() const {
-    return cdf_;
-  }  // the cumulative counts it was built from (the blob's layout)
+  // The cumulative counts it was built from (the blob's layout).
+  const std::vector<uint32_t>& cdf() const { return cdf_; }
   const std::vector<uint8_t>& modes() const { return modes_; }
   CellMode mode(int cell) const { return CellMode(modes_[size_t(cell)]); }
   bool samples_classic(int cell) const { return modes_[size_t(cell)] != uint8_t(CellMode::learned); }
@@ -110,7 +109,7 @@ class LightGrid {
 
   // A cache hint for sample_tile(cell, random_bits, ...): starts loading the bucket it will read.
   void prefetch_tile_draw(int cell, uint64_t random_bits) const {
-    if (modes_[size_t(cell)] != uint8_t(CellMode::learned)) return;
+    if (entry_row_[size_t(cell)] == kNoEntries) return;
     __builtin_prefetch(learned_buckets(cell) + alias_bucket_of(uint32_t(tiles_), random_bits));
   }
 
@@ -155,9 +154,11 @@ class AdaptiveEnvSampler {
   }
   Vec3 eval(Vec3 world_dir) const { return map_->eval(world_dir); }
   // Cache hints (no effect on values). At the hit: starts loading the tile bucket that
-  // sample_direction(context(position), bits, ...) reads first. Before the light sample: reads it and
-  // starts loading the texel bucket it leads to.
-  void prefetch_at(Vec3 position, uint64_t bits) const { grid_->prefetch_tile_draw(cells_.cell_of(position), bits); }
+  // sample_direction(c, bits, ...) reads first. Before the light sample: reads it and starts loading the
+  // texel bucket it leads to.
+  void prefetch_at(Context c, uint64_t bits) const {
+    if (c.cell >= 0) grid_->prefetch_tile_draw(c.cell, bits);
+  }
   void prefetch_sample(Context c, uint64_t bits) const {
     int tile;
     uint32_t count;

@@ -5,7 +5,7 @@
 //
 // Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls. The light
 // provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&),
-// pdf_direction(context, direction), and two cache hints with no effect on values: prefetch_at(position,
+// pdf_direction(context, direction), and two cache hints with no effect on values: prefetch_at(context,
 // bits) at the hit and prefetch_sample(context, bits) before the light sample.
 #pragma once
 #include <atomic>
@@ -74,10 +74,14 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       radiance += throughput * le * weight;
       break;
     }
-    // The light sample's first table read misses the cache; start it now, from the hit's position and
-    // the bits that sample will draw (a hint only: a wrong guess costs a wasted load, never a value).
-    light.prefetch_at(origin + direction * hit.t, rng.peek_u64());
-    ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
+    const SurfaceHit surface = scene.surface(hit, direction);
+    // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
+    // light sample here and the MIS weight of the BSDF sample that leaves from here.
+    const typename EnvLight::Context context = light.context(surface.position);
+    // The light sample's first table read misses the cache; start it now, before shading, with the bits
+    // that sample will draw (a hint only: a wrong guess costs a wasted load, never a value).
+    light.prefetch_at(context, rng.peek_u64());
+    ShadingPoint sp = shade(scene, surface, direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
     const Vec3 wo = -direction;
@@ -108,9 +112,6 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     }
 
     // Next-event estimation (dimensions drawn always, so later dimensions do not shift).
-    // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
-    // light sample here and the MIS weight of the BSDF sample that leaves from here.
-    const typename EnvLight::Context context = light.context(sp.position);
     uint64_t light_bits = rng.next_u64();
     float lu1 = rng.next_float(), lu2 = rng.next_float();
     const bool samples_light = bsdf.has_non_delta();

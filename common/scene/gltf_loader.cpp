@@ -82,15 +82,9 @@ class Loader {
       if (view_index < 0 || view_index >= int(model_.bufferViews.size()))
         fail(path + "." + field + ".bufferView = " + std::to_string(view_index) + " is not one of the file's " +
              std::to_string(model_.bufferViews.size()) + " bufferViews");
-      const auto& view = model_.bufferViews[view_index];
-      if (view.buffer < 0 || view.buffer >= int(model_.buffers.size()))
-        fail(path + "." + field + ": bufferView names no buffer");
-      const auto& buffer = model_.buffers[view.buffer];
-      if (byte_offset < 0 || view.byteOffset > buffer.data.size() ||
-          view.byteLength > buffer.data.size() - view.byteOffset || size_t(byte_offset) > view.byteLength ||
-          bytes > view.byteLength - size_t(byte_offset))
-        fail(path + "." + field + " reads past the end of bufferView " + std::to_string(view_index));
-      return buffer.data.data() + view.byteOffset + size_t(byte_offset);
+      const unsigned char* at = byte_offset < 0 ? nullptr : view_range(view_index, size_t(byte_offset), bytes);
+      if (!at) fail(path + "." + field + " reads past the end of bufferView " + std::to_string(view_index));
+      return at;
     };
     const int index_size = tinygltf::GetComponentSizeInBytes(sp.indices.componentType);
     if (sp.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
@@ -196,23 +190,33 @@ class Loader {
       fail(what + ": accessor " + std::to_string(index) + " names bufferView " + std::to_string(acc.bufferView) +
            " which does not exist");
     const auto& view = model_.bufferViews[acc.bufferView];
-    if (view.buffer < 0 || view.buffer >= int(model_.buffers.size()))
-      fail("bufferViews[" + std::to_string(acc.bufferView) + "].buffer = " + std::to_string(view.buffer) +
-           " is not one of the file's " + std::to_string(model_.buffers.size()) + " buffers");
-    const auto& buffer = model_.buffers[view.buffer];
     const int comp_size = tinygltf::GetComponentSizeInBytes(acc.componentType);
     const int ncomp = tinygltf::GetNumComponentsInType(acc.type);
     if (comp_size <= 0 || ncomp <= 0) fail(what + ": accessor " + std::to_string(index) + " has an invalid type");
     const size_t elem_size = size_t(comp_size) * ncomp;
     const size_t stride = view.byteStride ? view.byteStride : elem_size;
-    const bool fits = acc.count < (size_t(1) << 32) && view.byteOffset <= buffer.data.size() &&
-                      view.byteLength <= buffer.data.size() - view.byteOffset && acc.byteOffset <= view.byteLength &&
-                      (acc.count - 1) * stride + elem_size <= view.byteLength - acc.byteOffset;
-    if (!fits)
+    const unsigned char* base = acc.count < (size_t(1) << 32)
+                                    ? view_range(acc.bufferView, acc.byteOffset, (acc.count - 1) * stride + elem_size)
+                                    : nullptr;
+    if (!base)
       fail(what + ": accessor " + std::to_string(index) + " (" + std::to_string(acc.count) +
            " elements) reads past the end of bufferView " + std::to_string(acc.bufferView) + " / buffer " +
-           std::to_string(view.buffer) + " (" + std::to_string(buffer.data.size()) + " bytes)");
-    return {buffer.data.data() + view.byteOffset + acc.byteOffset, stride, acc.count};
+           std::to_string(view.buffer) + " (" + std::to_string(model_.buffers[view.buffer].data.size()) + " bytes)");
+    return {base, stride, acc.count};
+  }
+
+  // Bytes [offset, offset + bytes) of buffer view `view_index` (an index the caller checked), or nullptr
+  // when they, or the view itself, run past the end; a view whose buffer is not one of the file's is
+  // refused, named.
+  const unsigned char* view_range(int view_index, size_t offset, size_t bytes) const {
+    const auto& view = model_.bufferViews[size_t(view_index)];
+    if (view.buffer < 0 || view.buffer >= int(model_.buffers.size()))
+      fail("bufferViews[" + std::to_string(view_index) + "].buffer = " + std::to_string(view.buffer) +
+           " is not one of the file's " + std::to_string(model_.buffers.size()) + " buffers");
+    const auto& data = model_.buffers[size_t(view.buffer)].data;
+    const bool fits = view.byteOffset <= data.size() && view.byteLength <= data.size() - view.byteOffset &&
+                      offset <= view.byteLength && bytes <= view.byteLength - offset;
+    return fits ? data.data() + view.byteOffset + offset : nullptr;
   }
 
   template <class F>
@@ -727,14 +731,19 @@ std::string escape_for_tinygltf(const std::string& decoded) {
   return out;
 }
 
-}  // namespace
+// The JSON chunk of a .glb file's bytes ("" when they are not a whole .glb header and chunk).
+std::string glb_json_chunk(const std::string& bytes) {
+  if (bytes.size() < 20 || bytes.compare(0, 4, "glTF") != 0) return "";
+  uint32_t length = 0;
+  std::memcpy(&length, bytes.data() + 12, 4);
+  return bytes.size() >= 20 + size_t(length) ? bytes.substr(20, length) : std::string();
+}
 
-// Checks the URIs of buffers and images before tinygltf opens anything (confinement is checked on the
-// decoded path, so "%2e%2e" is ".." too) and returns the JSON with each URI rewritten for tinygltf, or ""
-// when nothing needs rewriting.
-std::string prepare_json(const std::string& path, const std::string& json_text, const SceneLoadOptions& options) {
-  nlohmann::json j = nlohmann::json::parse(json_text, nullptr, false);
-  if (j.is_discarded() || !j.is_object()) return "";  // tinygltf reports the syntax error
+// Checks the URIs of buffers and images of the parsed file `j` before tinygltf opens anything
+// (confinement is checked on the decoded path, so "%2e%2e" is ".." too) and rewrites each for tinygltf;
+// true when one was rewritten. A document that did not parse is left to tinygltf, which names the error.
+bool prepare_json(const std::string& path, nlohmann::json& j, const SceneLoadOptions& options) {
+  if (j.is_discarded() || !j.is_object()) return false;
   bool rewritten = false;
   for (const char* key : {"buffers", "images"}) {
     if (!j.contains(key) || !j[key].is_array()) continue;
@@ -771,15 +780,12 @@ std::string prepare_json(const std::string& path, const std::string& json_text, 
       }
     }
   }
-  return rewritten ? j.dump() : "";
+  return rewritten;
 }
-
-namespace {
 
 // What a renderer that leaves an extension out loses, in a few words (the default: "the extension").
 std::string ignored_feature(const std::string& ext) {
   static const std::map<std::string, std::string> kFeatures = {
-      {"KHR_texture_transform", "texture transforms"},
       {"KHR_lights_punctual", "lamps"},
       {"KHR_materials_clearcoat", "clearcoat"},
       {"KHR_materials_sheen", "sheen"},
@@ -801,8 +807,7 @@ std::string ignored_feature(const std::string& ext) {
 // Every extension the file uses (listed in extensionsUsed or found on any object) that the loader does
 // not model, with the number of objects of each top-level kind that carry it:
 // "KHR_materials_sheen: sheen ignored on 3 materials".
-std::vector<std::string> ignored_extensions(const std::string& json_text) {
-  nlohmann::json j = nlohmann::json::parse(json_text, nullptr, false);
+std::vector<std::string> ignored_extensions(const nlohmann::json& j) {
   if (j.is_discarded() || !j.is_object()) return {};
   std::map<std::string, std::map<std::string, std::set<size_t>>> users;  // extension -> kind -> indices
   std::set<std::string> used;
@@ -847,14 +852,26 @@ std::vector<std::string> ignored_extensions(const std::string& json_text) {
 
 }  // namespace
 
-std::vector<std::string> ignored_gltf_extensions(const std::string& file_bytes) {
-  if (file_bytes.size() >= 20 && file_bytes.compare(0, 4, "glTF") == 0) {
+std::vector<std::string> ignored_gltf_extensions_in_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open for reading");
+  std::string header(20, '\0');
+  in.read(header.data(), 20);
+  header.resize(size_t(in.gcount()));
+  std::string json;
+  if (header.size() == 20 && header.compare(0, 4, "glTF") == 0) {
     uint32_t length = 0;
-    std::memcpy(&length, file_bytes.data() + 12, 4);
-    return file_bytes.size() >= 20 + size_t(length) ? ignored_extensions(file_bytes.substr(20, length))
-                                                    : std::vector<std::string>();
+    std::memcpy(&length, header.data() + 12, 4);
+    std::error_code ec;
+    const auto size = fs::file_size(path, ec);
+    if (ec || length > size - 20) return {};  // a chunk longer than the file: the workers reported it already
+    json.resize(length);
+    in.read(json.data(), std::streamsize(length));
+    if (size_t(in.gcount()) != length) return {};  // truncated: the workers reported it already
+  } else {
+    json = header + std::string((std::istreambuf_iterator<char>(in)), {});
   }
-  return ignored_extensions(file_bytes);
+  return ignored_extensions(nlohmann::json::parse(json, nullptr, false));
 }
 
 std::string ignored_summary(const std::vector<std::string>& ignored) {
@@ -878,20 +895,17 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
     std::ifstream in(path, std::ios::binary);
     bytes.assign((std::istreambuf_iterator<char>(in)), {});
   }
-  const bool glb_framed = ext == ".glb" && bytes.size() >= 20 && bytes.compare(0, 4, "glTF") == 0;
-  uint32_t json_length = 0;
-  if (glb_framed) std::memcpy(&json_length, bytes.data() + 12, 4);
-  const bool json_complete = glb_framed && bytes.size() >= 20 + size_t(json_length);
-  std::string json = ext == ".gltf" ? bytes : json_complete ? bytes.substr(20, json_length) : std::string();
-  const std::string rewritten = prepare_json(path, json, options);
-  if (!rewritten.empty()) {
+  const std::string json = ext == ".gltf" ? bytes : glb_json_chunk(bytes);
+  // Parsed once: for the URIs here and for the extensions the render leaves out below.
+  nlohmann::json doc = nlohmann::json::parse(json, nullptr, false);
+  if (prepare_json(path, doc, options)) {
     if (ext == ".gltf") {
-      bytes = rewritten;
+      bytes = doc.dump();
     } else {
       // The same container with the new JSON chunk (padded with spaces to 4 bytes, as the spec asks).
-      std::string chunk = rewritten;
+      std::string chunk = doc.dump();
       while (chunk.size() % 4) chunk += ' ';
-      std::string rest = bytes.substr(20 + size_t(json_length));
+      std::string rest = bytes.substr(20 + json.size());
       std::string out = bytes.substr(0, 12);
       const uint32_t total = uint32_t(12 + 8 + chunk.size() + rest.size()), length = uint32_t(chunk.size());
       std::memcpy(&out[8], &total, 4);
@@ -930,7 +944,7 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
 
   auto scene = std::make_unique<Scene>();
   scene->source_path = path;
-  scene->ignored = ignored_extensions(json);
+  scene->ignored = ignored_extensions(doc);
   if (!scene->ignored.empty())
     log_warn("glTF extensions the render leaves out", {{"file", path}, {"ignored", ignored_summary(scene->ignored)}});
   Loader l(path, model, *scene);

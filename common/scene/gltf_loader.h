@@ -26,8 +26,9 @@ struct SceneLoadOptions {
 
 // The extensions a glTF file (.gltf text or .glb bytes) uses that the render leaves out, one line each
 // ("KHR_materials_sheen: sheen ignored on 3 materials"); what Scene::ignored holds after loading it.
-// The farm's server reads them from the scene's main file for the assembled EXR.
-std::vector<std::string> ignored_gltf_extensions(const std::string& file_bytes);
+// The farm's server reads them from the scene's main file for the assembled EXR: only its JSON is read
+// (the header and JSON chunk of a .glb, not its binary chunk).
+std::vector<std::string> ignored_gltf_extensions_in_file(const std::string& path);
 // Those lines as one metadata value, separated by "; ".
 std::string ignored_summary(const std::vector<std::string>& ignored);
 

@@ -171,22 +171,34 @@ bool Scene::occluded(Vec3 o, Vec3 d, float tmax) const {
   return r.tfar < 0;
 }
 
+namespace {
+
+// A uv set at barycentrics (u, v) of the triangle with vertices idx; (0, 0) where the set is absent.
+Vec2 interpolate(const std::vector<Vec2>& uvs, const uint32_t* idx, float u, float v) {
+  if (uvs.empty()) return {0, 0};
+  const Vec2 a = uvs[idx[0]], b = uvs[idx[1]], c = uvs[idx[2]];
+  const float w = 1 - u - v;
+  return {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
+}
+
+// COLOR_0 likewise; white where absent.
+Rgba interpolate(const std::vector<Rgba>& colors, const uint32_t* idx, float u, float v) {
+  if (colors.empty()) return {};
+  const Rgba &a = colors[idx[0]], &b = colors[idx[1]], &c = colors[idx[2]];
+  const float w = 1 - u - v;
+  return {w * a.r + u * b.r + v * c.r, w * a.g + u * b.g + v * c.g, w * a.b + u * b.b + v * c.b,
+          w * a.a + u * b.a + v * c.a};
+}
+
+}  // namespace
+
 float Scene::alpha_at(const Primitive& prim, unsigned tri, float u, float v) const {
   const Material& m = material(prim.material);
+  const uint32_t* idx = &prim.indices[3 * tri];
   float alpha = m.base_alpha;
-  if (!prim.colors.empty()) {
-    const uint32_t* idx = &prim.indices[3 * tri];
-    alpha *= (1 - u - v) * prim.colors[idx[0]].a + u * prim.colors[idx[1]].a + v * prim.colors[idx[2]].a;
-  }
+  if (!prim.colors.empty()) alpha *= interpolate(prim.colors, idx, u, v).a;
   if (m.base_color_texture.texture >= 0) {
-    const std::vector<Vec2>& uvs = prim.uv_set(m.base_color_texture.texcoord);
-    Vec2 uv{0, 0};
-    if (!uvs.empty()) {
-      const uint32_t* idx = &prim.indices[3 * tri];
-      Vec2 a = uvs[idx[0]], b = uvs[idx[1]], c = uvs[idx[2]];
-      float w = 1 - u - v;
-      uv = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
-    }
+    const Vec2 uv = interpolate(prim.uv_set(m.base_color_texture.texcoord), idx, u, v);
     alpha *= textures[m.base_color_texture.texture].sample(m.base_color_texture.apply(uv)).a;
   }
   return alpha;
@@ -210,19 +222,9 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   // Degenerate triangle: any normal facing the ray keeps shading finite.
   s.geometric_normal = len > 0 && std::isfinite(len) ? ng / len : -normalize(direction);
   s.material = prim.material;
-  if (!prim.uvs.empty()) {
-    Vec2 a = prim.uvs[idx[0]], b = prim.uvs[idx[1]], c = prim.uvs[idx[2]];
-    s.uv = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
-  }
-  if (!prim.uvs1.empty()) {
-    Vec2 a = prim.uvs1[idx[0]], b = prim.uvs1[idx[1]], c = prim.uvs1[idx[2]];
-    s.uv1 = {w * a.x + u * b.x + v * c.x, w * a.y + u * b.y + v * c.y};
-  }
-  if (!prim.colors.empty()) {
-    const Rgba &a = prim.colors[idx[0]], &b = prim.colors[idx[1]], &c = prim.colors[idx[2]];
-    s.color = {w * a.r + u * b.r + v * c.r, w * a.g + u * b.g + v * c.g, w * a.b + u * b.b + v * c.b,
-               w * a.a + u * b.a + v * c.a};
-  }
+  s.uv = interpolate(prim.uvs, idx, u, v);
+  s.uv1 = interpolate(prim.uvs1, idx, u, v);
+  s.color = interpolate(prim.colors, idx, u, v);
   Vec3 ns = s.geometric_normal;
   if (!prim.normals.empty()) {
     Vec3 n = prim.normals[idx[0]] * w + prim.normals[idx[1]] * u + prim.normals[idx[2]] * v;

@@ -396,21 +396,19 @@ TEST(GltfLoader, VertexColoursMultiplyTheBaseColour) {
   const auto dir = std::filesystem::path(p).parent_path();
   json j = read_json(p);
   const std::vector<double> factor = j["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"];
+  // The quad's base colour with COLOR_0 = the given accessor, against factor x expected.
+  auto expect_colour = [&](int accessor, Vec3 expected) {
+    j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = accessor;
+    write_json(p, j);
+    const Vec3 c = base_colour_at(*load_gltf_scene(p), 0.3f, 0.6f);
+    EXPECT_NEAR(c.x, factor[0] * expected.x, 1e-6);
+    EXPECT_NEAR(c.y, factor[1] * expected.y, 1e-6);
+    EXPECT_NEAR(c.z, factor[2] * expected.z, 1e-6);
+  };
   const float rgba[16] = {0.5f, 0.25f, 1, 1, 0.5f, 0.25f, 1, 1, 0.5f, 0.25f, 1, 1, 0.5f, 0.25f, 1, 1};
-  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = append_accessor(j, dir, rgba, sizeof rgba, 5126, "VEC4");
-  write_json(p, j);
-  Vec3 c = base_colour_at(*load_gltf_scene(p), 0.3f, 0.6f);
-  EXPECT_NEAR(c.x, factor[0] * 0.5, 1e-6);
-  EXPECT_NEAR(c.y, factor[1] * 0.25, 1e-6);
-  EXPECT_NEAR(c.z, factor[2] * 1.0, 1e-6);
+  expect_colour(append_accessor(j, dir, rgba, sizeof rgba, 5126, "VEC4"), Vec3(0.5f, 0.25f, 1.0f));
   const uint8_t bytes[12] = {51, 102, 255, 51, 102, 255, 51, 102, 255, 51, 102, 255};  // 0.2, 0.4, 1.0
-  j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] =
-      append_accessor(j, dir, bytes, sizeof bytes, 5121, "VEC3", true);
-  write_json(p, j);
-  c = base_colour_at(*load_gltf_scene(p), 0.3f, 0.6f);
-  EXPECT_NEAR(c.x, factor[0] * 0.2, 1e-6);
-  EXPECT_NEAR(c.y, factor[1] * 0.4, 1e-6);
-  EXPECT_NEAR(c.z, factor[2] * 1.0, 1e-6);
+  expect_colour(append_accessor(j, dir, bytes, sizeof bytes, 5121, "VEC3", true), Vec3(0.2f, 0.4f, 1.0f));
   const float bad[12] = {2, 0, 0, 2, 0, 0, 2, 0, 0, 2, 0, 0};
   j["meshes"][0]["primitives"][0]["attributes"]["COLOR_0"] = append_accessor(j, dir, bad, sizeof bad, 5126, "VEC3");
   write_json(p, j);
