@@ -102,6 +102,17 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
                  "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
   cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str()->check(kFinite);
+  cmd.add_option("--frame", o.frame, "Render the scene's animation at frame N (time N / fps)")
+      ->check(CLI::Range(0, 10000000));
+  cmd.add_option("--time", o.time, "Render the scene's animation at SECONDS")->check(kFinite)->excludes("--frame");
+  cmd.add_option("--fps", o.fps, "Frames per second of --frame and --frames")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-3, 1e4))
+      ->check(kFinite);
+  cmd.add_option("--frames", o.frames,
+                 "Render frames A-B[xSTEP], one EXR each ('#'s in --output: the padded frame number)")
+      ->excludes("--frame")
+      ->excludes("--time");
   cmd.add_flag("--half", o.half, "Write half-float EXR channels (default: float)");
   cmd.add_flag("-q,--quiet", o.quiet, "No progress bar");
 }
@@ -129,13 +140,25 @@ FrameParams frame_params_from(const RenderOptions& o) {
   f.bucket = o.bucket;
   f.gi = o.gi;
   f.lc_sample_size = o.lc_sample_size;
+  f.frame = o.frame;
+  f.time = o.time;
+  f.fps = o.fps;
   return f;
 }
 
-int run_render(const RenderOptions& o) {
+namespace {
+
+// The prepass of the previous frame of a range, reused by a frame whose learning inputs are the same
+// (nothing moved between them: equal provenance).
+struct ReusableGrid {
+  std::vector<uint8_t> blob;
+  std::string provenance;
+};
+
+int render_one(const RenderOptions& o, const FrameParams& params, const std::string& output, ReusableGrid* reuse) {
   try {
     auto t0 = std::chrono::steady_clock::now();
-    LoadedFrame frame = LoadedFrame::load(o.scene, o.env, frame_params_from(o));
+    LoadedFrame frame = LoadedFrame::load(o.scene, o.env, params);
     double load_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     log_info("loaded", {{"scene", o.scene},
                         {"triangles", std::to_string(frame.scene->triangle_count)},
@@ -147,10 +170,15 @@ int run_render(const RenderOptions& o) {
     const auto mode = o.quiet                 ? ProgressBar::Mode::silent
                       : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar
                                               : ProgressBar::Mode::log;
+    const std::string provenance = frame.needs_prepass() ? provenance_digest(frame.expected_provenance()) : "";
     if (frame.needs_prepass()) {
       if (!o.load_grid.empty()) {
         frame.use_blob(read_file_bytes(o.load_grid), o.load_grid);
         log_info("loaded light grid", {{"file", o.load_grid}, {"sha256", frame.light.blob_digest}});
+      } else if (reuse && !reuse->blob.empty() && reuse->provenance == provenance) {
+        frame.use_blob(reuse->blob, "the previous frame's light grid");
+        log_info("reused the previous frame's light grid (nothing moved)",
+                 {{"frame", params.frame ? std::to_string(*params.frame) : "-"}, {"sha256", frame.light.blob_digest}});
       } else {
         ProgressBar bar("learn", mode);
         frame.learn(o.threads, [&](size_t d, size_t t) { bar.update(d, t); });
@@ -181,6 +209,7 @@ int run_render(const RenderOptions& o) {
           std::printf("light grid: %s (%zu bytes, sha256 %s)\n", o.save_grid.c_str(), frame.light.blob.size(),
                       frame.light.blob_digest.c_str());
         }
+        if (reuse) *reuse = {frame.light.blob, provenance};
       }
     }
     RenderJob job = frame.job();
@@ -189,7 +218,7 @@ int run_render(const RenderOptions& o) {
     Image image =
         render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
-    write_exr(o.output, image, frame.metadata(stats.seconds), o.half);
+    write_exr(output, image, frame.metadata(stats.seconds), o.half);
     if (frame.lightcache())
       log_info(
           "light cache lookups",
@@ -199,13 +228,41 @@ int run_render(const RenderOptions& o) {
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
     std::printf("render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays) -> %s\n", stats.seconds, sps,
-                rps, (unsigned long long)stats.samples, (unsigned long long)stats.rays, o.output.c_str());
+                rps, (unsigned long long)stats.samples, (unsigned long long)stats.rays, output.c_str());
     return 0;
   } catch (const std::exception& e) {
     log_error(e.what());
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;
   }
+}
+
+}  // namespace
+
+int run_render(const RenderOptions& o) {
+  FrameParams params;
+  std::optional<FrameRange> range;
+  try {
+    params = frame_params_from(o);
+    if (!o.frames.empty()) range = parse_frame_range(o.frames, "--frames");
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+  if (!range) return render_one(o, params, o.output, nullptr);
+  if (!o.save_grid.empty()) {
+    std::fprintf(stderr, "error: --save-grid takes one frame; leave out --frames or --save-grid\n");
+    return 1;
+  }
+  ReusableGrid reuse;
+  for (int f : range->frames()) {
+    FrameParams p = params;
+    p.frame = f;
+    const std::string out = frame_output_path(o.output, f);
+    log_info("frame", {{"frame", std::to_string(f)}, {"time", std::to_string(*p.animation_time())}, {"output", out}});
+    if (int rc = render_one(o, p, out, &reuse); rc != 0) return rc;
+  }
+  return 0;
 }
 
 int run_image_diff(const std::string& a, const std::string& b) {

@@ -22,6 +22,12 @@ struct RenderOptions {
   std::string save_grid, load_grid;
   std::string look_from, look_at;
   bool half = false, quiet = false;
+  // Animation: one frame (--frame N at --fps, or --time SECONDS) or a range (--frames 1-24x2, one EXR per
+  // frame: '#'s in --output become the zero-padded frame number, else ".NNNN" goes before the extension).
+  std::optional<int> frame;
+  std::optional<double> time;
+  double fps = 24;
+  std::string frames;
 };
 
 void add_render_options(CLI::App& cmd, RenderOptions& o);

@@ -12,7 +12,9 @@ LoadedFrame LoadedFrame::load(const std::string& scene_path, const std::string& 
                               const SceneLoadOptions& options) {
   LoadedFrame f;
   f.params = p;
-  f.scene = load_gltf_scene(scene_path, &f.load_stats, options);
+  SceneLoadOptions posed = options;
+  posed.time = p.animation_time();
+  f.scene = load_gltf_scene(scene_path, &f.load_stats, posed);
   f.env = std::make_unique<EnvironmentMap>(EnvironmentMap::load(env_path, p.env_rotation, p.env_intensity));
   f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
   f.env_digest = sha256_file(env_path);
@@ -95,6 +97,7 @@ ImageMetadata LoadedFrame::metadata(double render_seconds) const {
                      {"envIntensity", std::to_string(params.env_intensity)},
                      {"gi", params.gi}};
   if (!scene->ignored.empty()) m.push_back({"ignored", ignored_summary(scene->ignored)});
+  for (const auto& [key, value] : animation_metadata(params)) m.push_back({key, value});
   if (lightcache()) {
     m.push_back({"lcSampleSize", std::to_string(params.lc_sample_size)});
     m.push_back({"lcCells", std::to_string(light.cache ? light.cache->entries().size() : 0)});

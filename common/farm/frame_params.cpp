@@ -24,6 +24,95 @@ LearnSettings FrameParams::learn_settings() const {
   return ls;
 }
 
+std::optional<double> FrameParams::animation_time() const {
+  if (time) return time;
+  if (frame) return double(*frame) / fps;
+  return std::nullopt;
+}
+
+std::vector<int> FrameRange::frames() const {
+  std::vector<int> out;
+  for (int64_t f = first; f <= last; f += step) out.push_back(int(f));
+  return out;
+}
+
+std::string FrameRange::text() const {
+  std::string s = std::to_string(first);
+  if (last != first || step != 1) s += "-" + std::to_string(last);
+  if (step != 1) s += "x" + std::to_string(step);
+  return s;
+}
+
+FrameRange parse_frame_range(const std::string& text, const std::string& field) {
+  FrameRange r;
+  long long a = 0, b = 0, step = 1;
+  char dash = 0, x = 0, extra = 0;
+  const char* t = text.c_str();
+  int n = std::sscanf(t, "%lld%c%lld%c%lld%c", &a, &dash, &b, &x, &step, &extra);
+  bool ok = false;
+  if (n == 1) {
+    b = a;
+    ok = true;
+  } else if (n == 3 && dash == '-') {
+    ok = true;
+  } else if (n == 5 && dash == '-' && (x == 'x' || x == 'X')) {
+    ok = true;
+  }
+  // sscanf accepts a sign after the dash ("1--5"); a range is written with plain numbers.
+  if (ok && text.find_first_not_of("0123456789-xX") != std::string::npos) ok = false;
+  if (!ok)
+    throw std::invalid_argument(field + ": expected a frame range N, A-B or A-BxSTEP (e.g. 1-120x2), got '" + text +
+                                "'");
+  if (a < 0 || b < a || b > 10000000)
+    throw std::invalid_argument(field + ": frames must satisfy 0 <= first <= last <= 10000000, got '" + text + "'");
+  if (step < 1) throw std::invalid_argument(field + ": step must be at least 1, got '" + text + "'");
+  if ((b - a) / step + 1 > kMaxFramesPerJob)
+    throw std::invalid_argument(field + ": '" + text + "' is more than " + std::to_string(kMaxFramesPerJob) +
+                                " frames; split it into several jobs");
+  r.first = int(a);
+  r.last = int(b);
+  r.step = int(step);
+  return r;
+}
+
+std::string frame_output_path(const std::string& pattern, int frame) {
+  const size_t slash = pattern.find_last_of('/');
+  const size_t name = slash == std::string::npos ? 0 : slash + 1;
+  const size_t hash = pattern.find('#', name);
+  char number[32];
+  if (hash != std::string::npos) {
+    size_t end = hash;
+    while (end < pattern.size() && pattern[end] == '#') ++end;
+    std::snprintf(number, sizeof number, "%0*d", int(end - hash), frame);
+    return pattern.substr(0, hash) + number + pattern.substr(end);
+  }
+  std::snprintf(number, sizeof number, ".%04d", frame);
+  const size_t dot = pattern.find_last_of('.');
+  if (dot == std::string::npos || dot < name) return pattern + number;
+  return pattern.substr(0, dot) + number + pattern.substr(dot);
+}
+
+std::vector<std::pair<std::string, std::string>> animation_metadata(const FrameParams& p) {
+  std::vector<std::pair<std::string, std::string>> m;
+  char buf[64];
+  if (p.frame) {
+    m.push_back({"frame", std::to_string(*p.frame)});
+    std::snprintf(buf, sizeof buf, "%.9g", p.fps);
+    m.push_back({"fps", buf});
+  }
+  if (const auto t = p.animation_time()) {
+    std::snprintf(buf, sizeof buf, "%.17g", *t);
+    m.push_back({"time", buf});
+  }
+  return m;
+}
+
+FrameParams JobRequest::frame_params(int number) const {
+  FrameParams p = frame;
+  if (frames) p.frame = number;
+  return p;
+}
+
 bool is_sha256_hex(const std::string& s) {
   if (s.size() != 64) return false;
   for (char c : s)
@@ -132,13 +221,36 @@ std::optional<Vec3> vec3(const json& j, const std::string& key) {
 }  // namespace
 
 JobRequest job_request_from_json(const json& j) {
-  only_fields(
-      j, "",
-      {"scene",         "env",          "env_name",      "camera",      "look_from",          "look_at",
-       "fov",           "width",        "height",        "spp",         "max_depth",          "seed",
-       "sampler",       "tiles",        "grid",          "learn_paths", "learn_contribution", "learn_classic_fraction",
-       "learn_mix",     "env_rotation", "env_intensity", "bucket",      "priority",           "gi",
-       "lc_sample_size"});
+  only_fields(j, "",
+              {"scene",
+               "env",
+               "env_name",
+               "camera",
+               "look_from",
+               "look_at",
+               "fov",
+               "width",
+               "height",
+               "spp",
+               "max_depth",
+               "seed",
+               "sampler",
+               "tiles",
+               "grid",
+               "learn_paths",
+               "learn_contribution",
+               "learn_classic_fraction",
+               "learn_mix",
+               "env_rotation",
+               "env_intensity",
+               "bucket",
+               "priority",
+               "gi",
+               "lc_sample_size",
+               "frame",
+               "time",
+               "fps",
+               "frames"});
   JobRequest r;
   if (!j.contains("scene")) bad("scene", "required");
   const json& sc = j["scene"];
@@ -186,6 +298,13 @@ JobRequest job_request_from_json(const json& j) {
   f.bucket = integer<int>(j, "bucket", 8, 4096, 64);
   f.gi = one_of(j, "gi", {"brute", "lightcache"}, "brute");
   f.lc_sample_size = number(j, "lc_sample_size", 1e-4, 1, 0.02);
+  f.fps = number(j, "fps", 1e-3, 1e4, 24);
+  if (j.contains("frame")) f.frame = integer<int>(j, "frame", 0, 10000000, 0);
+  if (j.contains("time")) f.time = number(j, "time", -1e9, 1e9, 0);
+  if (j.contains("frames")) r.frames = parse_frame_range(text(j, "frames", ""), "frames");
+  if (f.frame && f.time) bad("time", "give a frame or a time, not both");
+  if (r.frames && (f.frame || f.time))
+    bad("frames", "a range job takes its frames from 'frames'; leave out 'frame' and 'time'");
   r.priority = integer<int>(j, "priority", -100, 100, 0);
   return r;
 }
@@ -217,6 +336,10 @@ json to_json(const JobRequest& r) {
   if (!f.camera.empty()) j["camera"] = f.camera;
   if (f.look_from) j["look_from"] = {f.look_from->x, f.look_from->y, f.look_from->z};
   if (f.look_at) j["look_at"] = {f.look_at->x, f.look_at->y, f.look_at->z};
+  j["fps"] = f.fps;
+  if (f.frame) j["frame"] = *f.frame;
+  if (f.time) j["time"] = *f.time;
+  if (r.frames) j["frames"] = r.frames->text();
   return j;
 }
 

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "common/lightgrid/learning.h"
 
@@ -30,9 +31,32 @@ struct FrameParams {
   // after the first, LIGHTCACHE.md); learn_paths is then the prepass size of both.
   std::string gi = "brute";
   double lc_sample_size = 0.02;
+  // Animation (common/scene/animation.h): a frame number (time = frame / fps) or a time in seconds;
+  // neither: the scene's rest pose. A frame range is the job's (JobRequest::frames).
+  std::optional<int> frame;
+  std::optional<double> time;
+  double fps = 24;
 
   LearnSettings learn_settings() const;
+  std::optional<double> animation_time() const;
 };
+
+// Frames first..last every step (Deadline's "1-120x2"); a job over a range renders each as a frame.
+struct FrameRange {
+  int first = 0, last = 0, step = 1;
+  std::vector<int> frames() const;
+  std::string text() const;  // "1-120x2"
+};
+// Parses "N", "A-B" or "A-BxS" (A <= B, S >= 1, at most kMaxFrames frames); throws std::invalid_argument
+// naming `field`.
+FrameRange parse_frame_range(const std::string& text, const std::string& field);
+constexpr int kMaxFramesPerJob = 100000;
+// A frame's output file: the first run of '#' in `pattern` becomes the frame number zero-padded to its
+// length ("out.####.exr" -> "out.0007.exr"); without one, ".NNNN" goes before the extension.
+std::string frame_output_path(const std::string& pattern, int frame);
+// The EXR metadata of a frame's animation time ("frame", "fps", "time"), empty for a still: the local
+// render and the farm's assembly write the same.
+std::vector<std::pair<std::string, std::string>> animation_metadata(const FrameParams& params);
 
 struct SceneBundle {
   std::string main;                          // file name of the .gltf/.glb inside the bundle
@@ -44,7 +68,12 @@ struct JobRequest {
   std::string env;       // SHA-256 of the map
   std::string env_name;  // file name, for display and its extension
   FrameParams frame;
+  std::optional<FrameRange> frames;  // unset: one frame (frame.frame / frame.time, or the rest pose)
   int priority = 0;
+  // The frame numbers the job renders, in order; a still job renders one, numbered 0.
+  std::vector<int> frame_numbers() const { return frames ? frames->frames() : std::vector<int>{0}; }
+  // The frame's parameters: frame.frame = `number` for a range job, the request's own for a still.
+  FrameParams frame_params(int number) const;
 };
 
 // Throws std::invalid_argument with a message naming the field ("spp: must be in [1, 1048576], got 0").

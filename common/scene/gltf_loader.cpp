@@ -32,8 +32,8 @@ struct LoadError : std::runtime_error {
 
 class Loader {
  public:
-  Loader(const std::string& path, const tinygltf::Model& model, Scene& scene)
-      : path_(path), model_(model), scene_(scene) {}
+  Loader(const std::string& path, const tinygltf::Model& model, Scene& scene, std::optional<double> time = {})
+      : path_(path), model_(model), scene_(scene), time_(time) {}
 
   [[noreturn]] void fail(const std::string& what) const { throw LoadError(path_ + ": " + what); }
 
@@ -147,6 +147,8 @@ class Loader {
   void load() {
     for (const auto& ext : model_.extensionsRequired)
       if (!kSupportedExtensions.count(ext)) fail("required extension " + ext + " is not supported");
+    // Animation first: a bad channel is refused before any work, and node placement needs it.
+    animation_ = read_animation();
     load_textures();
     load_materials();
     prototype_of_mesh_.assign(model_.meshes.size(), -2);
@@ -161,7 +163,11 @@ class Loader {
       log_warn("skipped non-triangle primitives", {{"file", path_}, {"count", std::to_string(skipped_)}});
   }
 
+  // The animation alone, without loading the scene (load_gltf_animation).
+  SceneAnimation animation_only() const { return read_animation(); }
+
   size_t skipped_ = 0;
+  SceneAnimation animation_;
 
  private:
   const tinygltf::Accessor& accessor(int index, const std::string& what) const {
@@ -414,17 +420,101 @@ class Loader {
     }
   }
 
-  static Mat4 node_matrix(const tinygltf::Node& n) {
+  // The file's animation channels (every one checked; the ones the render does not model skipped
+  // with a warning naming them).
+  SceneAnimation read_animation() const {
+    SceneAnimation anim;
+    std::set<std::pair<int, int>> targets_seen;  // (node, property) over all animations
+    for (size_t a = 0; a < model_.animations.size(); ++a) {
+      const auto& ga = model_.animations[a];
+      const std::string apath = "animations[" + std::to_string(a) + "]";
+      const std::string aname = apath + (ga.name.empty() ? "" : " '" + ga.name + "'");
+      std::set<std::pair<int, int>> targets;  // within this animation
+      for (size_t ci = 0; ci < ga.channels.size(); ++ci) {
+        const auto& ch = ga.channels[ci];
+        const std::string cpath = apath + ".channels[" + std::to_string(ci) + "]";
+        const std::string cname = aname + " channels[" + std::to_string(ci) + "]";
+        AnimationChannel c;
+        c.name = cname;
+        if (ch.target_path == "weights" || ch.target_node < 0) {
+          log_warn("animation channel not modelled, skipped",
+                   {{"file", path_},
+                    {"channel", cname},
+                    {"reason", ch.target_path == "weights" ? "morph-target weights are not modelled"
+                                                           : "no target.node (an animation pointer)"}});
+          continue;
+        }
+        if (ch.target_path == "translation") c.property = AnimatedProperty::translation;
+        else if (ch.target_path == "rotation") c.property = AnimatedProperty::rotation;
+        else if (ch.target_path == "scale") c.property = AnimatedProperty::scale;
+        else
+          fail(cname + ": " + cpath + ".target.path = '" + ch.target_path +
+               "' is not translation, rotation, scale or weights");
+        present_index(ch.target_node, model_.nodes.size(), cname + ": " + cpath + ".target.node", "nodes");
+        c.node = ch.target_node;
+        if (model_.nodes[c.node].matrix.size() == 16)
+          fail(cname + ": targets nodes[" + std::to_string(c.node) +
+               "], which has a matrix (glTF animates only nodes given as translation, rotation and scale)");
+        if (!targets.insert({c.node, int(c.property)}).second)
+          fail(cname + ": animates nodes[" + std::to_string(c.node) + "]." + ch.target_path +
+               ", which another channel of the same animation animates (glTF allows one)");
+        if (!targets_seen.insert({c.node, int(c.property)}).second)
+          log_warn("two animations animate the same node property; the later one wins",
+                   {{"file", path_}, {"channel", cname}, {"node", std::to_string(c.node)}, {"path", ch.target_path}});
+        if (!present_index(ch.sampler, ga.samplers.size(), cname + ": " + cpath + ".sampler", "samplers"))
+          fail(cname + ": " + cpath + ".sampler is required");
+        const auto& gs = ga.samplers[ch.sampler];
+        const std::string spath = apath + ".samplers[" + std::to_string(ch.sampler) + "]";
+        if (gs.interpolation.empty() || gs.interpolation == "LINEAR") c.interpolation = Interpolation::linear;
+        else if (gs.interpolation == "STEP") c.interpolation = Interpolation::step;
+        else if (gs.interpolation == "CUBICSPLINE") c.interpolation = Interpolation::cubic_spline;
+        else
+          fail(cname + ": " + spath + ".interpolation = '" + gs.interpolation + "' is not LINEAR, STEP or CUBICSPLINE");
+        c.times = read_floats(gs.input, 1, cname + ": " + spath + ".input");
+        if (c.times.empty()) fail(cname + ": " + spath + ".input has no keys");
+        for (size_t k = 0; k < c.times.size(); ++k) {
+          if (!std::isfinite(c.times[k]))
+            fail(cname + ": " + spath + ".input key " + std::to_string(k) + " is not a finite time");
+          if (k > 0 && !(c.times[k] > c.times[k - 1]))
+            fail(cname + ": " + spath + ".input is not strictly increasing (key " + std::to_string(k) + " at " +
+                 std::to_string(c.times[k]) + " s after key " + std::to_string(k - 1) + " at " +
+                 std::to_string(c.times[k - 1]) + " s)");
+        }
+        c.values = read_floats(gs.output, c.components(), cname + ": " + spath + ".output");
+        const size_t per_key = c.interpolation == Interpolation::cubic_spline ? 3 : 1;
+        const size_t elements = c.values.size() / size_t(c.components());
+        if (elements != c.times.size() * per_key)
+          fail(cname + ": " + spath + ".output has " + std::to_string(elements) + " elements, expected " +
+               std::to_string(c.times.size() * per_key) + " (" + std::to_string(c.times.size()) + " keys" +
+               (per_key == 3 ? " x 3 for CUBICSPLINE)" : ")"));
+        for (size_t k = 0; k < c.values.size(); ++k)
+          if (!std::isfinite(c.values[k]))
+            fail(cname + ": " + spath + ".output value " + std::to_string(k) + " is not finite");
+        anim.channels.push_back(std::move(c));
+      }
+    }
+    return anim;
+  }
+
+  // A node's local matrix: its own matrix or TRS, with the animated properties at the load's time.
+  Mat4 node_matrix(int node_index, const tinygltf::Node& n) const {
     Mat4 m;
     if (n.matrix.size() == 16) {
       for (int i = 0; i < 16; ++i) m.m[i] = float(n.matrix[i]);
       return m;
     }
-    Mat4 t, r, s;
+    NodeTransform trs;
     if (n.translation.size() == 3)
-      for (int i = 0; i < 3; ++i) t.at(i, 3) = float(n.translation[i]);
-    if (n.rotation.size() == 4) {
-      double x = n.rotation[0], y = n.rotation[1], z = n.rotation[2], w = n.rotation[3];
+      for (int i = 0; i < 3; ++i) trs.translation[i] = n.translation[i];
+    if (n.rotation.size() == 4)
+      for (int i = 0; i < 4; ++i) trs.rotation[i] = n.rotation[i];
+    if (n.scale.size() == 3)
+      for (int i = 0; i < 3; ++i) trs.scale[i] = n.scale[i];
+    if (time_) animation_.apply(node_index, *time_, trs);
+    Mat4 t, r, s;
+    for (int i = 0; i < 3; ++i) t.at(i, 3) = float(trs.translation[i]);
+    {
+      double x = trs.rotation[0], y = trs.rotation[1], z = trs.rotation[2], w = trs.rotation[3];
       double len = std::sqrt(x * x + y * y + z * z + w * w);
       if (len > 0) {
         x /= len;
@@ -442,8 +532,7 @@ class Loader {
       r.at(2, 1) = float(2 * (y * z + x * w));
       r.at(2, 2) = float(1 - 2 * (x * x + y * y));
     }
-    if (n.scale.size() == 3)
-      for (int i = 0; i < 3; ++i) s.at(i, i) = float(n.scale[i]);
+    for (int i = 0; i < 3; ++i) s.at(i, i) = float(trs.scale[i]);
     return t * r * s;
   }
 
@@ -456,7 +545,7 @@ class Loader {
       fail("node " + std::to_string(node_index) + " is its own ancestor (cycle)");
     const auto& node = model_.nodes[node_index];
     const std::string node_path = "nodes[" + std::to_string(node_index) + "]";
-    Mat4 world = parent * node_matrix(node);
+    Mat4 world = parent * node_matrix(node_index, node);
     if (present_index(node.mesh, model_.meshes.size(), node_path + ".mesh", "meshes")) {
       int proto = prototype(node.mesh);
       if (proto >= 0) {
@@ -644,6 +733,7 @@ class Loader {
   std::vector<int> prototype_of_mesh_;
   std::set<int> on_path_;
   std::map<std::pair<int, bool>, int> texture_cache_;
+  std::optional<double> time_;  // unset: the nodes' own transforms (the file's rest pose)
 };
 
 std::vector<std::string> referenced_files(const std::string& path, const tinygltf::Model& model) {
@@ -847,6 +937,19 @@ std::vector<std::string> ignored_extensions(const nlohmann::json& j) {
     }
     out.push_back(ext + ": " + ignored_feature(ext) + " ignored" + (on.empty() ? "" : " on " + on));
   }
+  // Animation channels the loader skips: morph-target weights, and targets without a node.
+  size_t skipped_channels = 0;
+  if (j.contains("animations") && j["animations"].is_array())
+    for (const auto& a : j["animations"])
+      if (a.is_object() && a.contains("channels") && a["channels"].is_array())
+        for (const auto& c : a["channels"]) {
+          if (!c.is_object() || !c.contains("target") || !c["target"].is_object()) continue;
+          const auto& t = c["target"];
+          if (!t.contains("node") || (t.contains("path") && t["path"] == "weights")) ++skipped_channels;
+        }
+  if (skipped_channels > 0)
+    out.push_back("animations: morph-target weights ignored on " + std::to_string(skipped_channels) + " channel" +
+                  (skipped_channels == 1 ? "" : "s"));
   return out;
 }
 
@@ -880,8 +983,12 @@ std::string ignored_summary(const std::vector<std::string>& ignored) {
   return out;
 }
 
-std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats,
-                                       const SceneLoadOptions& options) {
+namespace {
+
+// Reads and checks a glTF file into tinygltf's model (and its JSON, for the ignored extensions);
+// `decode_images` false leaves textures undecoded (for reading the animation only).
+void read_gltf_model(const std::string& path, const SceneLoadOptions& options, bool decode_images,
+                     tinygltf::Model& model, nlohmann::json& doc) {
   if (!fs::exists(path)) throw std::runtime_error(path + ": scene file not found");
   if (fs::is_directory(path)) throw std::runtime_error(path + ": is a directory, not a scene file");
   std::string ext = fs::path(path).extension().string();
@@ -897,7 +1004,7 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   }
   const std::string json = ext == ".gltf" ? bytes : glb_json_chunk(bytes);
   // Parsed once: for the URIs here and for the extensions the render leaves out below.
-  nlohmann::json doc = nlohmann::json::parse(json, nullptr, false);
+  doc = nlohmann::json::parse(json, nullptr, false);
   if (prepare_json(path, doc, options)) {
     if (ext == ".gltf") {
       bytes = doc.dump();
@@ -917,8 +1024,13 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
     }
   }
   tinygltf::TinyGLTF loader;
-  loader.SetImageLoader(decode_image_naming_it, nullptr);
-  tinygltf::Model model;
+  if (decode_images) {
+    loader.SetImageLoader(decode_image_naming_it, nullptr);
+  } else {
+    loader.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*,
+                             int, void*) { return true; },
+                          nullptr);
+  }
   std::string err, warn;
   bool ok = false;
   const std::string base_dir = fs::path(path).parent_path().string();
@@ -941,16 +1053,46 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
     while (!warn.empty() && warn.back() == '\n') warn.pop_back();
     log_warn("glTF loader warning", {{"file", path}, {"detail", warn}});
   }
+}
 
+}  // namespace
+
+SceneAnimation load_gltf_animation(const std::string& path, const SceneLoadOptions& options) {
+  tinygltf::Model model;
+  nlohmann::json doc;
+  read_gltf_model(path, options, false, model, doc);
+  Scene unused;
+  return Loader(path, model, unused).animation_only();
+}
+
+std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* stats,
+                                       const SceneLoadOptions& options) {
+  tinygltf::Model model;
+  nlohmann::json doc;
+  read_gltf_model(path, options, true, model, doc);
   auto scene = std::make_unique<Scene>();
   scene->source_path = path;
   scene->ignored = ignored_extensions(doc);
   if (!scene->ignored.empty())
     log_warn("glTF extensions the render leaves out", {{"file", path}, {"ignored", ignored_summary(scene->ignored)}});
-  Loader l(path, model, *scene);
+  Loader l(path, model, *scene, options.time);
   l.load();
   scene->commit();
   scene->digest = sha256_files(referenced_files(path, model));
+  scene->animation_channels = l.animation_.channels.size();
+  if (options.time) {
+    // The frame's pose is part of what was rendered: frames with equal poses have equal digests (and
+    // share a learned grid), a static scene keeps its files' digest.
+    scene->time = options.time;
+    scene->pose_digest = l.animation_.pose_digest(*options.time);
+    if (!scene->pose_digest.empty()) {
+      const std::string both = scene->digest + ":pose:" + scene->pose_digest;
+      scene->digest = sha256_hex(both.data(), both.size());
+    }
+  } else if (!l.animation_.empty()) {
+    log_info("scene is animated; without a frame or time the nodes' own transforms render",
+             {{"file", path}, {"channels", std::to_string(l.animation_.channels.size())}});
+  }
   if (stats) {
     stats->skipped_primitives = l.skipped_;
     stats->instances = scene->instances.size();

@@ -84,7 +84,7 @@ int GltfWriter::add_node(const NodeDesc& node, bool root) {
   return i;
 }
 
-int GltfWriter::add_camera_node(int camera, Vec3 from, Vec3 to, const std::string& name) {
+std::array<float, 4> look_at_rotation(Vec3 from, Vec3 to) {
   Camera c = Camera::look_at(from, to, 1.0f);
   // Rotation matrix columns: right, up, -forward (camera looks down -Z).
   Vec3 x = c.right, y = c.up, z = -c.forward;
@@ -104,6 +104,11 @@ int GltfWriter::add_camera_node(int camera, Vec3 from, Vec3 to, const std::strin
     float s = std::sqrt(1 + m22 - m00 - m11) * 2;
     q = {(z.x + x.z) / s, (z.y + y.z) / s, 0.25f * s, (x.y - y.x) / s};
   }
+  return q;
+}
+
+int GltfWriter::add_camera_node(int camera, Vec3 from, Vec3 to, const std::string& name) {
+  const std::array<float, 4> q = look_at_rotation(from, to);
   NodeDesc n;
   n.name = name;
   n.camera = camera;
@@ -124,7 +129,8 @@ struct BinBuilder {
     size_t offset = bytes.size();
     bytes.resize(offset + size);
     std::memcpy(bytes.data() + offset, data, size);
-    views.push_back({{"buffer", 0}, {"byteOffset", offset}, {"byteLength", size}, {"target", target}});
+    views.push_back({{"buffer", 0}, {"byteOffset", offset}, {"byteLength", size}});
+    if (target != 0) views.back()["target"] = target;
     json acc = {{"bufferView", int(views.size()) - 1}, {"componentType", component}, {"count", count}, {"type", type}};
     if (!minv.is_null()) acc["min"] = minv;
     if (!maxv.is_null()) acc["max"] = maxv;
@@ -133,6 +139,11 @@ struct BinBuilder {
   }
 };
 }  // namespace
+
+int GltfWriter::add_animation(const AnimationDesc& animation) {
+  animations_.push_back(animation);
+  return int(animations_.size()) - 1;
+}
 
 void GltfWriter::write(const std::string& gltf_path) const {
   namespace fs = std::filesystem;
@@ -202,6 +213,23 @@ void GltfWriter::write(const std::string& gltf_path) const {
     if (!n.children.empty()) jn["children"] = n.children;
     nodes.push_back(jn);
   }
+  json animations = json::array();
+  for (const auto& a : animations_) {
+    json channels = json::array(), samplers = json::array();
+    for (const auto& c : a.channels) {
+      const char* type = c.path == "rotation" ? "VEC4" : "VEC3";
+      const int components = c.path == "rotation" ? 4 : 3;
+      const float t_lo = c.times.empty() ? 0.0f : c.times.front(), t_hi = c.times.empty() ? 0.0f : c.times.back();
+      const int input =
+          bin.add(c.times.data(), c.times.size() * 4, int(c.times.size()), "SCALAR", 5126, 0, {t_lo}, {t_hi});
+      const int output =
+          bin.add(c.values.data(), c.values.size() * 4, int(c.values.size()) / components, type, 5126, 0);
+      samplers.push_back({{"input", input}, {"output", output}, {"interpolation", c.interpolation}});
+      channels.push_back({{"sampler", int(samplers.size()) - 1}, {"target", {{"node", c.node}, {"path", c.path}}}});
+    }
+    animations.push_back({{"name", a.name}, {"channels", channels}, {"samplers", samplers}});
+  }
+  if (!animations.empty()) j["animations"] = animations;
   if (uses_specular) j["extensionsUsed"].push_back("KHR_materials_specular");
   for (const auto& m : materials_) {
     if (m.emissive_strength != 1 && !j["extensionsUsed"].contains("KHR_materials_emissive_strength"))

@@ -44,6 +44,24 @@ struct NodeDesc {
   std::vector<int> children;
 };
 
+// One channel of an animation: `values` holds 3 (translation, scale) or 4 (rotation) numbers per key, three
+// times that for CUBICSPLINE (in-tangent, value, out-tangent), as glTF stores them.
+struct AnimationChannelDesc {
+  int node = -1;
+  std::string path;  // translation | rotation | scale
+  std::string interpolation = "LINEAR";
+  std::vector<float> times;
+  std::vector<float> values;
+};
+
+struct AnimationDesc {
+  std::string name;
+  std::vector<AnimationChannelDesc> channels;
+};
+
+// The rotation (quaternion x, y, z, w) of a camera node at `from` looking at `to` (+Y up).
+std::array<float, 4> look_at_rotation(Vec3 from, Vec3 to);
+
 class GltfWriter {
  public:
   int add_material(const MaterialDesc& m);
@@ -52,6 +70,7 @@ class GltfWriter {
   int add_node(const NodeDesc& node, bool root = true);
   // Node placing a camera at `from` looking at `to` (+Y up).
   int add_camera_node(int camera, Vec3 from, Vec3 to, const std::string& name = "camera");
+  int add_animation(const AnimationDesc& animation);
   // Writes path (.gltf) and path without extension + ".bin". Throws on I/O failure.
   void write(const std::string& gltf_path) const;
 
@@ -66,6 +85,7 @@ class GltfWriter {
   std::vector<std::pair<float, std::string>> cameras_;
   std::vector<NodeDesc> nodes_;
   std::vector<int> roots_;
+  std::vector<AnimationDesc> animations_;
 };
 
 // A linear-RGB equirectangular map written as float EXR.

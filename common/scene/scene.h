@@ -5,6 +5,7 @@
 #include <embree3/rtcore.h>
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -104,7 +105,12 @@ class Scene {
   // the paper's fixed 1/65536 is 4 % of a room modelled in tenths of a millimetre and leaks light.
   float ray_offset_near_zero = 1.0f / 65536.0f;
   std::string source_path;
-  std::string digest;  // SHA-256 of the scene file and every file it references, in order
+  // SHA-256 of the scene file and every file it references, in order; for an animated scene loaded at a
+  // time, of those and the pose (so that learning is reused only between frames with equal poses).
+  std::string digest;
+  std::optional<double> time;  // the animation time it was loaded at (seconds), if any
+  std::string pose_digest;     // SceneAnimation::pose_digest at `time`; empty: nothing animated
+  size_t animation_channels = 0;
   // What the file uses that the render leaves out, one entry per glTF extension
   // ("KHR_materials_sheen: sheen ignored on 3 materials"); written to the EXR as envgrid:ignored.
   std::vector<std::string> ignored;
