@@ -202,6 +202,43 @@ struct Server::Impl {
     return sha256_hex(s.data(), s.size());
   }
 
+  // One grid key per frame of the job: the request's learning inputs and, for an animated scene, the
+  // frame's pose (SceneAnimation::pose_digest), so that frames where nothing moved share one learning.
+  // The animation is read from the bundle laid out in a scratch folder (hard links into the assets).
+  std::vector<std::string> frame_grid_keys(const JobRequest& r) {
+    const std::string base = grid_key(r);
+    const std::vector<int> frames = r.frame_numbers();
+    const bool posed = r.frames || r.frame.frame || r.frame.time;
+    if (!posed) return std::vector<std::string>(frames.size(), base);
+    const fs::path dir = fs::path(cfg.state_dir) / "tmp" / ("bundle-" + random_hex(8));
+    SceneAnimation animation;
+    try {
+      for (const auto& [path, digest] : r.scene.files) {
+        const fs::path to = dir / path;
+        fs::create_directories(to.parent_path());
+        std::error_code ec;
+        fs::create_hard_link(assets->path(digest), to, ec);
+        if (ec) fs::copy_file(assets->path(digest), to);
+      }
+      SceneLoadOptions options;
+      options.confine_to_folder = true;
+      animation = load_gltf_animation((dir / r.scene.main).string(), options);
+    } catch (...) {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
+      throw;
+    }
+    std::error_code ec;
+    fs::remove_all(dir, ec);
+    std::vector<std::string> keys;
+    for (int f : frames) {
+      const std::string pose = animation.pose_digest(*r.frame_params(f).animation_time());
+      const std::string both = base + ":pose:" + pose;
+      keys.push_back(pose.empty() ? base : sha256_hex(both.data(), both.size()));
+    }
+    return keys;
+  }
+
   std::string validate_result(const std::string& kind, const json& request, const PixelRect& rect,
                               const PathRange& paths, const std::string& digest) {
     if (!assets->has(digest)) return "result " + digest + " has not been uploaded";
@@ -279,22 +316,31 @@ struct Server::Impl {
     return cached_sizes;
   }
 
-  Image assemble_image(const std::string& job_id, int width, int height) {
+  Image assemble_image(const std::string& job_id, int frame, int width, int height) {
     Image img(width, height);
-    for (const auto& t : jobs->finished_tiles(job_id)) {
+    for (const auto& t : jobs->finished_tiles(job_id, frame)) {
       TileResult tr = parse_tile(assets->read(t.result, cfg.max_asset_bytes), t.result);
       img.paste(tr.rect, tr.rgba);
     }
     return img;
   }
 
-  void assemble(const std::string& job_id) {
+  // The frame's entry in the job's JSON.
+  static const json* frame_entry(const json& job, int frame) {
+    for (const auto& f : job["frames"])
+      if (f["frame"].get<int64_t>() == frame) return &f;
+    return nullptr;
+  }
+
+  void assemble(const std::string& job_id, int frame) {
     std::lock_guard<std::mutex> lock(assemble_mutex);
     try {
       auto j = jobs->job_json(job_id);
-      if (!j || (*j)["state"] != "assembling") return;
+      if (!j) return;
+      const json* f = frame_entry(*j, frame);
+      if (!f || (*f)["state"] != "assembling") return;
       JobRequest r = job_request_from_json((*j)["request"]);
-      Image img = assemble_image(job_id, r.frame.width, r.frame.height);
+      Image img = assemble_image(job_id, frame, r.frame.width, r.frame.height);
       std::string workers;
       for (const auto& w : (*j)["workers"]) {
         if (!workers.empty()) workers += ",";
@@ -309,9 +355,10 @@ struct Server::Impl {
                             {"sceneDigest", r.scene.files.at(r.scene.main)},
                             {"envDigest", r.env},
                             {"jobId", job_id},
-                            {"tileCount", std::to_string((*j)["tiles_total"].get<int64_t>())},
+                            {"tileCount", std::to_string((*f)["tiles_total"].get<int64_t>())},
                             {"workers", workers}};
-      if (!(*j)["grid"]["digest"].is_null()) meta.push_back({"gridDigest", (*j)["grid"]["digest"].get<std::string>()});
+      for (const auto& [key, value] : animation_metadata(r.frame_params(frame))) meta.push_back({key, value});
+      if (!(*f)["grid"]["digest"].is_null()) meta.push_back({"gridDigest", (*f)["grid"]["digest"].get<std::string>()});
       // What the scene uses that the render left out, as the local render's EXR says it (the workers
       // loaded the same file; reading its JSON again here keeps the task results as they are).
       try {
@@ -320,19 +367,25 @@ struct Server::Impl {
       } catch (const std::exception& e) {
         log_warn("cannot list the scene's ignored extensions for the EXR", {{"job", job_id}, {"error", e.what()}});
       }
-      if (!(*j)["learn_seconds"].is_null())
+      // Learning's time, on the frame that learned (a frame that reused a grid names the frame it came from).
+      const json& grid = (*f)["grid"];
+      if (!(*f)["learn_seconds"].is_null())
+        meta.push_back({"learnSeconds", std::to_string((*f)["learn_seconds"].get<double>())});
+      else if (!r.frames && !(*j)["learn_seconds"].is_null())
         meta.push_back({"learnSeconds", std::to_string((*j)["learn_seconds"].get<double>())});
+      if (r.frames && grid["learned_by_frame"].is_number() && grid["learned_by_frame"].get<int64_t>() != frame)
+        meta.push_back({"gridFromFrame", std::to_string(grid["learned_by_frame"].get<int64_t>())});
       fs::path tmp = fs::path(cfg.state_dir) / "tmp";
       fs::create_directories(tmp);
-      std::string path = (tmp / (job_id + ".exr")).string();
+      std::string path = (tmp / (job_id + "-" + std::to_string(frame) + ".exr")).string();
       write_exr(path, img, meta);
       auto bytes = read_file_bytes(path);
       std::string digest = sha256_hex(bytes.data(), bytes.size());
       assets->put_bytes(digest, bytes.data(), bytes.size());
       fs::remove(path);
-      jobs->set_assembled(job_id, digest);
+      jobs->set_assembled(job_id, frame, digest);
     } catch (const std::exception& e) {
-      jobs->set_job_failed(job_id, std::string("assembly failed: ") + e.what());
+      jobs->set_frame_failed(job_id, frame, std::string("assembly failed: ") + e.what());
     }
   }
 
@@ -442,7 +495,15 @@ void Server::Impl::routes() {
       log_warn("job refused", {{"reason", refused}});
       return reply_error(res, 422, refused);
     }
-    std::string id = jobs->create_job(r, grid_key(r));
+    std::vector<std::string> keys;
+    try {
+      keys = frame_grid_keys(r);
+    } catch (const std::exception& e) {
+      // The scene's animation is refused (a bad channel): the job would fail on every worker.
+      log_warn("job refused", {{"reason", e.what()}});
+      return reply_error(res, 422, e.what());
+    }
+    std::string id = jobs->create_job(r, keys);
     reply_json(res, 201, *jobs->job_json(id));
   });
   http.Get("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
@@ -462,24 +523,57 @@ void Server::Impl::routes() {
     if (s == 409) return reply_error(res, 409, "job " + std::string(req.matches[1]) + " already finished");
     reply_json(res, 200, *jobs->job_json(req.matches[1]));
   });
-  http.Get(R"(/v1/jobs/([\w-]+)/image\.exr)", [this](const httplib::Request& req, httplib::Response& res) {
-    if (!guard(req, res, true, false)) return;
-    auto j = jobs->job_json(req.matches[1]);
-    if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
-    if ((*j)["state"] != "completed")
-      return reply_error(res, 409, "job is " + (*j)["state"].get<std::string>() + ", not completed");
-    auto bytes = assets->read((*j)["image_digest"].get<std::string>(), cfg.max_asset_bytes);
+  // A still job's image, or one frame's of a range job (/v1/jobs/{id}/frames/{n}/image.exr).
+  auto serve_image = [this](const std::string& id, std::optional<int> frame, httplib::Response& res) {
+    auto j = jobs->job_json(id);
+    if (!j) return reply_error(res, 404, "job " + id + " not found");
+    const bool range = (*j)["request"].contains("frames");
+    if (!frame) {
+      if (range)
+        return reply_error(res, 409,
+                           "job " + id + " renders frames " + (*j)["request"]["frames"].get<std::string>() +
+                               ": GET /v1/jobs/" + id + "/frames/{n}/image.exr");
+      frame = 0;
+    }
+    const json* f = frame_entry(*j, *frame);
+    if (!f || (!range && frame != 0))
+      return reply_error(res, 404, "job " + id + " has no frame " + std::to_string(*frame));
+    if ((*f)["state"] != "completed")
+      return reply_error(res, 409,
+                         (range ? "frame " + std::to_string(*frame) : "job") + " is " +
+                             (range ? (*f)["state"].get<std::string>() : (*j)["state"].get<std::string>()) +
+                             ", not completed");
+    auto bytes = assets->read((*f)["image_digest"].get<std::string>(), cfg.max_asset_bytes);
     bytes_served += bytes.size();
     res.set_content(std::string(bytes.begin(), bytes.end()), "image/x-exr");
+  };
+  http.Get(R"(/v1/jobs/([\w-]+)/image\.exr)", [this, serve_image](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    serve_image(req.matches[1], std::nullopt, res);
   });
+  http.Get(R"(/v1/jobs/([\w-]+)/frames/(\d{1,8})/image\.exr)",
+           [this, serve_image](const httplib::Request& req, httplib::Response& res) {
+             if (!guard(req, res, true, false)) return;
+             serve_image(req.matches[1], std::stoi(req.matches[2]), res);
+           });
   http.Get(R"(/v1/jobs/([\w-]+)/preview\.png)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     auto j = jobs->job_json(req.matches[1]);
     if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
     float exposure = req.has_param("exposure") ? std::strtof(req.get_param_value("exposure").c_str(), nullptr) : 0.0f;
+    // ?frame=N for a range job (default: its first frame).
+    int frame = (*j)["frames"].empty() ? 0 : int((*j)["frames"][0]["frame"].get<int64_t>());
+    if (req.has_param("frame")) {
+      const std::string text = req.get_param_value("frame");
+      char* end = nullptr;
+      const long n = std::strtol(text.c_str(), &end, 10);
+      if (text.empty() || *end != '\0' || n < 0 || n > 10000000 || !frame_entry(*j, int(n)))
+        return reply_error(res, 404, "frame: job " + std::string(req.matches[1]) + " has no frame '" + text + "'");
+      frame = int(n);
+    }
     try {
       JobRequest r = job_request_from_json((*j)["request"]);
-      Image img = assemble_image(req.matches[1], r.frame.width, r.frame.height);
+      Image img = assemble_image(req.matches[1], frame, r.frame.width, r.frame.height);
       std::string path =
           (fs::path(cfg.state_dir) / "tmp" / (std::string(req.matches[1]) + "-" + random_hex(4) + ".png")).string();
       write_preview_png(path, img, std::isfinite(exposure) ? exposure : 0.0f);
@@ -525,6 +619,7 @@ void Server::Impl::routes() {
                  {"kind", t->kind},
                  {"job_id", t->job_id},
                  {"job", t->job},
+                 {"frame", t->frame},
                  {"grid_digest", t->grid_digest.empty() ? json(nullptr) : json(t->grid_digest)}};
     if (t->kind == "tile")
       task["rect"] = {{"x0", t->rect.x0}, {"y0", t->rect.y0}, {"x1", t->rect.x1}, {"y1", t->rect.y1}};
@@ -565,7 +660,7 @@ void Server::Impl::routes() {
                       field_number(*body, "seconds", 0, 1e9, 0), int64_t(field_number(*body, "samples", 0, 1e18, 0)),
                       [this](const std::string& k, const json& r, const PixelRect& rect, const PathRange& paths,
                              const std::string& d) { return validate_result(k, r, rect, paths, d); });
-                  if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble);
+                  if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble, c.frame);
                   if (c.status == 200) return reply_json(res, 200, json::object());
                   return reply_error(res, c.status, c.message);
                 }
@@ -619,8 +714,8 @@ Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(s
   impl_->http.set_read_timeout(60, 0);
   impl_->http.set_write_timeout(60, 0);
   impl_->routes();
-  // A crash between the last tile and assembly leaves jobs in `assembling`: finish them now.
-  for (const auto& id : impl_->jobs->jobs_to_assemble()) impl_->assemble(id);
+  // A crash between a frame's last tile and its assembly leaves it `assembling`: finish it now.
+  for (const auto& [id, frame] : impl_->jobs->frames_to_assemble()) impl_->assemble(id, frame);
   impl_->reaper = std::thread([this] {
     while (!impl_->stopping) {
       for (int i = 0; i < 20 && !impl_->stopping; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <map>
 #include <set>
 
 #include "common/lightgrid/learning.h"
@@ -59,82 +60,149 @@ JobStore::JobStore(const std::string& db_path, LeasePolicy policy) : db_(db_path
   )");
   // Columns added after the first release: a state folder from before gets them (SQLite has no ADD
   // COLUMN IF NOT EXISTS).
-  bool has_draining = false;
-  for (const auto& r : db_.query("PRAGMA table_info(workers)")) has_draining |= SqliteDb::as_text(r[1]) == "draining";
-  if (!has_draining) db_.exec("ALTER TABLE workers ADD COLUMN draining INTEGER DEFAULT 0");
+  auto has_column = [&](const char* table, const char* column) {
+    for (const auto& r : db_.query(std::string("PRAGMA table_info(") + table + ")"))
+      if (SqliteDb::as_text(r[1]) == column) return true;
+    return false;
+  };
+  if (!has_column("workers", "draining")) db_.exec("ALTER TABLE workers ADD COLUMN draining INTEGER DEFAULT 0");
+  if (!has_column("tasks", "frame")) db_.exec("ALTER TABLE tasks ADD COLUMN frame INTEGER DEFAULT 0");
+  // Frames (issue 12): a job renders one or more; each has its grid (learned by itself, by an earlier
+  // frame with the same learning inputs: learn_frame, or from the cache) and its assembled image.
+  // State: active -> assembling -> completed; active -> failed | canceled.
+  db_.exec(R"(
+    CREATE TABLE IF NOT EXISTS frames(job_id TEXT NOT NULL, frame INTEGER NOT NULL, ord INTEGER, learn_frame INTEGER,
+      grid_key TEXT, grid_digest TEXT, cache_hit INTEGER DEFAULT 0, learn_seconds REAL, image_digest TEXT,
+      state TEXT NOT NULL, error TEXT, PRIMARY KEY(job_id, frame));
+    CREATE INDEX IF NOT EXISTS tasks_by_frame ON tasks(job_id, frame, kind, state);
+  )");
+  // A state folder from before frames: each job is one frame, numbered 0.
+  db_.exec(R"(
+    INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, image_digest,
+      state)
+    SELECT id, 0, 0, CASE WHEN cache_hit = 0 THEN 0 END, grid_key, grid_digest, cache_hit, learn_seconds, image_digest,
+      CASE WHEN state IN ('completed', 'assembling', 'failed', 'canceled') THEN state ELSE 'active' END
+    FROM jobs WHERE NOT EXISTS (SELECT 1 FROM frames f WHERE f.job_id = jobs.id);
+  )");
 }
 
-std::string JobStore::create_job(const JobRequest& r, const std::string& grid_key) {
+std::string JobStore::create_job(const JobRequest& r, const std::vector<std::string>& grid_keys) {
   std::lock_guard<std::mutex> lock(mutex_);
+  const std::vector<int> frames = r.frame_numbers();
+  if (grid_keys.size() != frames.size()) throw std::logic_error("create_job: one grid key per frame");
   const std::string id = "job-" + random_hex(8);
   const double t = now_seconds();
-  std::string cached;
-  double cached_learn = 0;
   // The prepass (learning, and the light cache) runs for the adaptive sampler or gi = lightcache.
-  bool adaptive = r.frame.sampler == "adaptive" || r.frame.gi == "lightcache";
-  if (adaptive) {
-    auto rows = db_.query("SELECT digest, learn_seconds FROM grid_cache WHERE key=?", {grid_key});
-    if (!rows.empty()) {
-      cached = SqliteDb::as_text(rows[0][0]);
-      cached_learn = SqliteDb::as_real(rows[0][1]);
+  const bool prepass = r.frame.sampler == "adaptive" || r.frame.gi == "lightcache";
+  const auto buckets = split_into_buckets(r.frame.width, r.frame.height, r.frame.bucket);
+  // Learning is split into parts that any workers learn at once (x0, x1 = the part's path range), then
+  // one merge task adds them up and builds the blob: integer sums, so the same bits for any split.
+  // Parts never straddle a learning round (rounds are what the stopping rule adds up, in order).
+  const uint64_t paths = std::max<uint64_t>(1, r.frame.learn_paths);
+  std::vector<std::pair<uint64_t, uint64_t>> ranges;
+  {
+    // --learn-parts counts a frame's parts: spread over the rounds, at least one each.
+    const int rounds = learn_round_count(paths);
+    const uint64_t per_round = uint64_t((std::max(1, policy_.learn_parts) + rounds - 1) / rounds);
+    for (int round = 0; round < rounds; ++round) {
+      const uint64_t begin = learn_round_begin(paths, round), end = learn_round_begin(paths, round + 1);
+      const uint64_t parts = std::clamp<uint64_t>(per_round, 1, end - begin);
+      for (uint64_t k = 0; k < parts; ++k)
+        ranges.push_back({begin + k * (end - begin) / parts, begin + (k + 1) * (end - begin) / parts});
     }
   }
+  // With gi = brute learning may stop early: rounds from kLearnMinRounds on wait ('blocked', y0 = the
+  // round) until the rounds before them are in and the stopping rule asks for more (complete()).
+  const bool may_stop = learning_may_stop_early(r.frame.learn_settings());
+  // Tasks are leased in `ord` order: frame by frame, each frame's learning before its tiles (a worker
+  // with nothing of frame k left to do learns frame k + 1 meanwhile).
+  const int64_t stride = int64_t(ranges.size() + 1 + buckets.size());
+  std::map<std::string, int> learned_by;  // grid key -> the frame of this job that learns it
+  int cache_hits = 0, reused = 0, learned = 0;
   db_.exec("BEGIN IMMEDIATE");
   try {
     int64_t seq = SqliteDb::as_int(db_.query("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs")[0][0]);
-    db_.query(
-        "INSERT INTO jobs(id, seq, state, request, priority, grid_key, grid_digest, cache_hit, learn_seconds, created) "
-        "VALUES(?,?,?,?,?,?,?,?,?,?)",
-        {id, seq, std::string("queued"), to_json(r).dump(), int64_t(r.priority), grid_key,
-         cached.empty() ? SqlValue(nullptr) : SqlValue(cached), int64_t(!cached.empty()),
-         cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn), t});
-    const bool needs_learning = adaptive && cached.empty();
-    if (needs_learning) {
-      // Learning is split into parts that any workers learn at once (x0, x1 = the part's path range), then
-      // one merge task adds them up and builds the blob: integer sums, so the same bits for any split.
-      // Parts never straddle a learning round (rounds are what the stopping rule adds up, in order).
-      const uint64_t paths = std::max<uint64_t>(1, r.frame.learn_paths);
-      std::vector<std::pair<uint64_t, uint64_t>> ranges;
-      // --learn-parts counts the frame's parts: spread over the rounds, at least one each.
-      const int rounds = learn_round_count(paths);
-      const uint64_t per_round = uint64_t((std::max(1, policy_.learn_parts) + rounds - 1) / rounds);
-      for (int round = 0; round < rounds; ++round) {
-        const uint64_t begin = learn_round_begin(paths, round), end = learn_round_begin(paths, round + 1);
-        const uint64_t parts = std::clamp<uint64_t>(per_round, 1, end - begin);
-        for (uint64_t k = 0; k < parts; ++k)
-          ranges.push_back({begin + k * (end - begin) / parts, begin + (k + 1) * (end - begin) / parts});
+    db_.query("INSERT INTO jobs(id, seq, state, request, priority, grid_key, cache_hit, created) VALUES(?,?,?,?,?,?,?,?)",
+              {id, seq, std::string("queued"), to_json(r).dump(), int64_t(r.priority), grid_keys[0], int64_t(0), t});
+    for (size_t fi = 0; fi < frames.size(); ++fi) {
+      const int frame = frames[fi];
+      const std::string& key = grid_keys[fi];
+      // Task ids of a still job are as they always were; a range's carry the frame.
+      const std::string prefix = r.frames ? id + "-f" + std::to_string(frame) : id;
+      const int64_t base = int64_t(fi) * stride;
+      std::string cached;
+      double cached_learn = 0;
+      SqlValue learn_frame = nullptr;
+      bool learns_here = false;
+      if (prepass) {
+        auto rows = db_.query("SELECT digest, learn_seconds FROM grid_cache WHERE key=?", {key});
+        if (!rows.empty()) {
+          cached = SqliteDb::as_text(rows[0][0]);
+          cached_learn = SqliteDb::as_real(rows[0][1]);
+          ++cache_hits;
+        } else if (auto it = learned_by.find(key); it != learned_by.end()) {
+          learn_frame = int64_t(it->second);  // an earlier frame of this range learns the same inputs
+          ++reused;
+        } else {
+          learned_by[key] = frame;
+          learn_frame = int64_t(frame);
+          learns_here = true;
+          ++learned;
+        }
       }
-      // With gi = brute learning may stop early: rounds from kLearnMinRounds on wait ('blocked', y0 = the
-      // round) until the rounds before them are in and the stopping rule asks for more (complete()).
-      const bool may_stop = learning_may_stop_early(r.frame.learn_settings());
-      for (size_t k = 0; k < ranges.size(); ++k) {
-        const int round = int(ranges[k].first / learn_round_paths(paths));
-        db_.query(
-            "INSERT INTO tasks(id, job_id, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?)",
-            {id + "-learn-part-" + std::to_string(k), id, std::string("learn_part"),
-             int64_t(k) - int64_t(ranges.size()) - 1, int64_t(ranges[k].first), int64_t(round),
-             int64_t(ranges[k].second), std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
-      }
-      db_.query("INSERT INTO tasks(id, job_id, kind, ord, state) VALUES(?,?,?,?,?)",
-                {id + "-learn", id, std::string("learn"), int64_t(-1), std::string("blocked")});
-    }
-    auto buckets = split_into_buckets(r.frame.width, r.frame.height, r.frame.bucket);
-    for (size_t i = 0; i < buckets.size(); ++i) {
-      const auto& b = buckets[i];
-      db_.query("INSERT INTO tasks(id, job_id, kind, ord, x0, y0, x1, y1, state) VALUES(?,?,?,?,?,?,?,?,?)",
-                {id + "-tile-" + std::to_string(i), id, std::string("tile"), int64_t(i), int64_t(b.x0), int64_t(b.y0),
-                 int64_t(b.x1), int64_t(b.y1), std::string(needs_learning ? "blocked" : "queued")});
-    }
-    if (!cached.empty())
       db_.query(
-          "INSERT INTO counters(name, value) VALUES('grid_cache_hits', 1) "
-          "ON CONFLICT(name) DO UPDATE SET value = value + 1");
+          "INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, state) "
+          "VALUES(?,?,?,?,?,?,?,?,?)",
+          {id, int64_t(frame), int64_t(fi), learn_frame, key, cached.empty() ? SqlValue(nullptr) : SqlValue(cached),
+           int64_t(!cached.empty()), cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn),
+           std::string("active")});
+      if (learns_here) {
+        for (size_t k = 0; k < ranges.size(); ++k) {
+          const int round = int(ranges[k].first / learn_round_paths(paths));
+          db_.query(
+              "INSERT INTO tasks(id, job_id, frame, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?,?)",
+              {prefix + "-learn-part-" + std::to_string(k), id, int64_t(frame), std::string("learn_part"),
+               base + int64_t(k), int64_t(ranges[k].first), int64_t(round), int64_t(ranges[k].second),
+               std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
+        }
+        db_.query("INSERT INTO tasks(id, job_id, frame, kind, ord, state) VALUES(?,?,?,?,?,?)",
+                  {prefix + "-learn", id, int64_t(frame), std::string("learn"), base + int64_t(ranges.size()),
+                   std::string("blocked")});
+      }
+      const bool waits = prepass && cached.empty();
+      for (size_t i = 0; i < buckets.size(); ++i) {
+        const auto& b = buckets[i];
+        db_.query(
+            "INSERT INTO tasks(id, job_id, frame, kind, ord, x0, y0, x1, y1, state) VALUES(?,?,?,?,?,?,?,?,?,?)",
+            {prefix + "-tile-" + std::to_string(i), id, int64_t(frame), std::string("tile"),
+             base + int64_t(ranges.size() + 1 + i), int64_t(b.x0), int64_t(b.y0), int64_t(b.x1), int64_t(b.y1),
+             std::string(waits ? "blocked" : "queued")});
+      }
+    }
+    if (!r.frames && cache_hits > 0) {
+      auto f = db_.query("SELECT grid_digest, learn_seconds FROM frames WHERE job_id=?", {id});
+      db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=?, cache_hit=1 WHERE id=?", {f[0][0], f[0][1], id});
+    }
+    if (cache_hits > 0)
+      db_.query(
+          "INSERT INTO counters(name, value) VALUES('grid_cache_hits', ?) "
+          "ON CONFLICT(name) DO UPDATE SET value = value + excluded.value",
+          {int64_t(cache_hits)});
+    if (reused > 0)
+      db_.query(
+          "INSERT INTO counters(name, value) VALUES('grids_reused_between_frames', ?) "
+          "ON CONFLICT(name) DO UPDATE SET value = value + excluded.value",
+          {int64_t(reused)});
     db_.exec("COMMIT");
   } catch (...) {
     db_.exec("ROLLBACK");
     throw;
   }
-  log_info("job created", {{"job", id}, {"grid_cache_hit", cached.empty() ? "false" : "true"}});
+  log_info("job created", {{"job", id},
+                           {"frames", std::to_string(frames.size())},
+                           {"grids_to_learn", std::to_string(learned)},
+                           {"grids_reused", std::to_string(reused)},
+                           {"grid_cache_hits", std::to_string(cache_hits)}});
   return id;
 }
 
@@ -180,6 +248,50 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   j["samples_per_second"] = wall > 0 ? samples / wall : 0.0;
   j["eta_seconds"] =
       (done > 0 && done < total && wall > 0) ? json(wall * double(total - done) / double(done)) : json(nullptr);
+  // Frames: each one's state, tiles, grid (learned by itself, reused from an earlier frame of the range
+  // with equal learning inputs, or a cache hit) and image.
+  std::map<int64_t, std::pair<int64_t, int64_t>> frame_tiles;  // frame -> (done, total)
+  for (const auto& t : db_.query("SELECT frame, SUM(state='done'), COUNT(*) FROM tasks WHERE job_id=? AND "
+                                 "kind='tile' GROUP BY frame",
+                                 {id}))
+    frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2])};
+  json frames = json::array();
+  int64_t frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
+  double learn_total = 0;
+  for (const auto& f : db_.query("SELECT frame, state, learn_frame, grid_digest, cache_hit, learn_seconds, "
+                                 "image_digest, error FROM frames WHERE job_id=? ORDER BY ord",
+                                 {id})) {
+    const int64_t number = SqliteDb::as_int(f[0]);
+    const std::string fstate = SqliteDb::as_text(f[1]);
+    const bool cache_hit = SqliteDb::as_int(f[4]) != 0;
+    const bool learned_here = !SqliteDb::is_null(f[2]) && SqliteDb::as_int(f[2]) == number;
+    frames_done += fstate == "completed";
+    frames_failed += fstate == "failed";
+    grids_learned += learned_here;
+    grids_cached += cache_hit;
+    grids_reused += !cache_hit && !SqliteDb::is_null(f[2]) && !learned_here;
+    if (learned_here && !SqliteDb::is_null(f[5])) learn_total += SqliteDb::as_real(f[5]);
+    json jf = {{"frame", number},
+               {"state", fstate},
+               {"tiles_done", frame_tiles[number].first},
+               {"tiles_total", frame_tiles[number].second},
+               {"grid",
+                {{"digest", SqliteDb::is_null(f[3]) ? json(nullptr) : json(SqliteDb::as_text(f[3]))},
+                 {"cache_hit", cache_hit},
+                 {"learned_by_frame", SqliteDb::is_null(f[2]) ? json(nullptr) : json(SqliteDb::as_int(f[2]))}}},
+               {"learn_seconds", learned_here && !SqliteDb::is_null(f[5]) ? json(SqliteDb::as_real(f[5])) : json(nullptr)},
+               {"image_digest", SqliteDb::is_null(f[6]) ? json(nullptr) : json(SqliteDb::as_text(f[6]))}};
+    if (!SqliteDb::is_null(f[7])) jf["error"] = SqliteDb::as_text(f[7]);
+    frames.push_back(jf);
+  }
+  j["frames"] = frames;
+  j["frames_total"] = int64_t(frames.size());
+  j["frames_done"] = frames_done;
+  j["frames_failed"] = frames_failed;
+  j["grids_learned"] = grids_learned;
+  j["grids_reused"] = grids_reused;
+  j["grid_cache_hits"] = grids_cached;
+  if (j["request"].contains("frames") && grids_learned > 0) j["learn_seconds"] = learn_total;
   json workers = json::array();
   for (const auto& w : db_.query(
            "SELECT DISTINCT worker_id FROM tasks WHERE job_id=? AND state='done' AND worker_id IS NOT NULL", {id}))
@@ -216,6 +328,7 @@ int JobStore::cancel_job(const std::string& id) {
   if (state == "completed" || state == "failed" || state == "canceled") return 409;
   db_.query("UPDATE jobs SET state='canceled', finished=? WHERE id=?", {now_seconds(), id});
   db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')", {id});
+  db_.query("UPDATE frames SET state='canceled' WHERE job_id=? AND state IN ('active','assembling')", {id});
   log_info("job canceled", {{"job", id}});
   return 200;
 }
@@ -271,10 +384,10 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   db_.query("UPDATE workers SET last_seen=? WHERE id=?", {now_seconds(), worker_id});
   // A task this worker already holds is handed out again (leasing is idempotent).
   auto rows = db_.query(
-      "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, j.grid_digest, t.lease_id FROM tasks t "
-      "JOIN jobs j ON j.id = t.job_id "
+      "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, f.grid_digest, t.lease_id, t.frame FROM tasks t "
+      "JOIN jobs j ON j.id = t.job_id JOIN frames f ON f.job_id = t.job_id AND f.frame = t.frame "
       "WHERE ((t.state='queued') OR (t.state='leased' AND t.worker_id=?)) "
-      "AND j.state IN ('queued','learning','rendering') "
+      "AND j.state IN ('queued','learning','rendering') AND f.state = 'active' "
       "AND NOT EXISTS (SELECT 1 FROM task_failures f WHERE f.task_id=t.id AND f.worker_id=?) "
       "AND (SELECT COUNT(*) FROM task_failures f WHERE f.job_id=t.job_id AND f.worker_id=?) < ? "
       "ORDER BY (t.state='leased') DESC, j.priority DESC, j.seq ASC, t.ord ASC LIMIT 1",
@@ -290,10 +403,11 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   t.job = json::parse(SqliteDb::as_text(r[7]));
   t.grid_digest = SqliteDb::as_text(r[8]);
   t.lease_id = SqliteDb::is_null(r[9]) ? "lease-" + random_hex(8) : SqliteDb::as_text(r[9]);
+  t.frame = int(SqliteDb::as_int(r[10]));
   if (t.kind == "learn_part") t.paths = {uint64_t(SqliteDb::as_int(r[3])), uint64_t(SqliteDb::as_int(r[5]))};
   if (t.kind == "learn")
-    for (const auto& p :
-         db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' ORDER BY ord", {t.job_id}))
+    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' ORDER BY ord",
+                                   {t.job_id, int64_t(t.frame)}))
       t.parts.push_back(SqliteDb::as_text(p[0]));
   double t_now = now_seconds();
   db_.query("UPDATE tasks SET state='leased', lease_id=?, worker_id=?, lease_expires=? WHERE id=?",
@@ -308,16 +422,16 @@ void JobStore::refresh_job_state_locked(const std::string& job_id) {
   if (rows.empty()) return;
   std::string state = SqliteDb::as_text(rows[0][0]);
   if (state != "queued" && state != "learning" && state != "rendering") return;
-  const bool learning_pending =
-      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind IN ('learn','learn_part') AND state!='done' LIMIT 1",
-                 {job_id})
-           .empty();
-  bool any_leased =
-      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND state IN ('leased','done') LIMIT 1", {job_id}).empty();
-  std::string next = learning_pending ? (any_leased ? "learning" : "queued") : (any_leased ? "rendering" : "queued");
-  if (!learning_pending &&
-      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='tile' AND state='done' LIMIT 1", {job_id}).empty())
-    next = "rendering";
+  auto any = [&](const char* where) {
+    return !db_.query(std::string("SELECT 1 FROM tasks WHERE job_id=? AND ") + where + " LIMIT 1", {job_id}).empty();
+  };
+  // Rendering once a tile is out, or once learning is over and anything ran; learning while only
+  // learning has run; queued before anything ran. With frames the states overlap (frame 2 learns
+  // while frame 1 renders): a job that renders any frame is rendering.
+  const bool learning_pending = any("kind IN ('learn','learn_part') AND state NOT IN ('done','canceled')");
+  const bool any_ran = any("state IN ('leased','done')");
+  const bool tile_ran = any("kind='tile' AND state IN ('leased','done')");
+  const std::string next = tile_ran || (!learning_pending && any_ran) ? "rendering" : any_ran ? "learning" : "queued";
   if (next != state) db_.query("UPDATE jobs SET state=? WHERE id=?", {next, job_id});
 }
 
@@ -339,37 +453,44 @@ int JobStore::heartbeat(const std::string& task_id, const std::string& worker_id
   return 200;
 }
 
-void JobStore::learning_rounds_in_locked(const std::string& job_id, const json& request) {
-  // Every released part is done: either learning stops here (the unreleased rounds are dropped) or the
-  // next round is released. Decided inside the completion's transaction, so a crash cannot lose it.
-  const bool waiting =
-      !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked' LIMIT 1", {job_id})
-           .empty();
+void JobStore::learning_rounds_in_locked(const std::string& job_id, int frame, const json& request) {
+  // Every released part of the frame is done: either learning stops here (the unreleased rounds are
+  // dropped) or the next round is released. Decided inside the completion's transaction, so a crash
+  // cannot lose it.
+  const int64_t f = frame;
+  const bool waiting = !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND "
+                                  "state='blocked' LIMIT 1",
+                                  {job_id, f})
+                            .empty();
   bool stop = !waiting;
   if (waiting && learning_stops_) {
     std::vector<std::string> parts;
-    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND kind='learn_part' AND state='done' "
-                                   "ORDER BY x0",
-                                   {job_id}))
+    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND "
+                                   "state='done' ORDER BY x0",
+                                   {job_id, f}))
       parts.push_back(SqliteDb::as_text(p[0]));
     try {
       stop = learning_stops_(request, parts);
     } catch (const std::exception& e) {
       // The merge will name the problem; meanwhile learning goes on as if the rule had asked for more.
-      log_error("learning: the stopping rule could not read the parts", {{"job", job_id}, {"error", e.what()}});
+      log_error("learning: the stopping rule could not read the parts",
+                {{"job", job_id}, {"frame", std::to_string(frame)}, {"error", e.what()}});
     }
   }
   if (stop) {
     if (waiting) {
-      db_.query("DELETE FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked'", {job_id});
-      log_info("learning converged", {{"job", job_id}, {"parts_skipped", std::to_string(db_.changes())}});
+      db_.query("DELETE FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND state='blocked'", {job_id, f});
+      log_info("learning converged", {{"job", job_id},
+                                      {"frame", std::to_string(frame)},
+                                      {"parts_skipped", std::to_string(db_.changes())}});
     }
-    db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn' AND state='blocked'", {job_id});
+    db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND frame=? AND kind='learn' AND state='blocked'",
+              {job_id, f});
   } else {
     db_.query(
-        "UPDATE tasks SET state='queued' WHERE job_id=? AND kind='learn_part' AND state='blocked' AND y0 = "
-        "(SELECT MIN(y0) FROM tasks WHERE job_id=? AND kind='learn_part' AND state='blocked')",
-        {job_id, job_id});
+        "UPDATE tasks SET state='queued' WHERE job_id=? AND frame=? AND kind='learn_part' AND state='blocked' AND y0 = "
+        "(SELECT MIN(y0) FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND state='blocked')",
+        {job_id, f, job_id, f});
   }
 }
 
@@ -383,13 +504,14 @@ JobStore::Completion JobStore::complete(
   json request;
   PixelRect rect;
   PathRange paths;
+  int64_t frame = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     auto rows = db_.query(
-        "SELECT t.state, t.lease_id, t.result, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, j.state "
+        "SELECT t.state, t.lease_id, t.result, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, j.state, t.frame "
         "FROM tasks t JOIN jobs j ON j.id=t.job_id WHERE t.id=?",
         {task_id});
-    if (rows.empty()) return {404, "unknown task " + task_id, ""};
+    if (rows.empty()) return {404, "unknown task " + task_id, "", 0};
     const auto& r = rows[0];
     state = SqliteDb::as_text(r[0]);
     stored = SqliteDb::as_text(r[2]);
@@ -399,49 +521,64 @@ JobStore::Completion JobStore::complete(
             int(SqliteDb::as_int(r[8]))};
     if (kind == "learn_part") paths = {uint64_t(SqliteDb::as_int(r[5])), uint64_t(SqliteDb::as_int(r[7]))};
     request = json::parse(SqliteDb::as_text(r[9]));
-    if (SqliteDb::as_text(r[10]) == "canceled") return {410, "job canceled", ""};
+    frame = SqliteDb::as_int(r[11]);
+    if (SqliteDb::as_text(r[10]) == "canceled") return {410, "job canceled", "", 0};
     if (state == "done") {
-      if (stored == result) return {200, "already done (duplicate ignored)", ""};
+      if (stored == result) return {200, "already done (duplicate ignored)", "", 0};
       log_error("nondeterminism: a finished task was completed with a different result",
                 {{"task", task_id}, {"stored", stored}, {"received", result}, {"worker", worker_id}});
-      return {409, "task " + task_id + " is already done with a different result", ""};
+      return {409, "task " + task_id + " is already done with a different result", "", 0};
     }
+    if (state == "canceled") return {410, "task " + task_id + " was canceled (its frame failed)", "", 0};
     (void)lease_id;  // a late result from an expired lease is still a correct, deterministic result
   }
   // Validation reads files: outside the lock.
   std::string why = validate(kind, request, rect, paths, result);
-  if (!why.empty()) return {422, why, ""};
+  if (!why.empty()) return {422, why, "", 0};
   std::lock_guard<std::mutex> lock(mutex_);
   auto again = db_.query("SELECT state, result FROM tasks WHERE id=?", {task_id});
   if (SqliteDb::as_text(again[0][0]) == "done")
     return SqliteDb::as_text(again[0][1]) == result
-               ? Completion{200, "already done", ""}
-               : Completion{409, "task " + task_id + " is already done with a different result", ""};
+               ? Completion{200, "already done", "", 0}
+               : Completion{409, "task " + task_id + " is already done with a different result", "", 0};
   db_.exec("BEGIN IMMEDIATE");
   try {
     db_.query("UPDATE tasks SET state='done', result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=?",
               {result, worker_id, seconds, samples, task_id});
     if (kind == "learn_part") {
-      if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='learn_part' "
+      if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' "
                                      "AND state NOT IN ('done','blocked')",
-                                     {job_id})[0][0]) == 0)
-        learning_rounds_in_locked(job_id, request);
+                                     {job_id, frame})[0][0]) == 0)
+        learning_rounds_in_locked(job_id, int(frame), request);
     } else if (kind == "learn") {
       // Learning's cost is the compute time of its parts and the merge (the parts ran side by side).
       const double learn_seconds =
-          seconds +
-          SqliteDb::as_real(db_.query(
-              "SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND kind='learn_part'", {job_id})[0][0]);
-      db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {result, learn_seconds, job_id});
-      auto key = db_.query("SELECT grid_key FROM jobs WHERE id=?", {job_id});
+          seconds + SqliteDb::as_real(db_.query("SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND "
+                                                "frame=? AND kind='learn_part'",
+                                                {job_id, frame})[0][0]);
+      // The grid serves this frame and every later frame of the range with the same learning inputs.
+      db_.query("UPDATE frames SET grid_digest=? WHERE job_id=? AND learn_frame=?", {result, job_id, frame});
+      db_.query("UPDATE frames SET learn_seconds=? WHERE job_id=? AND frame=?", {learn_seconds, job_id, frame});
+      auto key = db_.query("SELECT grid_key FROM frames WHERE job_id=? AND frame=?", {job_id, frame});
       db_.query("INSERT OR REPLACE INTO grid_cache(key, digest, learn_seconds) VALUES(?,?,?)",
                 {SqliteDb::as_text(key[0][0]), result, learn_seconds});
-      db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND state='blocked'", {job_id});
+      db_.query(
+          "UPDATE tasks SET state='queued' WHERE job_id=? AND kind='tile' AND state='blocked' AND frame IN "
+          "(SELECT frame FROM frames WHERE job_id=? AND learn_frame=? AND state='active')",
+          {job_id, job_id, frame});
+      if (!request.contains("frames"))
+        db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {result, learn_seconds, job_id});
     } else {
-      auto left = db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND kind='tile' AND state!='done'", {job_id});
+      auto left = db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind='tile' AND state!='done'",
+                            {job_id, frame});
       if (SqliteDb::as_int(left[0][0]) == 0) {
-        db_.query("UPDATE jobs SET state='assembling' WHERE id=?", {job_id});
+        db_.query("UPDATE frames SET state='assembling' WHERE job_id=? AND frame=? AND state='active'",
+                  {job_id, frame});
         c.job_ready_to_assemble = job_id;
+        c.frame = int(frame);
+        // The job assembles once no frame renders any more.
+        if (db_.query("SELECT 1 FROM frames WHERE job_id=? AND state='active' LIMIT 1", {job_id}).empty())
+          db_.query("UPDATE jobs SET state='assembling' WHERE id=?", {job_id});
       }
     }
     db_.exec("COMMIT");
@@ -449,14 +586,14 @@ JobStore::Completion JobStore::complete(
     db_.exec("ROLLBACK");
     throw;
   }
-  if (c.job_ready_to_assemble.empty()) refresh_job_state_locked(job_id);
+  refresh_job_state_locked(job_id);
   return c;
 }
 
 int JobStore::fail(const std::string& task_id, const std::string& worker_id, const std::string& lease_id,
                    const std::string& message) {
   std::lock_guard<std::mutex> lock(mutex_);
-  auto rows = db_.query("SELECT state, lease_id, job_id FROM tasks WHERE id=?", {task_id});
+  auto rows = db_.query("SELECT state, lease_id, job_id, frame FROM tasks WHERE id=?", {task_id});
   if (rows.empty()) return 404;
   if (SqliteDb::as_text(rows[0][0]) != "leased" || SqliteDb::as_text(rows[0][1]) != lease_id) return 409;
   const std::string job_id = SqliteDb::as_text(rows[0][2]);
@@ -466,11 +603,9 @@ int JobStore::fail(const std::string& task_id, const std::string& worker_id, con
   log_warn("task failed on a worker", {{"task", task_id}, {"worker", worker_id}, {"message", message}});
   if (SqliteDb::as_int(distinct[0][0]) >= policy_.max_task_failures) {
     db_.query("UPDATE tasks SET state='failed', lease_id=NULL WHERE id=?", {task_id});
-    db_.query("UPDATE jobs SET state='failed', finished=?, error=? WHERE id=?",
-              {now_seconds(),
-               "task " + task_id + " failed on " + std::to_string(policy_.max_task_failures) + " workers", job_id});
-    db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')", {job_id});
-    log_error("job failed", {{"job", job_id}, {"task", task_id}});
+    // The task's frame fails (and the frames that wait for its grid); the job's other frames go on.
+    fail_frame_locked(job_id, int(SqliteDb::as_int(rows[0][3])),
+                      "task " + task_id + " failed on " + std::to_string(policy_.max_task_failures) + " workers");
   } else {
     db_.query("UPDATE tasks SET state='queued', lease_id=NULL, worker_id=NULL WHERE id=?", {task_id});
     // No worker left that may take it: fail the job rather than leave it stuck.
@@ -484,41 +619,101 @@ int JobStore::fail(const std::string& task_id, const std::string& worker_id, con
                 {now_seconds(), std::string("no worker left that may run task ") + task_id, job_id});
       db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')",
                 {job_id});
+      db_.query("UPDATE frames SET state='failed', error=? WHERE job_id=? AND state IN ('active','assembling')",
+                {std::string("no worker left that may run task ") + task_id, job_id});
     }
   }
   return 200;
 }
 
-std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id) {
+void JobStore::fail_frame_locked(const std::string& job_id, int frame, const std::string& message) {
+  db_.query(
+      "UPDATE frames SET state='failed', error=? WHERE job_id=? AND (frame=? OR learn_frame=?) AND state='active'",
+      {message, job_id, int64_t(frame), int64_t(frame)});
+  db_.query(
+      "UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased') AND frame IN "
+      "(SELECT frame FROM frames WHERE job_id=? AND state='failed')",
+      {job_id, job_id});
+  log_error("frame failed", {{"job", job_id}, {"frame", std::to_string(frame)}, {"message", message}});
+  finish_job_if_done_locked(job_id);
+}
+
+void JobStore::finish_job_if_done_locked(const std::string& job_id) {
+  if (!db_.query("SELECT 1 FROM frames WHERE job_id=? AND state IN ('active','assembling') LIMIT 1", {job_id}).empty())
+    return;
+  auto failed = db_.query("SELECT frame, error FROM frames WHERE job_id=? AND state='failed' ORDER BY ord", {job_id});
+  if (failed.empty()) {
+    db_.query("UPDATE jobs SET state='completed', finished=? WHERE id=? AND state NOT IN ('failed','canceled')",
+              {now_seconds(), job_id});
+    log_info("job completed", {{"job", job_id}});
+    return;
+  }
+  const bool range = json::parse(SqliteDb::as_text(db_.query("SELECT request FROM jobs WHERE id=?", {job_id})[0][0]))
+                         .contains("frames");
+  std::string error;
+  if (!range) {
+    error = SqliteDb::as_text(failed[0][1]);
+  } else {
+    error = std::to_string(failed.size()) + " frame" + (failed.size() == 1 ? "" : "s") + " failed:";
+    for (size_t i = 0; i < failed.size() && i < 20; ++i) {
+      error += ' ';
+      error += std::to_string(SqliteDb::as_int(failed[i][0]));
+      if (i + 1 < failed.size()) error += ',';
+    }
+    if (failed.size() > 20) error += " ...";
+    error += " (first: " + SqliteDb::as_text(failed[0][1]) + ")";
+  }
+  db_.query("UPDATE jobs SET state='failed', finished=?, error=? WHERE id=? AND state NOT IN ('failed','canceled')",
+            {now_seconds(), error, job_id});
+  log_error("job failed", {{"job", job_id}, {"error", error}});
+}
+
+std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id, int frame) {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<TileRecord> out;
-  for (const auto& r :
-       db_.query("SELECT x0, y0, x1, y1, result FROM tasks WHERE job_id=? AND kind='tile' AND state='done'", {job_id}))
+  for (const auto& r : db_.query(
+           "SELECT x0, y0, x1, y1, result FROM tasks WHERE job_id=? AND frame=? AND kind='tile' AND state='done'",
+           {job_id, int64_t(frame)}))
     out.push_back({{int(SqliteDb::as_int(r[0])), int(SqliteDb::as_int(r[1])), int(SqliteDb::as_int(r[2])),
                     int(SqliteDb::as_int(r[3]))},
                    SqliteDb::as_text(r[4])});
   return out;
 }
 
-void JobStore::set_assembled(const std::string& job_id, const std::string& image_digest) {
+void JobStore::set_assembled(const std::string& job_id, int frame, const std::string& image_digest) {
   std::lock_guard<std::mutex> lock(mutex_);
-  db_.query("UPDATE jobs SET state='completed', image_digest=?, finished=? WHERE id=?",
-            {image_digest, now_seconds(), job_id});
-  log_info("job completed", {{"job", job_id}, {"image", image_digest}});
+  db_.query("UPDATE frames SET state='completed', image_digest=? WHERE job_id=? AND frame=? AND state='assembling'",
+            {image_digest, job_id, int64_t(frame)});
+  log_info("frame assembled", {{"job", job_id}, {"frame", std::to_string(frame)}, {"image", image_digest}});
+  const bool range = json::parse(SqliteDb::as_text(db_.query("SELECT request FROM jobs WHERE id=?", {job_id})[0][0]))
+                         .contains("frames");
+  if (!range) db_.query("UPDATE jobs SET image_digest=? WHERE id=?", {image_digest, job_id});
+  finish_job_if_done_locked(job_id);
+}
+
+void JobStore::set_frame_failed(const std::string& job_id, int frame, const std::string& message) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  db_.query("UPDATE frames SET state='active' WHERE job_id=? AND frame=? AND state='assembling'",
+            {job_id, int64_t(frame)});
+  fail_frame_locked(job_id, frame, message);
 }
 
 void JobStore::set_job_failed(const std::string& job_id, const std::string& message) {
   std::lock_guard<std::mutex> lock(mutex_);
   db_.query("UPDATE jobs SET state='failed', finished=?, error=? WHERE id=?", {now_seconds(), message, job_id});
   db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')", {job_id});
+  db_.query("UPDATE frames SET state='failed', error=? WHERE job_id=? AND state IN ('active','assembling')",
+            {message, job_id});
   log_error("job failed", {{"job", job_id}, {"message", message}});
 }
 
-std::vector<std::string> JobStore::jobs_to_assemble() {
+std::vector<std::pair<std::string, int>> JobStore::frames_to_assemble() {
   std::lock_guard<std::mutex> lock(mutex_);
-  std::vector<std::string> out;
-  for (const auto& r : db_.query("SELECT id FROM jobs WHERE state='assembling'"))
-    out.push_back(SqliteDb::as_text(r[0]));
+  std::vector<std::pair<std::string, int>> out;
+  for (const auto& r : db_.query(
+           "SELECT f.job_id, f.frame FROM frames f JOIN jobs j ON j.id = f.job_id WHERE f.state='assembling' AND "
+           "j.state NOT IN ('failed','canceled') ORDER BY j.seq, f.ord"))
+    out.push_back({SqliteDb::as_text(r[0]), int(SqliteDb::as_int(r[1]))});
   return out;
 }
 

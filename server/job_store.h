@@ -1,9 +1,13 @@
 // Jobs -> tasks -> workers as explicit state machines, persisted in SQLite (WAL) before anything is
 // acknowledged. All methods are serialised by one mutex (SQLite has one writer anyway).
 //
-// Job:  queued -> learning -> rendering -> assembling -> completed;  any -> failed | canceled
-// Task: blocked (tile waiting for its frame's grid) -> queued -> leased -> done;  leased -> queued on
-//       expiry or a worker's failure; -> failed after failures on 3 different workers; -> canceled
+// Job:   queued -> learning -> rendering -> assembling -> completed;  any -> failed | canceled
+// Frame: active -> assembling -> completed;  active -> failed (a task of it, or of the frame whose grid
+//        it reuses, failed on 3 workers; the job's other frames go on) | canceled. A job fails once no
+//        frame is active or assembling and any failed.
+// Task:  (frame, tile), (frame, learning part), (frame, learning merge):
+//        blocked (tile waiting for its frame's grid) -> queued -> leased -> done;  leased -> queued on
+//        expiry or a worker's failure; -> failed after failures on 3 different workers; -> canceled
 #pragma once
 #include <functional>
 #include <mutex>
@@ -32,6 +36,7 @@ struct PathRange {
 
 struct LeasedTask {
   std::string task_id, lease_id, kind, job_id, grid_digest;
+  int frame = 0;  // the frame number (0 for a still job)
   PixelRect rect;
   nlohmann::json job;              // the JobRequest
   PathRange paths;                 // learn_part tasks
@@ -47,8 +52,10 @@ class JobStore {
  public:
   JobStore(const std::string& db_path, LeasePolicy policy);
 
-  // Creates the job with one learning task (adaptive, no cached grid) and its tile tasks.
-  std::string create_job(const JobRequest& request, const std::string& grid_key);
+  // Creates the job, its frames (request.frame_numbers()) and their tasks; grid_keys[i] names frame i's
+  // learning inputs: a frame learns unless the grid cache holds its key or an earlier frame of the job
+  // learns the same key (then its tiles wait for that frame's grid).
+  std::string create_job(const JobRequest& request, const std::vector<std::string>& grid_keys);
   std::optional<nlohmann::json> job_json(const std::string& id);
   nlohmann::json jobs_json();
   // 200 canceled, 404 unknown, 409 already finished.
@@ -67,7 +74,8 @@ class JobStore {
   struct Completion {
     int status = 200;
     std::string message;
-    std::string job_ready_to_assemble;  // set when this completion finished the last tile
+    std::string job_ready_to_assemble;  // set when this completion finished the last tile of a frame ...
+    int frame = 0;                      // ... this one
   };
   // validate(kind, job request json, rect, path range, result digest) returns an empty string or the reason to refuse.
   Completion complete(const std::string& task_id, const std::string& worker_id, const std::string& lease_id,
@@ -82,11 +90,12 @@ class JobStore {
     learning_stops_ = std::move(rule);
   }
 
-  std::vector<TileRecord> finished_tiles(const std::string& job_id);
-  void set_assembled(const std::string& job_id, const std::string& image_digest);
+  std::vector<TileRecord> finished_tiles(const std::string& job_id, int frame);
+  void set_assembled(const std::string& job_id, int frame, const std::string& image_digest);
+  void set_frame_failed(const std::string& job_id, int frame, const std::string& message);
   void set_job_failed(const std::string& job_id, const std::string& message);
-  // Jobs left in `assembling` by a crash, to assemble again at start-up.
-  std::vector<std::string> jobs_to_assemble();
+  // Frames left in `assembling` by a crash, to assemble again at start-up: (job, frame).
+  std::vector<std::pair<std::string, int>> frames_to_assemble();
   int expire_leases();
 
   nlohmann::json metrics();
@@ -94,7 +103,9 @@ class JobStore {
  private:
   int expire_leases_locked();
   void refresh_job_state_locked(const std::string& job_id);
-  void learning_rounds_in_locked(const std::string& job_id, const nlohmann::json& request);
+  void learning_rounds_in_locked(const std::string& job_id, int frame, const nlohmann::json& request);
+  void fail_frame_locked(const std::string& job_id, int frame, const std::string& message);
+  void finish_job_if_done_locked(const std::string& job_id);
   SqliteDb db_;
   std::function<bool(const nlohmann::json&, const std::vector<std::string>&)> learning_stops_;
   LeasePolicy policy_;

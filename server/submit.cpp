@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 #include "common/farm/frame_params.h"
 #include "common/farm/http_client.h"
@@ -98,6 +99,7 @@ int run_submit(const SubmitOptions& o) {
     upload(http, o.render.env, req.env);
     req.env_name = fs::path(o.render.env).filename().string();
     req.frame = frame_params_from(o.render);
+    if (!o.render.frames.empty()) req.frames = parse_frame_range(o.render.frames, "--frames");
     req.priority = o.priority;
     auto r = http.with_retries([&] { return http.post_json("/v1/jobs", to_json(req).dump()); });
     if (r.status != 201) {
@@ -109,8 +111,13 @@ int run_submit(const SubmitOptions& o) {
     }
     json job = json::parse(r.body);
     const std::string id = job["id"];
-    std::printf("job %s submitted (grid cache %s)\n", id.c_str(),
-                job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
+    if (req.frames)
+      std::printf("job %s submitted: frames %s, %lld grids to learn, %lld reused between frames, %lld cache hits\n",
+                  id.c_str(), req.frames->text().c_str(), (long long)job.value("grids_learned", int64_t(0)),
+                  (long long)job.value("grids_reused", int64_t(0)), (long long)job.value("grid_cache_hits", int64_t(0)));
+    else
+      std::printf("job %s submitted (grid cache %s)\n", id.c_str(),
+                  job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
     std::fflush(stdout);
     if (o.no_wait) return 0;
     const auto mode = o.render.quiet          ? ProgressBar::Mode::silent
@@ -118,6 +125,26 @@ int run_submit(const SubmitOptions& o) {
                                               : ProgressBar::Mode::log;
     // Learning first (its parts, in thousandths), then the tiles.
     ProgressBar learn_bar("learning " + id, mode), bar("job " + id, mode);
+    // A range job's frames are downloaded as they complete (OUT.####.exr).
+    std::set<int64_t> downloaded;
+    auto download_frames = [&](const json& status) {
+      if (!req.frames) return;
+      for (const auto& f : status["frames"]) {
+        const int64_t n = f["frame"].get<int64_t>();
+        if (f["state"] != "completed" || downloaded.count(n)) continue;
+        auto img = http.with_retries(
+            [&] { return http.get("/v1/jobs/" + id + "/frames/" + std::to_string(n) + "/image.exr"); });
+        if (img.status != 200)
+          throw std::runtime_error("job " + id + ": frame " + std::to_string(n) + " download failed (" +
+                                   std::to_string(img.status) + ")");
+        const std::string out = frame_output_path(o.render.output, int(n));
+        write_file_bytes(out, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+        if (!o.render.preview.empty())
+          write_preview_png(frame_output_path(o.render.preview, int(n)), read_image(out), o.render.preview_exposure);
+        downloaded.insert(n);
+        log_info("frame downloaded", {{"job", id}, {"frame", std::to_string(n)}, {"output", out}});
+      }
+    };
     for (;;) {
       auto s = http.with_retries([&] { return http.get("/v1/jobs/" + id); });
       if (s.status != 200)
@@ -131,6 +158,7 @@ int run_submit(const SubmitOptions& o) {
       }
       bar.update(size_t(job["tiles_done"].get<int64_t>()),
                  size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
+      download_frames(job);
       if (state == "completed") break;
       if (state == "failed" || state == "canceled") {
         bar.finish();
@@ -143,6 +171,17 @@ int run_submit(const SubmitOptions& o) {
       sleep_seconds(0.3);
     }
     bar.finish();
+    if (req.frames) {
+      std::printf("job %s completed: %lld frames, %lld tiles, %.3g samples/s, %lld grids learned (%s s), %lld reused "
+                  "between frames, %lld cache hits -> %s\n",
+                  id.c_str(), (long long)job["frames_total"].get<int64_t>(),
+                  (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
+                  (long long)job["grids_learned"].get<int64_t>(),
+                  job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
+                  (long long)job["grids_reused"].get<int64_t>(), (long long)job["grid_cache_hits"].get<int64_t>(),
+                  frame_output_path(o.render.output, req.frames->first).c_str());
+      return 0;
+    }
     auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
     if (img.status != 200)
       throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");

@@ -162,14 +162,16 @@ class Worker {
     return {(dir / r.scene.main).string(), env_path.string()};
   }
 
-  LoadedFrame& frame_for(const std::string& job_id, const JobRequest& r) {
-    if (!frame_ || frame_job_ != job_id) {
+  // The frame a task belongs to, loaded once for all its tasks (a range's frames one after another).
+  LoadedFrame& frame_for(const std::string& job_id, const JobRequest& r, int number) {
+    const std::string key = job_id + "#" + std::to_string(number);
+    if (!frame_ || frame_key_ != key) {
       frame_.reset();
       auto [scene, env] = materialize(r);
       SceneLoadOptions opts;
       opts.confine_to_folder = true;
-      frame_ = std::make_unique<LoadedFrame>(LoadedFrame::load(scene, env, r.frame, opts));
-      frame_job_ = job_id;
+      frame_ = std::make_unique<LoadedFrame>(LoadedFrame::load(scene, env, r.frame_params(number), opts));
+      frame_key_ = key;
     }
     return *frame_;
   }
@@ -178,7 +180,10 @@ class Worker {
     const std::string task_id = task["task_id"], lease_id = task["lease_id"], kind = task["kind"];
     const std::string job_id = task["job_id"];
     const double lease_seconds = task["lease_seconds"].get<double>();
-    log_info("task started", {{"task", task_id}, {"kind", kind}, {"job", job_id}});
+    log_info("task started", {{"task", task_id},
+                              {"kind", kind},
+                              {"job", job_id},
+                              {"frame", task.contains("frame") ? task["frame"].dump() : "0"}});
     std::atomic<bool> lost{false}, done{false};
     std::atomic<double> progress{0.0};
     auto report = [&progress](size_t d, size_t t) { progress = t ? double(d) / double(t) : 0.0; };
@@ -205,7 +210,8 @@ class Worker {
     };
     try {
       JobRequest r = job_request_from_json(task["job"]);
-      LoadedFrame& frame = frame_for(job_id, r);
+      const int number = task.contains("frame") ? task["frame"].get<int>() : 0;
+      LoadedFrame& frame = frame_for(job_id, r, number);
       auto t0 = std::chrono::steady_clock::now();
       std::vector<uint8_t> result;
       int64_t samples = 0;
@@ -314,7 +320,7 @@ class Worker {
   int threads_;
   std::string name_, worker_id_;
   std::unique_ptr<LoadedFrame> frame_;
-  std::string frame_job_;
+  std::string frame_key_;  // job id # frame number
 };
 
 }  // namespace
