@@ -122,8 +122,9 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
   db_.exec("BEGIN IMMEDIATE");
   try {
     int64_t seq = SqliteDb::as_int(db_.query("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs")[0][0]);
-    db_.query("INSERT INTO jobs(id, seq, state, request, priority, grid_key, cache_hit, created) VALUES(?,?,?,?,?,?,?,?)",
-              {id, seq, std::string("queued"), to_json(r).dump(), int64_t(r.priority), grid_keys[0], int64_t(0), t});
+    db_.query(
+        "INSERT INTO jobs(id, seq, state, request, priority, grid_key, cache_hit, created) VALUES(?,?,?,?,?,?,?,?)",
+        {id, seq, std::string("queued"), to_json(r).dump(), int64_t(r.priority), grid_keys[0], int64_t(0), t});
     for (size_t fi = 0; fi < frames.size(); ++fi) {
       const int frame = frames[fi];
       const std::string& key = grid_keys[fi];
@@ -159,11 +160,10 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
       if (learns_here) {
         for (size_t k = 0; k < ranges.size(); ++k) {
           const int round = int(ranges[k].first / learn_round_paths(paths));
-          db_.query(
-              "INSERT INTO tasks(id, job_id, frame, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?,?)",
-              {prefix + "-learn-part-" + std::to_string(k), id, int64_t(frame), std::string("learn_part"),
-               base + int64_t(k), int64_t(ranges[k].first), int64_t(round), int64_t(ranges[k].second),
-               std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
+          db_.query("INSERT INTO tasks(id, job_id, frame, kind, ord, x0, y0, x1, state) VALUES(?,?,?,?,?,?,?,?,?)",
+                    {prefix + "-learn-part-" + std::to_string(k), id, int64_t(frame), std::string("learn_part"),
+                     base + int64_t(k), int64_t(ranges[k].first), int64_t(round), int64_t(ranges[k].second),
+                     std::string(may_stop && round >= kLearnMinRounds ? "blocked" : "queued")});
         }
         db_.query("INSERT INTO tasks(id, job_id, frame, kind, ord, state) VALUES(?,?,?,?,?,?)",
                   {prefix + "-learn", id, int64_t(frame), std::string("learn"), base + int64_t(ranges.size()),
@@ -172,11 +172,10 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
       const bool waits = prepass && cached.empty();
       for (size_t i = 0; i < buckets.size(); ++i) {
         const auto& b = buckets[i];
-        db_.query(
-            "INSERT INTO tasks(id, job_id, frame, kind, ord, x0, y0, x1, y1, state) VALUES(?,?,?,?,?,?,?,?,?,?)",
-            {prefix + "-tile-" + std::to_string(i), id, int64_t(frame), std::string("tile"),
-             base + int64_t(ranges.size() + 1 + i), int64_t(b.x0), int64_t(b.y0), int64_t(b.x1), int64_t(b.y1),
-             std::string(waits ? "blocked" : "queued")});
+        db_.query("INSERT INTO tasks(id, job_id, frame, kind, ord, x0, y0, x1, y1, state) VALUES(?,?,?,?,?,?,?,?,?,?)",
+                  {prefix + "-tile-" + std::to_string(i), id, int64_t(frame), std::string("tile"),
+                   base + int64_t(ranges.size() + 1 + i), int64_t(b.x0), int64_t(b.y0), int64_t(b.x1), int64_t(b.y1),
+                   std::string(waits ? "blocked" : "queued")});
       }
     }
     if (!r.frames && cache_hits > 0) {
@@ -271,16 +270,17 @@ std::optional<json> JobStore::job_json(const std::string& id) {
     grids_cached += cache_hit;
     grids_reused += !cache_hit && !SqliteDb::is_null(f[2]) && !learned_here;
     if (learned_here && !SqliteDb::is_null(f[5])) learn_total += SqliteDb::as_real(f[5]);
-    json jf = {{"frame", number},
-               {"state", fstate},
-               {"tiles_done", frame_tiles[number].first},
-               {"tiles_total", frame_tiles[number].second},
-               {"grid",
-                {{"digest", SqliteDb::is_null(f[3]) ? json(nullptr) : json(SqliteDb::as_text(f[3]))},
-                 {"cache_hit", cache_hit},
-                 {"learned_by_frame", SqliteDb::is_null(f[2]) ? json(nullptr) : json(SqliteDb::as_int(f[2]))}}},
-               {"learn_seconds", learned_here && !SqliteDb::is_null(f[5]) ? json(SqliteDb::as_real(f[5])) : json(nullptr)},
-               {"image_digest", SqliteDb::is_null(f[6]) ? json(nullptr) : json(SqliteDb::as_text(f[6]))}};
+    json jf = {
+        {"frame", number},
+        {"state", fstate},
+        {"tiles_done", frame_tiles[number].first},
+        {"tiles_total", frame_tiles[number].second},
+        {"grid",
+         {{"digest", SqliteDb::is_null(f[3]) ? json(nullptr) : json(SqliteDb::as_text(f[3]))},
+          {"cache_hit", cache_hit},
+          {"learned_by_frame", SqliteDb::is_null(f[2]) ? json(nullptr) : json(SqliteDb::as_int(f[2]))}}},
+        {"learn_seconds", learned_here && !SqliteDb::is_null(f[5]) ? json(SqliteDb::as_real(f[5])) : json(nullptr)},
+        {"image_digest", SqliteDb::is_null(f[6]) ? json(nullptr) : json(SqliteDb::as_text(f[6]))}};
     if (!SqliteDb::is_null(f[7])) jf["error"] = SqliteDb::as_text(f[7]);
     frames.push_back(jf);
   }
@@ -384,7 +384,8 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   db_.query("UPDATE workers SET last_seen=? WHERE id=?", {now_seconds(), worker_id});
   // A task this worker already holds is handed out again (leasing is idempotent).
   auto rows = db_.query(
-      "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, f.grid_digest, t.lease_id, t.frame FROM tasks t "
+      "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, f.grid_digest, t.lease_id, t.frame FROM tasks "
+      "t "
       "JOIN jobs j ON j.id = t.job_id JOIN frames f ON f.job_id = t.job_id AND f.frame = t.frame "
       "WHERE ((t.state='queued') OR (t.state='leased' AND t.worker_id=?)) "
       "AND j.state IN ('queued','learning','rendering') AND f.state = 'active' "
@@ -406,8 +407,9 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   t.frame = int(SqliteDb::as_int(r[10]));
   if (t.kind == "learn_part") t.paths = {uint64_t(SqliteDb::as_int(r[3])), uint64_t(SqliteDb::as_int(r[5]))};
   if (t.kind == "learn")
-    for (const auto& p : db_.query("SELECT result FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' ORDER BY ord",
-                                   {t.job_id, int64_t(t.frame)}))
+    for (const auto& p :
+         db_.query("SELECT result FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' ORDER BY ord",
+                   {t.job_id, int64_t(t.frame)}))
       t.parts.push_back(SqliteDb::as_text(p[0]));
   double t_now = now_seconds();
   db_.query("UPDATE tasks SET state='leased', lease_id=?, worker_id=?, lease_expires=? WHERE id=?",
@@ -458,9 +460,10 @@ void JobStore::learning_rounds_in_locked(const std::string& job_id, int frame, c
   // dropped) or the next round is released. Decided inside the completion's transaction, so a crash
   // cannot lose it.
   const int64_t f = frame;
-  const bool waiting = !db_.query("SELECT 1 FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND "
-                                  "state='blocked' LIMIT 1",
-                                  {job_id, f})
+  const bool waiting = !db_.query(
+                               "SELECT 1 FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND "
+                               "state='blocked' LIMIT 1",
+                               {job_id, f})
                             .empty();
   bool stop = !waiting;
   if (waiting && learning_stops_) {
@@ -480,9 +483,8 @@ void JobStore::learning_rounds_in_locked(const std::string& job_id, int frame, c
   if (stop) {
     if (waiting) {
       db_.query("DELETE FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' AND state='blocked'", {job_id, f});
-      log_info("learning converged", {{"job", job_id},
-                                      {"frame", std::to_string(frame)},
-                                      {"parts_skipped", std::to_string(db_.changes())}});
+      log_info("learning converged",
+               {{"job", job_id}, {"frame", std::to_string(frame)}, {"parts_skipped", std::to_string(db_.changes())}});
     }
     db_.query("UPDATE tasks SET state='queued' WHERE job_id=? AND frame=? AND kind='learn' AND state='blocked'",
               {job_id, f});
@@ -671,9 +673,9 @@ void JobStore::finish_job_if_done_locked(const std::string& job_id) {
 std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id, int frame) {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<TileRecord> out;
-  for (const auto& r : db_.query(
-           "SELECT x0, y0, x1, y1, result FROM tasks WHERE job_id=? AND frame=? AND kind='tile' AND state='done'",
-           {job_id, int64_t(frame)}))
+  for (const auto& r :
+       db_.query("SELECT x0, y0, x1, y1, result FROM tasks WHERE job_id=? AND frame=? AND kind='tile' AND state='done'",
+                 {job_id, int64_t(frame)}))
     out.push_back({{int(SqliteDb::as_int(r[0])), int(SqliteDb::as_int(r[1])), int(SqliteDb::as_int(r[2])),
                     int(SqliteDb::as_int(r[3]))},
                    SqliteDb::as_text(r[4])});
@@ -710,9 +712,9 @@ void JobStore::set_job_failed(const std::string& job_id, const std::string& mess
 std::vector<std::pair<std::string, int>> JobStore::frames_to_assemble() {
   std::lock_guard<std::mutex> lock(mutex_);
   std::vector<std::pair<std::string, int>> out;
-  for (const auto& r : db_.query(
-           "SELECT f.job_id, f.frame FROM frames f JOIN jobs j ON j.id = f.job_id WHERE f.state='assembling' AND "
-           "j.state NOT IN ('failed','canceled') ORDER BY j.seq, f.ord"))
+  for (const auto& r :
+       db_.query("SELECT f.job_id, f.frame FROM frames f JOIN jobs j ON j.id = f.job_id WHERE f.state='assembling' AND "
+                 "j.state NOT IN ('failed','canceled') ORDER BY j.seq, f.ord"))
     out.push_back({SqliteDb::as_text(r[0]), int(SqliteDb::as_int(r[1]))});
   return out;
 }

@@ -114,7 +114,8 @@ int run_submit(const SubmitOptions& o) {
     if (req.frames)
       std::printf("job %s submitted: frames %s, %lld grids to learn, %lld reused between frames, %lld cache hits\n",
                   id.c_str(), req.frames->text().c_str(), (long long)job.value("grids_learned", int64_t(0)),
-                  (long long)job.value("grids_reused", int64_t(0)), (long long)job.value("grid_cache_hits", int64_t(0)));
+                  (long long)job.value("grids_reused", int64_t(0)),
+                  (long long)job.value("grid_cache_hits", int64_t(0)));
     else
       std::printf("job %s submitted (grid cache %s)\n", id.c_str(),
                   job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
@@ -172,14 +173,14 @@ int run_submit(const SubmitOptions& o) {
     }
     bar.finish();
     if (req.frames) {
-      std::printf("job %s completed: %lld frames, %lld tiles, %.3g samples/s, %lld grids learned (%s s), %lld reused "
-                  "between frames, %lld cache hits -> %s\n",
-                  id.c_str(), (long long)job["frames_total"].get<int64_t>(),
-                  (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
-                  (long long)job["grids_learned"].get<int64_t>(),
-                  job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
-                  (long long)job["grids_reused"].get<int64_t>(), (long long)job["grid_cache_hits"].get<int64_t>(),
-                  frame_output_path(o.render.output, req.frames->first).c_str());
+      std::printf(
+          "job %s completed: %lld frames, %lld tiles, %.3g samples/s, %lld grids learned (%s s), %lld reused "
+          "between frames, %lld cache hits -> %s\n",
+          id.c_str(), (long long)job["frames_total"].get<int64_t>(), (long long)job["tiles_total"].get<int64_t>(),
+          job["samples_per_second"].get<double>(), (long long)job["grids_learned"].get<int64_t>(),
+          job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
+          (long long)job["grids_reused"].get<int64_t>(), (long long)job["grid_cache_hits"].get<int64_t>(),
+          frame_output_path(o.render.output, req.frames->first).c_str());
       return 0;
     }
     auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });

@@ -155,14 +155,61 @@ class FarmTest(unittest.TestCase):
             self.local[key] = out
         return self.local[key]
 
-    def submit(self, farm, out, extra=(), wait=True):
+    def submit(self, farm, out, extra=(), wait=True, scene=None):
         args = [os.path.join(BIN, "envgrid-server"), "submit", "--server", farm.url, "--token-file",
-                os.path.join(farm.state, "admin.token"), self.scene, "--env", self.env, "-o", out, "-q",
+                os.path.join(farm.state, "admin.token"), scene or self.scene, "--env", self.env, "-o", out, "-q",
                 *self.render_args(list(extra))]
         if not wait:
             args.append("--no-wait")
         r = run(*args)
         return re.search(r"job (job-[0-9a-f]+) submitted", r.stdout).group(1), r.stdout
+
+    def animated_scene(self, name="animated.gltf", edit=None):
+        """The demo room with a one-second animation: the camera dollies and the ball rolls (LINEAR), so
+        at FPS frames 0..FPS every frame differs and later frames hold the last pose."""
+        path = os.path.join(self.scene_dir, name)
+        if os.path.exists(path) and edit is None:
+            return path
+        scene = json.load(open(self.scene))
+        camera = next(i for i, n in enumerate(scene["nodes"]) if "camera" in n)
+        ball = next(i for i, n in enumerate(scene["nodes"]) if n.get("name") == "ball")
+        cam_t, ball_t = scene["nodes"][camera]["translation"], scene["nodes"][ball]["translation"]
+        times = [0.0, 1.0]
+        cam_values = cam_t + [cam_t[0] + 0.5, cam_t[1] - 0.2, cam_t[2] - 0.6]
+        ball_values = ball_t + [ball_t[0] + 0.8, ball_t[1], ball_t[2] - 0.4]
+        blob = struct.pack("<2f", *times) + struct.pack("<6f", *cam_values) + struct.pack("<6f", *ball_values)
+        import base64
+        buffer = len(scene["buffers"])
+        scene["buffers"].append({"byteLength": len(blob),
+                                 "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()})
+        views = len(scene["bufferViews"])
+        scene["bufferViews"] += [{"buffer": buffer, "byteOffset": 0, "byteLength": 8},
+                                 {"buffer": buffer, "byteOffset": 8, "byteLength": 24},
+                                 {"buffer": buffer, "byteOffset": 32, "byteLength": 24}]
+        acc = len(scene["accessors"])
+        scene["accessors"] += [{"bufferView": views, "componentType": 5126, "count": 2, "type": "SCALAR",
+                                "min": [0.0], "max": [1.0]},
+                               {"bufferView": views + 1, "componentType": 5126, "count": 2, "type": "VEC3"},
+                               {"bufferView": views + 2, "componentType": 5126, "count": 2, "type": "VEC3"}]
+        scene["animations"] = [{"name": "Dolly", "samplers": [
+            {"input": acc, "output": acc + 1, "interpolation": "LINEAR"},
+            {"input": acc, "output": acc + 2, "interpolation": "LINEAR"}], "channels": [
+            {"sampler": 0, "target": {"node": camera, "path": "translation"}},
+            {"sampler": 1, "target": {"node": ball, "path": "translation"}}]}]
+        if edit:
+            edit(scene)
+        with open(path, "w") as f:
+            json.dump(scene, f)
+        return path
+
+    def local_frame(self, scene, frame, extra=()):
+        key = (scene, frame, tuple(extra))
+        if key not in self.local:
+            out = os.path.join(self.tmp, "local-%d.exr" % len(self.local))
+            run(os.path.join(BIN, "envgrid-worker"), "render", scene, "--env", self.env, "-o", out, "-q",
+                "--frame", str(frame), "--fps", "4", *self.render_args(list(extra)))
+            self.local[key] = out
+        return self.local[key]
 
     def assert_identical(self, a, b):
         r = run(os.path.join(BIN, "envgrid-worker"), "image-diff", a, b, check=False)
@@ -238,6 +285,102 @@ class FarmTest(unittest.TestCase):
                 self.local_render(), check=False)
         self.assertNotEqual(r.returncode, 0, r.stdout)
 
+    def test_frame_range_bit_identical_to_local_frames(self):
+        # An animated range on two workers: every frame equals `render --frame N` bit for bit; frames 0-4
+        # (0 to 1 s at 4 fps) all differ and each learns; frame 5 (1.25 s) holds the last pose, so it
+        # reuses frame 4's grid; the EXRs carry frame, fps and time.
+        farm = self.new_farm("range")
+        farm.start_worker("a")
+        farm.start_worker("b")
+        scene = self.animated_scene()
+        out = os.path.join(farm.root, "shot.####.exr")
+        job_id, text = self.submit(farm, out, ["--frames", "0-5", "--fps", "4"], scene=scene)
+        self.assertIn("5 grids to learn, 1 reused between frames", text)
+        status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
+        self.assertEqual((job["state"], job["frames_total"], job["frames_done"]), ("completed", 6, 6), job)
+        self.assertEqual((job["grids_learned"], job["grids_reused"]), (5, 1))
+        by_frame = {f["frame"]: f for f in job["frames"]}
+        self.assertEqual(by_frame[5]["grid"]["learned_by_frame"], 4)
+        self.assertEqual(by_frame[5]["grid"]["digest"], by_frame[4]["grid"]["digest"])
+        self.assertEqual(len({f["grid"]["digest"] for f in job["frames"]}), 5)
+        for n in range(6):
+            path = os.path.join(farm.root, "shot.%04d.exr" % n)
+            self.assert_identical(path, self.local_frame(scene, n))
+            self.assertEqual(exr_string_attribute(path, "envgrid:frame"), str(n))
+            self.assertEqual(float(exr_string_attribute(path, "envgrid:time")), n / 4.0)
+        # The local range (`render --frames`, which reuses frame 4's grid for frame 5 too) gives the same bits.
+        local = os.path.join(farm.root, "local.##.exr")
+        r = run(os.path.join(BIN, "envgrid-worker"), "render", scene, "--env", self.env, "-o", local, "-q",
+                "--frames", "0-5", "--fps", "4", *self.render_args([]))
+        self.assertEqual(r.stdout.count("-> "), 6, r.stdout)
+        for n in range(6):
+            self.assert_identical(os.path.join(farm.root, "local.%02d.exr" % n), self.local_frame(scene, n))
+        # Frame 5's learning ran nowhere: one merge per learned frame.
+        logs = "".join(open(log).read() for _, log in farm.workers)
+        merges = set(re.findall(r"task=(%s-f\d+-learn) " % re.escape(job_id), logs))
+        self.assertEqual(merges, {"%s-f%d-learn" % (job_id, n) for n in range(5)})
+        # One frame's image through the API; the job-level image of a range names the frames endpoint.
+        status, body = farm.http.call("GET", "/v1/jobs/%s/frames/3/image.exr" % job_id)
+        self.assertEqual((status, body), (200, open(os.path.join(farm.root, "shot.0003.exr"), "rb").read()))
+        status, body = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 409)
+        self.assertIn(b"/frames/{n}/image.exr", body)
+        self.assertEqual(farm.http.call("GET", "/v1/jobs/%s/frames/9/image.exr" % job_id)[0], 404)
+        # An animation the loader refuses is refused at submission, naming the channel and the reason.
+        def decreasing(scene_json):
+            import base64
+            buf = scene_json["buffers"][-1]
+            blob = bytearray(base64.b64decode(buf["uri"].split(",", 1)[1]))
+            blob[0:8] = struct.pack("<2f", 1.0, 0.5)
+            buf["uri"] = "data:application/octet-stream;base64," + base64.b64encode(bytes(blob)).decode()
+        bad = self.animated_scene("bad.gltf", decreasing)
+        r = run(os.path.join(BIN, "envgrid-server"), "submit", "--server", farm.url, "--token-file",
+                os.path.join(farm.state, "admin.token"), bad, "--env", self.env, "-o", out, "-q", "--frames", "0-2",
+                check=False)
+        self.assertEqual(r.returncode, 3, r.stdout)
+        self.assertIn("animations[0] 'Dolly' channels[0]", r.stdout)
+        self.assertIn("not strictly increasing", r.stdout)
+
+    def test_static_range_learns_once(self):
+        # Nothing moves (the demo has no animation): three frames learn once, and each equals the still.
+        farm = self.new_farm("static")
+        farm.start_worker("a")
+        out = os.path.join(farm.root, "still.####.exr")
+        job_id, text = self.submit(farm, out, ["--frames", "1-5x2"])
+        self.assertIn("1 grids to learn, 2 reused between frames", text)
+        status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
+        self.assertEqual((job["frames_done"], job["grids_learned"], job["grids_reused"]), (3, 1, 2), job)
+        logs = open(farm.workers[0][1]).read()
+        self.assertEqual(len(set(re.findall(r"task=(%s-f\d+-learn) " % re.escape(job_id), logs))), 1)
+        for n in (1, 3, 5):
+            self.assert_identical(os.path.join(farm.root, "still.%04d.exr" % n), self.local_render())
+        # The same range again: the grid cache answers every frame.
+        job2, text = self.submit(farm, os.path.join(farm.root, "again.####.exr"), ["--frames", "1-5x2"])
+        self.assertIn("0 grids to learn, 0 reused between frames, 3 cache hits", text)
+
+    def test_worker_killed_mid_range(self):
+        # A worker killed while it holds a tile of a range job: its lease expires, another worker takes the
+        # task, and every frame completes, equal to the local render of that frame.
+        farm = self.new_farm("killrange", lease_seconds=2)
+        heavy = ["--spp", "48"]
+        scene = self.animated_scene()
+        victim = farm.start_worker("victim")
+        job_id, _ = self.submit(farm, os.path.join(farm.root, "k.####.exr"), ["--frames", "2-4", "--fps", "4"] + heavy,
+                                wait=False, scene=scene)
+        self.wait_for_log(farm.workers[0][1], r"task started.*-f3-tile-", "the victim never started a tile of frame 3")
+        farm.start_worker("survivor")
+        victim.send_signal(signal.SIGKILL)
+        job = farm.wait_job(job_id)
+        self.assertEqual((job["state"], job["frames_done"]), ("completed", 3), job)
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertGreaterEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 1)
+        for n in (2, 3, 4):
+            status, exr = farm.http.call("GET", "/v1/jobs/%s/frames/%d/image.exr" % (job_id, n))
+            self.assertEqual(status, 200)
+            path = os.path.join(farm.root, "k%d.exr" % n)
+            open(path, "wb").write(exr)
+            self.assert_identical(path, self.local_frame(scene, n, heavy))
+
     def test_worker_killed_mid_tile(self):
         farm = self.new_farm("killworker", lease_seconds=2)
         heavy = ["--spp", "96"]
@@ -247,16 +390,7 @@ class FarmTest(unittest.TestCase):
         # tasks, or between learning rounds whose next parts wait, it may hold nothing). The survivor
         # starts only then: started with the victim, it could take every tile first (seen under load in
         # CI once learning got faster), and the victim would never hold one.
-        end = time.time() + 60
-        started = False
-        while time.time() < end and not started:
-            with open(farm.workers[0][1]) as f:
-                log = f.read()
-            started = re.search(r"task started.*-tile-", log) is not None
-            if not started:
-                time.sleep(0.05)
-        if not started:
-            self.fail("the victim never started a tile in 60 s; its log:\n%s" % log[-4000:])
+        self.wait_for_log(farm.workers[0][1], r"task started.*-tile-", "the victim never started a tile")
         farm.start_worker("survivor")
         victim.send_signal(signal.SIGKILL)
         job = farm.wait_job(job_id)
@@ -270,6 +404,17 @@ class FarmTest(unittest.TestCase):
         out = os.path.join(farm.root, "after-kill.exr")
         open(out, "wb").write(exr)
         self.assert_identical(out, self.local_render(heavy))
+
+    def wait_for_log(self, log_path, pattern, failure, timeout=60):
+        end = time.time() + timeout
+        log = ""
+        while time.time() < end:
+            with open(log_path) as f:
+                log = f.read()
+            if re.search(pattern, log):
+                return
+            time.sleep(0.05)
+        self.fail("%s in %d s; its log:\n%s" % (failure, timeout, log[-4000:]))
 
     def wait_for_tile_start(self, log_path, after=0, timeout=60):
         # The task id of the first tile the worker writing log_path starts (after byte `after`).
