@@ -322,7 +322,41 @@ paths:
         "404":
           $ref: "#/components/responses/NotFound"
         "409":
-          description: The job has not completed.
+          description: The job has not completed, or it renders a frame range (use /v1/jobs/{id}/frames/{n}/image.exr).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs/{id}/frames/{frame}/image.exr:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+      - name: frame
+        in: path
+        required: true
+        schema:
+          type: integer
+          minimum: 0
+    get:
+      tags: [jobs]
+      operationId: getJobFrameImage
+      summary: One frame's assembled image (a still job's only frame is 0).
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: OpenEXR, float RGBA, with envgrid:frame, envgrid:fps and envgrid:time.
+          content:
+            image/x-exr:
+              schema:
+                type: string
+                format: binary
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: The frame has not completed.
           content:
             application/json:
               schema:
@@ -345,6 +379,13 @@ paths:
           schema:
             type: number
             default: 0
+        - name: frame
+          in: query
+          required: false
+          description: The frame of a range job (default its first).
+          schema:
+            type: integer
+            minimum: 0
       responses:
         "200":
           description: PNG; grows as tiles arrive.
@@ -869,6 +910,30 @@ components:
           minimum: -100
           maximum: 100
           default: 0
+        frames:
+          type: string
+          pattern: "^[0-9]+(-[0-9]+(x[1-9][0-9]*)?)?$"
+          description: |
+            A frame range, "N", "A-B" or "A-BxSTEP" (0 <= A <= B <= 10000000, at most 100000 frames): the
+            job renders each frame of the scene's animation at time frame / fps, one EXR per frame
+            (GET /v1/jobs/{id}/frames/{n}/image.exr). A frame is learned once: frames whose learning inputs
+            are equal (nothing moved between them: the same pose of every animated node) share one learning
+            (grids_reused), and the grid cache answers frames learned by an earlier job. Not with `frame` or
+            `time`.
+        frame:
+          type: integer
+          minimum: 0
+          maximum: 10000000
+          description: A still of the animation at frame / fps. Absent (and no `time`) - the nodes' own transforms.
+        time:
+          type: number
+          description: A still of the animation at this time in seconds. Not with `frame`.
+        fps:
+          type: number
+          minimum: 0.001
+          maximum: 10000
+          default: 24
+          description: Frames per second of `frame` and `frames`.
 
     JobState:
       type: string
@@ -893,6 +958,57 @@ components:
           $ref: "#/components/schemas/NullableDigest"
         cache_hit:
           type: boolean
+
+    JobFrame:
+      type: object
+      description: One frame of the job (a still job has one, numbered 0).
+      required: [frame, state, tiles_done, tiles_total, render_seconds, grid, learn_seconds, image_digest, finished_at]
+      properties:
+        frame:
+          type: integer
+          minimum: 0
+        state:
+          type: string
+          enum: [active, assembling, completed, failed, canceled]
+          description: active (learning or rendering) -> assembling -> completed; failed when one of its tasks (or one of the frame it takes its grid from) failed on 3 workers - the job's other frames go on.
+        tiles_done:
+          type: integer
+          minimum: 0
+        tiles_total:
+          type: integer
+          minimum: 0
+        grid:
+          type: object
+          required: [digest, cache_hit, learned_by_frame]
+          properties:
+            digest:
+              $ref: "#/components/schemas/NullableDigest"
+            cache_hit:
+              type: boolean
+            learned_by_frame:
+              type: integer
+              nullable: true
+              description: The frame of this job that learns this frame's grid (itself, or an earlier frame with equal learning inputs); null for a cache hit or without a prepass.
+        learn_seconds:
+          type: number
+          nullable: true
+          description: Compute time of the learning this frame ran (null when it reused a grid).
+        render_seconds:
+          type: number
+          minimum: 0
+          description: Compute time of the frame's finished tiles, summed over workers.
+        finished_at:
+          type: string
+          format: date-time
+          nullable: true
+        finished_seconds:
+          type: number
+          nullable: true
+          description: finished_at as Unix seconds (sub-second), for per-frame wall times.
+        image_digest:
+          $ref: "#/components/schemas/NullableDigest"
+        error:
+          type: string
 
     Job:
       type: object
@@ -973,8 +1089,34 @@ components:
             $ref: "#/components/schemas/JobError"
         image_digest:
           $ref: "#/components/schemas/NullableDigest"
+          description: The image of a still job (null for a range job - see frames[].image_digest).
         request:
           $ref: "#/components/schemas/JobRequest"
+        frames:
+          type: array
+          items:
+            $ref: "#/components/schemas/JobFrame"
+        frames_total:
+          type: integer
+          minimum: 1
+        frames_done:
+          type: integer
+          minimum: 0
+        frames_failed:
+          type: integer
+          minimum: 0
+        grids_learned:
+          type: integer
+          minimum: 0
+          description: Frames that run a learning of their own.
+        grids_reused:
+          type: integer
+          minimum: 0
+          description: Frames that use the grid of an earlier frame of this job (equal learning inputs).
+        grid_cache_hits:
+          type: integer
+          minimum: 0
+          description: Frames whose grid came from the grid cache (learned by an earlier job).
 
     JobList:
       type: object
@@ -1043,7 +1185,8 @@ components:
         before it are in and the stopping rule asks for more, and drops the rest unleased when it does not
         (learn_parts_total then shrinks). `rect` is present for `tile`
         tasks only. `grid_digest` is the learned light-grid blob to use for tile tasks of adaptive jobs,
-        otherwise null.
+        otherwise null. Every task is of one frame (`frame`): a range job has these tasks per frame, except
+        that a frame reusing an earlier frame's grid has no learning tasks.
       required: [task_id, lease_id, lease_seconds, kind, job_id, job]
       properties:
         task_id:
@@ -1059,6 +1202,10 @@ components:
           enum: [learn_part, learn, tile]
         job_id:
           type: string
+        frame:
+          type: integer
+          minimum: 0
+          description: The frame the task belongs to (render the job's request with frame = this, when the request has `frames`); 0 for a still job.
         job:
           $ref: "#/components/schemas/JobRequest"
         rect:

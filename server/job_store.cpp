@@ -73,7 +73,7 @@ JobStore::JobStore(const std::string& db_path, LeasePolicy policy) : db_(db_path
   db_.exec(R"(
     CREATE TABLE IF NOT EXISTS frames(job_id TEXT NOT NULL, frame INTEGER NOT NULL, ord INTEGER, learn_frame INTEGER,
       grid_key TEXT, grid_digest TEXT, cache_hit INTEGER DEFAULT 0, learn_seconds REAL, image_digest TEXT,
-      state TEXT NOT NULL, error TEXT, PRIMARY KEY(job_id, frame));
+      state TEXT NOT NULL, error TEXT, finished REAL, PRIMARY KEY(job_id, frame));
     CREATE INDEX IF NOT EXISTS tasks_by_frame ON tasks(job_id, frame, kind, state);
   )");
   // A state folder from before frames: each job is one frame, numbered 0.
@@ -249,16 +249,20 @@ std::optional<json> JobStore::job_json(const std::string& id) {
       (done > 0 && done < total && wall > 0) ? json(wall * double(total - done) / double(done)) : json(nullptr);
   // Frames: each one's state, tiles, grid (learned by itself, reused from an earlier frame of the range
   // with equal learning inputs, or a cache hit) and image.
-  std::map<int64_t, std::pair<int64_t, int64_t>> frame_tiles;  // frame -> (done, total)
-  for (const auto& t : db_.query("SELECT frame, SUM(state='done'), COUNT(*) FROM tasks WHERE job_id=? AND "
-                                 "kind='tile' GROUP BY frame",
+  struct FrameTiles {
+    int64_t done = 0, total = 0;
+    double seconds = 0;
+  };
+  std::map<int64_t, FrameTiles> frame_tiles;
+  for (const auto& t : db_.query("SELECT frame, SUM(state='done'), COUNT(*), COALESCE(SUM(CASE WHEN state='done' "
+                                 "THEN seconds END), 0) FROM tasks WHERE job_id=? AND kind='tile' GROUP BY frame",
                                  {id}))
-    frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2])};
+    frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2]), SqliteDb::as_real(t[3])};
   json frames = json::array();
   int64_t frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
   double learn_total = 0;
   for (const auto& f : db_.query("SELECT frame, state, learn_frame, grid_digest, cache_hit, learn_seconds, "
-                                 "image_digest, error FROM frames WHERE job_id=? ORDER BY ord",
+                                 "image_digest, error, finished FROM frames WHERE job_id=? ORDER BY ord",
                                  {id})) {
     const int64_t number = SqliteDb::as_int(f[0]);
     const std::string fstate = SqliteDb::as_text(f[1]);
@@ -273,8 +277,11 @@ std::optional<json> JobStore::job_json(const std::string& id) {
     json jf = {
         {"frame", number},
         {"state", fstate},
-        {"tiles_done", frame_tiles[number].first},
-        {"tiles_total", frame_tiles[number].second},
+        {"tiles_done", frame_tiles[number].done},
+        {"tiles_total", frame_tiles[number].total},
+        {"render_seconds", frame_tiles[number].seconds},
+        {"finished_at", SqliteDb::is_null(f[8]) ? json(nullptr) : json(rfc3339(SqliteDb::as_real(f[8])))},
+        {"finished_seconds", SqliteDb::is_null(f[8]) ? json(nullptr) : json(SqliteDb::as_real(f[8]))},
         {"grid",
          {{"digest", SqliteDb::is_null(f[3]) ? json(nullptr) : json(SqliteDb::as_text(f[3]))},
           {"cache_hit", cache_hit},
@@ -684,8 +691,10 @@ std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id, int 
 
 void JobStore::set_assembled(const std::string& job_id, int frame, const std::string& image_digest) {
   std::lock_guard<std::mutex> lock(mutex_);
-  db_.query("UPDATE frames SET state='completed', image_digest=? WHERE job_id=? AND frame=? AND state='assembling'",
-            {image_digest, job_id, int64_t(frame)});
+  db_.query(
+      "UPDATE frames SET state='completed', image_digest=?, finished=? WHERE job_id=? AND frame=? AND "
+      "state='assembling'",
+      {image_digest, now_seconds(), job_id, int64_t(frame)});
   log_info("frame assembled", {{"job", job_id}, {"frame", std::to_string(frame)}, {"image", image_digest}});
   const bool range = json::parse(SqliteDb::as_text(db_.query("SELECT request FROM jobs WHERE id=?", {job_id})[0][0]))
                          .contains("frames");

@@ -63,6 +63,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     SceneLoadOptions opts;
     opts.confine_to_folder = true;
     opts.max_data_uri_bytes = 1 << 20;
+    opts.time = 0.37;  // between keys of the animated seed: every interpolation runs
     load_gltf_scene(path, nullptr, opts);
   } catch (const std::runtime_error&) {
   }
