@@ -358,6 +358,53 @@ class FarmTest(unittest.TestCase):
         job2, text = self.submit(farm, os.path.join(farm.root, "again.####.exr"), ["--frames", "1-5x2"])
         self.assertIn("0 grids to learn, 0 reused between frames, 3 cache hits", text)
 
+    def test_failed_frame_fails_alone(self):
+        # Frames are independent for retries: a frame whose task fails on 3 workers fails, the others
+        # complete (equal to their local renders), and the job ends failed naming the frame.
+        farm = self.new_farm("framefail")
+        h = farm.http
+        files = {"room.gltf": h.upload(open(self.scene, "rb").read()),
+                 "room.bin": h.upload(open(os.path.join(self.scene_dir, "room.bin"), "rb").read())}
+        env = h.upload(open(self.env, "rb").read())
+        # One tile per frame, no prepass: tasks f0, f1, f2 in lease order.
+        request = {"scene": {"main": "room.gltf", "files": files}, "env": env, "env_name": "sky.exr", "width": 16,
+                   "height": 16, "bucket": 16, "spp": 2, "sampler": "classic", "frames": "0-2"}
+        status, job = h.json("POST", "/v1/jobs", request)
+        self.assertEqual(status, 201, job)
+        fakes = []
+        for name in ("holder", "f1", "f2", "f3"):
+            status, w = h.json("POST", "/v1/workers/register", {"name": name, "threads": 1}, token=farm.worker_token)
+            self.assertEqual(status, 200, w)
+            fakes.append(w["worker_id"])
+        lease = lambda w: h.json("POST", "/v1/workers/%s/lease" % w, {}, token=farm.worker_token)[1]
+        fail = lambda w, t: h.json("POST", "/v1/tasks/%s/fail" % t["task_id"],
+                                   {"worker_id": w, "lease_id": t["lease_id"], "message": "injected failure"},
+                                   token=farm.worker_token)[0]
+        held = lease(fakes[0])  # frame 0's tile, held so that the others lease frame 1's
+        self.assertEqual(held["frame"], 0)
+        for w in fakes[1:]:
+            t = lease(w)
+            self.assertEqual(t["frame"], 1, t)
+            self.assertEqual(fail(w, t), 200)
+        self.assertEqual(fail(fakes[0], held), 200)  # frame 0 back in the queue (one failure, not three)
+        farm.start_worker("real")
+        job = farm.wait_job(job["id"])
+        self.assertEqual((job["state"], job["frames_done"], job["frames_failed"]), ("failed", 2, 1), job)
+        self.assertIn("1 frame failed: 1 (first: task %s-f1-tile-0 failed on 3 workers)" % job["id"],
+                      [e["message"] for e in job["errors"]])
+        states = {f["frame"]: f["state"] for f in job["frames"]}
+        self.assertEqual(states, {0: "completed", 1: "failed", 2: "completed"})
+        self.assertEqual(h.call("GET", "/v1/jobs/%s/frames/1/image.exr" % job["id"])[0], 409)
+        for n in (0, 2):
+            status, exr = h.call("GET", "/v1/jobs/%s/frames/%d/image.exr" % (job["id"], n))
+            self.assertEqual(status, 200)
+            path = os.path.join(farm.root, "f%d.exr" % n)
+            open(path, "wb").write(exr)
+            local = os.path.join(farm.root, "local%d.exr" % n)
+            run(os.path.join(BIN, "envgrid-worker"), "render", self.scene, "--env", self.env, "-o", local, "-q",
+                "--width", "16", "--height", "16", "--spp", "2", "--sampler", "classic", "--frame", str(n))
+            self.assert_identical(path, local)
+
     def test_worker_killed_mid_range(self):
         # A worker killed while it holds a tile of a range job: its lease expires, another worker takes the
         # task, and every frame completes, equal to the local render of that frame.
