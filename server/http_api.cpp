@@ -12,6 +12,7 @@
 #include "common/farm/tile_result.h"
 #include "common/lightgrid/grid_blob.h"
 #include "common/lightgrid/learn_part_blob.h"
+#include "common/render/renderer.h"
 #include "common/scene/gltf_loader.h"
 #include "common/util/log.h"
 #include "common/util/sha256.h"
@@ -41,6 +42,8 @@ std::string load_or_create_token(const std::string& dir, const std::string& name
 }
 
 namespace {
+
+constexpr uint64_t kMaxTasksPerJob = 1000000;
 
 bool constant_time_equal(const std::string& a, const std::string& b) {
   if (a.size() != b.size()) return false;
@@ -495,6 +498,16 @@ void Server::Impl::routes() {
       log_warn("job refused", {{"reason", refused}});
       return reply_error(res, 422, refused);
     }
+    // A job's tasks are created in one transaction that holds the store: bound it (5000 frames of 80 tiles took 7 s on
+    // a 2-core machine).
+    const uint64_t tasks = uint64_t(r.frame_numbers().size()) *
+                           uint64_t(split_into_buckets(r.frame.width, r.frame.height, r.frame.bucket).size());
+    if (tasks > kMaxTasksPerJob)
+      return reply_error(res, 422,
+                         "frames: " + std::to_string(r.frame_numbers().size()) + " frames x " +
+                             std::to_string(tasks / r.frame_numbers().size()) + " tiles = " + std::to_string(tasks) +
+                             " tile tasks, more than the " + std::to_string(kMaxTasksPerJob) +
+                             " a job may have: split the range into several jobs or raise bucket");
     std::vector<std::string> keys;
     try {
       keys = frame_grid_keys(r);

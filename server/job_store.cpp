@@ -75,6 +75,9 @@ JobStore::JobStore(const std::string& db_path, LeasePolicy policy) : db_(db_path
       grid_key TEXT, grid_digest TEXT, cache_hit INTEGER DEFAULT 0, learn_seconds REAL, image_digest TEXT,
       state TEXT NOT NULL, error TEXT, finished REAL, PRIMARY KEY(job_id, frame));
     CREATE INDEX IF NOT EXISTS tasks_by_frame ON tasks(job_id, frame, kind, state);
+    CREATE INDEX IF NOT EXISTS tasks_by_job_order ON tasks(job_id, state, ord);
+    CREATE INDEX IF NOT EXISTS tasks_by_job_kind ON tasks(job_id, kind, state);
+    CREATE INDEX IF NOT EXISTS task_failures_by_task ON task_failures(task_id, worker_id);
   )");
   // A state folder from before frames: each job is one frame, numbered 0.
   db_.exec(R"(
@@ -389,17 +392,31 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   std::lock_guard<std::mutex> lock(mutex_);
   expire_leases_locked();
   db_.query("UPDATE workers SET last_seen=? WHERE id=?", {now_seconds(), worker_id});
-  // A task this worker already holds is handed out again (leasing is idempotent).
-  auto rows = db_.query(
-      "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, f.grid_digest, t.lease_id, t.frame FROM tasks "
-      "t "
-      "JOIN jobs j ON j.id = t.job_id JOIN frames f ON f.job_id = t.job_id AND f.frame = t.frame "
-      "WHERE ((t.state='queued') OR (t.state='leased' AND t.worker_id=?)) "
-      "AND j.state IN ('queued','learning','rendering') AND f.state = 'active' "
-      "AND NOT EXISTS (SELECT 1 FROM task_failures f WHERE f.task_id=t.id AND f.worker_id=?) "
-      "AND (SELECT COUNT(*) FROM task_failures f WHERE f.job_id=t.job_id AND f.worker_id=?) < ? "
-      "ORDER BY (t.state='leased') DESC, j.priority DESC, j.seq ASC, t.ord ASC LIMIT 1",
-      {worker_id, worker_id, worker_id, int64_t(policy_.max_worker_failures)});
+  // A task this worker already holds is handed out again (leasing is idempotent); otherwise the first
+  // queued task, in (job priority, job order, task order), that this worker has not failed, of an active
+  // frame of a job the worker has not failed too often. Two steps, the job and then its first task by the
+  // (job_id, state, ord) index, so that a lease costs the same for a job of 10 tasks or of 500 000 (a
+  // long frame range): one ORDER BY over every queued task of the farm took 88 ms at 80 000 tasks.
+  const std::string columns =
+      "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, fr.grid_digest, t.lease_id, t.frame "
+      "FROM tasks t JOIN jobs j ON j.id = t.job_id JOIN frames fr ON fr.job_id = t.job_id AND fr.frame = t.frame ";
+  auto rows = db_.query(columns +
+                            "WHERE t.state='leased' AND t.worker_id=? AND j.state IN ('queued','learning','rendering') "
+                            "AND fr.state='active' LIMIT 1",
+                        {worker_id});
+  if (rows.empty()) {
+    for (const auto& job : db_.query("SELECT j.id FROM jobs j WHERE j.state IN ('queued','learning','rendering') "
+                                     "AND (SELECT COUNT(*) FROM task_failures tf WHERE tf.job_id=j.id AND "
+                                     "tf.worker_id=?) < ? ORDER BY j.priority DESC, j.seq ASC",
+                                     {worker_id, int64_t(policy_.max_worker_failures)})) {
+      rows = db_.query(columns +
+                           "WHERE t.job_id=? AND t.state='queued' AND fr.state='active' AND NOT EXISTS "
+                           "(SELECT 1 FROM task_failures tf WHERE tf.task_id=t.id AND tf.worker_id=?) "
+                           "ORDER BY t.ord LIMIT 1",
+                       {job[0], worker_id});
+      if (!rows.empty()) break;
+    }
+  }
   if (rows.empty()) return std::nullopt;
   const auto& r = rows[0];
   LeasedTask t;
@@ -437,7 +454,7 @@ void JobStore::refresh_job_state_locked(const std::string& job_id) {
   // Rendering once a tile is out, or once learning is over and anything ran; learning while only
   // learning has run; queued before anything ran. With frames the states overlap (frame 2 learns
   // while frame 1 renders): a job that renders any frame is rendering.
-  const bool learning_pending = any("kind IN ('learn','learn_part') AND state NOT IN ('done','canceled')");
+  const bool learning_pending = any("kind IN ('learn','learn_part') AND state IN ('blocked','queued','leased')");
   const bool any_ran = any("state IN ('leased','done')");
   const bool tile_ran = any("kind='tile' AND state IN ('leased','done')");
   const std::string next = tile_ran || (!learning_pending && any_ran) ? "rendering" : any_ran ? "learning" : "queued";
