@@ -230,7 +230,8 @@ paths:
         "422":
           description: |
             Scene bundle refused, e.g. the .gltf references a file outside the bundle, a path with
-            `..`, an absolute path or a URL.
+            `..`, an absolute path or a URL; a scene animation the loader refuses (the message names the
+            animation, channel and reason); or more than 1 000 000 tile tasks (frames x tiles).
           content:
             application/json:
               schema:
