@@ -724,8 +724,21 @@ Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(s
                          {"body_bytes", std::to_string(res.body.size())},  // streamed assets: 0 (see bytes_served)
                          {"remote", req.remote_addr}});
   });
-  impl_->http.set_read_timeout(60, 0);
+  // Every connection holds one of http_threads threads while the server reads its request, so a client
+  // that stalls holds one until the read timeout (per read: a slow upload that keeps sending is not cut),
+  // and an idle keep-alive connection holds one until the keep-alive timeout. 16 stalled connections took
+  // all 16 threads of the first release and /healthz stopped answering
+  // (Farm.stalled_connections_do_not_starve_the_server); behind a reverse proxy (docs/farm.md) clients
+  // never reach these threads directly.
+  impl_->http.set_read_timeout(config_.read_timeout_seconds, 0);
   impl_->http.set_write_timeout(60, 0);
+  // Keep-alive off by default: an open idle connection would hold a thread between a worker's requests,
+  // so the threads would bound the clients connected rather than the requests in flight.
+  if (config_.keep_alive_seconds > 0) {
+    impl_->http.set_keep_alive_timeout(config_.keep_alive_seconds);
+  } else {
+    impl_->http.set_keep_alive_max_count(1);
+  }
   impl_->routes();
   // A crash between a frame's last tile and its assembly leaves it `assembling`: finish it now.
   for (const auto& [id, frame] : impl_->jobs->frames_to_assemble()) impl_->assemble(id, frame);

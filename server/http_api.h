@@ -19,7 +19,9 @@ struct ServerConfig {
   size_t max_json_bytes = size_t(4) << 20;
   size_t max_data_uri_bytes = size_t(64) << 20;
   LeasePolicy lease;
-  int http_threads = 16;
+  int http_threads = 256;         // connection threads (cpp-httplib: one per connection being served)
+  int read_timeout_seconds = 10;  // a client silent this long mid-request is dropped
+  int keep_alive_seconds = 0;     // 0: one request per connection
 };
 
 class Server {

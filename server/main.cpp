@@ -65,6 +65,22 @@ int main(int argc, char** argv) {
   serve->add_option("--admin-token", cfg.admin_token, "Admin token (default: DIR/admin.token, created on first start)");
   serve->add_option("--worker-token", cfg.worker_token, "Worker token (default: DIR/worker.token)");
   serve->add_option("--max-asset-bytes", cfg.max_asset_bytes, "Largest accepted upload")->capture_default_str();
+  serve
+      ->add_option("--http-threads", cfg.http_threads,
+                   "Connection threads: at least the clients served at once (workers, submitters, probes)")
+      ->capture_default_str()
+      ->check(CLI::Range(4, 4096));
+  serve
+      ->add_option("--read-timeout", cfg.read_timeout_seconds,
+                   "Seconds a client may stay silent in the middle of a request before it is dropped")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 3600));
+  serve
+      ->add_option("--keep-alive", cfg.keep_alive_seconds,
+                   "Seconds an idle connection is kept open (0: one request per connection, so idle clients hold "
+                   "no thread)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 3600));
   envgrid::SubmitOptions submit;
   auto* submit_cmd = app.add_subcommand("submit", "Upload a scene and map, submit a job, wait and download the EXR");
   envgrid::add_submit_options(*submit_cmd, submit);

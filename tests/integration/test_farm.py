@@ -405,6 +405,35 @@ class FarmTest(unittest.TestCase):
                 "--width", "16", "--height", "16", "--spp", "2", "--sampler", "classic", "--frame", str(n))
             self.assert_identical(path, local)
 
+    def test_stalled_connections_do_not_starve_the_server(self):
+        # 64 clients that send half a request and stall (a slow link, a stuck worker, anyone) must not
+        # hold every connection thread: /healthz, a lease and a job status still answer at once.
+        farm = self.new_farm("stalled")
+        status, w = farm.http.json("POST", "/v1/workers/register", {"name": "probe", "threads": 1},
+                                   token=farm.worker_token)
+        self.assertEqual(status, 200, w)
+        stalled = []
+        try:
+            for _ in range(64):
+                s = socket.create_connection(("127.0.0.1", farm.port))
+                s.sendall(b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\nContent-Length: 1000\r\n\r\n{\"scene\"")
+                stalled.append(s)
+            time.sleep(0.5)  # every stalled connection has been accepted and holds its thread by now
+            for probe in ("/healthz", "/v1/jobs"):
+                t0 = time.time()
+                with urllib.request.urlopen(urllib.request.Request(
+                        farm.url + probe, headers={"Authorization": "Bearer " + farm.http.token}), timeout=5) as r:
+                    self.assertEqual(r.status, 200)
+                # Seconds would mean it waited for a stalled connection's thread (the read timeout).
+                self.assertLess(time.time() - t0, 2.0, probe)
+            t0 = time.time()
+            status, _ = farm.http.json("POST", "/v1/workers/%s/lease" % w["worker_id"], {}, token=farm.worker_token)
+            self.assertEqual(status, 204)
+            self.assertLess(time.time() - t0, 2.0, "lease")
+        finally:
+            for s in stalled:
+                s.close()
+
     def test_worker_killed_mid_range(self):
         # A worker killed while it holds a tile of a range job: its lease expires, another worker takes the
         # task, and every frame completes, equal to the local render of that frame.
