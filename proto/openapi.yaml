@@ -198,6 +198,18 @@ paths:
             application/json:
               schema:
                 $ref: "#/components/schemas/Error"
+        "500":
+          description: The server could not write the asset (the error names the cause).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+        "507":
+          description: The server's state folder is full or below its free-space reserve (--min-free-bytes); nothing was stored. Retry once space is freed.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
 
   /v1/jobs:
     post:

@@ -5,6 +5,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -29,6 +31,10 @@ std::optional<uint64_t> AssetStore::size(const std::string& d) const {
   return s;
 }
 
+thread_local int AssetStore::last_errno_ = 0;
+
+std::string AssetStore::last_error() const { return std::strerror(last_errno_); }
+
 bool AssetStore::writable() const {
   std::string probe = (fs::path(dir_) / "tmp" / ".probe").string();
   int fd = ::open(probe.c_str(), O_CREAT | O_WRONLY | O_TRUNC, 0600);
@@ -45,8 +51,13 @@ AssetStore::PutResult AssetStore::put_stream(
   if (!is_sha256_hex(digest)) return PutResult::digest_mismatch;
   std::string tmp =
       (fs::path(dir_) / "tmp" / (digest + "." + std::to_string(::getpid()) + "." + std::to_string(counter++))).string();
+  auto failed = [](int err) {
+    last_errno_ = err;
+    return err == ENOSPC || err == EDQUOT ? PutResult::no_space : PutResult::io_error;
+  };
   int fd = ::open(tmp.c_str(), O_CREAT | O_WRONLY | O_TRUNC, 0600);
-  if (fd < 0) return PutResult::io_error;
+  if (fd < 0) return failed(errno);
+  int write_errno = 0;
   EVP_MD_CTX* ctx = EVP_MD_CTX_new();
   EVP_DigestInit_ex(ctx, EVP_sha256(), nullptr);
   uint64_t total = 0;
@@ -62,6 +73,7 @@ AssetStore::PutResult AssetStore::put_stream(
     while (off < len) {
       ssize_t w = ::write(fd, data + off, len - off);
       if (w <= 0) {
+        write_errno = w < 0 ? errno : ENOSPC;  // a write of 0 bytes to a regular file: no room
         io_ok = false;
         return false;
       }
@@ -74,14 +86,23 @@ AssetStore::PutResult AssetStore::put_stream(
   EVP_DigestFinal_ex(ctx, md, &mdlen);
   EVP_MD_CTX_free(ctx);
   bool synced = ::fsync(fd) == 0;
-  ::close(fd);
+  if (!synced && write_errno == 0) write_errno = errno;
+  if (::close(fd) != 0 && write_errno == 0) {
+    synced = false;
+    write_errno = errno;
+  }
   auto cleanup = [&] { ::unlink(tmp.c_str()); };
   if (too_large) {
     cleanup();
     return PutResult::too_large;
   }
-  if (!ok || !io_ok || !synced) {
+  if (!io_ok || !synced) {
     cleanup();
+    return failed(write_errno);
+  }
+  if (!ok) {  // the client's body ended early or failed
+    cleanup();
+    last_errno_ = 0;
     return PutResult::io_error;
   }
   static const char* hex = "0123456789abcdef";
@@ -98,12 +119,12 @@ AssetStore::PutResult AssetStore::put_stream(
     cleanup();
     return PutResult::already_present;
   }
-  fs::create_directories(fs::path(path(digest)).parent_path());
   std::error_code ec;
-  fs::rename(tmp, path(digest), ec);
+  fs::create_directories(fs::path(path(digest)).parent_path(), ec);
+  if (!ec) fs::rename(tmp, path(digest), ec);
   if (ec) {
     cleanup();
-    return PutResult::io_error;
+    return failed(ec.value());
   }
   return PutResult::stored;
 }

@@ -17,16 +17,20 @@ class AssetStore {
   std::optional<uint64_t> size(const std::string& digest) const;
   std::string path(const std::string& digest) const;
 
-  enum class PutResult { stored, already_present, digest_mismatch, too_large, io_error };
+  // no_space: the file system is full (ENOSPC or EDQUOT); io_error: another failure (last_error() says).
+  enum class PutResult { stored, already_present, digest_mismatch, too_large, no_space, io_error };
   // read(buffer_fn) must call buffer_fn(data, len) for each chunk and return false on a client error.
   PutResult put_stream(const std::string& digest, uint64_t max_bytes,
                        const std::function<bool(const std::function<bool(const char*, size_t)>&)>& read);
   PutResult put_bytes(const std::string& digest, const void* data, size_t size);
   std::vector<uint8_t> read(const std::string& digest, uint64_t max_bytes = uint64_t(1) << 32) const;
   bool writable() const;
+  // The errno text of the last failed write (for the log).
+  std::string last_error() const;
 
  private:
   std::string dir_;
+  static thread_local int last_errno_;
 };
 
 }  // namespace envgrid

@@ -97,6 +97,44 @@ struct Server::Impl {
   std::thread reaper;
   std::mutex assemble_mutex;
 
+  // The state folder's free space, and one error line when storage fails (then at most one a minute
+  // while it goes on), not one per refused request.
+  uint64_t free_bytes() const {
+    std::error_code ec;
+    const auto space = fs::space(cfg.state_dir, ec);
+    return ec ? 0 : uint64_t(space.available);
+  }
+  std::mutex storage_mutex;
+  double storage_failing_since = 0, storage_logged_at = 0;
+  void storage_failed(const std::string& why) {
+    std::lock_guard<std::mutex> lock(storage_mutex);
+    const double now = now_seconds();
+    if (storage_failing_since == 0) storage_failing_since = now;
+    if (now - storage_logged_at >= 60) {
+      storage_logged_at = now;
+      log_error("storage failing: requests that write are refused",
+                {{"state_dir", cfg.state_dir},
+                 {"reason", why},
+                 {"free_bytes", std::to_string(free_bytes())},
+                 {"since_s", std::to_string(now - storage_failing_since)}});
+    }
+  }
+  void storage_ok() {
+    std::lock_guard<std::mutex> lock(storage_mutex);
+    if (storage_failing_since == 0) return;
+    log_info("storage writable again",
+             {{"state_dir", cfg.state_dir}, {"failed_for_s", std::to_string(now_seconds() - storage_failing_since)}});
+    storage_failing_since = storage_logged_at = 0;
+  }
+  // Empty when there is room for `incoming` more bytes above --min-free-bytes, else why not.
+  std::string no_room_for(uint64_t incoming) const {
+    const uint64_t free = free_bytes();
+    if (free >= cfg.min_free_bytes && free - cfg.min_free_bytes >= incoming) return "";
+    return "state folder " + cfg.state_dir + " has " + std::to_string(free) + " bytes free, " +
+           (incoming > 0 ? "not enough for " + std::to_string(incoming) + " more above " : "below ") +
+           "--min-free-bytes " + std::to_string(cfg.min_free_bytes) + ": free space on the server";
+  }
+
   bool authorized(const httplib::Request& req, bool admin, bool worker) const {
     std::string h = req.get_header_value("Authorization");
     if (h.rfind("Bearer ", 0) != 0) return false;
@@ -400,6 +438,8 @@ void Server::Impl::routes() {
   http.Get("/readyz", [this](const httplib::Request&, httplib::Response& res) {
     if (stopping) return reply_json(res, 503, {{"ready", false}, {"reason", "draining"}});
     if (!assets->writable()) return reply_json(res, 503, {{"ready", false}, {"reason", "storage not writable"}});
+    if (const std::string full = no_room_for(0); !full.empty())
+      return reply_json(res, 503, {{"ready", false}, {"reason", full}});
     try {
       jobs->metrics();
     } catch (const std::exception& e) {
@@ -468,18 +508,37 @@ void Server::Impl::routes() {
   http.Put(asset_re, [this](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
     if (!guard(req, res, true, true)) return;
     std::string d = req.matches[1];
+    if (!assets->has(d)) {
+      const std::string full = no_room_for(std::strtoull(req.get_header_value("Content-Length").c_str(), nullptr, 10));
+      if (!full.empty()) {
+        storage_failed(full);
+        return reply_error(res, 507, full);
+      }
+    }
     auto result = assets->put_stream(d, cfg.max_asset_bytes, [&](const std::function<bool(const char*, size_t)>& sink) {
       return reader([&](const char* data, size_t len) { return sink(data, len); });
     });
     switch (result) {
       case AssetStore::PutResult::stored:
+        storage_ok();
         return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
       case AssetStore::PutResult::already_present:
         return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
       case AssetStore::PutResult::digest_mismatch: return reply_error(res, 400, "body does not hash to " + d);
       case AssetStore::PutResult::too_large:
         return reply_error(res, 413, "asset larger than " + std::to_string(cfg.max_asset_bytes) + " bytes");
-      default: return reply_error(res, 500, "storage error");
+      case AssetStore::PutResult::no_space: {
+        const std::string why = "state folder " + cfg.state_dir + " is full (" + assets->last_error() + ")";
+        storage_failed(why);
+        return reply_error(res, 507, why);
+      }
+      default: {
+        // A body that ended early is the client's; a failed write is the server's, and logged.
+        const std::string why = assets->last_error();
+        if (why == std::strerror(0)) return reply_error(res, 400, "upload ended before its body was complete");
+        storage_failed(why);
+        return reply_error(res, 500, "storage error: " + why);
+      }
     }
   });
 
@@ -686,10 +745,15 @@ void Server::Impl::routes() {
                 reply_error(res, 400, e.what());
               }
             });
-  http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
+  http.set_exception_handler([this](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
     try {
       std::rethrow_exception(ep);
     } catch (const std::exception& e) {
+      // SQLite's SQLITE_FULL: the database could not commit for want of space; nothing was acknowledged.
+      if (std::strstr(e.what(), "database or disk is full")) {
+        storage_failed(e.what());
+        return reply_error(res, 507, std::string("state folder full: ") + e.what());
+      }
       log_error("request failed", {{"error", e.what()}});
       reply_error(res, 500, e.what());
     } catch (...) {

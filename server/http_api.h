@@ -22,6 +22,9 @@ struct ServerConfig {
   int http_threads = 256;         // connection threads (cpp-httplib: one per connection being served)
   int read_timeout_seconds = 10;  // a client silent this long mid-request is dropped
   int keep_alive_seconds = 0;     // 0: one request per connection
+  // Below this much free space in the state folder uploads are refused (507) and /readyz says not ready,
+  // so that the database (which needs room to commit) and results in flight are not the ones that fail.
+  uint64_t min_free_bytes = uint64_t(256) << 20;
 };
 
 class Server {

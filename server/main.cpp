@@ -76,6 +76,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(1, 3600));
   serve
+      ->add_option("--min-free-bytes", cfg.min_free_bytes,
+                   "Free space the state folder keeps: below it uploads get 507 and /readyz is not ready")
+      ->capture_default_str();
+  serve
       ->add_option("--keep-alive", cfg.keep_alive_seconds,
                    "Seconds an idle connection is kept open (0: one request per connection, so idle clients hold "
                    "no thread)")

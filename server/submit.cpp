@@ -67,15 +67,30 @@ std::map<std::string, std::string> bundle_files(const std::string& scene, std::s
   return files;
 }
 
+// Submitting gives up after this long without an answer (or with 5xx answers): it has no finished work to
+// keep, and a submission that hangs helps nobody. A 507 (the server's storage is full) ends it at once.
+constexpr double kSubmitRetrySeconds = 120;
+
+// The server's {"error": ...} text, or the body as it came.
+std::string server_message(const HttpResponse& r) {
+  json e = json::parse(r.body, nullptr, false);
+  if (!e.is_discarded() && e.is_object() && e.contains("error") && e["error"].is_string())
+    return e["error"].get<std::string>();
+  return r.body;
+}
+
 void upload(const HttpClient& http, const std::string& local, std::string& digest_out) {
   auto bytes = read_file_bytes(local);
   std::string d = sha256_hex(bytes.data(), bytes.size());
   digest_out = d;
-  auto head = http.with_retries([&] { return http.head("/v1/assets/" + d); });
+  auto head = http.with_retries([&] { return http.head("/v1/assets/" + d); }, kSubmitRetrySeconds, nullptr, false);
   if (head.status == 200) return;
-  auto r = http.with_retries([&] { return http.put_bytes("/v1/assets/" + d, bytes.data(), bytes.size()); });
+  auto r = http.with_retries([&] { return http.put_bytes("/v1/assets/" + d, bytes.data(), bytes.size()); },
+                             kSubmitRetrySeconds, nullptr, false);
   if (r.status != 200 && r.status != 201)
-    throw std::runtime_error(local + ": upload refused (" + std::to_string(r.status) + "): " + r.body);
+    throw std::runtime_error(local + ": upload refused (" +
+                             (r.status == 0 ? "no answer: " + r.error : std::to_string(r.status)) +
+                             "): " + server_message(r));
   log_info("uploaded", {{"file", local}, {"sha256", d}, {"bytes", std::to_string(bytes.size())}});
 }
 
@@ -101,11 +116,10 @@ int run_submit(const SubmitOptions& o) {
     req.frame = frame_params_from(o.render);
     if (!o.render.frames.empty()) req.frames = parse_frame_range(o.render.frames, "--frames");
     req.priority = o.priority;
-    auto r = http.with_retries([&] { return http.post_json("/v1/jobs", to_json(req).dump()); });
+    auto r = http.with_retries([&] { return http.post_json("/v1/jobs", to_json(req).dump()); }, kSubmitRetrySeconds,
+                               nullptr, false);
     if (r.status != 201) {
-      std::string msg = r.body;
-      json e = json::parse(r.body, nullptr, false);
-      if (!e.is_discarded() && e.contains("error")) msg = e["error"].get<std::string>();
+      const std::string msg = r.status == 0 ? "no answer: " + r.error : server_message(r);
       std::fprintf(stderr, "error: job refused (%ld): %s\n", r.status, msg.c_str());
       return 3;
     }

@@ -24,9 +24,11 @@ class HttpClient {
   HttpResponse post_json(const std::string& path, const std::string& json) const;
   HttpResponse put_bytes(const std::string& path, const void* data, size_t size) const;
   // Retries while there is no response or a 5xx, with exponential backoff up to max_wait_s between tries,
-  // until `give_up_after_s` (0 = forever) or *stop is set.
+  // until `give_up_after_s` (0 = forever) or *stop is set. A client for which retrying a 507 (the
+  // server's storage is full) cannot help sets retry_insufficient_storage false and gets it at once.
   template <class F>
-  HttpResponse with_retries(F&& call, double give_up_after_s = 0, const std::atomic<bool>* stop = nullptr) const;
+  HttpResponse with_retries(F&& call, double give_up_after_s = 0, const std::atomic<bool>* stop = nullptr,
+                            bool retry_insufficient_storage = true) const;
   const std::string& base_url() const { return base_; }
 
  private:
@@ -39,19 +41,22 @@ void sleep_seconds(double s);
 double monotonic_seconds();
 
 template <class F>
-HttpResponse HttpClient::with_retries(F&& call, double give_up_after_s, const std::atomic<bool>* stop) const {
+HttpResponse HttpClient::with_retries(F&& call, double give_up_after_s, const std::atomic<bool>* stop,
+                                      bool retry_insufficient_storage) const {
   double start = monotonic_seconds(), wait = 0.2, last_log = -1e9;
   for (;;) {
     HttpResponse r = call();
     if (r.status != 0 && r.status < 500) return r;
+    if (r.status == 507 && !retry_insufficient_storage) return r;
     if ((give_up_after_s > 0 && monotonic_seconds() - start > give_up_after_s) || (stop && stop->load())) return r;
-    // Say why we wait: on the first failure, then every 30 s.
+    // Say why we wait, in the server's words when it answered: on the first failure, then every 30 s.
     if (monotonic_seconds() - last_log >= 30) {
       last_log = monotonic_seconds();
-      log_warn("server not answering, retrying", {{"server", base_},
-                                                  {"status", std::to_string(r.status)},
-                                                  {"error", r.status == 0 ? r.error : r.body.substr(0, 200)},
-                                                  {"waited_s", std::to_string(int(last_log - start))}});
+      log_warn(r.status == 0 ? "server not answering, retrying" : "server error, retrying",
+               {{"server", base_},
+                {"status", std::to_string(r.status)},
+                {"error", r.status == 0 ? r.error : r.body.substr(0, 300)},
+                {"waited_s", std::to_string(int(last_log - start))}});
     }
     sleep_seconds(wait);
     wait = std::min(wait * 2, 5.0);

@@ -49,9 +49,10 @@ class Http:
 class Farm:
     """A server (and optionally workers) in a temporary folder."""
 
-    def __init__(self, root, lease_seconds=60):
+    def __init__(self, root, lease_seconds=60, state=None, server_args=()):
         self.root, self.port, self.lease = root, free_port(), lease_seconds
-        self.state = os.path.join(root, "state")
+        self.state = state or os.path.join(root, "state")
+        self.server_args = list(server_args)
         self.url = "http://127.0.0.1:%d" % self.port
         self.server, self.workers, self.logs = None, [], []
         self.start_server()
@@ -62,7 +63,8 @@ class Farm:
         log = open(os.path.join(self.root, "server-%d.log" % len(self.logs)), "w")
         self.logs.append(log.name)
         self.server = subprocess.Popen([os.path.join(BIN, "envgrid-server"), "serve", "--listen", "127.0.0.1:%d" % self.port,
-                                        "--state-dir", self.state, "--lease-seconds", str(self.lease)],
+                                        "--state-dir", self.state, "--lease-seconds", str(self.lease),
+                                        *self.server_args],
                                        stdout=log, stderr=subprocess.STDOUT)
         for _ in range(200):
             try:
@@ -433,6 +435,73 @@ class FarmTest(unittest.TestCase):
         finally:
             for s in stalled:
                 s.close()
+
+    def test_full_state_disk_507_not_ready_bounded_submit_nothing_lost(self):
+        # The state folder on a 64 MiB tmpfs (needs root to mount; skipped elsewhere).
+        root = os.path.join(self.tmp, "fulldisk")
+        mnt = os.path.join(root, "state-fs")
+        os.makedirs(mnt)
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", mnt], stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)
+        if r.returncode != 0:
+            self.skipTest("cannot mount a tmpfs here: " + r.stdout.strip())
+        self.addCleanup(lambda: subprocess.run(["umount", "-l", mnt]))
+        farm = Farm(root, lease_seconds=3, state=os.path.join(mnt, "state"), server_args=["--min-free-bytes", "8388608"])
+        self.addCleanup(farm.stop)
+        filler = os.path.join(mnt, "filler")
+
+        def fill(leave):
+            with open(filler, "ab") as f:
+                try:
+                    while True:
+                        free = os.statvfs(mnt).f_bavail * os.statvfs(mnt).f_frsize
+                        if free <= leave:
+                            break
+                        f.write(b"\0" * min(1 << 20, free - leave))
+                        f.flush()
+                except OSError:
+                    pass  # full
+
+        # Below --min-free-bytes: not ready, uploads 507 naming the free space, one error line, and submit
+        # stops at once with the server's words.
+        fill(4 << 20)
+        status, body = farm.http.json("GET", "/readyz")
+        self.assertEqual(status, 503, body)
+        self.assertIn("bytes free, below --min-free-bytes 8388608", body["reason"])
+        for i in range(3):
+            status, body = farm.http.json("PUT", "/v1/assets/" + hashlib.sha256(b"x%d" % i).hexdigest(), b"x%d" % i)
+            self.assertEqual(status, 507, body)
+            self.assertIn("--min-free-bytes", body["error"])
+        t0 = time.time()
+        r = run(os.path.join(BIN, "envgrid-server"), "submit", "--server", farm.url, "--token-file",
+                os.path.join(farm.state, "admin.token"), self.scene, "--env", self.env, "-o",
+                os.path.join(root, "x.exr"), "-q", check=False)
+        self.assertNotEqual(r.returncode, 0, r.stdout)
+        self.assertIn("upload refused (507)", r.stdout)
+        self.assertIn("free space on the server", r.stdout)
+        self.assertLess(time.time() - t0, 30)
+        self.assertEqual(open(farm.logs[-1]).read().count("storage failing"), 1)
+        os.remove(filler)
+        self.assertEqual(farm.http.json("GET", "/readyz")[0], 200)
+        # Full mid-job (every byte taken: the database cannot commit either): the workers keep their
+        # results and retry, and once space is back the job completes, equal to the local render.
+        farm.start_worker("a")
+        out = os.path.join(root, "full.exr")
+        job_id, _ = self.submit(farm, out, ["--spp", "48"], wait=False)
+        self.wait_for_log(farm.workers[0][1], r"task done.*-tile-", "no tile was done")
+        fill(0)
+        time.sleep(4)
+        os.remove(filler)
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 200)
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(["--spp", "48"]))
+        worker_log = open(farm.workers[0][1]).read()
+        self.assertIn("server error, retrying", worker_log)
+        self.assertIn("status=507", worker_log)
+        self.assertIn("storage writable again", open(farm.logs[-1]).read())
 
     def test_worker_killed_mid_range(self):
         # A worker killed while it holds a tile of a range job: its lease expires, another worker takes the
