@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -34,6 +35,36 @@ std::optional<uint64_t> AssetStore::size(const std::string& d) const {
 thread_local int AssetStore::last_errno_ = 0;
 
 std::string AssetStore::last_error() const { return std::strerror(last_errno_); }
+
+void AssetStore::touch(const std::string& d) const {
+  if (!has(d)) return;
+  std::error_code ec;
+  fs::last_write_time(path(d), fs::file_time_type::clock::now(), ec);
+}
+
+bool AssetStore::remove(const std::string& d) const {
+  std::error_code ec;
+  return has(d) && fs::remove(path(d), ec);
+}
+
+void AssetStore::for_each(const std::function<void(const std::string&, double, uint64_t)>& fn) const {
+  std::error_code ec;
+  for (fs::directory_iterator shard(dir_, ec), end; !ec && shard != end; shard.increment(ec)) {
+    const std::string prefix = shard->path().filename().string();
+    if (prefix.size() != 2 || !shard->is_directory(ec)) continue;  // skips tmp/
+    for (fs::directory_iterator it(shard->path(), ec), e2; !ec && it != e2; it.increment(ec)) {
+      const std::string d = it->path().filename().string();
+      if (!is_sha256_hex(d) || d.compare(0, 2, prefix) != 0) continue;
+      std::error_code ec2;
+      const auto mtime = fs::last_write_time(it->path(), ec2);
+      const auto bytes = fs::file_size(it->path(), ec2);
+      if (ec2) continue;
+      const double unix_seconds =
+          std::chrono::duration<double>(std::chrono::file_clock::to_sys(mtime).time_since_epoch()).count();
+      fn(d, unix_seconds, uint64_t(bytes));
+    }
+  }
+}
 
 bool AssetStore::writable() const {
   std::string probe = (fs::path(dir_) / "tmp" / ".probe").string();

@@ -25,6 +25,12 @@ class AssetStore {
   PutResult put_bytes(const std::string& digest, const void* data, size_t size);
   std::vector<uint8_t> read(const std::string& digest, uint64_t max_bytes = uint64_t(1) << 32) const;
   bool writable() const;
+  // Marks an asset as wanted now (its modification time): retention keeps recently wanted assets that no
+  // job references yet (a submission between its uploads and its job).
+  void touch(const std::string& digest) const;
+  bool remove(const std::string& digest) const;
+  // Every stored asset: digest, modification time (Unix seconds), size.
+  void for_each(const std::function<void(const std::string&, double, uint64_t)>& fn) const;
   // The errno text of the last failed write (for the log).
   std::string last_error() const;
 

@@ -430,6 +430,34 @@ struct Server::Impl {
     }
   }
 
+  // Retention: the jobs that ended more than retention_days ago, then every asset that no remaining job
+  // references and that nobody uploaded, fetched or asked for within the same period.
+  double next_retention_sweep = 0;
+  void retention_sweep() {
+    if (cfg.retention_days <= 0) return;
+    const double now = now_seconds(), period = cfg.retention_days * 86400.0;
+    if (now < next_retention_sweep) return;
+    next_retention_sweep = now + std::clamp(period / 10, 1.0, 3600.0);
+    const double before = now - period;
+    const auto kept = jobs->delete_jobs_ended_before(before);
+    uint64_t files = 0, bytes = 0;
+    assets->for_each([&](const std::string& digest, double mtime, uint64_t size) {
+      if (kept.referenced.count(digest) || mtime >= before) return;
+      if (assets->remove(digest)) {
+        ++files;
+        bytes += size;
+      }
+    });
+    if (kept.deleted_jobs.empty() && files == 0) return;
+    jobs->add_counter("retention_jobs_deleted", int64_t(kept.deleted_jobs.size()));
+    jobs->add_counter("retention_assets_deleted", int64_t(files));
+    log_info("retention: deleted jobs and the assets only they used",
+             {{"jobs", std::to_string(kept.deleted_jobs.size())},
+              {"assets", std::to_string(files)},
+              {"bytes", std::to_string(bytes)},
+              {"retention_days", std::to_string(cfg.retention_days)}});
+  }
+
   void routes();
 };
 
@@ -460,6 +488,9 @@ void Server::Impl::routes() {
            std::to_string(m["counters"].value("lease_expiries", 0)) + "\n";
     out += "# TYPE envgrid_grid_cache_hits_total counter\nenvgrid_grid_cache_hits_total " +
            std::to_string(m["counters"].value("grid_cache_hits", 0)) + "\n";
+    for (const char* c : {"grids_reused_between_frames", "retention_jobs_deleted", "retention_assets_deleted"})
+      out += std::string("# TYPE envgrid_") + c + "_total counter\nenvgrid_" + c + "_total " +
+             std::to_string(m["counters"].value(c, 0)) + "\n";
     out += "# TYPE envgrid_bytes_served_total counter\nenvgrid_bytes_served_total " +
            std::to_string(bytes_served.load()) + "\n";
     const StorageSizes sizes = storage_sizes();
@@ -490,6 +521,7 @@ void Server::Impl::routes() {
     std::string d = req.matches[1];
     auto size = assets->size(d);
     if (!size) return reply_error(res, 404, "asset " + d + " not found");
+    assets->touch(d);  // wanted now: retention keeps it for another period
     auto file = std::make_shared<std::ifstream>(assets->path(d), std::ios::binary);
     res.set_header("ETag", "\"" + d + "\"");
     res.set_header("Cache-Control", "public, max-age=31536000, immutable");
@@ -523,6 +555,7 @@ void Server::Impl::routes() {
         storage_ok();
         return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
       case AssetStore::PutResult::already_present:
+        assets->touch(d);
         return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
       case AssetStore::PutResult::digest_mismatch: return reply_error(res, 400, "body does not hash to " + d);
       case AssetStore::PutResult::too_large:
@@ -813,6 +846,11 @@ Server::Server(ServerConfig config) : impl_(std::make_unique<Impl>()), config_(s
         impl_->jobs->expire_leases();
       } catch (const std::exception& e) {
         log_error("lease reaper", {{"error", e.what()}});
+      }
+      try {
+        impl_->retention_sweep();
+      } catch (const std::exception& e) {
+        log_error("retention sweep", {{"error", e.what()}});
       }
     }
   });

@@ -25,6 +25,9 @@ struct ServerConfig {
   // Below this much free space in the state folder uploads are refused (507) and /readyz says not ready,
   // so that the database (which needs room to commit) and results in flight are not the ones that fail.
   uint64_t min_free_bytes = uint64_t(256) << 20;
+  // Jobs that ended this many days ago are deleted with the assets no remaining job references and no
+  // one has wanted since (0: keep everything).
+  double retention_days = 0;
 };
 
 class Server {

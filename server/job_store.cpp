@@ -745,6 +745,59 @@ std::vector<std::pair<std::string, int>> JobStore::frames_to_assemble() {
   return out;
 }
 
+void JobStore::add_counter(const std::string& name, int64_t n) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  db_.query(
+      "INSERT INTO counters(name, value) VALUES(?, ?) ON CONFLICT(name) DO UPDATE SET value = value + excluded.value",
+      {name, n});
+}
+
+JobStore::RetentionResult JobStore::delete_jobs_ended_before(double before) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  RetentionResult out;
+  for (const auto& r :
+       db_.query("SELECT id FROM jobs WHERE state IN ('completed','failed','canceled') AND finished < ? "
+                 "ORDER BY seq",
+                 {before}))
+    out.deleted_jobs.push_back(SqliteDb::as_text(r[0]));
+  db_.exec("BEGIN IMMEDIATE");
+  try {
+    for (const auto& id : out.deleted_jobs) {
+      for (const char* table : {"tasks", "frames", "task_failures"})
+        db_.query(std::string("DELETE FROM ") + table + " WHERE job_id=?", {id});
+      db_.query("DELETE FROM jobs WHERE id=?", {id});
+    }
+    auto add = [&](const SqlValue& v) {
+      if (!SqliteDb::is_null(v) && !SqliteDb::as_text(v).empty()) out.referenced.insert(SqliteDb::as_text(v));
+    };
+    for (const auto& r : db_.query("SELECT request, grid_digest, image_digest FROM jobs")) {
+      const json req = json::parse(SqliteDb::as_text(r[0]), nullptr, false);
+      if (req.is_object()) {
+        if (req.contains("env") && req["env"].is_string()) out.referenced.insert(req["env"].get<std::string>());
+        if (req.contains("scene") && req["scene"].contains("files"))
+          for (const auto& [path, digest] : req["scene"]["files"].items())
+            if (digest.is_string()) out.referenced.insert(digest.get<std::string>());
+      }
+      add(r[1]);
+      add(r[2]);
+    }
+    for (const auto& r : db_.query("SELECT result FROM tasks WHERE result IS NOT NULL")) add(r[0]);
+    for (const auto& r : db_.query("SELECT grid_digest, image_digest FROM frames")) {
+      add(r[0]);
+      add(r[1]);
+    }
+    // A cached grid lives as long as a job uses it (the cache is for jobs submitted again while their
+    // predecessors are kept).
+    for (const auto& r : db_.query("SELECT key, digest FROM grid_cache"))
+      if (!out.referenced.count(SqliteDb::as_text(r[1]))) db_.query("DELETE FROM grid_cache WHERE key=?", {r[0]});
+    db_.exec("COMMIT");
+  } catch (...) {
+    db_.exec("ROLLBACK");
+    throw;
+  }
+  return out;
+}
+
 json JobStore::metrics() {
   std::lock_guard<std::mutex> lock(mutex_);
   // Every section an object even when empty (a fresh server, no counter bumped yet): readers call

@@ -13,6 +13,7 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -99,6 +100,17 @@ class JobStore {
   int expire_leases();
 
   nlohmann::json metrics();
+  void add_counter(const std::string& name, int64_t n);
+
+  // Retention: deletes the jobs (with their frames, tasks and failures) that ended (completed, failed,
+  // canceled) before `before` (Unix seconds), and the grid-cache entries no remaining job uses; returns
+  // the deleted job ids and every asset digest still referenced (requests' scene files and maps, task
+  // results, grids, images).
+  struct RetentionResult {
+    std::vector<std::string> deleted_jobs;
+    std::set<std::string> referenced;
+  };
+  RetentionResult delete_jobs_ended_before(double before);
 
  private:
   int expire_leases_locked();

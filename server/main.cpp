@@ -80,6 +80,11 @@ int main(int argc, char** argv) {
                    "Free space the state folder keeps: below it uploads get 507 and /readyz is not ready")
       ->capture_default_str();
   serve
+      ->add_option("--retention-days", cfg.retention_days,
+                   "Delete jobs that ended this many days ago, and the assets only they used (0 = keep all)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 36500.0));
+  serve
       ->add_option("--keep-alive", cfg.keep_alive_seconds,
                    "Seconds an idle connection is kept open (0: one request per connection, so idle clients hold "
                    "no thread)")

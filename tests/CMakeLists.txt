@@ -34,7 +34,7 @@ if(Python3_Interpreter_FOUND)
             queue_depth_storage_metrics_and_access_log drain_and_sigterm_lose_no_work
             frame_range_bit_identical_to_local_frames static_range_learns_once worker_killed_mid_range
             failed_frame_fails_alone stalled_connections_do_not_starve_the_server
-            full_state_disk_507_not_ready_bounded_submit_nothing_lost
+            full_state_disk_507_not_ready_bounded_submit_nothing_lost retention_deletes_exactly_what_it_should
             api_json_fuzzed_over_http)
     add_test(NAME Farm.${t} COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_farm.py
              ${CMAKE_BINARY_DIR}/bin FarmTest.test_${t})

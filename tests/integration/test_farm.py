@@ -217,7 +217,7 @@ class FarmTest(unittest.TestCase):
         r = run(os.path.join(BIN, "envgrid-worker"), "image-diff", a, b, check=False)
         self.assertEqual(r.returncode, 0, r.stdout)
 
-    def new_farm(self, name, **kw):
+    def new_farm(self, name, **kw):  # kw: Farm's (lease_seconds, state, server_args)
         os.makedirs(os.path.join(self.tmp, name))
         farm = Farm(os.path.join(self.tmp, name), **kw)
         self.addCleanup(farm.stop)
@@ -502,6 +502,41 @@ class FarmTest(unittest.TestCase):
         self.assertIn("server error, retrying", worker_log)
         self.assertIn("status=507", worker_log)
         self.assertIn("storage writable again", open(farm.logs[-1]).read())
+
+    def test_retention_deletes_exactly_what_it_should(self):
+        # --retention-days of 10 s: a job is deleted 10 s after it ended, with the assets only it used;
+        # assets a kept job references stay, and so does an asset uploaded recently that no job uses yet.
+        period = 10.0
+        farm = self.new_farm("retention", server_args=["--retention-days", repr(period / 86400)])
+        farm.start_worker("a")
+        store = os.path.join(farm.state, "assets")
+        stored = lambda: {f for d in os.listdir(store) if len(d) == 2 for f in os.listdir(os.path.join(store, d))}
+        shared = {hashlib.sha256(open(p, "rb").read()).hexdigest()
+                  for p in (self.scene, os.path.join(self.scene_dir, "room.bin"), self.env)}
+        job_a, _ = self.submit(farm, os.path.join(farm.root, "a.exr"), ["--spp", "1", "--seed", "1"])
+        ended_a = time.time()
+        after_a = stored()
+        time.sleep(2.5)  # B ends well after A: the 1 s sweeps cannot delete both at once
+        job_b, _ = self.submit(farm, os.path.join(farm.root, "b.exr"), ["--spp", "1", "--seed", "2"])
+        after_b = stored()
+        only_b = after_b - after_a
+        self.assertTrue(shared <= after_a and len(after_a - shared) >= 3 and len(only_b) >= 3, (after_a, only_b))
+        time.sleep(max(0.0, ended_a + period - 2 - time.time()))
+        fresh = farm.http.upload(b"uploaded for a job not submitted yet")
+        while farm.http.json("GET", "/v1/jobs/" + job_a)[0] == 200:
+            self.assertLess(time.time(), ended_a + period + 5, "job A outlived its retention")
+            time.sleep(0.1)
+        # A is gone with everything only it used; B and its assets (and the shared ones) are kept.
+        self.assertEqual(farm.http.json("GET", "/v1/jobs/" + job_b)[0], 200)
+        self.assertEqual(stored(), only_b | shared | {fresh})
+        while farm.http.json("GET", "/v1/jobs/" + job_b)[0] == 200:
+            self.assertLess(time.time(), ended_a + 2 * period + 10, "job B outlived its retention")
+            time.sleep(0.1)
+        # B is gone and nothing references the scene any more; the fresh upload is younger than the period.
+        self.assertEqual(stored(), {fresh})
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertIn(b"envgrid_retention_jobs_deleted_total 2", metrics)
+        self.assertEqual(farm.http.json("GET", "/v1/jobs")[1]["jobs"], [])
 
     def test_worker_killed_mid_range(self):
         # A worker killed while it holds a tile of a range job: its lease expires, another worker takes the
