@@ -1,5 +1,6 @@
 // Unidirectional path tracing with next-event estimation on the environment: at every diffuse or glossy
-// vertex one environment sample and one BSDF sample, combined by the power heuristic; emissive surfaces
+// vertex one environment sample and one BSDF sample, combined by the power heuristic, and in a scene with
+// lamps one lamp sample (a delta light: no MIS, rays never hit it); emissive surfaces
 // count when hit; Russian roulette after a few bounces; no clamping. max_depth counts bounces as Blender's
 // "max bounces" does: 0 = direct lighting only (the camera vertex scatters once more only to find light).
 //
@@ -121,6 +122,24 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     BsdfSample bs;
     float bu0 = rng.next_float(), bu1 = rng.next_float(), bu2 = rng.next_float();
     const bool continues = bsdf.sample(wo, bu0, bu1, bu2, bs);
+    // Lamps (KHR_lights_punctual): one drawn by power, a delta light, so no MIS. Its random bits are drawn
+    // only in scenes that have lamps: a scene without keeps its images bit for bit.
+    const bool has_lamps = !scene.lamps.empty();
+    const uint64_t lamp_bits = has_lamps ? rng.next_u64() : 0;
+    if (has_lamps && samples_light) {
+      LampSample lamp;
+      if (scene.lamps.sample(sp.position, lamp_bits, lamp)) {
+        const Vec3 f = bsdf.eval(wo, lamp.direction);
+        if (!is_black(f)) {
+          ++counters.shadow;
+          // The shadow ray stops short of the lamp (a lamp inside a shade: the shade's inside is not
+          // between them); offset_ray_origin moved the origin by at most a few ulps.
+          const float tmax = std::isinf(lamp.distance) ? kInf : lamp.distance * (1 - 1e-4f);
+          if (!scene.occluded(above, lamp.direction, tmax))
+            radiance += throughput * f * lamp.irradiance / lamp.pick_probability;
+        }
+      }
+    }
     if (samples_light) {
       EnvSample ls;
       if (light.sample_direction(context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {

@@ -24,7 +24,8 @@ namespace fs = std::filesystem;
 // KHR_mesh_quantization: attributes as (normalised) integers, which read_floats converts anyway.
 const std::set<std::string> kSupportedExtensions = {
     "KHR_texture_transform",      "KHR_mesh_quantization", "KHR_materials_emissive_strength",
-    "KHR_materials_transmission", "KHR_materials_ior",     "KHR_materials_specular"};
+    "KHR_materials_transmission", "KHR_materials_ior",     "KHR_materials_specular",
+    "KHR_lights_punctual"};
 
 struct LoadError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -168,6 +169,7 @@ class Loader {
 
   size_t skipped_ = 0;
   SceneAnimation animation_;
+  std::vector<Lamp> lamps_;
 
  private:
   const tinygltf::Accessor& accessor(int index, const std::string& what) const {
@@ -558,9 +560,54 @@ class Loader {
     }
     if (present_index(node.camera, model_.cameras.size(), node_path + ".camera", "cameras"))
       add_camera(node, node.camera, world);
+    if (auto ext = node.extensions.find("KHR_lights_punctual"); ext != node.extensions.end()) {
+      const std::string at = node_path + ".extensions.KHR_lights_punctual.light";
+      if (!ext->second.IsObject() || !ext->second.Has("light") || !ext->second.Get("light").IsNumber())
+        fail(at + " is required (an index into the file's lights)");
+      const double index = ext->second.Get("light").GetNumberAsDouble();
+      if (index != std::floor(index) || index < 0 || index >= double(model_.lights.size()))
+        fail(at + " = " + std::to_string(index) + " is not one of the file's " + std::to_string(model_.lights.size()) +
+             " lights");
+      add_lamp(int(index), world);
+    }
     for (size_t c = 0; c < node.children.size(); ++c)
       visit(node.children[c], world, depth + 1, node_path + ".children[" + std::to_string(c) + "]");
     on_path_.erase(node_index);
+  }
+
+  // A KHR_lights_punctual light placed by its node: at the node's origin, shining down its -Z.
+  void add_lamp(int index, const Mat4& world) {
+    const tinygltf::Light& gl = model_.lights[size_t(index)];
+    const std::string at = "extensions.KHR_lights_punctual.lights[" + std::to_string(index) + "]";
+    Vec3 color(1, 1, 1);
+    if (!gl.color.empty()) {
+      if (gl.color.size() != 3) fail(at + ".color must have 3 components, has " + std::to_string(gl.color.size()));
+      color = Vec3(float(gl.color[0]), float(gl.color[1]), float(gl.color[2]));
+      if (!is_finite(color) || color.x < 0 || color.y < 0 || color.z < 0)
+        fail(at + ".color must be finite and non-negative");
+    }
+    if (!std::isfinite(gl.intensity) || gl.intensity < 0)
+      fail(at + ".intensity = " + std::to_string(gl.intensity) + " must be finite and non-negative");
+    const Vec3 position = world.point(Vec3(0, 0, 0));
+    const Vec3 axis = world.vector(Vec3(0, 0, -1));
+    if (gl.type != "point" && !(length(axis) > 0)) fail(at + ": its node's transform has no direction (a zero scale)");
+    Lamp lamp;
+    if (gl.type == "point") {
+      lamp = make_point_lamp(position, color, float(gl.intensity));
+    } else if (gl.type == "spot") {
+      const double inner = gl.spot.innerConeAngle, outer = gl.spot.outerConeAngle;
+      if (!(outer > 0 && outer <= kPi / 2 + 1e-6))
+        fail(at + ".spot.outerConeAngle = " + std::to_string(outer) + " is not in (0, pi/2]");
+      if (!(inner >= 0 && inner < outer))
+        fail(at + ".spot.innerConeAngle = " + std::to_string(inner) + " is not in [0, outerConeAngle)");
+      lamp = make_spot_lamp(position, axis, color, float(gl.intensity), float(inner), float(outer));
+    } else if (gl.type == "directional") {
+      lamp = make_directional_lamp(axis, color, float(gl.intensity));
+    } else {
+      fail(at + ".type = '" + gl.type + "' is not point, spot or directional");
+    }
+    lamp.name = gl.name.empty() ? "lights[" + std::to_string(index) + "]" : gl.name;
+    lamps_.push_back(lamp);
   }
 
   void add_camera(const tinygltf::Node& node, int camera_index, const Mat4& world) {
@@ -876,7 +923,6 @@ bool prepare_json(const std::string& path, nlohmann::json& j, const SceneLoadOpt
 // What a renderer that leaves an extension out loses, in a few words (the default: "the extension").
 std::string ignored_feature(const std::string& ext) {
   static const std::map<std::string, std::string> kFeatures = {
-      {"KHR_lights_punctual", "lamps"},
       {"KHR_materials_clearcoat", "clearcoat"},
       {"KHR_materials_sheen", "sheen"},
       {"KHR_materials_volume", "volume absorption"},
@@ -1078,6 +1124,11 @@ std::unique_ptr<Scene> load_gltf_scene(const std::string& path, SceneLoadStats* 
   Loader l(path, model, *scene, options.time);
   l.load();
   scene->commit();
+  if (!l.lamps_.empty()) {
+    const float radius = scene->bounds.empty() ? 1.0f : 0.5f * length(scene->bounds.hi - scene->bounds.lo);
+    scene->lamps.build(std::move(l.lamps_), radius);
+    log_info("lamps", {{"file", path}, {"count", std::to_string(scene->lamps.lamps().size())}});
+  }
   scene->digest = sha256_files(referenced_files(path, model));
   scene->animation_channels = l.animation_.channels.size();
   if (options.time) {

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "common/lights/punctual_lights.h"
 #include "common/material/material.h"
 #include "common/math/vec.h"
 #include "common/scene/texture.h"
@@ -100,6 +101,7 @@ class Scene {
   std::vector<Material> materials;
   std::vector<Texture> textures;
   std::vector<Camera> cameras;
+  LampSet lamps;  // KHR_lights_punctual
   Bounds bounds;  // world space
   // Absolute ray offset for coordinates near zero (offset_ray_origin), from the scene's size at commit():
   // the paper's fixed 1/65536 is 4 % of a room modelled in tenths of a millimetre and leaks light.

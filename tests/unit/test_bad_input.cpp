@@ -278,8 +278,8 @@ TEST_F(BadInput, IgnoredExtensionsAreNamedInOneWarningAndInTheExr) {
   doc["materials"][1]["extensions"]["KHR_materials_clearcoat"] = {{"clearcoatFactor", 1}};
   doc["materials"][0]["extensions"]["KHR_materials_ior"] = {{"ior", 1.4}};
   const std::vector<std::string> expected = {
-      "EXT_made_up: the extension ignored", "KHR_lights_punctual: lamps ignored on 1 node",
-      "KHR_materials_clearcoat: clearcoat ignored on 1 material", "KHR_materials_sheen: sheen ignored on 3 materials"};
+      "EXT_made_up: the extension ignored", "KHR_materials_clearcoat: clearcoat ignored on 1 material",
+      "KHR_materials_sheen: sheen ignored on 3 materials"};  // lamps (KHR_lights_punctual) are modelled
   // A texture transform (modelled) on a texture reference is not reported.
   doc["images"] = {
       {{"uri",
@@ -307,7 +307,7 @@ TEST_F(BadInput, IgnoredExtensionsAreNamedInOneWarningAndInTheExr) {
   std::string ignored;
   for (const auto& [k, v] : meta)
     if (k == "envgrid:ignored") ignored = v;
-  EXPECT_EQ(ignored, expected[0] + "; " + expected[1] + "; " + expected[2] + "; " + expected[3]);
+  EXPECT_EQ(ignored, expected[0] + "; " + expected[1] + "; " + expected[2]);
 
   // A file that uses only what is modelled reports nothing.
   write_demo_scene(dir.string());
