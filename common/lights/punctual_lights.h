@@ -23,11 +23,11 @@ enum class LampType { point, spot, directional };
 struct Lamp {
   std::string name;
   LampType type = LampType::point;
-  Vec3 position;                   // point, spot: world space
-  Vec3 direction{0, 0, -1};        // spot, directional: where the light goes (the node's -Z), unit
-  Vec3 intensity;                  // point, spot: W/sr; directional: W/m^2 (irradiance facing the light)
-  float cos_outer = -1;            // spot: cosine of the outer half-angle
-  float inv_smooth_band = 0;       // spot: 1 / ((1 - cos_outer) x blend); +inf for a hard edge (blend 0)
+  Vec3 position;              // point, spot: world space
+  Vec3 direction{0, 0, -1};   // spot, directional: where the light goes (the node's -Z), unit
+  Vec3 intensity;             // point, spot: W/sr; directional: W/m^2 (irradiance facing the light)
+  float cos_outer = -1;       // spot: cosine of the outer half-angle
+  float inv_smooth_band = 0;  // spot: 1 / ((1 - cos_outer) x blend); +inf for a hard edge (blend 0)
 };
 
 // Lamp values from glTF: candela or lux, linear colour, cone half-angles in radians.

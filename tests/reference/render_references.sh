@@ -31,3 +31,12 @@ while read -r scene env depth spp; do
     echo "$name spp=$spp $res" | tee -a "$LOG"
   done
 done <<< "$CASES"
+# Lamps: the room with KHR_lights_punctual lamps (make_lamp_scene.py), rendered with the lamps made punctual.
+python3 "$HERE/make_lamp_scene.py" "$SC"
+for seed in 1 2; do
+  name="room_lamps_soft_d3_seed${seed}"
+  res=$("$PY" "$HERE/render_cycles_punctual.py" "$TOOLS" --scene "$SC/room_lamps.gltf" --env "$SC/soft.exr" \
+        --width 96 --height 72 --spp 2048 --max-depth 3 --seed "$seed" --threads 2 \
+        --material diffuse --out "$OUT/$name.exr" --quiet | grep -E "^(RENDER_SECONDS|WALL_SECONDS|SAMPLES) " | tr '\n' ' ')
+  echo "$name spp=2048 $res" | tee -a "$LOG"
+done

@@ -82,3 +82,8 @@ TEST(CyclesReference, LambertRoomThreeBouncesLightCache) {
 TEST(CyclesReference, LambertRoomSoftSkyLightCache) {
   expect_agrees_with_cycles({"room", "soft", 3}, "classic", "lightcache");
 }
+// Lamps (KHR_lights_punctual: a point lamp, a spot, a sun through the window) beside the sky, against
+// Cycles after Blender's import in Standard mode with the lamps made punctual
+// (tests/reference/render_cycles_punctual.py): units, the spot's cone and the lamps' shadows.
+TEST(CyclesReference, LambertRoomLampsClassic) { expect_agrees_with_cycles({"room_lamps", "soft", 3}, "classic"); }
+TEST(CyclesReference, LambertRoomLampsAdaptive) { expect_agrees_with_cycles({"room_lamps", "soft", 3}, "adaptive"); }

@@ -32,10 +32,10 @@ TEST(Lamps, SpotConeIsBlendersSmoothstepBand) {
     const float s = std::sqrt(std::max(0.0f, 1 - c * c));
     return spot_attenuation(spot, Vec3(s, 0, -c));
   };
-  EXPECT_EQ(at_cos(cos_outer - 1e-4f), 0.0f);                         // outside the cone
-  EXPECT_NEAR(at_cos(cos_outer + 0.5f * band), 0.5f, 1e-3f);          // smoothstep(0.5) = 0.5
-  EXPECT_NEAR(at_cos(cos_outer + 0.25f * band), 0.15625f, 2e-3f);     // 3 (1/4)^2 - 2 (1/4)^3
-  EXPECT_EQ(at_cos(cos_outer + band + 1e-3f), 1.0f);                  // past the band: full
+  EXPECT_EQ(at_cos(cos_outer - 1e-4f), 0.0f);                      // outside the cone
+  EXPECT_NEAR(at_cos(cos_outer + 0.5f * band), 0.5f, 1e-3f);       // smoothstep(0.5) = 0.5
+  EXPECT_NEAR(at_cos(cos_outer + 0.25f * band), 0.15625f, 2e-3f);  // 3 (1/4)^2 - 2 (1/4)^3
+  EXPECT_EQ(at_cos(cos_outer + band + 1e-3f), 1.0f);               // past the band: full
   EXPECT_EQ(at_cos(1.0f), 1.0f);
   // inner = outer - epsilon: a (nearly) hard edge.
   const Lamp hard = make_spot_lamp({0, 0, 0}, {0, 0, -1}, {1, 1, 1}, 683, 0.5f - 1e-7f, 0.5f);
@@ -124,7 +124,8 @@ TEST(Lamps, SpotConeOnThePlaneAndShadows) {
   const json node = {{"translation", {0.0, 2.0, 0.0}},
                      {"rotation", {-std::sin(a / 2), 0.0, 0.0, std::cos(a / 2)}},
                      {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}};
-  const json spot = {{{"type", "spot"}, {"intensity", 500.0}, {"spot", {{"innerConeAngle", 0.2}, {"outerConeAngle", 0.4}}}}};
+  const json spot = {
+      {{"type", "spot"}, {"intensity", 500.0}, {"spot", {{"innerConeAngle", 0.2}, {"outerConeAngle", 0.4}}}}};
   auto scene = load_gltf_scene(write_plane(dir, spot, {node}));
   ASSERT_NEAR(scene->lamps.lamps()[0].direction.y, -1.0f, 1e-6f);
   const Lamp& lamp = scene->lamps.lamps()[0];
