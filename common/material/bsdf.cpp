@@ -70,8 +70,11 @@ Bsdf::Bsdf(const BsdfParams& p, Vec3 shading_normal, Vec3 geometric_normal, bool
       f0_ior_(((p.ior - 1) / (p.ior + 1)) * ((p.ior - 1) / (p.ior + 1))) {}
 
 Vec3 Bsdf::eval_local(Vec3 wo, Vec3 wi) const {
-  if (wo.z <= 0 || wi.z <= 0) return {};
+  if (wi.z <= 0) return {};
   Vec3 diffuse = base_color_ * kInvPi;
+  // A view below the shading normal (a smooth silhouette): the diffuse lobe still reflects, as Cycles'
+  // does; the specular layer, defined for views above its normal only, does not.
+  if (wo.z <= 0) return diffuse * ((1 - metallic_) * (1 - transmission_) * wi.z);
   Vec3 result;
   const bool has_layer = specular_ > 0 || metallic_ > 0;
   float v_dot_h = 1, spec = 0;
@@ -115,8 +118,9 @@ float Bsdf::pdf_local(Vec3 wo, Vec3 wi) const {
 }
 
 Vec3 Bsdf::eval(Vec3 wo, Vec3 wi) const {
-  // Reflection only: wi must be on wo's side of the geometric surface, too (no light leaks).
-  if (dot(wi, ng_) <= 0) return {};
+  // As Cycles evaluates it: the lobes see the shading normal only, so a light below the facet but above
+  // the smooth surface still lights it (its shadow ray, from shadow_ray_origin, decides). Sampling and
+  // pdf() keep directions above the facet (what sample() can produce), as Cycles' sampling does.
   return eval_local(frame_.to_local(wo), frame_.to_local(wi));
 }
 

@@ -135,7 +135,9 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
           // The shadow ray stops short of the lamp (a lamp inside a shade: the shade's inside is not
           // between them); offset_ray_origin moved the origin by at most a few ulps.
           const float tmax = std::isinf(lamp.distance) ? kInf : lamp.distance * (1 - 1e-4f);
-          if (!scene.occluded(above, lamp.direction, tmax))
+          const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal,
+                                              lamp.direction, scene.ray_offset_near_zero);
+          if (!scene.occluded(from, lamp.direction, tmax))
             radiance += throughput * f * lamp.irradiance / lamp.pick_probability;
         }
       }
@@ -148,7 +150,9 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         // this adds zeros): it is read only if the shadow ray escapes.
         if (!is_black(f)) {
           ++counters.shadow;
-          if (!scene.occluded(above, ls.direction, kInf)) {
+          const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal,
+                                              ls.direction, scene.ray_offset_near_zero);
+          if (!scene.occluded(from, ls.direction, kInf)) {
             float w = power_heuristic(ls.pdf, bsdf.pdf(wo, ls.direction));
             radiance += throughput * f * ls.radiance() * (w / ls.pdf);
           }

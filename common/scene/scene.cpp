@@ -227,9 +227,31 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   s.color = interpolate(prim.colors, idx, u, v);
   Vec3 ns = s.geometric_normal;
   if (!prim.normals.empty()) {
-    Vec3 n = prim.normals[idx[0]] * w + prim.normals[idx[1]] * u + prim.normals[idx[2]] * v;
-    n = normalize(inst.normal_to_world.vector(n));
-    if (length(n) > 0.5f && is_finite(n)) ns = n;
+    const Vec3 n0 = prim.normals[idx[0]], n1 = prim.normals[idx[1]], n2 = prim.normals[idx[2]];
+    const Vec3 n_obj = n0 * w + n1 * u + n2 * v;
+    Vec3 n = normalize(inst.normal_to_world.vector(n_obj));
+    if (length(n) > 0.5f && is_finite(n)) {
+      ns = n;
+      s.smooth = true;
+      s.smooth_normal = n;
+      // The terminator lift (Hanika's parabola through the vertex normals, bounded by the vertices'
+      // tangent planes), in object space where the normals are given, for both sides of the facet.
+      const Vec3 v0 = prim.positions[idx[0]], v1 = prim.positions[idx[1]], v2 = prim.positions[idx[2]];
+      const Vec3 p = v0 * w + v1 * u + v2 * v;
+      const float a = dot(n2 - n0, v0 - v2), b = dot(n2 - n1, v1 - v2), c = dot(n1 - n0, v1 - v0);
+      const float parabola = a * w * (w - 1) + (a + b + c) * w * u + b * u * (u - 1);
+      auto envelope = [&](Vec3 vi, Vec3 vj, Vec3 vk, Vec3 ni, float side) {
+        const float reach = std::max(std::max(side * dot(vj - vi, ni), side * dot(vk - vi, ni)), 0.0f);
+        return std::max(side * dot(vi - p, ni) + reach, 0.0f);
+      };
+      const float up =
+          std::min(std::min(envelope(v0, v1, v2, n0, 1), envelope(v1, v0, v2, n1, 1)), envelope(v2, v0, v1, n2, 1));
+      const float down =
+          std::min(std::min(envelope(v0, v1, v2, n0, -1), envelope(v1, v0, v2, n1, -1)), envelope(v2, v0, v1, n2, -1));
+      s.lift_up = inst.to_world.vector(n_obj * std::max(up, 0.5f * parabola));
+      s.lift_down = inst.to_world.vector(n_obj * std::min(-down, 0.5f * parabola));
+      if (!is_finite(s.lift_up) || !is_finite(s.lift_down)) s.smooth = false;
+    }
   }
   const Material& m = material(prim.material);
   // Tangents exist only where the normal map's uv set does (the loader built them from those uvs).
@@ -248,6 +270,24 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   }
   s.shading_normal = ns;
   return s;
+}
+
+Vec3 shadow_ray_origin(const SurfaceHit& hit, Vec3 position, Vec3 facing_normal, Vec3 shading_normal, Vec3 to_light,
+                       float near_zero_offset, float terminator_cutoff) {
+  const float nl = dot(shading_normal, to_light);
+  const Vec3 ng = nl < 0 ? -facing_normal : facing_normal;
+  const float ngl = dot(ng, to_light);
+  Vec3 p = position;
+  if (hit.smooth && terminator_cutoff > 0) {
+    const float amount = nl < terminator_cutoff ? std::clamp(2 - (ngl + nl) / terminator_cutoff, 0.0f, 1.0f)
+                                                : std::clamp(1 - ngl / terminator_cutoff, 0.0f, 1.0f);
+    if (amount > 0) p = p + (dot(hit.smooth_normal, ng) > 0 ? hit.lift_up : hit.lift_down) * amount;
+  }
+  if (ngl >= 0) return offset_ray_origin(p, ng, near_zero_offset);
+  // Below the facet's plane: where the ray crosses it, just past the facet.
+  const float height = dot(p - position, ng);
+  const Vec3 crossing = p + to_light * (std::max(height, 0.0f) / -ngl);
+  return offset_ray_origin(crossing, -ng, near_zero_offset);
 }
 
 Vec3 offset_ray_origin(Vec3 p, Vec3 n, float near_zero_offset) {

@@ -71,6 +71,11 @@ struct SurfaceHit {
   Rgba color{1, 1, 1, 1};  // COLOR_0 (white where the primitive has none): multiplies the base colour
   int material = -1;
   float error_scale = 0;  // magnitude of the position, for the ray offset
+  // Smooth (vertex-normal) triangles: the interpolated normal (world, unit, as the vertices give it) and
+  // the shadow-terminator lifts onto the round surface those normals describe, for a facing side
+  // along the normal and the other (Scene::shadow_ray_origin).
+  bool smooth = false;
+  Vec3 smooth_normal, lift_up, lift_down;
 };
 
 struct RayHit {
@@ -123,6 +128,16 @@ class Scene {
   RTCScene top_ = nullptr;
   Material default_material_;
 };
+
+// The origin of a shadow ray towards direction `to_light` from a shading point, as Cycles starts it
+// (kernel/light/sample.h, after Hanika, "Hacking the Shadow Terminator", Ray Tracing Gems II, 2021): off
+// the side of the facet that the shading normal puts the light on; on a smooth triangle lifted towards
+// the round surface its vertex normals describe, fully for light within `terminator_cutoff` (Blender's
+// per-object "Shadow Terminator Geometry Offset", 0.1 by default) of grazing and faded out above; and a
+// light below the facet's own plane (but above the shading normal) starts past the facet, as a ray that
+// skips its own triangle. facing_normal and shading_normal face the viewer (ShadingPoint's).
+Vec3 shadow_ray_origin(const SurfaceHit& hit, Vec3 position, Vec3 facing_normal, Vec3 shading_normal, Vec3 to_light,
+                       float near_zero_offset, float terminator_cutoff = 0.1f);
 
 // Robust ray origin off a surface (Waechter & Binder, "A Fast and Robust Method for Avoiding
 // Self-Intersection", Ray Tracing Gems, 2019): integer ulp offsets along the normal, and an absolute offset

@@ -511,8 +511,17 @@ class FarmTest(unittest.TestCase):
         farm.start_worker("a")
         store = os.path.join(farm.state, "assets")
         stored = lambda: {f for d in os.listdir(store) if len(d) == 2 for f in os.listdir(os.path.join(store, d))}
-        shared = {hashlib.sha256(open(p, "rb").read()).hexdigest()
-                  for p in (self.scene, os.path.join(self.scene_dir, "room.bin"), self.env)}
+        def digest(path):
+            with open(path, "rb") as f:
+                return hashlib.sha256(f.read()).hexdigest()
+        shared = {digest(p) for p in (self.scene, os.path.join(self.scene_dir, "room.bin"), self.env)}
+
+        def eventually_stored(expected):
+            # A sweep deletes the job, then the assets it alone used: wait for the sweep to finish.
+            end = time.time() + 5
+            while stored() != expected and time.time() < end:
+                time.sleep(0.05)
+            self.assertEqual(stored(), expected)
         job_a, _ = self.submit(farm, os.path.join(farm.root, "a.exr"), ["--spp", "1", "--seed", "1"])
         ended_a = time.time()
         after_a = stored()
@@ -528,12 +537,12 @@ class FarmTest(unittest.TestCase):
             time.sleep(0.1)
         # A is gone with everything only it used; B and its assets (and the shared ones) are kept.
         self.assertEqual(farm.http.json("GET", "/v1/jobs/" + job_b)[0], 200)
-        self.assertEqual(stored(), only_b | shared | {fresh})
+        eventually_stored(only_b | shared | {fresh})
         while farm.http.json("GET", "/v1/jobs/" + job_b)[0] == 200:
             self.assertLess(time.time(), ended_a + 2 * period + 10, "job B outlived its retention")
             time.sleep(0.1)
         # B is gone and nothing references the scene any more; the fresh upload is younger than the period.
-        self.assertEqual(stored(), {fresh})
+        eventually_stored({fresh})
         _, metrics = farm.http.call("GET", "/metrics")
         self.assertIn(b"envgrid_retention_jobs_deleted_total 2", metrics)
         self.assertEqual(farm.http.json("GET", "/v1/jobs")[1]["jobs"], [])

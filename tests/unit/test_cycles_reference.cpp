@@ -19,7 +19,8 @@ struct Case {
   int depth;
 };
 
-void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute") {
+void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
+                               double relative_floor = 0.005) {
   fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
   std::string name = std::string(c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
   Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
@@ -61,8 +62,9 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const 
       mo[r] /= n[r];
       mr[r] /= n[r];
       // Floor of 0.5 % for the known tiny differences (Cycles looks the map up bilinearly, we nearest).
-      double sigma = std::sqrt(vo[r] / (n[r] * n[r]) + vr[r] / (n[r] * n[r]) + std::pow(0.005 * mr[r], 2));
-      double z = (mo[r] - mr[r]) / sigma;
+      double sigma = std::sqrt(vo[r] / (n[r] * n[r]) + vr[r] / (n[r] * n[r]) + std::pow(relative_floor * mr[r], 2));
+      // Equal means (black regions: sky of a map without light) agree whatever the noise estimate.
+      double z = mo[r] == mr[r] ? 0.0 : (mo[r] - mr[r]) / sigma;
       EXPECT_LT(std::abs(z), 4.5) << name << " " << sampler << " gi " << gi << " channel " << ch << " region " << r
                                   << ": ours " << mo[r] << " cycles " << mr[r];
     }
@@ -87,3 +89,13 @@ TEST(CyclesReference, LambertRoomSoftSkyLightCache) {
 // (tests/reference/render_cycles_punctual.py): units, the spot's cone and the lamps' shadows.
 TEST(CyclesReference, LambertRoomLampsClassic) { expect_agrees_with_cycles({"room_lamps", "soft", 3}, "classic"); }
 TEST(CyclesReference, LambertRoomLampsAdaptive) { expect_agrees_with_cycles({"room_lamps", "soft", 3}, "adaptive"); }
+// The shadow terminator: a coarse smooth sphere under a low sun (lamp), direct light and two bounces, with
+// a floor of 0.1 % (the images are nearly noise-free): shading normals as Cycles evaluates them (the
+// shading normal alone decides what a light sample reaches) and its terminator offset for shadow rays.
+// Before them the sphere's image was 0.8 % darker and 1.7 % in whole regions.
+TEST(CyclesReference, SmoothLowPolySphereTerminatorDirect) {
+  expect_agrees_with_cycles({"lowpoly", "black", 0}, "classic", "brute", 0.001);
+}
+TEST(CyclesReference, SmoothLowPolySphereTerminatorTwoBounces) {
+  expect_agrees_with_cycles({"lowpoly", "black", 2}, "classic", "brute", 0.001);
+}
