@@ -38,8 +38,14 @@ std::vector<int> FrameRange::frames() const {
 
 std::string FrameRange::text() const {
   std::string s = std::to_string(first);
-  if (last != first || step != 1) s += "-" + std::to_string(last);
-  if (step != 1) s += "x" + std::to_string(step);
+  if (last != first || step != 1) {
+    s += '-';
+    s += std::to_string(last);
+  }
+  if (step != 1) {
+    s += 'x';
+    s += std::to_string(step);
+  }
   return s;
 }
 

@@ -276,18 +276,17 @@ Vec3 shadow_ray_origin(const SurfaceHit& hit, Vec3 position, Vec3 facing_normal,
                        float near_zero_offset, float terminator_cutoff) {
   const float nl = dot(shading_normal, to_light);
   const Vec3 ng = nl < 0 ? -facing_normal : facing_normal;
-  const float ngl = dot(ng, to_light);
   Vec3 p = position;
   if (hit.smooth && terminator_cutoff > 0) {
+    const float ngl = dot(ng, to_light);
     const float amount = nl < terminator_cutoff ? std::clamp(2 - (ngl + nl) / terminator_cutoff, 0.0f, 1.0f)
                                                 : std::clamp(1 - ngl / terminator_cutoff, 0.0f, 1.0f);
     if (amount > 0) p = p + (dot(hit.smooth_normal, ng) > 0 ? hit.lift_up : hit.lift_down) * amount;
   }
-  if (ngl >= 0) return offset_ray_origin(p, ng, near_zero_offset);
-  // Below the facet's plane: where the ray crosses it, just past the facet.
-  const float height = dot(p - position, ng);
-  const Vec3 crossing = p + to_light * (std::max(height, 0.0f) / -ngl);
-  return offset_ray_origin(crossing, -ng, near_zero_offset);
+  // Cycles' shadow rays also skip their own triangle; emulating that by starting past the facet
+  // leaked light through thin smooth surfaces (grey_white_room made Lambert: +2.5 % in a quarter of the
+  // image against Cycles), while this start agrees with it there and on the coarse sphere.
+  return offset_ray_origin(p, ng, near_zero_offset);
 }
 
 Vec3 offset_ray_origin(Vec3 p, Vec3 n, float near_zero_offset) {

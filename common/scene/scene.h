@@ -133,9 +133,8 @@ class Scene {
 // (kernel/light/sample.h, after Hanika, "Hacking the Shadow Terminator", Ray Tracing Gems II, 2021): off
 // the side of the facet that the shading normal puts the light on; on a smooth triangle lifted towards
 // the round surface its vertex normals describe, fully for light within `terminator_cutoff` (Blender's
-// per-object "Shadow Terminator Geometry Offset", 0.1 by default) of grazing and faded out above; and a
-// light below the facet's own plane (but above the shading normal) starts past the facet, as a ray that
-// skips its own triangle. facing_normal and shading_normal face the viewer (ShadingPoint's).
+// per-object "Shadow Terminator Geometry Offset", 0.1 by default) of grazing and faded out above.
+// facing_normal and shading_normal face the viewer (ShadingPoint's).
 Vec3 shadow_ray_origin(const SurfaceHit& hit, Vec3 position, Vec3 facing_normal, Vec3 shading_normal, Vec3 to_light,
                        float near_zero_offset, float terminator_cutoff = 0.1f);
 
