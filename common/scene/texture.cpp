@@ -44,7 +44,8 @@ Texture Texture::from_8bit(int width, int height, int channels, const uint8_t* p
   t.wrap_s_ = wrap_s;
   t.wrap_t_ = wrap_t;
   t.bytes_.assign(pixels, pixels + size_t(width) * height * channels);
-  t.lut_ = srgb ? luts().srgb.data() : luts().linear.data();
+  t.lut_ = luts().linear.data();  // sRGB: decoded after interpolation (sample())
+  t.decode_after_ = srgb;
   t.name_ = std::move(name);
   return t;
 }
@@ -89,7 +90,7 @@ Rgba Texture::texel(int x, int y) const {
 
 Rgba Texture::sample(Vec2 uv) const {
   float fx = uv.x * width_ - 0.5f, fy = uv.y * height_ - 0.5f;
-  if (!std::isfinite(fx) || !std::isfinite(fy)) return texel(0, 0);
+  if (!std::isfinite(fx) || !std::isfinite(fy)) fx = fy = 0;  // a broken uv reads the first texel
   float flx = std::floor(fx), fly = std::floor(fy);
   float tx = fx - flx, ty = fy - fly;
   // Keep the integer part bounded before wrapping (huge uvs must not overflow int).
@@ -102,7 +103,13 @@ Rgba Texture::sample(Vec2 uv) const {
   auto lerp2 = [&](float p, float q, float r, float s) {
     return (p * (1 - tx) + q * tx) * (1 - ty) + (r * (1 - tx) + s * tx) * ty;
   };
-  return {lerp2(a.r, b.r, c.r, d.r), lerp2(a.g, b.g, c.g, d.g), lerp2(a.b, b.b, c.b, d.b), lerp2(a.a, b.a, c.a, d.a)};
+  Rgba out{lerp2(a.r, b.r, c.r, d.r), lerp2(a.g, b.g, c.g, d.g), lerp2(a.b, b.b, c.b, d.b), lerp2(a.a, b.a, c.a, d.a)};
+  if (decode_after_) {
+    out.r = srgb_to_linear(out.r);
+    out.g = srgb_to_linear(out.g);
+    out.b = srgb_to_linear(out.b);
+  }
+  return out;
 }
 
 }  // namespace envgrid

@@ -1,5 +1,7 @@
 // A decoded glTF texture image with its sampler: bilinear lookups with REPEAT / CLAMP / MIRROR wrap,
-// no mip-mapping (ALGORITHM.md §1). 8-bit images stay 8-bit and decode through a lookup table.
+// no mip-mapping (ALGORITHM.md §1). 8-bit images stay 8-bit and decode through a lookup table; an 8-bit
+// sRGB image is interpolated in its sRGB values and decoded after, as Cycles samples byte images (it
+// keeps them as sRGB bytes and converts the filtered value), so a texture's edges blend as in Blender.
 #pragma once
 #include <array>
 #include <cstdint>
@@ -39,6 +41,7 @@ class Texture {
   std::vector<uint8_t> bytes_;  // 8-bit source
   std::vector<float> floats_;   // 16-bit source, already linearised
   const float* lut_ = nullptr;  // 8-bit colour decode (sRGB or linear)
+  bool decode_after_ = false;   // 8-bit sRGB: interpolate the encoded values, then decode
   std::string name_;
 };
 

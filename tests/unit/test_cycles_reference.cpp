@@ -99,3 +99,10 @@ TEST(CyclesReference, SmoothLowPolySphereTerminatorDirect) {
 TEST(CyclesReference, SmoothLowPolySphereTerminatorTwoBounces) {
   expect_agrees_with_cycles({"lowpoly", "black", 2}, "classic", "brute", 0.001);
 }
+// A scene as an artist makes it: built in Blender 5.0.1 (tests/reference/make_blender_export.py: a textured
+// floor through a Mapping node, a smooth sphere, walls, a point lamp, a spot and a sun) and exported by
+// Blender's own glTF exporter (KHR_texture_transform, KHR_lights_punctual, KHR_materials_specular),
+// against Cycles rendering the same scene from Blender's data (render_blender_scene.py), not through glTF.
+TEST(CyclesReference, BlenderExportedRoomTwoBounces) {
+  expect_agrees_with_cycles({"blender_room", "black", 2}, "classic");
+}
