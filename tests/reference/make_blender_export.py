@@ -8,7 +8,7 @@ exporter writes with KHR_materials_specular specularFactor 0. Lamps get radius 0
 glTF lamps are points.
 
 usage: <python with bpy 5.0> make_blender_export.py OUT_DIR
-writes OUT_DIR/blender_room.gltf (+ .bin, checker.png); render_blender_scene.py renders the same scene
+writes OUT_DIR/blender_room.gltf (+ .bin, checker.png), sized 96 x 72 (BL_W, BL_H override); render_blender_scene.py renders the same scene
 with Cycles from Blender's own data (not through the glTF).
 """
 import math, os, sys
