@@ -352,8 +352,7 @@ struct Server::Impl {
       cached_sizes = s;
       sizes_at = now;
     }
-    const auto space = fs::space(cfg.state_dir, ec);
-    cached_sizes.free = ec ? 0 : uint64_t(space.available);
+    cached_sizes.free = free_bytes();
     return cached_sizes;
   }
 

@@ -7,13 +7,11 @@ namespace envgrid {
 namespace {
 float srgb_to_linear(float c) { return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f); }
 
+// 8-bit values as floats; sRGB colour channels are decoded after interpolation (sample()).
 struct Luts {
-  std::array<float, 256> srgb, linear;
+  std::array<float, 256> linear;
   Luts() {
-    for (int i = 0; i < 256; ++i) {
-      linear[i] = float(i) / 255.0f;
-      srgb[i] = srgb_to_linear(linear[i]);
-    }
+    for (int i = 0; i < 256; ++i) linear[i] = float(i) / 255.0f;
   }
 };
 const Luts& luts() {
@@ -44,7 +42,6 @@ Texture Texture::from_8bit(int width, int height, int channels, const uint8_t* p
   t.wrap_s_ = wrap_s;
   t.wrap_t_ = wrap_t;
   t.bytes_.assign(pixels, pixels + size_t(width) * height * channels);
-  t.lut_ = luts().linear.data();  // sRGB: decoded after interpolation (sample())
   t.decode_after_ = srgb;
   t.name_ = std::move(name);
   return t;
@@ -73,10 +70,7 @@ Rgba Texture::texel(int x, int y) const {
   size_t k = (size_t(y) * width_ + x) * channels_;
   float c[4] = {0, 0, 0, 1};
   if (!bytes_.empty()) {
-    for (int i = 0; i < channels_ && i < 4; ++i) {
-      bool alpha = (channels_ == 4 && i == 3) || (channels_ == 2 && i == 1);
-      c[i] = alpha ? luts().linear[bytes_[k + i]] : lut_[bytes_[k + i]];
-    }
+    for (int i = 0; i < channels_ && i < 4; ++i) c[i] = luts().linear[bytes_[k + i]];
   } else {
     for (int i = 0; i < channels_ && i < 4; ++i) c[i] = floats_[k + i];
   }

@@ -40,7 +40,6 @@ class Texture {
   WrapMode wrap_s_ = WrapMode::repeat, wrap_t_ = WrapMode::repeat;
   std::vector<uint8_t> bytes_;  // 8-bit source
   std::vector<float> floats_;   // 16-bit source, already linearised
-  const float* lut_ = nullptr;  // 8-bit colour decode (sRGB or linear)
   bool decode_after_ = false;   // 8-bit sRGB: interpolate the encoded values, then decode
   std::string name_;
 };
