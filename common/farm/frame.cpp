@@ -15,12 +15,6 @@ LoadedFrame LoadedFrame::load(const std::string& scene_path, const std::string& 
   SceneLoadOptions posed = options;
   posed.time = p.animation_time();
   f.scene = load_gltf_scene(scene_path, &f.load_stats, posed);
-  // The light cache is filled by the prepass, which traces the environment only: lamp light would be
-  // missing from every bounce it answers.
-  if (p.gi == "lightcache" && !f.scene->lamps.empty())
-    throw std::runtime_error(scene_path + ": the scene has " + std::to_string(f.scene->lamps.lamps().size()) +
-                             " lamps (KHR_lights_punctual), which the light cache does not carry yet: render it "
-                             "with --gi brute");
   f.env = std::make_unique<EnvironmentMap>(EnvironmentMap::load(env_path, p.env_rotation, p.env_intensity));
   f.classic = std::make_unique<ClassicEnvSampler>(*f.env);
   f.env_digest = sha256_file(env_path);

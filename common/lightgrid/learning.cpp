@@ -122,7 +122,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       }
       break;
     }
-    ShadingPoint sp = shade(scene, scene.surface(hit, direction), direction);
+    const SurfaceHit surface = scene.surface(hit, direction);
+    ShadingPoint sp = shade(scene, surface, direction);
     if (records.count() > 0 && !is_black(sp.emission)) records.add_found(bounce, sp.emission);
     if (bounce > last_scatter) break;
     const Vec3 wo = -direction;
@@ -188,6 +189,28 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
                                     le_rgb * float(arriving_cosine(d, sp) * w / p_mix));
             }
           }
+        }
+      }
+    }
+    // Lamps (KHR_lights_punctual) light the cache's records as the render's next-event estimation lights
+    // its paths: one lamp by power, a delta light (no MIS), its shadow ray from the same origin. The grid
+    // learns the environment only, so lamps change nothing but the records. Their bits are drawn only in
+    // scenes with lamps: a scene without keeps its blob bit for bit.
+    const uint64_t lamp_bits = scene.lamps.empty() ? 0 : rng.next_u64();
+    if (!scene.lamps.empty() && records.count() > 0 && bsdf.has_non_delta()) {
+      LampSample lamp;
+      if (scene.lamps.sample(sp.position, lamp_bits, lamp)) {
+        const Vec3 f = bsdf.eval(wo, lamp.direction);
+        const float cosine = arriving_cosine(lamp.direction, sp);
+        if (!is_black(f) || cosine > 0) {
+          ++pc.shadow;
+          ++pc.rays;
+          const float tmax = std::isinf(lamp.distance) ? kInf : lamp.distance * (1 - 1e-4f);
+          const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal,
+                                              lamp.direction, scene.ray_offset_near_zero);
+          if (!scene.occluded(from, lamp.direction, tmax))
+            records.add_scattered(bounce, f * lamp.irradiance / lamp.pick_probability,
+                                  lamp.irradiance * (cosine / lamp.pick_probability));
         }
       }
     }

@@ -40,3 +40,18 @@ for seed in 1 2; do
         --material diffuse --out "$OUT/$name.exr" --quiet | grep -E "^(RENDER_SECONDS|WALL_SECONDS|SAMPLES) " | tr '\n' ' ')
   echo "$name spp=2048 $res" | tee -a "$LOG"
 done
+# The shadow terminator (make_terminator_scene.py) and a smooth interior lit by a sun
+# (make_smooth_interior_scene.py), lamps only (black.exr), the lamps made punctual.
+python3 "$HERE/make_terminator_scene.py" "$SC"
+python3 "$HERE/make_smooth_interior_scene.py" "$SC"
+while read -r scene depth spp; do
+  for seed in 1 2; do
+    name="${scene}_black_d${depth}_seed${seed}"
+    res=$("$PY" "$HERE/render_cycles_punctual.py" "$TOOLS" --scene "$SC/$scene.gltf" --env "$SC/black.exr" \
+          --width 96 --height 72 --spp "$spp" --max-depth "$depth" --seed "$seed" --threads 2 \
+          --material diffuse --out "$OUT/$name.exr" --quiet | grep -E "^(RENDER_SECONDS|WALL_SECONDS|SAMPLES) " | tr '\n' ' ')
+    echo "$name spp=$spp $res" | tee -a "$LOG"
+  done
+done <<< "lowpoly 0 512
+lowpoly 2 1024
+smooth_room 2 4096"

@@ -20,7 +20,7 @@ struct Case {
 };
 
 void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
-                               double relative_floor = 0.005) {
+                               double relative_floor = 0.005, int spp = 128) {
   fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
   std::string name = std::string(c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
   Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
@@ -28,7 +28,7 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const 
   FrameParams p;
   p.width = a.width;
   p.height = a.height;
-  p.spp = 128;
+  p.spp = spp;
   p.max_depth = c.depth;
   p.sampler = sampler;
   p.learn_paths = 100000;
@@ -89,6 +89,10 @@ TEST(CyclesReference, LambertRoomSoftSkyLightCache) {
 // (tests/reference/render_cycles_punctual.py): units, the spot's cone and the lamps' shadows.
 TEST(CyclesReference, LambertRoomLampsClassic) { expect_agrees_with_cycles({"room_lamps", "soft", 3}, "classic"); }
 TEST(CyclesReference, LambertRoomLampsAdaptive) { expect_agrees_with_cycles({"room_lamps", "soft", 3}, "adaptive"); }
+// With the light cache (its prepass records carry lamp light as the render's paths do).
+TEST(CyclesReference, LambertRoomLampsLightCache) {
+  expect_agrees_with_cycles({"room_lamps", "soft", 3}, "adaptive", "lightcache");
+}
 // The shadow terminator: a coarse smooth sphere under a low sun (lamp), direct light and two bounces, with
 // a floor of 0.1 % (the images are nearly noise-free): shading normals as Cycles evaluates them (the
 // shading normal alone decides what a light sample reaches) and its terminator offset for shadow rays.
@@ -103,6 +107,13 @@ TEST(CyclesReference, SmoothLowPolySphereTerminatorTwoBounces) {
 // floor through a Mapping node, a smooth sphere, walls, a point lamp, a spot and a sun) and exported by
 // Blender's own glTF exporter (KHR_texture_transform, KHR_lights_punctual, KHR_materials_specular),
 // against Cycles rendering the same scene from Blender's data (render_blender_scene.py), not through glTF.
+// A smooth interior lit by a sun: the reference room's walls with a coarse smooth sphere, a column and a
+// torus (tests/reference/make_smooth_interior_scene.py) under a sun lamp through the window, two bounces,
+// floor 0.1 %. The shading before Cycles' conventions (commit 2e7bb13) was 0.9 % darker overall and 3.8 %
+// on the torus here (z 12 at this spp), as the issue found on an artist's interior (0.84 %).
+TEST(CyclesReference, SmoothInteriorLitBySunTwoBounces) {
+  expect_agrees_with_cycles({"smooth_room", "black", 2}, "classic", "brute", 0.001, 512);
+}
 TEST(CyclesReference, BlenderExportedRoomTwoBounces) {
   expect_agrees_with_cycles({"blender_room", "black", 2}, "classic");
 }

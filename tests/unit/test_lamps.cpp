@@ -44,6 +44,19 @@ TEST(Lamps, SpotConeIsBlendersSmoothstepBand) {
 }
 
 // A Lambert plane y = 0 (albedo 0.5, specular 0), lamps added to its JSON, an optional occluder.
+// Adds KHR_lights_punctual lights and their nodes to a glTF file written by GltfWriter.
+void add_lamps(const std::string& path, const json& lights, const std::vector<json>& lamp_nodes) {
+  std::ifstream in(path);
+  json j = json::parse(in);
+  j["extensionsUsed"].push_back("KHR_lights_punctual");
+  j["extensions"]["KHR_lights_punctual"]["lights"] = lights;
+  for (const auto& n : lamp_nodes) {
+    j["nodes"].push_back(n);
+    j["scenes"][0]["nodes"].push_back(int(j["nodes"].size()) - 1);
+  }
+  std::ofstream(path) << j.dump();
+}
+
 std::string write_plane(const std::string& dir, const json& lights, const std::vector<json>& lamp_nodes,
                         bool occluder = false) {
   GltfWriter w;
@@ -59,18 +72,9 @@ std::string write_plane(const std::string& dir, const json& lights, const std::v
   }
   const std::string path = dir + "/plane.gltf";
   w.write(path);
-  std::ifstream in(path);
-  json j = json::parse(in);
-  j["extensionsUsed"].push_back("KHR_lights_punctual");
-  j["extensions"]["KHR_lights_punctual"]["lights"] = lights;
-  for (const auto& n : lamp_nodes) {
-    j["nodes"].push_back(n);
-    j["scenes"][0]["nodes"].push_back(int(j["nodes"].size()) - 1);
-  }
-  std::ofstream(path) << j.dump();
+  add_lamps(path, lights, lamp_nodes);
   return path;
 }
-
 // Radiance leaving the plane at (x, 0, z) towards a camera straight above, direct light only, averaged
 // over `samples` paths (a black map: the lamps are the only light).
 double radiance_at(const Scene& scene, float x, float z, int samples = 1) {
@@ -196,7 +200,7 @@ TEST(Lamps, BadLightsAreRefusedByPath) {
   EXPECT_NE(e.find("lights[0].color must have 3 components"), std::string::npos) << e;
 }
 
-TEST(Lamps, AFrameWithLampsRendersAndTheLightCacheRefusesThem) {
+TEST(Lamps, AFrameWithLampsRenders) {
   const auto dir = test::temp_dir("lamp_frame").string();
   const std::string scene = write_plane(dir, {{{"type", "point"}, {"intensity", 400.0}}}, {kPointNode});
   write_env_exr(dir + "/black.exr", 8, 4, std::vector<Vec3>(32, Vec3(0)));
@@ -212,13 +216,75 @@ TEST(Lamps, AFrameWithLampsRendersAndTheLightCacheRefusesThem) {
   double sum = 0;
   for (float v : img.rgba) sum += v;
   EXPECT_GT(sum, 0.0);  // lit by the lamp alone
-  p.gi = "lightcache";
-  try {
-    LoadedFrame::load(scene, dir + "/black.exr", p);
-    FAIL() << "a light-cache frame with lamps must be refused";
-  } catch (const std::exception& e) {
-    EXPECT_NE(std::string(e.what()).find("--gi brute"), std::string::npos) << e.what();
+}
+
+// A closed room lit only by lamps (a point lamp and a spot, a black map): everything past the first hit
+// is lamp light bounced off the walls, which the light cache answers from bounce 1 on. Its image mean
+// must stay within four standard errors of brute force plus 3 % for the cache's blur (the bound of
+// LightCache.NoLeakThroughAWallThinnerThanACell); a cache that left the lamps out of its records would
+// miss the whole indirect part (about half of this image) and fail.
+TEST(Lamps, TheLightCacheCarriesLampLight) {
+  const auto dir = test::temp_dir("lamp_cache").string();
+  GltfWriter w;
+  MaterialDesc m{"walls", {0.7f, 0.65f, 0.6f}};
+  m.specular = 0.0f;
+  m.roughness = 1;
+  w.add_node(
+      {.name = "room", .mesh = w.add_mesh(make_box({-2, 0, -2.5f}, {2, 3, 2.5f}, true), w.add_material(m), "room")});
+  MaterialDesc b{"block", {0.2f, 0.4f, 0.7f}};
+  b.specular = 0.0f;
+  b.roughness = 1;
+  w.add_node({.name = "block",
+              .mesh = w.add_mesh(make_box({-0.6f, 0, -1.2f}, {0.4f, 1.1f, -0.2f}), w.add_material(b), "block")});
+  w.add_camera_node(w.add_camera(1.1f), {1.5f, 2.2f, 2.2f}, {-0.3f, 0.5f, -0.8f});
+  const std::string scene = dir + "/room.gltf";
+  w.write(scene);
+  add_lamps(scene,
+            {{{"type", "point"}, {"intensity", 150.0}},
+             {{"type", "spot"}, {"intensity", 400.0}, {"spot", {{"innerConeAngle", 0.3}, {"outerConeAngle", 0.6}}}}},
+            {{{"translation", {0.5, 2.6, 0.8}}, {"extensions", {{"KHR_lights_punctual", {{"light", 0}}}}}},
+             {{"translation", {-1.0, 2.8, -0.7}},
+              {"rotation", {-0.70710678, 0.0, 0.0, 0.70710678}},  // -Z turned to -Y: straight down
+              {"extensions", {{"KHR_lights_punctual", {{"light", 1}}}}}}});
+  write_env_exr(dir + "/black.exr", 8, 4, std::vector<Vec3>(32, Vec3(0)));
+  FrameParams p;
+  p.width = 32;
+  p.height = 24;
+  p.spp = 64;
+  p.max_depth = 4;
+  p.sampler = "classic";
+  p.learn_paths = 60000;
+  double mean[2], standard_error[2];
+  uint64_t hits = 0, samples = 0;
+  for (int k = 0; k < 2; ++k) {
+    p.gi = k == 0 ? "brute" : "lightcache";
+    LoadedFrame f = LoadedFrame::load(scene, dir + "/black.exr", p);
+    if (f.needs_prepass()) f.learn(2);
+    Image img[2];
+    for (int s = 0; s < 2; ++s) {
+      RenderJob job = f.job();
+      job.seed = 7 + s;
+      FrameStats st;
+      img[s] = render_frame(job, 8, 2, &st);
+      test::check_no_nan(img[s]);
+      if (k == 1) hits += st.cache_hits, samples += st.samples;
+    }
+    // The image mean of the two seeds, its standard error from their per-pixel difference.
+    double sum = 0, diff2 = 0;
+    const size_t n = size_t(p.width) * p.height;
+    for (size_t i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const double u = img[0].rgba[4 * i + c], v = img[1].rgba[4 * i + c];
+        sum += (u + v) / 2;
+        diff2 += (u - v) * (u - v) / 4;
+      }
+    mean[k] = sum / (3.0 * n);
+    standard_error[k] = std::sqrt(diff2) / (3.0 * n);
   }
+  EXPECT_GT(hits, samples / 2) << "the cache must answer most paths";
+  const double bound =
+      4 * std::sqrt(standard_error[0] * standard_error[0] + standard_error[1] * standard_error[1]) + 0.03 * mean[0];
+  EXPECT_NEAR(mean[1], mean[0], bound) << "brute force " << mean[0] << ", light cache " << mean[1];
 }
 
 }  // namespace
