@@ -8,10 +8,11 @@ exporter writes with KHR_materials_specular specularFactor 0. Lamps get radius 0
 glTF lamps are points.
 
 usage: <python with bpy 5.0> make_blender_export.py OUT_DIR
-writes OUT_DIR/blender_room.gltf (+ .bin, checker.png), sized 96 x 72 (BL_W, BL_H override); render_blender_scene.py renders the same scene
+writes OUT_DIR/blender_room.gltf (+ .bin, checker.png) and blender_room_quantized.gltf (+ .bin: the same
+scene through the exporter's gltfpack option, KHR_mesh_quantization; needs Debian's gltfpack), sized 96 x 72 (BL_W, BL_H override); render_blender_scene.py renders the same scene
 with Cycles from Blender's own data (not through the glTF).
 """
-import math, os, sys
+import math, os, shutil, sys, tempfile
 
 import bpy
 
@@ -96,6 +97,26 @@ def main():
     build_scene(out)
     bpy.ops.export_scene.gltf(filepath=os.path.join(out, "blender_room.gltf"), export_format="GLTF_SEPARATE",
                               export_lights=True, export_cameras=True, export_apply=True)
+    # The same scene through the exporter's gltfpack post-process (Debian's gltfpack, the exporter's
+    # defaults: positions 14 bits, texture coordinates 12, normals 8): KHR_mesh_quantization, normalized integer
+    # attributes with the dequantisation in node transforms and KHR_texture_transform.
+    gltfpack = shutil.which("gltfpack")
+    if gltfpack is None:
+        sys.exit("gltfpack not found (apt-get install gltfpack): blender_room_quantized.gltf not written")
+    bpy.context.preferences.addons["io_scene_gltf2"].preferences.gltfpack_path_ui = gltfpack
+    with tempfile.TemporaryDirectory() as tmp:
+        shutil.copy(os.path.join(out, "checker.png"), tmp)
+        bpy.ops.export_scene.gltf(filepath=os.path.join(tmp, "blender_room_quantized.gltf"),
+                                  export_format="GLTF_SEPARATE", export_lights=True, export_cameras=True,
+                                  export_apply=True, export_use_gltfpack=True,
+                                  export_gltfpack_noq=False,  # the exporter's default: no quantisation
+                                  export_gltfpack_vpi="Normalized",  # -vpn: gltfpack 0.18 has no -vpi
+                                  export_gltfpack_tc=False)  # no BasisU in Debian's build: PNG kept
+        packed = os.path.join(tmp, "gltfpacked")
+        for name in os.listdir(packed):
+            print("gltfpack wrote", name)
+            if name.endswith(".gltf") or name.endswith(".bin"):
+                shutil.copy(os.path.join(packed, name), out)
 
 
 if __name__ == "__main__":

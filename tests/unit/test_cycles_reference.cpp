@@ -17,12 +17,13 @@ struct Case {
   const char* scene;
   const char* env;
   int depth;
+  const char* reference = nullptr;  // the Cycles case's scene name when it differs from `scene`
 };
 
 void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
                                double relative_floor = 0.005, int spp = 128) {
   fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
-  std::string name = std::string(c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
+  std::string name = std::string(c.reference ? c.reference : c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
   Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
   Image b = read_image((ref / "cycles" / (name + "_seed2.exr")).string());
   FrameParams p;
@@ -116,4 +117,10 @@ TEST(CyclesReference, SmoothInteriorLitBySunTwoBounces) {
 }
 TEST(CyclesReference, BlenderExportedRoomTwoBounces) {
   expect_agrees_with_cycles({"blender_room", "black", 2}, "classic");
+}
+// The same Blender scene through the exporter's gltfpack option (KHR_mesh_quantization: 14-bit normalized
+// positions dequantised by the node's transform, 8-bit normals, 12-bit texture coordinates rescaled by
+// KHR_texture_transform), against the same Cycles renders.
+TEST(CyclesReference, BlenderExportedQuantizedRoomTwoBounces) {
+  expect_agrees_with_cycles({"blender_room_quantized", "black", 2, "blender_room"}, "classic");
 }
