@@ -12,5 +12,9 @@ if [ "${1:-}" = "--sanitize" ]; then
   ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\.|^Deploy\\."
 else
   deploy/build.sh
+  # The API contract test's schemathesis and the manifests' kubernetes-validate, in build/test-tools.
+  if tools_bin=$(deploy/test_tools.sh); then
+    export PATH="$PWD/$tools_bin:$PATH" ENVGRID_CONTRACT_PYTHON="$PWD/$tools_bin/python"
+  fi
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi

@@ -7,6 +7,10 @@ info:
     written as 64 lowercase hex characters. Errors are JSON `{"error": "..."}`; the message names the
     field or problem.
 
+    Every answer is the one documented here, JSON errors included (unknown paths 404, a method a path
+    does not have 405 with `Allow`); what the schemas refuse is 400 and what they admit but cannot be
+    done is 422. tests/integration/api_contract.py checks it with requests generated from this file.
+
     Tokens: `adminToken` (client/admin scope, read from DIR/admin.token) and `workerToken` (worker
     scope, read from DIR/worker.token), sent as `Authorization: Bearer <token>`.
 
@@ -185,7 +189,13 @@ paths:
               schema:
                 $ref: "#/components/schemas/AssetPut"
         "400":
-          description: Malformed path digest, or the body digest differs from the path digest.
+          description: The upload ended before its body was complete.
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+        "422":
+          description: The body's SHA-256 differs from the path digest (nothing is stored).
           content:
             application/json:
               schema:
@@ -241,9 +251,12 @@ paths:
           $ref: "#/components/responses/Unauthorized"
         "422":
           description: |
-            Scene bundle refused, e.g. the .gltf references a file outside the bundle, a path with
-            `..`, an absolute path or a URL; a scene animation the loader refuses (the message names the
-            animation, channel and reason); or more than 1 000 000 tile tasks (frames x tiles).
+            A request the schema admits that cannot be carried out (the message names the field): a
+            `scene.files` path that leaves the bundle (`..`, absolute, a URL), `scene.main` not among the
+            files or not a .gltf/.glb, an `env_name` with a folder, a tile or grid count over 4096, a frame
+            range out of order or over 100 000 frames; a bundle the .gltf references a file outside of or
+            a missing file; a scene animation the loader refuses (animation, channel and reason); more
+            than 1 000 000 tile tasks (frames x tiles).
           content:
             application/json:
               schema:
@@ -808,6 +821,16 @@ components:
       type: object
       additionalProperties: false
       required: [scene, env]
+      description: |
+        What the schema refuses is answered 400. A request the schema admits that cannot be carried out
+        (a bundle path that leaves the bundle, `scene.main` not among `scene.files`, a tile or grid count
+        over 4096, a frame range out of order or over 100000 frames, a file the scene references missing
+        from the bundle, a refused animation channel) is answered 422.
+      not:
+        anyOf:
+          - required: [frame, time]
+          - required: [frames, frame]
+          - required: [frames, time]
       properties:
         scene:
           $ref: "#/components/schemas/Scene"
@@ -815,12 +838,15 @@ components:
           $ref: "#/components/schemas/Digest"
         env_name:
           type: string
-          description: Display name of the environment map.
+          minLength: 1
+          maxLength: 256
+          description: File name of the environment map on the workers (a plain name, no folder; 422 otherwise).
         camera:
           description: Camera of the scene, by name or index.
           oneOf:
             - type: string
               minLength: 1
+              maxLength: 256
             - type: integer
               minimum: 0
         look_from:
@@ -866,11 +892,13 @@ components:
         tiles:
           type: string
           pattern: "^[1-9][0-9]*x[1-9][0-9]*$"
+          maxLength: 256
           default: 32x16
           description: Environment tiles, "UxV", each count 1..4096.
         grid:
           type: string
           pattern: "^[1-9][0-9]*x[1-9][0-9]*$"
+          maxLength: 256
           default: 100x50
           description: Light-grid cells, "XxY", each count 1..4096.
         learn_paths:
@@ -906,11 +934,14 @@ components:
           default: 0.2
         env_rotation:
           type: number
+          minimum: -1000000
+          maximum: 1000000
           default: 0
           description: Environment rotation in degrees.
         env_intensity:
           type: number
           minimum: 0
+          maximum: 1.0e+30
           default: 1
         bucket:
           type: integer
@@ -926,6 +957,7 @@ components:
         frames:
           type: string
           pattern: "^[0-9]+(-[0-9]+(x[1-9][0-9]*)?)?$"
+          maxLength: 256
           description: |
             A frame range, "N", "A-B" or "A-BxSTEP" (0 <= A <= B <= 10000000, at most 100000 frames): the
             job renders each frame of the scene's animation at time frame / fps, one EXR per frame
@@ -940,6 +972,8 @@ components:
           description: A still of the animation at frame / fps. Absent (and no `time`) - the nodes' own transforms.
         time:
           type: number
+          minimum: -1000000000
+          maximum: 1000000000
           description: A still of the animation at this time in seconds. Not with `frame`.
         fps:
           type: number
@@ -1143,7 +1177,7 @@ components:
     RegisterRequest:
       type: object
       additionalProperties: false
-      required: [name, threads]
+      required: [name]
       properties:
         name:
           type: string
@@ -1153,6 +1187,7 @@ components:
           type: integer
           minimum: 1
           maximum: 1024
+          default: 1
 
     RegisterResponse:
       type: object
@@ -1247,7 +1282,7 @@ components:
     HeartbeatRequest:
       type: object
       additionalProperties: false
-      required: [worker_id, lease_id, progress]
+      required: [worker_id, lease_id]
       properties:
         worker_id:
           type: string
@@ -1259,6 +1294,7 @@ components:
           type: number
           minimum: 0
           maximum: 1
+          default: 0
 
     HeartbeatResponse:
       type: object
@@ -1271,7 +1307,7 @@ components:
     CompleteRequest:
       type: object
       additionalProperties: false
-      required: [worker_id, lease_id, result, seconds, samples]
+      required: [worker_id, lease_id, result]
       properties:
         worker_id:
           type: string
@@ -1284,11 +1320,15 @@ components:
         seconds:
           type: number
           minimum: 0
+          maximum: 1000000000
+          default: 0
           description: Wall time spent on the task.
         samples:
           type: integer
           format: int64
           minimum: 0
+          maximum: 1000000000000000000
+          default: 0
           description: Samples (tile) or learning paths (learn_part) computed; 0 for the learn merge.
 
     FailRequest:

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <regex>
+#include <set>
 #include <thread>
 
 #include "common/farm/tile_result.h"
@@ -16,6 +18,7 @@
 #include "common/scene/gltf_loader.h"
 #include "common/util/log.h"
 #include "common/util/sha256.h"
+#include "common/util/utf8.h"
 
 namespace envgrid {
 
@@ -60,6 +63,19 @@ void reply_error(httplib::Response& res, int status, const std::string& message)
   reply_json(res, status, {{"error", message}});
 }
 
+// The reason phrase of the statuses httplib answers by itself.
+std::string status_text(int status) {
+  switch (status) {
+    case 400: return "bad request: the HTTP request could not be parsed";
+    case 408: return "request timeout: the client sent nothing for the read timeout";
+    case 413: return "payload too large";
+    case 414: return "URI too long";
+    case 416: return "range not satisfiable";
+    case 431: return "request header fields too large";
+    default: return "HTTP status " + std::to_string(status);
+  }
+}
+
 // Files a .gltf or .glb names (buffers, images), read from its JSON.
 std::vector<std::string> referenced_uris(const std::vector<uint8_t>& bytes, bool glb) {
   std::string text(bytes.begin(), bytes.end());
@@ -92,6 +108,45 @@ struct Server::Impl {
   std::unique_ptr<AssetStore> assets;
   std::unique_ptr<JobStore> jobs;
   httplib::Server http;
+  // Every route's method and path pattern, as registered by on(): a request whose path matches none is
+  // answered 404, one whose path matches but not with its method 405 with Allow, both as JSON errors
+  // like every other answer (httplib's own are empty bodies, and 400 for an unknown method).
+  struct Route {
+    std::string method;
+    std::regex pattern;
+  };
+  std::vector<Route> route_table;
+  void on(const std::string& method, const std::string& pattern, httplib::Server::Handler handler) {
+    route_table.push_back({method, std::regex(pattern)});
+    if (method == "GET") http.Get(pattern, std::move(handler));
+    else if (method == "POST") http.Post(pattern, std::move(handler));
+    else if (method == "DELETE") http.Delete(pattern, std::move(handler));
+    else throw std::logic_error("route method " + method);
+  }
+  void on(const std::string& method, const std::string& pattern, httplib::Server::HandlerWithContentReader handler) {
+    route_table.push_back({method, std::regex(pattern)});
+    if (method == "PUT") http.Put(pattern, std::move(handler));
+    else if (method == "POST") http.Post(pattern, std::move(handler));
+    else throw std::logic_error("route method " + method);
+  }
+  httplib::Server::HandlerResponse check_route(const httplib::Request& req, httplib::Response& res) const {
+    std::set<std::string> allowed;
+    for (const Route& r : route_table)
+      if (std::regex_match(req.path, r.pattern)) {
+        allowed.insert(r.method);
+        if (r.method == "GET") allowed.insert("HEAD");
+      }
+    if (allowed.count(req.method)) return httplib::Server::HandlerResponse::Unhandled;
+    if (allowed.empty()) {
+      reply_error(res, 404, "no such endpoint: " + req.path + " (proto/openapi.yaml lists them)");
+    } else {
+      std::string allow;
+      for (const auto& m : allowed) allow += (allow.empty() ? "" : ", ") + m;
+      res.set_header("Allow", allow);
+      reply_error(res, 405, "method " + req.method + " not allowed on " + req.path + " (allowed: " + allow + ")");
+    }
+    return httplib::Server::HandlerResponse::Handled;
+  }
   std::atomic<uint64_t> bytes_served{0};
   std::atomic<bool> stopping{false};
   std::thread reaper;
@@ -182,6 +237,16 @@ struct Server::Impl {
       throw std::invalid_argument(std::string(key) + ": " + j[key].dump() + " is outside [" + json(lo).dump() + ", " +
                                   json(hi).dump() + "]");
     return v;
+  }
+  static int64_t field_integer(const json& j, const char* key, int64_t lo, int64_t hi, int64_t fallback) {
+    if (!j.contains(key)) return fallback;
+    if (!j[key].is_number_integer()) throw std::invalid_argument(std::string(key) + ": must be an integer");
+    const bool in_range = j[key].is_number_unsigned() ? j[key].get<uint64_t>() <= uint64_t(hi) && hi >= 0
+                                                      : j[key].get<int64_t>() >= lo && j[key].get<int64_t>() <= hi;
+    if (!in_range || (j[key].is_number_unsigned() && lo > 0 && j[key].get<uint64_t>() < uint64_t(lo)))
+      throw std::invalid_argument(std::string(key) + ": " + j[key].dump() + " is outside [" + std::to_string(lo) +
+                                  ", " + std::to_string(hi) + "]");
+    return j[key].get<int64_t>();
   }
   static void only(const json& j, const std::set<std::string>& allowed) {
     for (const auto& [k, v] : j.items())
@@ -461,8 +526,8 @@ struct Server::Impl {
 };
 
 void Server::Impl::routes() {
-  http.Get("/healthz", [](const httplib::Request&, httplib::Response& res) { res.set_content("ok\n", "text/plain"); });
-  http.Get("/readyz", [this](const httplib::Request&, httplib::Response& res) {
+  on("GET", "/healthz", [](const httplib::Request&, httplib::Response& res) { res.set_content("ok\n", "text/plain"); });
+  on("GET", "/readyz", [this](const httplib::Request&, httplib::Response& res) {
     if (stopping) return reply_json(res, 503, {{"ready", false}, {"reason", "draining"}});
     if (!assets->writable()) return reply_json(res, 503, {{"ready", false}, {"reason", "storage not writable"}});
     if (const std::string full = no_room_for(0); !full.empty())
@@ -474,7 +539,7 @@ void Server::Impl::routes() {
     }
     reply_json(res, 200, {{"ready", true}});
   });
-  http.Get("/metrics", [this](const httplib::Request&, httplib::Response& res) {
+  on("GET", "/metrics", [this](const httplib::Request&, httplib::Response& res) {
     json m = jobs->metrics();
     std::string out = "# TYPE envgrid_jobs gauge\n";
     for (const char* s : {"queued", "learning", "rendering", "assembling", "completed", "failed", "canceled"})
@@ -501,7 +566,7 @@ void Server::Impl::routes() {
   });
 
   // For autoscalers (KEDA's metrics-api scaler, a cron script): the work waiting and running, in JSON.
-  http.Get("/v1/queue", [this](const httplib::Request&, httplib::Response& res) {
+  on("GET", "/v1/queue", [this](const httplib::Request&, httplib::Response& res) {
     json m = jobs->metrics();
     const json& t = m["tasks"];
     const json& j = m["jobs"];
@@ -514,10 +579,12 @@ void Server::Impl::routes() {
                 {"workers", m["workers"]}});
   });
 
-  const std::string asset_re = R"(/v1/assets/([0-9a-f]{64}))";
-  http.Get(asset_re, [this](const httplib::Request& req, httplib::Response& res) {
+  // Any last segment reaches the handlers, so a malformed digest is told so (400), not "no such endpoint".
+  const std::string asset_re = R"(/v1/assets/([^/]+))";
+  on("GET", asset_re, [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, true)) return;
     std::string d = req.matches[1];
+    if (!is_sha256_hex(d)) return reply_error(res, 400, "digest: '" + d + "' is not 64 lowercase hex characters");
     auto size = assets->size(d);
     if (!size) return reply_error(res, 404, "asset " + d + " not found");
     assets->touch(d);  // wanted now: retention keeps it for another period
@@ -536,51 +603,57 @@ void Server::Impl::routes() {
                                return true;
                              });
   });
-  http.Put(asset_re, [this](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
-    if (!guard(req, res, true, true)) return;
-    std::string d = req.matches[1];
-    if (!assets->has(d)) {
-      const std::string full = no_room_for(std::strtoull(req.get_header_value("Content-Length").c_str(), nullptr, 10));
-      if (!full.empty()) {
-        storage_failed(full);
-        return reply_error(res, 507, full);
-      }
-    }
-    auto result = assets->put_stream(d, cfg.max_asset_bytes, [&](const std::function<bool(const char*, size_t)>& sink) {
-      return reader([&](const char* data, size_t len) { return sink(data, len); });
-    });
-    switch (result) {
-      case AssetStore::PutResult::stored:
-        storage_ok();
-        return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
-      case AssetStore::PutResult::already_present:
-        assets->touch(d);
-        return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
-      case AssetStore::PutResult::digest_mismatch: return reply_error(res, 400, "body does not hash to " + d);
-      case AssetStore::PutResult::too_large:
-        return reply_error(res, 413, "asset larger than " + std::to_string(cfg.max_asset_bytes) + " bytes");
-      case AssetStore::PutResult::no_space: {
-        const std::string why = "state folder " + cfg.state_dir + " is full (" + assets->last_error() + ")";
-        storage_failed(why);
-        return reply_error(res, 507, why);
-      }
-      default: {
-        // A body that ended early is the client's; a failed write is the server's, and logged.
-        const std::string why = assets->last_error();
-        if (why == std::strerror(0)) return reply_error(res, 400, "upload ended before its body was complete");
-        storage_failed(why);
-        return reply_error(res, 500, "storage error: " + why);
-      }
-    }
-  });
+  on("PUT", asset_re,
+     [this](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
+       if (!guard(req, res, true, true)) return;
+       std::string d = req.matches[1];
+       if (!is_sha256_hex(d)) return reply_error(res, 400, "digest: '" + d + "' is not 64 lowercase hex characters");
+       if (!assets->has(d)) {
+         const std::string full =
+             no_room_for(std::strtoull(req.get_header_value("Content-Length").c_str(), nullptr, 10));
+         if (!full.empty()) {
+           storage_failed(full);
+           return reply_error(res, 507, full);
+         }
+       }
+       auto result =
+           assets->put_stream(d, cfg.max_asset_bytes, [&](const std::function<bool(const char*, size_t)>& sink) {
+             return reader([&](const char* data, size_t len) { return sink(data, len); });
+           });
+       switch (result) {
+         case AssetStore::PutResult::stored:
+           storage_ok();
+           return reply_json(res, 201, {{"digest", d}, {"size", *assets->size(d)}, {"stored", true}});
+         case AssetStore::PutResult::already_present:
+           assets->touch(d);
+           return reply_json(res, 200, {{"digest", d}, {"size", *assets->size(d)}, {"stored", false}});
+         case AssetStore::PutResult::digest_mismatch: return reply_error(res, 422, "body does not hash to " + d);
+         case AssetStore::PutResult::too_large:
+           return reply_error(res, 413, "asset larger than " + std::to_string(cfg.max_asset_bytes) + " bytes");
+         case AssetStore::PutResult::no_space: {
+           const std::string why = "state folder " + cfg.state_dir + " is full (" + assets->last_error() + ")";
+           storage_failed(why);
+           return reply_error(res, 507, why);
+         }
+         default: {
+           // A body that ended early is the client's; a failed write is the server's, and logged.
+           const std::string why = assets->last_error();
+           if (why == std::strerror(0)) return reply_error(res, 400, "upload ended before its body was complete");
+           storage_failed(why);
+           return reply_error(res, 500, "storage error: " + why);
+         }
+       }
+     });
 
-  http.Post("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
+  on("POST", "/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     auto body = body_json(req, res);
     if (!body) return;
     JobRequest r;
     try {
       r = job_request_from_json(*body);
+    } catch (const UnprocessableRequest& e) {
+      return reply_error(res, 422, e.what());
     } catch (const std::exception& e) {
       return reply_error(res, 400, e.what());
     }
@@ -610,17 +683,17 @@ void Server::Impl::routes() {
     std::string id = jobs->create_job(r, keys);
     reply_json(res, 201, *jobs->job_json(id));
   });
-  http.Get("/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
+  on("GET", "/v1/jobs", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     reply_json(res, 200, jobs->jobs_json());
   });
-  http.Get(R"(/v1/jobs/([\w-]+))", [this](const httplib::Request& req, httplib::Response& res) {
+  on("GET", R"(/v1/jobs/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     auto j = jobs->job_json(req.matches[1]);
     if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
     reply_json(res, 200, *j);
   });
-  http.Post(R"(/v1/jobs/([\w-]+)/cancel)", [this](const httplib::Request& req, httplib::Response& res) {
+  on("POST", R"(/v1/jobs/([^/]+)/cancel)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     int s = jobs->cancel_job(req.matches[1]);
     if (s == 404) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
@@ -651,16 +724,16 @@ void Server::Impl::routes() {
     bytes_served += bytes.size();
     res.set_content(std::string(bytes.begin(), bytes.end()), "image/x-exr");
   };
-  http.Get(R"(/v1/jobs/([\w-]+)/image\.exr)", [this, serve_image](const httplib::Request& req, httplib::Response& res) {
+  on("GET", R"(/v1/jobs/([^/]+)/image\.exr)", [this, serve_image](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     serve_image(req.matches[1], std::nullopt, res);
   });
-  http.Get(R"(/v1/jobs/([\w-]+)/frames/(\d{1,8})/image\.exr)",
-           [this, serve_image](const httplib::Request& req, httplib::Response& res) {
-             if (!guard(req, res, true, false)) return;
-             serve_image(req.matches[1], std::stoi(req.matches[2]), res);
-           });
-  http.Get(R"(/v1/jobs/([\w-]+)/preview\.png)", [this](const httplib::Request& req, httplib::Response& res) {
+  on("GET", R"(/v1/jobs/([^/]+)/frames/(\d{1,8})/image\.exr)",
+     [this, serve_image](const httplib::Request& req, httplib::Response& res) {
+       if (!guard(req, res, true, false)) return;
+       serve_image(req.matches[1], std::stoi(req.matches[2]), res);
+     });
+  on("GET", R"(/v1/jobs/([^/]+)/preview\.png)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     auto j = jobs->job_json(req.matches[1]);
     if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
@@ -690,22 +763,24 @@ void Server::Impl::routes() {
     }
   });
 
-  http.Post("/v1/workers/register", [this](const httplib::Request& req, httplib::Response& res) {
+  on("POST", "/v1/workers/register", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, false, true)) return;
     auto body = body_json(req, res);
     if (!body) return;
     try {
       only(*body, {"name", "threads"});
       std::string name = field_string(*body, "name");
-      if (name.empty() || name.size() > 128) throw std::invalid_argument("name: 1 to 128 characters");
-      int threads = int(field_number(*body, "threads", 1, 1024, 1));
+      if (name.empty() || utf8_length(name) > 128) throw std::invalid_argument("name: 1 to 128 characters");
+      int threads = int(field_integer(*body, "threads", 1, 1024, 1));
       reply_json(res, 200, {{"worker_id", jobs->register_worker(name, threads)}});
     } catch (const std::invalid_argument& e) {
       reply_error(res, 400, e.what());
     }
   });
-  http.Post(R"(/v1/workers/([\w-]+)/lease)", [this](const httplib::Request& req, httplib::Response& res) {
+  on("POST", R"(/v1/workers/([^/]+)/lease)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, false, true)) return;
+    // The body carries nothing yet, but it must be what the contract says: a JSON object.
+    if (!body_json(req, res)) return;
     std::string worker = req.matches[1];
     const JobStore::WorkerState state = jobs->worker_state(worker);
     if (state == JobStore::WorkerState::unknown)
@@ -731,52 +806,74 @@ void Server::Impl::routes() {
     if (t->kind == "learn" && !t->parts.empty()) task["parts"] = t->parts;  // none: a job created before split learning
     reply_json(res, 200, task);
   });
-  http.Post(R"(/v1/workers/([\w-]+)/drain)", [this](const httplib::Request& req, httplib::Response& res) {
+  on("POST", R"(/v1/workers/([^/]+)/drain)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     std::string worker = req.matches[1];
     if (!jobs->drain_worker(worker)) return reply_error(res, 404, "unknown worker " + worker);
     reply_json(res, 200, {{"worker_id", worker}, {"draining", true}});
   });
-  http.Post(R"(/v1/tasks/([\w-]+)/(heartbeat|complete|fail))",
-            [this](const httplib::Request& req, httplib::Response& res) {
-              if (!guard(req, res, false, true)) return;
-              auto body = body_json(req, res);
-              if (!body) return;
-              const std::string task = req.matches[1], verb = req.matches[2];
-              try {
-                if (verb == "heartbeat") {
-                  only(*body, {"worker_id", "lease_id", "progress"});
-                  int s = jobs->heartbeat(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
-                                          field_number(*body, "progress", 0, 1, 0));
-                  if (s == 200) return reply_json(res, 200, {{"continue", true}});
-                  return reply_error(res, s,
-                                     (s == 404   ? "unknown task "
-                                      : s == 410 ? "job canceled, task "
-                                                 : "lease lost on task ") +
-                                         task);
-                }
-                if (verb == "complete") {
-                  only(*body, {"worker_id", "lease_id", "result", "seconds", "samples"});
-                  std::string result = field_string(*body, "result");
-                  if (!is_sha256_hex(result)) throw std::invalid_argument("result: must be a SHA-256 digest");
-                  auto c = jobs->complete(
-                      task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), result,
-                      field_number(*body, "seconds", 0, 1e9, 0), int64_t(field_number(*body, "samples", 0, 1e18, 0)),
-                      [this](const std::string& k, const json& r, const PixelRect& rect, const PathRange& paths,
-                             const std::string& d) { return validate_result(k, r, rect, paths, d); });
-                  if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble, c.frame);
-                  if (c.status == 200) return reply_json(res, 200, json::object());
-                  return reply_error(res, c.status, c.message);
-                }
-                only(*body, {"worker_id", "lease_id", "message"});
-                int s = jobs->fail(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
-                                   field_string(*body, "message"));
-                if (s == 200) return reply_json(res, 200, json::object());
-                reply_error(res, s, (s == 404 ? "unknown task " : "lease lost on task ") + task);
-              } catch (const std::invalid_argument& e) {
-                reply_error(res, 400, e.what());
-              }
-            });
+  on("POST", R"(/v1/tasks/([^/]+)/(heartbeat|complete|fail))",
+     [this](const httplib::Request& req, httplib::Response& res) {
+       if (!guard(req, res, false, true)) return;
+       auto body = body_json(req, res);
+       if (!body) return;
+       const std::string task = req.matches[1], verb = req.matches[2];
+       try {
+         if (verb == "heartbeat") {
+           only(*body, {"worker_id", "lease_id", "progress"});
+           int s = jobs->heartbeat(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
+                                   field_number(*body, "progress", 0, 1, 0));
+           if (s == 200) return reply_json(res, 200, {{"continue", true}});
+           return reply_error(res, s,
+                              (s == 404   ? "unknown task "
+                               : s == 410 ? "job canceled, task "
+                                          : "lease lost on task ") +
+                                  task);
+         }
+         if (verb == "complete") {
+           only(*body, {"worker_id", "lease_id", "result", "seconds", "samples"});
+           std::string result = field_string(*body, "result");
+           if (!is_sha256_hex(result)) throw std::invalid_argument("result: must be a SHA-256 digest");
+           auto c = jobs->complete(
+               task, field_string(*body, "worker_id"), field_string(*body, "lease_id"), result,
+               field_number(*body, "seconds", 0, 1e9, 0), field_integer(*body, "samples", 0, 1000000000000000000, 0),
+               [this](const std::string& k, const json& r, const PixelRect& rect, const PathRange& paths,
+                      const std::string& d) { return validate_result(k, r, rect, paths, d); });
+           if (!c.job_ready_to_assemble.empty()) assemble(c.job_ready_to_assemble, c.frame);
+           if (c.status == 200) return reply_json(res, 200, json::object());
+           return reply_error(res, c.status, c.message);
+         }
+         only(*body, {"worker_id", "lease_id", "message"});
+         int s = jobs->fail(task, field_string(*body, "worker_id"), field_string(*body, "lease_id"),
+                            field_string(*body, "message"));
+         if (s == 200) return reply_json(res, 200, json::object());
+         reply_error(res, s, (s == 404 ? "unknown task " : "lease lost on task ") + task);
+       } catch (const std::invalid_argument& e) {
+         reply_error(res, 400, e.what());
+       }
+     });
+  http.set_pre_routing_handler(
+      [this](const httplib::Request& req, httplib::Response& res) { return check_route(req, res); });
+  // Answers httplib makes itself (a request it cannot parse, a body over the size limit) get a JSON body too.
+  http.set_error_handler(
+      httplib::Server::HandlerWithResponse([this](const httplib::Request& req, httplib::Response& res) {
+        if (!res.body.empty() || res.content_length_ > 0) return httplib::Server::HandlerResponse::Unhandled;
+        // A method httplib does not parse (QUERY, anything new) is refused as 400 before the path is read: it
+        // is a method this API does not have, so 405, with the methods the server has at all as Allow.
+        static const std::set<std::string> parsed = {"GET",     "HEAD",    "POST",  "PUT",   "DELETE",
+                                                     "CONNECT", "OPTIONS", "TRACE", "PATCH", "PRI"};
+        if (res.status == 400 && !req.method.empty() && !parsed.count(req.method)) {
+          std::set<std::string> methods = {"HEAD"};
+          for (const Route& r : route_table) methods.insert(r.method);
+          std::string allow;
+          for (const auto& m : methods) allow += (allow.empty() ? "" : ", ") + m;
+          res.set_header("Allow", allow);
+          reply_error(res, 405, "method " + req.method + " is not one this API has (" + allow + ")");
+          return httplib::Server::HandlerResponse::Handled;
+        }
+        reply_error(res, res.status, status_text(res.status));
+        return httplib::Server::HandlerResponse::Handled;
+      }));
   http.set_exception_handler([this](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
     try {
       std::rethrow_exception(ep);

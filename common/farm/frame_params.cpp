@@ -1,8 +1,11 @@
 #include "common/farm/frame_params.h"
 
 #include <cstdio>
+#include <regex>
 #include <set>
 #include <stdexcept>
+
+#include "common/util/utf8.h"
 
 namespace envgrid {
 
@@ -157,6 +160,21 @@ namespace {
 [[noreturn]] void bad(const std::string& field, const std::string& why) {
   throw std::invalid_argument(field + ": " + why);
 }
+[[noreturn]] void unprocessable(const std::string& field, const std::string& why) {
+  throw UnprocessableRequest(field + ": " + why);
+}
+// A value the schema's pattern admits, parsed by a parser whose own refusals (ranges, order) are then
+// the schema-valid kind.
+template <class Parse>
+auto parsed(const std::string& field, const std::string& value, const std::regex& pattern, const std::string& form,
+            Parse parse) {
+  if (!std::regex_match(value, pattern)) bad(field, "expected " + form + ", got '" + value + "'");
+  try {
+    return parse();
+  } catch (const std::invalid_argument& e) {
+    throw UnprocessableRequest(e.what());
+  }
+}
 
 void only_fields(const json& j, const std::string& where, const std::set<std::string>& allowed) {
   if (!j.is_object()) bad(where.empty() ? "request" : where, "must be a JSON object");
@@ -196,7 +214,7 @@ std::string text(const json& j, const std::string& key, const std::string& fallb
   const json& v = j[key];
   if (!v.is_string()) bad(key, "must be a string, got " + v.dump());
   std::string s = v.get<std::string>();
-  if (s.size() > max_len) bad(key, "longer than " + std::to_string(max_len) + " characters");
+  if (utf8_length(s) > max_len) bad(key, "longer than " + std::to_string(max_len) + " characters");
   return s;
 }
 
@@ -267,23 +285,28 @@ JobRequest job_request_from_json(const json& j) {
     bad("scene.files", "required object of 1 to 10000 path -> sha256 entries");
   for (const auto& [path, digest] : sc["files"].items()) {
     if (!is_safe_bundle_path(path))
-      bad("scene.files", "path '" + path + "' leaves the bundle (absolute, '..', or a URL)");
+      unprocessable("scene.files", "path '" + path + "' leaves the bundle (absolute, '..', or a URL)");
     if (!digest.is_string() || !is_sha256_hex(digest.get<std::string>()))
       bad("scene.files." + path, "must be a 64-character lowercase hex SHA-256");
     r.scene.files[path] = digest.get<std::string>();
   }
-  if (!r.scene.files.count(r.scene.main)) bad("scene.main", "'" + r.scene.main + "' is not one of scene.files");
+  if (!r.scene.files.count(r.scene.main))
+    unprocessable("scene.main", "'" + r.scene.main + "' is not one of scene.files");
   const size_t dot = r.scene.main.find_last_of('.');
   std::string ext = dot == std::string::npos || dot == 0 ? "" : r.scene.main.substr(dot + 1);
-  if (ext != "gltf" && ext != "glb") bad("scene.main", "must name a .gltf or .glb file");
+  if (ext != "gltf" && ext != "glb") unprocessable("scene.main", "must name a .gltf or .glb file");
   if (!j.contains("env")) bad("env", "required");
   r.env = text(j, "env", "");
   if (!is_sha256_hex(r.env)) bad("env", "must be a 64-character lowercase hex SHA-256");
   r.env_name = text(j, "env_name", "env.exr");
   if (!is_safe_bundle_path(r.env_name) || r.env_name.find('/') != std::string::npos)
-    bad("env_name", "must be a plain file name");
+    unprocessable("env_name", "must be a plain file name");
   FrameParams& f = r.frame;
-  f.camera = text(j, "camera", "");
+  // A camera by name or by index (the schema's oneOf): an index becomes its decimal text, as the CLI's.
+  if (j.contains("camera") && j["camera"].is_number_integer())
+    f.camera = std::to_string(integer<uint64_t>(j, "camera", 0, UINT64_MAX, 0));
+  else f.camera = text(j, "camera", "");
+  if (j.contains("camera") && f.camera.empty()) bad("camera", "must not be empty");
   f.look_from = vec3(j, "look_from");
   f.look_at = vec3(j, "look_at");
   f.fov = float(number(j, "fov", 0.01, 179, 50));
@@ -293,8 +316,11 @@ JobRequest job_request_from_json(const json& j) {
   f.max_depth = integer<int>(j, "max_depth", 0, 1024, 8);
   f.seed = integer<uint64_t>(j, "seed", 0, UINT64_MAX, 0);
   f.sampler = one_of(j, "sampler", {"classic", "adaptive"}, "adaptive");
-  std::tie(f.tiles_u, f.tiles_v) = parse_size_pair(text(j, "tiles", "32x16"), "tiles");
-  std::tie(f.grid_x, f.grid_y) = parse_size_pair(text(j, "grid", "100x50"), "grid");
+  static const std::regex size_pair("[1-9][0-9]*x[1-9][0-9]*");
+  const std::string tiles = text(j, "tiles", "32x16"), grid = text(j, "grid", "100x50");
+  std::tie(f.tiles_u, f.tiles_v) =
+      parsed("tiles", tiles, size_pair, "UxV", [&] { return parse_size_pair(tiles, "tiles"); });
+  std::tie(f.grid_x, f.grid_y) = parsed("grid", grid, size_pair, "XxY", [&] { return parse_size_pair(grid, "grid"); });
   f.learn_paths = integer<uint64_t>(j, "learn_paths", 1, 10000000000ULL, default_learn_paths(f.width, f.height, f.spp));
   f.learn_contribution = one_of(j, "learn_contribution", {"radiance", "cosine", "bsdf"}, "bsdf");
   f.learn_classic_fraction = number(j, "learn_classic_fraction", 0, 1, 0.5);
@@ -307,7 +333,12 @@ JobRequest job_request_from_json(const json& j) {
   f.fps = number(j, "fps", 1e-3, 1e4, 24);
   if (j.contains("frame")) f.frame = integer<int>(j, "frame", 0, 10000000, 0);
   if (j.contains("time")) f.time = number(j, "time", -1e9, 1e9, 0);
-  if (j.contains("frames")) r.frames = parse_frame_range(text(j, "frames", ""), "frames");
+  if (j.contains("frames")) {
+    static const std::regex range("[0-9]+(-[0-9]+(x[1-9][0-9]*)?)?");
+    const std::string frames = text(j, "frames", "");
+    r.frames =
+        parsed("frames", frames, range, "N, A-B or A-BxSTEP", [&] { return parse_frame_range(frames, "frames"); });
+  }
   if (f.frame && f.time) bad("time", "give a frame or a time, not both");
   if (r.frames && (f.frame || f.time))
     bad("frames", "a range job takes its frames from 'frames'; leave out 'frame' and 'time'");

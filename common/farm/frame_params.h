@@ -6,6 +6,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -76,7 +77,15 @@ struct JobRequest {
   FrameParams frame_params(int number) const;
 };
 
-// Throws std::invalid_argument with a message naming the field ("spp: must be in [1, 1048576], got 0").
+// A request that its schema (proto/openapi.yaml) admits but that cannot be carried out: a bundle path
+// that leaves the bundle, a main file that is not among the files, a range out of order. The server
+// answers 422 for these and 400 for what the schema itself refuses, so the two agree.
+struct UnprocessableRequest : std::invalid_argument {
+  using std::invalid_argument::invalid_argument;
+};
+
+// Throws std::invalid_argument with a message naming the field ("spp: must be in [1, 1048576], got 0"),
+// UnprocessableRequest where the schema admits the value.
 JobRequest job_request_from_json(const nlohmann::json& j);
 nlohmann::json to_json(const JobRequest& r);
 // A relative path that stays inside its bundle: no absolute path, no '..', no backslash, no scheme.

@@ -688,8 +688,27 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(h.call("PUT", "/v1/assets/" + d, data, content_type="application/octet-stream")[0], 200)
         wrong = hashlib.sha256(b"other").hexdigest()
         status, body = h.call("PUT", "/v1/assets/" + wrong, data, content_type="application/octet-stream")
-        self.assertEqual(status, 400, body)
+        self.assertEqual(status, 422, body)  # schema-valid, but the body is not that asset
         self.assertEqual(h.call("HEAD", "/v1/assets/" + wrong)[0], 404)
+        status, body = h.call("PUT", "/v1/assets/" + d[:-1], data, content_type="application/octet-stream")
+        self.assertEqual((status, json.loads(body)["error"][:7]), (400, "digest:"), body)
+        # Every answer is JSON, the ones httplib would make itself included: no such path, a method the
+        # path does not have (with Allow), a method HTTP parsers do not know.
+        status, body = h.call("GET", "/v1/no-such-thing")
+        self.assertEqual((status, "no such endpoint" in json.loads(body)["error"]), (404, True), body)
+        req = urllib.request.Request(farm.url + "/v1/jobs", method="DELETE")
+        req.add_header("Authorization", "Bearer " + h.token)
+        with self.assertRaises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(req, timeout=10)
+        self.assertEqual((e.exception.code, e.exception.headers["Allow"]), (405, "GET, HEAD, POST"))
+        self.assertIn("not allowed", json.loads(e.exception.read())["error"])
+        with socket.create_connection(("127.0.0.1", farm.port), timeout=10) as c:
+            c.sendall(b"QUERY /v1/jobs HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+            answer = b""
+            while chunk := c.recv(65536):
+                answer += chunk
+        self.assertTrue(answer.startswith(b"HTTP/1.1 405"), answer[:200])
+        self.assertIn(b'"error":"method QUERY is not one this API has', answer)
         self.assertEqual(h.call("GET", "/v1/assets/" + d)[1], data)
         # Tokens: none, wrong, and the worker's token on an admin endpoint.
         self.assertEqual(h.call("GET", "/v1/jobs", token="")[0], 401)
@@ -714,7 +733,7 @@ class FarmTest(unittest.TestCase):
         self.assertIn("../../etc/passwd", err["error"])
         self.assertIn("outside", err["error"])
         status, err = h.json("POST", "/v1/jobs", {"scene": {"main": "a.gltf", "files": {"a.gltf": hd, "../x": hd}}, "env": env})
-        self.assertEqual(status, 400, err)
+        self.assertEqual(status, 422, err)  # the schema admits any key: the path's meaning is refused
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
         self.assertEqual(h.json("GET", "/readyz")[0], 200)
 
@@ -919,6 +938,38 @@ class FarmTest(unittest.TestCase):
         status, listing = h.json("GET", "/v1/jobs")
         self.assertEqual(status, 200)
 
+    def test_api_conforms_to_openapi(self):
+        """proto/openapi.yaml against the server with requests generated from it (schemathesis, a bounded
+        seeded run: tests/integration/api_contract.py), and schema-generated odd jobs that the server accepts
+        never break /metrics, /readyz, /v1/queue or the job list."""
+        farm = self.new_farm("contract")
+        h = farm.http
+        env = h.upload(open(self.env, "rb").read())
+        gltf = h.upload(open(self.scene, "rb").read())
+        binary = h.upload(open(os.path.join(self.scene_dir, "room.bin"), "rb").read())
+        bundle = os.path.join(farm.root, "bundle.json")
+        with open(bundle, "w") as f:
+            json.dump({"scene": {"main": "room.gltf", "files": {"room.gltf": gltf, "room.bin": binary}}, "env": env}, f)
+        here = os.path.dirname(os.path.abspath(__file__))
+        r = subprocess.run([contract_python(), os.path.join(here, "api_contract.py"), farm.url, h.token, farm.worker_token,
+                            bundle, os.path.join(here, "..", "..", "proto", "openapi.yaml"), farm.root,
+                            "--examples", "25"], capture_output=True, text=True, timeout=540)
+        self.assertEqual(r.returncode, 0, r.stdout[-20000:] + r.stderr[-5000:])
+        self.assertIn("accepted of", r.stdout)
+        print(r.stdout[-1500:])
+        self.assertEqual(h.call("GET", "/healthz")[0], 200)
+
+
+def contract_python():
+    """A python that has schemathesis: ENVGRID_CONTRACT_PYTHON, else this one (.ci/run installs it)."""
+    return os.environ.get("ENVGRID_CONTRACT_PYTHON", sys.executable)
+
+
 if __name__ == "__main__":
     BIN = os.path.abspath(sys.argv[1])
+    # The contract test needs schemathesis (PyPI); without it the test is skipped (ctest: exit code 77).
+    if any(a.endswith("test_api_conforms_to_openapi") for a in sys.argv[2:]):
+        if subprocess.run([contract_python(), "-c", "import schemathesis"], capture_output=True).returncode != 0:
+            print("schemathesis not installed for %s: skipped" % contract_python())
+            sys.exit(77)
     unittest.main(argv=[sys.argv[0]] + sys.argv[2:], verbosity=2)
