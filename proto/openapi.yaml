@@ -101,6 +101,23 @@ paths:
               schema:
                 $ref: "#/components/schemas/Queue"
 
+  /v1/auth/check:
+    get:
+      tags: [health]
+      operationId: authCheck
+      summary: Whether the bearer token is valid (admin or worker).
+      description: |
+        For a reverse proxy that serves cached assets itself and asks the server only whether the
+        client may have them (nginx's auth_request, deploy/nginx/envgrid.conf): no body either way.
+      security:
+        - adminToken: []
+        - workerToken: []
+      responses:
+        "204":
+          description: The token is the admin's or the workers'.
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+
   /v1/assets/{digest}:
     parameters:
       - $ref: "#/components/parameters/DigestPath"

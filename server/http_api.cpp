@@ -579,6 +579,11 @@ void Server::Impl::routes() {
                 {"workers", m["workers"]}});
   });
 
+  // A reverse proxy that caches assets asks this before serving a cached one (deploy/nginx/envgrid.conf).
+  on("GET", "/v1/auth/check", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, true)) return;
+    res.status = 204;
+  });
   // Any last segment reaches the handlers, so a malformed digest is told so (400), not "no such endpoint".
   const std::string asset_re = R"(/v1/assets/([^/]+))";
   on("GET", asset_re, [this](const httplib::Request& req, httplib::Response& res) {

@@ -24,6 +24,8 @@ using json = nlohmann::json;
 void add_submit_options(CLI::App& cmd, SubmitOptions& o) {
   cmd.add_option("--server", o.server, "Server URL")->capture_default_str();
   cmd.add_option("--token-file", o.token_file, "File holding the admin token (DIR/admin.token)")->required();
+  cmd.add_option("--ca-file", o.ca_file, "PEM certificates to trust for an https:// server (default: the system's)")
+      ->check(CLI::ExistingFile);
   cmd.add_option("--priority", o.priority, "Job priority (-100..100)")->capture_default_str();
   cmd.add_flag("--no-wait", o.no_wait, "Print the job id and exit without waiting");
   add_render_options(cmd, o.render);
@@ -98,7 +100,7 @@ void upload(const HttpClient& http, const std::string& local, std::string& diges
 
 int run_submit(const SubmitOptions& o) {
   try {
-    HttpClient http(o.server, read_token(o.token_file));
+    HttpClient http(o.server, read_token(o.token_file), o.ca_file);
     std::string main_name;
     JobRequest req;
     for (const auto& [bundle_path, local] : bundle_files(o.render.scene, main_name)) {

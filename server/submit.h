@@ -9,6 +9,7 @@ namespace envgrid {
 
 struct SubmitOptions {
   std::string server = "http://127.0.0.1:8420", token_file;
+  std::string ca_file;   // trusted CA certificates (PEM) for an https:// server; empty = the system's
   RenderOptions render;  // scene, env, output and the render options of `envgrid-worker render`
   int priority = 0;
   bool no_wait = false;

@@ -37,7 +37,7 @@ std::string read_token(const std::string& path) {
 
 class Worker {
  public:
-  Worker(const WorkOptions& o) : o_(o), http_(o.server, read_token(o.token_file)) {
+  Worker(const WorkOptions& o) : o_(o), http_(o.server, read_token(o.token_file), o.ca_file) {
     fs::create_directories(fs::path(o.cache_dir) / "assets");
     threads_ = o.threads > 0 ? o.threads : int(std::max(1u, std::thread::hardware_concurrency()));
     name_ = o.name.empty() ? "worker-" + std::to_string(::getpid()) : o.name;
@@ -328,6 +328,8 @@ class Worker {
 void add_work_options(CLI::App& cmd, WorkOptions& o) {
   cmd.add_option("--server", o.server, "Server URL")->capture_default_str();
   cmd.add_option("--token-file", o.token_file, "File holding the worker token (DIR/worker.token)")->required();
+  cmd.add_option("--ca-file", o.ca_file, "PEM certificates to trust for an https:// server (default: the system's)")
+      ->check(CLI::ExistingFile);
   cmd.add_option("--cache-dir", o.cache_dir, "Local content-addressed cache")->capture_default_str();
   cmd.add_option("--cache-max-bytes", o.cache_max_bytes, "Cache size limit (least recently used files go first)")
       ->capture_default_str();

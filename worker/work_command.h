@@ -10,6 +10,7 @@ namespace envgrid {
 
 struct WorkOptions {
   std::string server = "http://127.0.0.1:8420", token_file, cache_dir = "envgrid-worker-cache", name;
+  std::string ca_file;  // trusted CA certificates (PEM) for an https:// server; empty = the system's
   int threads = 0;
   uint64_t cache_max_bytes = uint64_t(20) << 30;
   double poll_seconds = 0.5;

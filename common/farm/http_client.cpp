@@ -23,7 +23,8 @@ struct CurlGlobal {
 };
 }  // namespace
 
-HttpClient::HttpClient(std::string base_url, std::string token) : base_(std::move(base_url)), token_(std::move(token)) {
+HttpClient::HttpClient(std::string base_url, std::string token, std::string ca_file)
+    : base_(std::move(base_url)), token_(std::move(token)), ca_file_(std::move(ca_file)) {
   static CurlGlobal init;
   while (!base_.empty() && base_.back() == '/') base_.pop_back();
 }
@@ -49,6 +50,7 @@ HttpResponse HttpClient::request(const std::string& method, const std::string& p
   curl_easy_setopt(c, CURLOPT_NOSIGNAL, 1L);
   curl_easy_setopt(c, CURLOPT_CONNECTTIMEOUT, 5L);
   curl_easy_setopt(c, CURLOPT_TIMEOUT, 600L);
+  if (!ca_file_.empty()) curl_easy_setopt(c, CURLOPT_CAINFO, ca_file_.c_str());
   if (method == "HEAD") {
     curl_easy_setopt(c, CURLOPT_NOBODY, 1L);
   } else if (method != "GET") {
@@ -61,6 +63,18 @@ HttpResponse HttpClient::request(const std::string& method, const std::string& p
     curl_easy_getinfo(c, CURLINFO_RESPONSE_CODE, &r.status);
   } else {
     r.error = curl_easy_strerror(rc);
+    switch (rc) {
+      case CURLE_PEER_FAILED_VERIFICATION:
+      case CURLE_SSL_CACERT_BADFILE:
+      case CURLE_SSL_CERTPROBLEM:
+      case CURLE_UNSUPPORTED_PROTOCOL:
+      case CURLE_URL_MALFORMAT:
+        r.permanent = true;
+        r.error +=
+            " (" + url + (ca_file_.empty() ? "; a farm's own CA needs --ca-file" : "; --ca-file " + ca_file_) + ")";
+        break;
+      default: break;
+    }
   }
   curl_slist_free_all(headers);
   curl_easy_cleanup(c);

@@ -14,11 +14,16 @@ struct HttpResponse {
   long status = 0;  // 0 = no response (connection failed)
   std::string body;
   std::string error;  // curl's message when status == 0
+  // No response for a reason retrying cannot mend: the server's TLS certificate is not trusted (or the
+  // CA file cannot be read), an unsupported URL scheme. with_retries returns it at once.
+  bool permanent = false;
 };
 
 class HttpClient {
  public:
-  HttpClient(std::string base_url, std::string token);
+  // ca_file: PEM certificates to trust for an https:// server (a farm's own CA behind a reverse proxy);
+  // empty = the system's store.
+  HttpClient(std::string base_url, std::string token, std::string ca_file = "");
   HttpResponse get(const std::string& path) const;
   HttpResponse head(const std::string& path) const;
   HttpResponse post_json(const std::string& path, const std::string& json) const;
@@ -34,7 +39,7 @@ class HttpClient {
  private:
   HttpResponse request(const std::string& method, const std::string& path, const void* body, size_t size,
                        const char* content_type) const;
-  std::string base_, token_;
+  std::string base_, token_, ca_file_;
 };
 
 void sleep_seconds(double s);
@@ -47,6 +52,7 @@ HttpResponse HttpClient::with_retries(F&& call, double give_up_after_s, const st
   for (;;) {
     HttpResponse r = call();
     if (r.status != 0 && r.status < 500) return r;
+    if (r.permanent) return r;
     if (r.status == 507 && !retry_insufficient_storage) return r;
     if ((give_up_after_s > 0 && monotonic_seconds() - start > give_up_after_s) || (stop && stop->load())) return r;
     // Say why we wait, in the server's words when it answered: on the first failure, then every 30 s.

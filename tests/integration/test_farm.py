@@ -75,11 +75,12 @@ class Farm:
                 time.sleep(0.05)
         raise RuntimeError("server did not start")
 
-    def start_worker(self, name, threads=1):
+    def start_worker(self, name, threads=1, url=None, extra=()):
         log = os.path.join(self.root, "worker-%s.log" % name)
-        p = subprocess.Popen([os.path.join(BIN, "envgrid-worker"), "work", "--server", self.url, "--token-file",
+        p = subprocess.Popen([os.path.join(BIN, "envgrid-worker"), "work", "--server", url or self.url, "--token-file",
                               os.path.join(self.state, "worker.token"), "--cache-dir", os.path.join(self.root, "cache-" + name),
-                              "--name", name, "--threads", str(threads)], stdout=open(log, "w"), stderr=subprocess.STDOUT)
+                              "--name", name, "--threads", str(threads), *extra],
+                             stdout=open(log, "w"), stderr=subprocess.STDOUT)
         self.workers.append((p, log))
         return p
 
@@ -157,8 +158,8 @@ class FarmTest(unittest.TestCase):
             self.local[key] = out
         return self.local[key]
 
-    def submit(self, farm, out, extra=(), wait=True, scene=None):
-        args = [os.path.join(BIN, "envgrid-server"), "submit", "--server", farm.url, "--token-file",
+    def submit(self, farm, out, extra=(), wait=True, scene=None, url=None, client=()):
+        args = [os.path.join(BIN, "envgrid-server"), "submit", "--server", url or farm.url, *client, "--token-file",
                 os.path.join(farm.state, "admin.token"), scene or self.scene, "--env", self.env, "-o", out, "-q",
                 *self.render_args(list(extra))]
         if not wait:
@@ -938,6 +939,83 @@ class FarmTest(unittest.TestCase):
         status, listing = h.json("GET", "/v1/jobs")
         self.assertEqual(status, 200)
 
+    def test_behind_nginx_tls_and_cache(self):
+        """deploy/nginx/envgrid.conf in front of the server (its ports, certificate and cache folder
+        substituted): submit and two workers over TLS with the farm's own certificate render the local
+        render's bits; every asset the workers fetched twice through nginx left the server once (the
+        rest from nginx's cache, the second worker's fetch a HIT); a cached asset still needs a valid token."""
+        nginx = nginx_binary()
+        farm = self.new_farm("nginx")
+        d = farm.root
+        cert, key = os.path.join(d, "cert.pem"), os.path.join(d, "key.pem")
+        run("openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", cert, "-days", "1",
+            "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1")
+        port = free_port()
+        here = os.path.dirname(os.path.abspath(__file__))
+        site = open(os.path.join(here, "..", "..", "deploy", "nginx", "envgrid.conf")).read()
+        for old, new in (("server 127.0.0.1:8420;", "server 127.0.0.1:%d;" % farm.port),
+                         ("listen 443 ssl;", "listen 127.0.0.1:%d ssl;" % port),
+                         ("/etc/ssl/envgrid/cert.pem", cert), ("/etc/ssl/envgrid/key.pem", key),
+                         ("/var/cache/nginx/envgrid", os.path.join(d, "nginx-cache"))):
+            self.assertEqual(site.count(old), 1, "deploy/nginx/envgrid.conf no longer has '%s'" % old)
+            site = site.replace(old, new)
+        temp = os.path.join(d, "nginx-temp")
+        os.makedirs(temp)
+        conf = os.path.join(d, "nginx.conf")
+        with open(conf, "w") as f:
+            f.write("%serror_log %s/nginx-error.log;\npid %s/nginx.pid;\nevents {}\nhttp {\n"
+                    "log_format cache '$request_method $uri $status $upstream_cache_status';\n"
+                    "access_log %s/nginx-access.log cache;\n" % ("user root;\n" if os.geteuid() == 0 else "", d, d, d)
+                    + "".join("%s_temp_path %s/%s;\n" % (t, temp, t) for t in ("client_body", "proxy", "fastcgi", "uwsgi", "scgi"))
+                    + site + "}\n")
+        proxy = subprocess.Popen([nginx, "-p", d, "-c", conf, "-g", "daemon off;"], stdout=subprocess.DEVNULL,
+                                 stderr=open(os.path.join(d, "nginx-stderr.log"), "w"))
+        try:
+            url = "https://127.0.0.1:%d" % port
+            for _ in range(100):
+                if subprocess.run(["curl", "-fs", "--cacert", cert, url + "/healthz"], capture_output=True).returncode == 0:
+                    break
+                time.sleep(0.1)
+            else:
+                self.fail("nginx did not start: " + open(os.path.join(d, "nginx-stderr.log")).read())
+            for name in ("a", "b"):
+                farm.start_worker(name, url=url, extra=["--ca-file", cert])
+            out = os.path.join(d, "via-nginx.exr")
+            job_id, _ = self.submit(farm, out, url=url, client=["--ca-file", cert])
+            self.assert_identical(out, self.local_render())
+            # Without the farm's certificate a client refuses the proxy (TLS is really checked).
+            r = subprocess.run([os.path.join(BIN, "envgrid-server"), "submit", "--server", url, "--token-file",
+                                os.path.join(farm.state, "admin.token"), self.scene, "--env", self.env, "-o", out + "2",
+                                "-q", "--width", "8", "--height", "8"], capture_output=True, text=True, timeout=120)
+            self.assertNotEqual(r.returncode, 0, r.stdout)
+            # The frame's light-grid blob (what every worker fetches per frame): whoever asks nginx for it,
+            # and however often, the server sent it once; the answers are its bytes.
+            status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
+            digest = job["grid"]["digest"]
+            for _ in range(3):
+                r = subprocess.run(["curl", "-fs", "-D", "-", "-o", os.path.join(d, "blob"), "--cacert", cert, "-H",
+                                    "Authorization: Bearer " + farm.worker_token, url + "/v1/assets/" + digest],
+                                   capture_output=True, text=True)
+                self.assertEqual(r.returncode, 0, r.stderr)
+                self.assertEqual(hashlib.sha256(open(os.path.join(d, "blob"), "rb").read()).hexdigest(), digest)
+            self.assertIn("X-Cache-Status: HIT", r.stdout)
+            access = open(os.path.join(d, "nginx-access.log")).read()
+            server_log = "".join(open(p).read() for p in farm.logs)
+            self.assertGreaterEqual(len(re.findall(r"^(GET|HEAD) /v1/assets/%s 200 " % digest, access, re.M)), 3)
+            self.assertEqual(server_log.count("path=/v1/assets/" + digest + " status=200"), 1,
+                             [l for l in access.splitlines() if digest in l])
+            # A cached asset needs a token as the server's own does.
+            for token, expected in (("", 401), ("wrong", 401), (farm.worker_token, 200)):
+                r = subprocess.run(["curl", "-s", "-o", "/dev/null", "-w", "%{http_code}", "--cacert", cert, "-H",
+                                    "Authorization: Bearer " + token, url + "/v1/assets/" + digest], capture_output=True, text=True)
+                self.assertEqual(int(r.stdout), expected, token)
+            # Errors pass through as the server wrote them.
+            r = subprocess.run(["curl", "-s", "--cacert", cert, url + "/v1/no-such-thing"], capture_output=True, text=True)
+            self.assertIn("no such endpoint", r.stdout)
+        finally:
+            proxy.terminate()
+            proxy.wait(timeout=30)
+
     def test_api_conforms_to_openapi(self):
         """proto/openapi.yaml against the server with requests generated from it (schemathesis, a bounded
         seeded run: tests/integration/api_contract.py), and schema-generated odd jobs that the server accepts
@@ -960,6 +1038,10 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
 
 
+def nginx_binary():
+    return shutil.which("nginx") or next((p for p in ("/usr/sbin/nginx",) if os.path.exists(p)), None)
+
+
 def contract_python():
     """A python that has schemathesis: ENVGRID_CONTRACT_PYTHON, else this one (.ci/run installs it)."""
     return os.environ.get("ENVGRID_CONTRACT_PYTHON", sys.executable)
@@ -971,5 +1053,9 @@ if __name__ == "__main__":
     if any(a.endswith("test_api_conforms_to_openapi") for a in sys.argv[2:]):
         if subprocess.run([contract_python(), "-c", "import schemathesis"], capture_output=True).returncode != 0:
             print("schemathesis not installed for %s: skipped" % contract_python())
+            sys.exit(77)
+    if any(a.endswith("test_behind_nginx_tls_and_cache") for a in sys.argv[2:]):
+        if not nginx_binary() or not shutil.which("openssl") or not shutil.which("curl"):
+            print("nginx, openssl or curl not installed (deploy/test_tools.sh installs them): skipped")
             sys.exit(77)
     unittest.main(argv=[sys.argv[0]] + sys.argv[2:], verbosity=2)
