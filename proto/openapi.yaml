@@ -27,6 +27,7 @@ tags:
   - name: jobs
   - name: workers
   - name: tasks
+  - name: dashboard
 
 paths:
   /healthz:
@@ -315,6 +316,326 @@ paths:
         "404":
           $ref: "#/components/responses/NotFound"
 
+    delete:
+      tags: [jobs]
+      operationId: deleteJob
+      summary: Delete an ended job (completed, failed, canceled) with its frames and tasks.
+      description: Its assets stay until retention (`--retention-days`) finds nothing else uses them.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: Deleted.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [job_id, deleted]
+                properties:
+                  job_id:
+                    type: string
+                  deleted:
+                    type: boolean
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: The job is not in a state that allows it (the message says which).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /:
+    get:
+      tags: [dashboard]
+      operationId: dashboard
+      summary: The dashboard page (built into the server; it asks for the admin token and sends it in headers).
+      security: []
+      responses:
+        "200":
+          description: The page.
+          content:
+            text/html:
+              schema:
+                type: string
+
+  /dashboard/{name}:
+    parameters:
+      - name: name
+        in: path
+        required: true
+        schema:
+          type: string
+          minLength: 1
+    get:
+      tags: [dashboard]
+      operationId: dashboardFile
+      summary: One of the dashboard's files (index.html, app.js, style.css).
+      security: []
+      responses:
+        "200":
+          description: The file.
+          content:
+            text/html:
+              schema:
+                type: string
+            text/javascript:
+              schema:
+                type: string
+            text/css:
+              schema:
+                type: string
+        "404":
+          $ref: "#/components/responses/NotFound"
+
+  /v1/events:
+    get:
+      tags: [dashboard]
+      operationId: events
+      summary: Live state as Server-Sent Events.
+      description: |
+        Every second an event `state` whose data is `{"jobs": [Job], "workers": [Worker]}`. The stream
+        ends after `max_seconds` (each stream holds one connection thread); clients reconnect.
+      security:
+        - adminToken: []
+      parameters:
+        - name: max_seconds
+          in: query
+          schema:
+            type: number
+            minimum: 1
+            maximum: 3600
+            default: 600
+      responses:
+        "200":
+          description: The event stream.
+          content:
+            text/event-stream:
+              schema:
+                type: string
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+
+  /v1/jobs/{id}/pause:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    post:
+      tags: [jobs]
+      operationId: pauseJob
+      summary: Pause a job - no new task of it is leased; tasks running finish.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: Paused (`paused` true).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Job"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: The job is not in a state that allows it (the message says which).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs/{id}/resume:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    post:
+      tags: [jobs]
+      operationId: resumeJob
+      summary: Resume a paused job.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: Resumed (`paused` false).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Job"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: The job is not in a state that allows it (the message says which).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs/{id}/requeue-failed:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    post:
+      tags: [jobs]
+      operationId: requeueFailed
+      summary: Queue a job's failed tiles again.
+      description: |
+        Tiles that failed on 3 workers (and the tiles canceled with their frame) of frames whose grid
+        exists go back to the queue with their failure history cleared; those frames and the job are
+        active again. Frames that failed in learning stay failed (tasks_requeued counts what moved).
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: Requeued.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [job_id, tasks_requeued, job]
+                properties:
+                  job_id:
+                    type: string
+                  tasks_requeued:
+                    type: integer
+                    minimum: 0
+                  job:
+                    $ref: "#/components/schemas/Job"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          description: The job is not in a state that allows it (the message says which).
+          content:
+            application/json:
+              schema:
+                $ref: "#/components/schemas/Error"
+
+  /v1/jobs/{id}/tasks:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      tags: [jobs]
+      operationId: jobTasks
+      summary: One frame's tasks (the dashboard's tile map).
+      security:
+        - adminToken: []
+      parameters:
+        - name: frame
+          in: query
+          description: The frame (default - the job's first).
+          schema:
+            type: integer
+            minimum: 0
+            maximum: 99999999
+      responses:
+        "200":
+          description: The tasks in order.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [job_id, frame, tasks]
+                properties:
+                  job_id:
+                    type: string
+                  frame:
+                    type: integer
+                  tasks:
+                    type: array
+                    items:
+                      type: object
+                      required: [id, kind, state, worker_id, seconds, progress, attempts]
+                      properties:
+                        id:
+                          type: string
+                        kind:
+                          type: string
+                          enum: [learn_part, learn, tile]
+                        state:
+                          type: string
+                          enum: [blocked, queued, leased, done, failed, canceled]
+                        worker_id:
+                          type: string
+                          nullable: true
+                        seconds:
+                          type: number
+                        progress:
+                          type: number
+                        attempts:
+                          type: integer
+                          description: Failures so far.
+                        rect:
+                          $ref: "#/components/schemas/Rect"
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+
+  /v1/workers:
+    get:
+      tags: [workers]
+      operationId: listWorkers
+      summary: Every registered worker.
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: The workers, oldest first.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [workers]
+                properties:
+                  workers:
+                    type: array
+                    items:
+                      $ref: "#/components/schemas/Worker"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+
+  /v1/workers/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema:
+          type: string
+          minLength: 1
+    delete:
+      tags: [workers]
+      operationId: removeWorker
+      summary: Forget a worker; its leased task goes back to the queue now.
+      description: If it asks for work again it is told it is not registered (403).
+      security:
+        - adminToken: []
+      responses:
+        "200":
+          description: Removed.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [worker_id, removed, tasks_requeued]
+                properties:
+                  worker_id:
+                    type: string
+                  removed:
+                    type: boolean
+                  tasks_requeued:
+                    type: integer
+                    minimum: 0
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+
   /v1/jobs/{id}/cancel:
     parameters:
       - $ref: "#/components/parameters/JobId"
@@ -489,7 +810,7 @@ paths:
       security:
         - workerToken: []
       requestBody:
-        required: true
+        required: false
         content:
           application/json:
             schema:
@@ -1114,6 +1435,17 @@ components:
         tiles_total:
           type: integer
           minimum: 0
+        paused:
+          type: boolean
+          description: POST /v1/jobs/{id}/pause - no new task is leased until resume.
+        tiles_running:
+          type: integer
+          minimum: 0
+          description: Tiles leased to a worker now.
+        tiles_failed:
+          type: integer
+          minimum: 0
+          description: Tiles that failed on 3 workers (POST /v1/jobs/{id}/requeue-failed queues them again).
         tiles_done:
           type: integer
           minimum: 0
@@ -1205,6 +1537,43 @@ components:
           minimum: 1
           maximum: 1024
           default: 1
+        version:
+          type: string
+          maxLength: 64
+          description: The worker's envgrid version (shown by GET /v1/workers).
+
+    Worker:
+      type: object
+      required: [id, name, threads, registered_at, last_seen_at, seconds_since_seen, draining, version, current_task,
+        tasks_done, tasks_failed]
+      properties:
+        id:
+          type: string
+        name:
+          type: string
+        threads:
+          type: integer
+        registered_at:
+          type: string
+          format: date-time
+        last_seen_at:
+          type: string
+          format: date-time
+        seconds_since_seen:
+          type: number
+        draining:
+          type: boolean
+        version:
+          type: string
+          nullable: true
+        current_task:
+          type: string
+          nullable: true
+        tasks_done:
+          type: integer
+        tasks_failed:
+          type: integer
+          description: Failures this worker reported, over all jobs kept.
 
     RegisterResponse:
       type: object

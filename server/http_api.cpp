@@ -19,6 +19,7 @@
 #include "common/util/log.h"
 #include "common/util/sha256.h"
 #include "common/util/utf8.h"
+#include "server/dashboard_files.h"
 
 namespace envgrid {
 
@@ -579,6 +580,47 @@ void Server::Impl::routes() {
                 {"workers", m["workers"]}});
   });
 
+  // The dashboard (server/dashboard/, built in): its files carry no data and need no token; every
+  // request the page makes sends the admin token it asked for.
+  auto serve_dashboard = [](const std::string& name, httplib::Response& res) {
+    const DashboardFile* f = find_dashboard_file(name);
+    if (!f) return reply_error(res, 404, "the dashboard has no file " + name);
+    res.set_header("Cache-Control", "no-cache");
+    res.set_header("Content-Security-Policy", "default-src 'self'; img-src 'self' blob:; style-src 'self'");
+    res.set_content(reinterpret_cast<const char*>(f->data), f->size, f->content_type);
+  };
+  on("GET", "/",
+     [serve_dashboard](const httplib::Request&, httplib::Response& res) { serve_dashboard("index.html", res); });
+  on("GET", R"(/dashboard/([^/]+))",
+     [serve_dashboard](const httplib::Request& req, httplib::Response& res) { serve_dashboard(req.matches[1], res); });
+  // Live state for the dashboard as Server-Sent Events: every second an event `state` with the job list
+  // and the workers. Each stream holds one connection thread, so it ends after max_seconds (the page
+  // reconnects); behind nginx, X-Accel-Buffering passes events through unbuffered.
+  on("GET", "/v1/events", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    double max_seconds = 600;
+    if (req.has_param("max_seconds")) {
+      const std::string v = req.get_param_value("max_seconds");
+      char* end = nullptr;
+      max_seconds = std::strtod(v.c_str(), &end);
+      if (v.empty() || *end != '\0' || !(max_seconds >= 1 && max_seconds <= 3600))
+        return reply_error(res, 400, "max_seconds: '" + v + "' is not a number of seconds in [1, 3600]");
+    }
+    res.set_header("Cache-Control", "no-store");
+    res.set_header("X-Accel-Buffering", "no");
+    const double until = now_seconds() + max_seconds;
+    res.set_chunked_content_provider("text/event-stream", [this, until](size_t, httplib::DataSink& sink) {
+      if (stopping || now_seconds() > until) {
+        sink.done();
+        return true;
+      }
+      const json state = {{"jobs", jobs->jobs_json()["jobs"]}, {"workers", jobs->workers_json()["workers"]}};
+      const std::string event = "event: state\ndata: " + state.dump() + "\n\n";
+      if (!sink.write(event.data(), event.size())) return false;
+      for (int i = 0; i < 10 && !stopping; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      return true;
+    });
+  });
   // A reverse proxy that caches assets asks this before serving a cached one (deploy/nginx/envgrid.conf).
   on("GET", "/v1/auth/check", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, true)) return;
@@ -705,6 +747,62 @@ void Server::Impl::routes() {
     if (s == 409) return reply_error(res, 409, "job " + std::string(req.matches[1]) + " already finished");
     reply_json(res, 200, *jobs->job_json(req.matches[1]));
   });
+  // The dashboard's actions, through the same API as the CLI: pause / resume leasing, requeue failed
+  // tiles, delete an ended job.
+  auto job_action_error = [](httplib::Response& res, int s, const std::string& id, const std::string& why) {
+    if (s == 404) return reply_error(res, 404, "job " + id + " not found");
+    return reply_error(res, 409, "job " + id + " " + why);
+  };
+  for (const bool pause : {true, false})
+    on("POST", pause ? R"(/v1/jobs/([^/]+)/pause)" : R"(/v1/jobs/([^/]+)/resume)",
+       [this, pause, job_action_error](const httplib::Request& req, httplib::Response& res) {
+         if (!guard(req, res, true, false)) return;
+         const std::string id = req.matches[1];
+         const int s = jobs->set_paused(id, pause);
+         if (s != 200) return job_action_error(res, s, id, "has ended: nothing to pause or resume");
+         reply_json(res, 200, *jobs->job_json(id));
+       });
+  on("POST", R"(/v1/jobs/([^/]+)/requeue-failed)",
+     [this, job_action_error](const httplib::Request& req, httplib::Response& res) {
+       if (!guard(req, res, true, false)) return;
+       const std::string id = req.matches[1];
+       int64_t requeued = 0;
+       const int s = jobs->requeue_failed(id, &requeued);
+       if (s != 200) return job_action_error(res, s, id, "was canceled");
+       reply_json(res, 200, {{"job_id", id}, {"tasks_requeued", requeued}, {"job", *jobs->job_json(id)}});
+     });
+  on("DELETE", R"(/v1/jobs/([^/]+))", [this, job_action_error](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    const std::string id = req.matches[1];
+    const int s = jobs->delete_job(id);
+    if (s != 200) return job_action_error(res, s, id, "has not ended: cancel it first");
+    reply_json(res, 200, {{"job_id", id}, {"deleted", true}});
+  });
+  on("GET", R"(/v1/jobs/([^/]+)/tasks)", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    std::optional<int> frame;
+    if (req.has_param("frame")) {
+      const std::string f = req.get_param_value("frame");
+      if (f.empty() || f.size() > 8 || f.find_first_not_of("0123456789") != std::string::npos)
+        return reply_error(res, 400, "frame: '" + f + "' is not a frame number");
+      frame = std::stoi(f);
+    }
+    auto t = jobs->tasks_json(req.matches[1], frame);
+    if (!t) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
+    reply_json(res, 200, *t);
+  });
+  on("GET", "/v1/workers", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    reply_json(res, 200, jobs->workers_json());
+  });
+  // Any id but "register", whose path is the registration's (POST only).
+  on("DELETE", R"(/v1/workers/((?!register$)[^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+    if (!guard(req, res, true, false)) return;
+    const std::string id = req.matches[1];
+    int64_t requeued = 0;
+    if (jobs->remove_worker(id, &requeued) != 200) return reply_error(res, 404, "unknown worker " + id);
+    reply_json(res, 200, {{"worker_id", id}, {"removed", true}, {"tasks_requeued", requeued}});
+  });
   // A still job's image, or one frame's of a range job (/v1/jobs/{id}/frames/{n}/image.exr).
   auto serve_image = [this](const std::string& id, std::optional<int> frame, httplib::Response& res) {
     auto j = jobs->job_json(id);
@@ -756,6 +854,9 @@ void Server::Impl::routes() {
     try {
       JobRequest r = job_request_from_json((*j)["request"]);
       Image img = assemble_image(req.matches[1], frame, r.frame.width, r.frame.height);
+      // The scratch folder (first made by an assembly): a preview before any frame is assembled needs it
+      // too (it answered 500 until the first frame completed).
+      fs::create_directories(fs::path(cfg.state_dir) / "tmp");
       std::string path =
           (fs::path(cfg.state_dir) / "tmp" / (std::string(req.matches[1]) + "-" + random_hex(4) + ".png")).string();
       write_preview_png(path, img, std::isfinite(exposure) ? exposure : 0.0f);
@@ -773,19 +874,23 @@ void Server::Impl::routes() {
     auto body = body_json(req, res);
     if (!body) return;
     try {
-      only(*body, {"name", "threads"});
+      only(*body, {"name", "threads", "version"});
       std::string name = field_string(*body, "name");
       if (name.empty() || utf8_length(name) > 128) throw std::invalid_argument("name: 1 to 128 characters");
       int threads = int(field_integer(*body, "threads", 1, 1024, 1));
-      reply_json(res, 200, {{"worker_id", jobs->register_worker(name, threads)}});
+      const std::string version = field_string(*body, "version", false);
+      if (utf8_length(version) > 64) throw std::invalid_argument("version: at most 64 characters");
+      reply_json(res, 200, {{"worker_id", jobs->register_worker(name, threads, version)}});
     } catch (const std::invalid_argument& e) {
       reply_error(res, 400, e.what());
     }
   });
   on("POST", R"(/v1/workers/([^/]+)/lease)", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, false, true)) return;
-    // The body carries nothing yet, but it must be what the contract says: a JSON object.
-    if (!body_json(req, res)) return;
+    // The body carries nothing yet, but it must be what the contract says: an empty JSON object, or none.
+    const auto body = body_json(req, res);
+    if (!body) return;
+    if (!body->empty()) return reply_error(res, 400, body->begin().key() + ": unknown field");
     std::string worker = req.matches[1];
     const JobStore::WorkerState state = jobs->worker_state(worker);
     if (state == JobStore::WorkerState::unknown)

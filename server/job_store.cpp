@@ -67,6 +67,8 @@ JobStore::JobStore(const std::string& db_path, LeasePolicy policy) : db_(db_path
   };
   if (!has_column("workers", "draining")) db_.exec("ALTER TABLE workers ADD COLUMN draining INTEGER DEFAULT 0");
   if (!has_column("tasks", "frame")) db_.exec("ALTER TABLE tasks ADD COLUMN frame INTEGER DEFAULT 0");
+  if (!has_column("jobs", "paused")) db_.exec("ALTER TABLE jobs ADD COLUMN paused INTEGER DEFAULT 0");
+  if (!has_column("workers", "version")) db_.exec("ALTER TABLE workers ADD COLUMN version TEXT");
   // Frames (issue 12): a job renders one or more; each has its grid (learned by itself, by an earlier
   // frame with the same learning inputs: learn_frame, or from the cache) and its assembled image.
   // State: active -> assembling -> completed; active -> failed | canceled.
@@ -212,13 +214,14 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto rows = db_.query(
       "SELECT id, state, request, grid_digest, cache_hit, learn_seconds, image_digest, created, started, "
-      "finished, error FROM jobs WHERE id=?",
+      "finished, error, paused FROM jobs WHERE id=?",
       {id});
   if (rows.empty()) return std::nullopt;
   const auto& r = rows[0];
   json j;
   j["id"] = SqliteDb::as_text(r[0]);
   j["state"] = SqliteDb::as_text(r[1]);
+  j["paused"] = SqliteDb::as_int(r[11]) != 0;
   j["request"] = json::parse(SqliteDb::as_text(r[2]));
   j["grid"] = {{"digest", SqliteDb::is_null(r[3]) ? json(nullptr) : json(SqliteDb::as_text(r[3]))},
                {"cache_hit", SqliteDb::as_int(r[4]) != 0}};
@@ -229,12 +232,16 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   j["finished_at"] = SqliteDb::is_null(r[9]) ? json(nullptr) : json(rfc3339(SqliteDb::as_real(r[9])));
   auto tiles = db_.query(
       "SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN samples END), 0), "
-      "COALESCE(SUM(CASE WHEN state='done' THEN seconds END), 0) FROM tasks WHERE job_id=? AND kind='tile'",
+      "COALESCE(SUM(CASE WHEN state='done' THEN seconds END), 0), SUM(state='leased'), SUM(state='failed') "
+      "FROM tasks WHERE job_id=? AND kind='tile'",
       {id});
   int64_t total = SqliteDb::as_int(tiles[0][0]), done = SqliteDb::as_int(tiles[0][1]);
   double samples = SqliteDb::as_real(tiles[0][2]);
   j["tiles_total"] = total;
   j["tiles_done"] = done;
+  // The dashboard's stacked bar: done / running / failed, the rest waiting (queued, or blocked on learning).
+  j["tiles_running"] = SqliteDb::as_int(tiles[0][4]);
+  j["tiles_failed"] = SqliteDb::as_int(tiles[0][5]);
   // Learning's progress: its parts (finished, and the fractions that running parts reported).
   auto learn = db_.query(
       "SELECT COUNT(*), SUM(state='done'), COALESCE(SUM(CASE WHEN state='done' THEN 1 ELSE progress END), 0) "
@@ -343,12 +350,12 @@ int JobStore::cancel_job(const std::string& id) {
   return 200;
 }
 
-std::string JobStore::register_worker(const std::string& name, int threads) {
+std::string JobStore::register_worker(const std::string& name, int threads, const std::string& version) {
   std::lock_guard<std::mutex> lock(mutex_);
   std::string id = "worker-" + random_hex(6);
   double t = now_seconds();
-  db_.query("INSERT INTO workers(id, name, threads, registered, last_seen) VALUES(?,?,?,?,?)",
-            {id, name, int64_t(threads), t, t});
+  db_.query("INSERT INTO workers(id, name, threads, registered, last_seen, version) VALUES(?,?,?,?,?,?)",
+            {id, name, int64_t(threads), t, t, version.empty() ? SqlValue(nullptr) : SqlValue(version)});
   log_info("worker registered", {{"worker", id}, {"name", name}, {"threads", std::to_string(threads)}});
   return id;
 }
@@ -405,10 +412,11 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
                             "AND fr.state='active' LIMIT 1",
                         {worker_id});
   if (rows.empty()) {
-    for (const auto& job : db_.query("SELECT j.id FROM jobs j WHERE j.state IN ('queued','learning','rendering') "
-                                     "AND (SELECT COUNT(*) FROM task_failures tf WHERE tf.job_id=j.id AND "
-                                     "tf.worker_id=?) < ? ORDER BY j.priority DESC, j.seq ASC",
-                                     {worker_id, int64_t(policy_.max_worker_failures)})) {
+    for (const auto& job :
+         db_.query("SELECT j.id FROM jobs j WHERE j.state IN ('queued','learning','rendering') "
+                   "AND j.paused=0 AND (SELECT COUNT(*) FROM task_failures tf WHERE tf.job_id=j.id AND "
+                   "tf.worker_id=?) < ? ORDER BY j.priority DESC, j.seq ASC",
+                   {worker_id, int64_t(policy_.max_worker_failures)})) {
       rows = db_.query(columns +
                            "WHERE t.job_id=? AND t.state='queued' AND fr.state='active' AND NOT EXISTS "
                            "(SELECT 1 FROM task_failures tf WHERE tf.task_id=t.id AND tf.worker_id=?) "
@@ -812,6 +820,138 @@ json JobStore::metrics() {
   for (const auto& r : db_.query("SELECT name, value FROM counters"))
     m["counters"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
   return m;
+}
+
+int JobStore::set_paused(const std::string& job_id, bool paused) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {job_id});
+  if (rows.empty()) return 404;
+  const std::string state = SqliteDb::as_text(rows[0][0]);
+  if (state == "completed" || state == "failed" || state == "canceled") return 409;
+  db_.query("UPDATE jobs SET paused=? WHERE id=?", {int64_t(paused), job_id});
+  log_info(paused ? "job paused" : "job resumed", {{"job", job_id}});
+  return 200;
+}
+
+int JobStore::requeue_failed(const std::string& job_id, int64_t* applied) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {job_id});
+  if (rows.empty()) return 404;
+  if (SqliteDb::as_text(rows[0][0]) == "canceled") return 409;
+  *applied = 0;
+  db_.exec("BEGIN IMMEDIATE");
+  try {
+    // Frames that failed with their grid in hand: only tiles failed (or were canceled with the frame).
+    const auto frames =
+        db_.query("SELECT frame FROM frames WHERE job_id=? AND state='failed' AND grid_digest IS NOT NULL", {job_id});
+    for (const auto& f : frames) {
+      const SqlValue frame = f[0];
+      db_.query(
+          "DELETE FROM task_failures WHERE task_id IN (SELECT id FROM tasks WHERE job_id=? AND frame=? AND "
+          "kind='tile' AND state IN ('failed','canceled'))",
+          {job_id, frame});
+      db_.query(
+          "UPDATE tasks SET state='queued', lease_id=NULL, worker_id=NULL, progress=0 WHERE job_id=? AND "
+          "frame=? AND kind='tile' AND state IN ('failed','canceled')",
+          {job_id, frame});
+      *applied += db_.changes();
+      db_.query("UPDATE frames SET state='active', error=NULL WHERE job_id=? AND frame=?", {job_id, frame});
+    }
+    if (!frames.empty()) {
+      db_.query("UPDATE jobs SET state='queued', finished=NULL, error=NULL WHERE id=?", {job_id});
+      refresh_job_state_locked(job_id);
+    }
+    db_.exec("COMMIT");
+  } catch (...) {
+    db_.exec("ROLLBACK");
+    throw;
+  }
+  log_info("failed tiles requeued", {{"job", job_id}, {"tasks", std::to_string(*applied)}});
+  return 200;
+}
+
+int JobStore::delete_job(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {job_id});
+  if (rows.empty()) return 404;
+  const std::string state = SqliteDb::as_text(rows[0][0]);
+  if (state != "completed" && state != "failed" && state != "canceled") return 409;
+  db_.exec("BEGIN IMMEDIATE");
+  try {
+    for (const char* table : {"tasks", "frames", "task_failures"})
+      db_.query(std::string("DELETE FROM ") + table + " WHERE job_id=?", {job_id});
+    db_.query("DELETE FROM jobs WHERE id=?", {job_id});
+    db_.exec("COMMIT");
+  } catch (...) {
+    db_.exec("ROLLBACK");
+    throw;
+  }
+  log_info("job deleted", {{"job", job_id}});
+  return 200;
+}
+
+int JobStore::remove_worker(const std::string& worker_id, int64_t* applied) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (db_.query("SELECT 1 FROM workers WHERE id=?", {worker_id}).empty()) return 404;
+  db_.query("UPDATE tasks SET state='queued', lease_id=NULL, worker_id=NULL WHERE worker_id=? AND state='leased'",
+            {worker_id});
+  *applied = db_.changes();
+  db_.query("DELETE FROM workers WHERE id=?", {worker_id});
+  log_info("worker removed", {{"worker", worker_id}, {"tasks_requeued", std::to_string(*applied)}});
+  return 200;
+}
+
+json JobStore::workers_json() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  json list = json::array();
+  for (const auto& r : db_.query(
+           "SELECT w.id, w.name, w.threads, w.registered, w.last_seen, w.draining, w.version, "
+           "(SELECT t.id FROM tasks t WHERE t.worker_id=w.id AND t.state='leased' LIMIT 1), "
+           "(SELECT COUNT(*) FROM tasks t WHERE t.worker_id=w.id AND t.state='done'), "
+           "(SELECT COUNT(*) FROM task_failures f WHERE f.worker_id=w.id) FROM workers w ORDER BY w.registered")) {
+    list.push_back({{"id", SqliteDb::as_text(r[0])},
+                    {"name", SqliteDb::as_text(r[1])},
+                    {"threads", SqliteDb::as_int(r[2])},
+                    {"registered_at", rfc3339(SqliteDb::as_real(r[3]))},
+                    {"last_seen_at", rfc3339(SqliteDb::as_real(r[4]))},
+                    {"seconds_since_seen", std::max(0.0, now_seconds() - SqliteDb::as_real(r[4]))},
+                    {"draining", SqliteDb::as_int(r[5]) != 0},
+                    {"version", SqliteDb::is_null(r[6]) ? json(nullptr) : json(SqliteDb::as_text(r[6]))},
+                    {"current_task", SqliteDb::is_null(r[7]) ? json(nullptr) : json(SqliteDb::as_text(r[7]))},
+                    {"tasks_done", SqliteDb::as_int(r[8])},
+                    {"tasks_failed", SqliteDb::as_int(r[9])}});
+  }
+  return {{"workers", list}};
+}
+
+std::optional<json> JobStore::tasks_json(const std::string& job_id, std::optional<int> frame) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (db_.query("SELECT 1 FROM jobs WHERE id=?", {job_id}).empty()) return std::nullopt;
+  if (!frame) {
+    auto first = db_.query("SELECT frame FROM frames WHERE job_id=? ORDER BY ord LIMIT 1", {job_id});
+    frame = first.empty() ? 0 : int(SqliteDb::as_int(first[0][0]));
+  }
+  json list = json::array();
+  for (const auto& r :
+       db_.query("SELECT t.id, t.kind, t.state, t.x0, t.y0, t.x1, t.y1, t.worker_id, t.seconds, t.progress, "
+                 "(SELECT COUNT(*) FROM task_failures f WHERE f.task_id=t.id) FROM tasks t WHERE t.job_id=? AND "
+                 "t.frame=? ORDER BY t.ord",
+                 {job_id, int64_t(*frame)})) {
+    json t = {{"id", SqliteDb::as_text(r[0])},
+              {"kind", SqliteDb::as_text(r[1])},
+              {"state", SqliteDb::as_text(r[2])},
+              {"worker_id", SqliteDb::is_null(r[7]) ? json(nullptr) : json(SqliteDb::as_text(r[7]))},
+              {"seconds", SqliteDb::as_real(r[8])},
+              {"progress", SqliteDb::as_real(r[9])},
+              {"attempts", SqliteDb::as_int(r[10])}};
+    if (t["kind"] == "tile")
+      t["rect"] = {{"x0", SqliteDb::as_int(r[3])},
+                   {"y0", SqliteDb::as_int(r[4])},
+                   {"x1", SqliteDb::as_int(r[5])},
+                   {"y1", SqliteDb::as_int(r[6])}};
+    list.push_back(t);
+  }
+  return json{{"job_id", job_id}, {"frame", *frame}, {"tasks", list}};
 }
 
 }  // namespace envgrid

@@ -62,7 +62,7 @@ class JobStore {
   // 200 canceled, 404 unknown, 409 already finished.
   int cancel_job(const std::string& id);
 
-  std::string register_worker(const std::string& name, int threads);
+  std::string register_worker(const std::string& name, int threads, const std::string& version = "");
   // Drain: the worker gets no new task (its lease requests answer 410) and finishes the one it holds.
   // False for an unknown worker.
   bool drain_worker(const std::string& id);
@@ -111,6 +111,23 @@ class JobStore {
     std::set<std::string> referenced;
   };
   RetentionResult delete_jobs_ended_before(double before);
+
+  // The dashboard's actions (and the API's). Each returns an HTTP status: 200, 404 (no such job or
+  // worker) or 409 (not in a state that allows it); *applied says how many tasks or rows it changed.
+  // Pause: no new task of the job is leased (running ones finish); resume undoes it.
+  int set_paused(const std::string& job_id, bool paused);
+  // Failed tiles of frames whose grid exists go back to the queue with their failure history cleared,
+  // their frames active again and the job with them; frames that failed in learning stay failed.
+  int requeue_failed(const std::string& job_id, int64_t* applied);
+  // Deletes an ended job (completed, failed, canceled) with its frames, tasks and failures.
+  int delete_job(const std::string& job_id);
+  // Forgets a worker: its leased tasks are queued again at once; if it asks again it is told it is not
+  // registered (a running worker registers anew).
+  int remove_worker(const std::string& worker_id, int64_t* applied);
+  // Every worker: name, version, threads, last seen, draining, current task, tasks done and failed.
+  nlohmann::json workers_json();
+  // One frame's tasks: kind, state, rectangle, worker, attempts (failures), seconds.
+  std::optional<nlohmann::json> tasks_json(const std::string& job_id, std::optional<int> frame);
 
  private:
   int expire_leases_locked();

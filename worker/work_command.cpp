@@ -97,7 +97,7 @@ class Worker {
   }
 
   void register_self() {
-    json body = {{"name", name_}, {"threads", threads_}};
+    json body = {{"name", name_}, {"threads", threads_}, {"version", ENVGRID_VERSION}};
     auto r = http_.with_retries([&] { return http_.post_json("/v1/workers/register", body.dump()); }, 0, &g_stop);
     if (r.status != 200) {
       if (!g_stop) throw std::runtime_error("registration refused (" + std::to_string(r.status) + "): " + r.body);

@@ -39,7 +39,9 @@ def run_schemathesis(a):
                 'expected-statuses = ["2xx", "401", "403", "404", "409", "410", "422"]\n'
                 % (a.admin_token, a.worker_token))
     cmd = [sys.executable, "-m", "schemathesis.cli", "--config-file", config, "run", a.openapi, "--url", a.url,
-           "--checks", "all", "--max-examples", str(a.examples), "--seed", "20261218", "--no-color"]
+           "--checks", "all", "--max-examples", str(a.examples), "--seed", "20261218", "--no-color",
+           # An event stream answers for minutes by design (Farm.dashboard_in_a_browser reads it).
+           "--exclude-path", "/v1/events"]
     print("running:", " ".join(cmd), flush=True)
     return subprocess.run(cmd, cwd=a.work).returncode
 

@@ -764,6 +764,22 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(len(workers), 2, job["errors"])
         self.assertTrue(all("fake.png" in e["message"] for e in job["errors"] if e["worker"]), job["errors"])
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
+        # The dashboard's actions on it: its frame failed in learning, so requeueing failed tiles changes
+        # nothing and says so; it has ended, so it can be deleted (once); a worker can be removed.
+        status, r = h.json("POST", "/v1/jobs/%s/requeue-failed" % job["id"])
+        self.assertEqual((status, r["tasks_requeued"], r["job"]["state"]), (200, 0, "failed"), r)
+        self.assertEqual(h.json("POST", "/v1/jobs/%s/pause" % job["id"])[0], 409)
+        status, listing = h.json("GET", "/v1/workers")
+        self.assertEqual([w["tasks_failed"] >= 1 for w in listing["workers"]], [True, True], listing)
+        self.assertTrue(all(w["version"] for w in listing["workers"]), listing)
+        self.assertEqual(h.json("DELETE", "/v1/jobs/" + job["id"]), (200, {"job_id": job["id"], "deleted": True}))
+        self.assertEqual(h.json("GET", "/v1/jobs/" + job["id"])[0], 404)
+        self.assertEqual(h.json("DELETE", "/v1/jobs/" + job["id"])[0], 404)
+        gone = listing["workers"][0]["id"]
+        status, r = h.json("DELETE", "/v1/workers/" + gone)
+        self.assertEqual((status, r["removed"]), (200, True), r)
+        self.assertNotIn(gone, [w["id"] for w in h.json("GET", "/v1/workers")[1]["workers"]])
+        self.assertEqual(h.json("DELETE", "/v1/workers/" + gone)[0], 404)
 
     def test_assembled_exr_names_the_ignored_extensions(self):
         # The farm's EXR says what the render left out, as the local render's does.
@@ -1016,6 +1032,21 @@ class FarmTest(unittest.TestCase):
             proxy.terminate()
             proxy.wait(timeout=30)
 
+    def test_dashboard_in_a_browser(self):
+        """The dashboard in headless chromium (tests/integration/dashboard_browser.py): login form only
+        without a token, a wrong token refused, pause / resume a job, the preview growing tile by tile,
+        the job completed, a worker drained. Screenshots in build/dashboard-screenshots."""
+        farm = self.new_farm("browser")
+        here = os.path.dirname(os.path.abspath(__file__))
+        shots = os.path.join(os.path.dirname(BIN), "dashboard-screenshots")
+        shutil.rmtree(shots, ignore_errors=True)
+        r = subprocess.run([contract_python(), os.path.join(here, "dashboard_browser.py"), BIN, farm.url, farm.http.token,
+                            os.path.join(farm.state, "worker.token"), self.scene, self.env, farm.state, shots],
+                           capture_output=True, text=True, timeout=540)
+        self.assertEqual(r.returncode, 0, r.stdout[-10000:] + r.stderr[-10000:])
+        self.assertIn("all seen", r.stdout)
+        self.assertTrue(any(n.startswith("03-jobs") for n in os.listdir(shots)), os.listdir(shots))
+
     def test_api_conforms_to_openapi(self):
         """proto/openapi.yaml against the server with requests generated from it (schemathesis, a bounded
         seeded run: tests/integration/api_contract.py), and schema-generated odd jobs that the server accepts
@@ -1053,6 +1084,11 @@ if __name__ == "__main__":
     if any(a.endswith("test_api_conforms_to_openapi") for a in sys.argv[2:]):
         if subprocess.run([contract_python(), "-c", "import schemathesis"], capture_output=True).returncode != 0:
             print("schemathesis not installed for %s: skipped" % contract_python())
+            sys.exit(77)
+    if any(a.endswith("test_dashboard_in_a_browser") for a in sys.argv[2:]):
+        have = subprocess.run([contract_python(), "-c", "import selenium"], capture_output=True).returncode == 0
+        if not have or not all(os.path.exists(p) for p in ("/usr/bin/chromium", "/usr/bin/chromedriver")):
+            print("chromium, chromium-driver or selenium not installed (deploy/test_tools.sh installs them): skipped")
             sys.exit(77)
     if any(a.endswith("test_behind_nginx_tls_and_cache") for a in sys.argv[2:]):
         if not nginx_binary() or not shutil.which("openssl") or not shutil.which("curl"):

@@ -1,0 +1,399 @@
+// envgrid dashboard. Everything goes through the HTTP API the CLI uses (proto/openapi.yaml) with the
+// admin token, which is asked for once and kept in this browser's localStorage (never in a URL). Live
+// state comes from GET /v1/events (Server-Sent Events, read with fetch so the token travels in a
+// header); when the stream cannot be had the page polls GET /v1/jobs and GET /v1/workers instead.
+"use strict";
+
+const TOKEN_KEY = "envgrid.adminToken";
+const $ = (id) => document.getElementById(id);
+let token = localStorage.getItem(TOKEN_KEY) || "";
+let state = { jobs: [], workers: [] };
+let selectedJob = null;
+let shownPreviewFor = "";
+let liveGeneration = 0;
+
+async function api(method, path, body) {
+  const headers = { Authorization: "Bearer " + token };
+  if (body !== undefined) headers["Content-Type"] = "application/json";
+  const response = await fetch(path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
+  if (response.status === 401) {
+    logout("The server refused the token; log in again.");
+    throw new Error("unauthorized");
+  }
+  const type = response.headers.get("Content-Type") || "";
+  const data = type.startsWith("application/json") ? await response.json() : null;
+  return { status: response.status, data, response };
+}
+
+function say(text, isError) {
+  const m = $("message");
+  m.textContent = text;
+  m.className = isError ? "message error" : "message";
+}
+
+// ---- login
+
+async function login(candidate) {
+  const r = await fetch("/v1/auth/check", { headers: { Authorization: "Bearer " + candidate } });
+  if (r.status !== 204) {
+    $("login-error").textContent = r.status === 401 ? "That token is not the admin token." : "Server answered " + r.status;
+    return;
+  }
+  token = candidate;
+  localStorage.setItem(TOKEN_KEY, token);
+  showApp();
+}
+
+function logout(reason) {
+  token = "";
+  localStorage.removeItem(TOKEN_KEY);
+  liveGeneration++;
+  $("app").hidden = true;
+  $("login").hidden = false;
+  $("login-error").textContent = reason || "";
+}
+
+function showApp() {
+  $("login").hidden = true;
+  $("app").hidden = false;
+  startLive();
+}
+
+// ---- live updates: SSE first, polling as the fallback
+
+async function startLive() {
+  const generation = ++liveGeneration;
+  let failures = 0;
+  while (generation === liveGeneration) {
+    let gotEvent = false;
+    try {
+      const r = await fetch("/v1/events", { headers: { Authorization: "Bearer " + token } });
+      if (r.status === 401) return logout("The server refused the token; log in again.");
+      if (!r.ok || !r.body) throw new Error("events: " + r.status);
+      setConnection("live");
+      const reader = r.body.getReader();
+      const decoder = new TextDecoder();
+      let buffer = "";
+      while (generation === liveGeneration) {
+        const { value, done } = await reader.read();
+        if (done) break;
+        buffer += decoder.decode(value, { stream: true });
+        let end;
+        while ((end = buffer.indexOf("\n\n")) >= 0) {
+          const message = buffer.slice(0, end);
+          buffer = buffer.slice(end + 2);
+          const data = message.split("\n").filter((l) => l.startsWith("data: ")).map((l) => l.slice(6)).join("\n");
+          if (data) {
+            gotEvent = true;
+            failures = 0;
+            update(JSON.parse(data));
+          }
+        }
+      }
+      reader.cancel().catch(() => {});
+    } catch (e) {
+      failures++;
+    }
+    if (generation !== liveGeneration) return;
+    if (!gotEvent && failures >= 2) {
+      await poll(generation);  // returns after a while to try the stream again
+      failures = 0;
+    } else {
+      await sleep(500);
+    }
+  }
+}
+
+async function poll(generation) {
+  setConnection("polling");
+  for (let i = 0; i < 30 && generation === liveGeneration; i++) {
+    try {
+      const [jobs, workers] = await Promise.all([api("GET", "/v1/jobs"), api("GET", "/v1/workers")]);
+      update({ jobs: jobs.data.jobs, workers: workers.data.workers });
+    } catch (e) {
+      setConnection("server not answering");
+    }
+    await sleep(2000);
+  }
+}
+
+function setConnection(text) {
+  $("connection").textContent = text;
+}
+
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
+function update(next) {
+  state = next;
+  renderJobs();
+  renderWorkers();
+  if (selectedJob) renderJob();
+}
+
+// ---- jobs
+
+// A row is updated in place: its cells change, its buttons are rebuilt only when the job's state
+// changes which ones apply (a button replaced under the pointer every second would swallow clicks).
+function jobRow(job, tr) {
+  if (!tr) {
+    tr = document.createElement("tr");
+    tr.id = "job-" + job.id;
+    tr.innerHTML =
+      `<td><a href="#" class="open"></a></td><td class="state"></td>` +
+      `<td><div class="bar"><span class="done"></span><span class="running"></span><span class="failed"></span></div>` +
+      `<span class="tiles"></span></td><td class="learning"></td><td class="created"></td><td class="workers"></td>` +
+      `<td class="rate"></td><td class="grid"></td><td class="actions"></td>`;
+    tr.querySelector(".open").textContent = job.id;
+    tr.querySelector(".open").onclick = (e) => {
+      e.preventDefault();
+      openJob(job.id);
+    };
+  }
+  tr.dataset.state = job.state;
+  tr.dataset.paused = job.paused ? "yes" : "no";
+  const waiting = job.tiles_total - job.tiles_done - job.tiles_running - job.tiles_failed;
+  const cell = (cls, text) => {
+    const c = tr.querySelector("." + cls);
+    if (c.textContent !== text) c.textContent = text;
+  };
+  cell("state", job.state + (job.paused ? " (paused)" : ""));
+  cell("tiles", `${job.tiles_done}/${job.tiles_total}`);
+  cell("learning", job.learn_progress === null ? "-" : Math.round(100 * job.learn_progress) + " %");
+  cell("created", job.created_at);
+  cell("workers", String(job.workers.length));
+  cell("rate", String(Math.round(job.samples_per_second)));
+  cell("grid", job.grid && job.grid.cache_hit ? "cache hit" : job.grid && job.grid.digest ? "learned" : "-");
+  const bar = tr.querySelector(".bar");
+  bar.title = `${job.tiles_done} done, ${job.tiles_running} running, ${job.tiles_failed} failed, ${waiting} waiting`;
+  // Widths through the CSSOM: the page's Content-Security-Policy allows no inline style attributes.
+  const total = Math.max(1, job.tiles_total);
+  for (const [cls, n] of [["done", job.tiles_done], ["running", job.tiles_running], ["failed", job.tiles_failed]])
+    bar.querySelector("." + cls).style.width = (100 * n) / total + "%";
+  const actions = tr.querySelector(".actions");
+  const key = actionsKey(job);
+  if (actions.dataset.key !== key) {
+    actions.dataset.key = key;
+    actions.replaceChildren();
+    addJobActions(job, actions);
+  }
+  return tr;
+}
+
+function actionsKey(job) {
+  return [job.state, job.paused, job.tiles_failed > 0].join("/");
+}
+
+// The buttons a job's state allows, in the list and on the job's page.
+function addJobActions(job, container) {
+  const active = ["queued", "learning", "rendering", "assembling"].includes(job.state);
+  const add = (label, cls, action) => addButton(container, label, cls, action);
+  if (active && !job.paused) add("Pause", "act-pause", () => jobAction(job.id, "pause"));
+  if (active && job.paused) add("Resume", "act-resume", () => jobAction(job.id, "resume"));
+  if (active) add("Cancel", "act-cancel", () => jobAction(job.id, "cancel"));
+  if (job.tiles_failed > 0 || job.state === "failed") add("Requeue failed", "act-requeue", () => jobAction(job.id, "requeue-failed"));
+  if (!active) add("Delete", "act-delete", () => deleteJob(job.id));
+}
+
+function renderJobs() {
+  const filter = $("job-filter").value;
+  const body = $("jobs").querySelector("tbody");
+  const rows = [];
+  for (const job of state.jobs.slice().reverse()) {
+    const active = ["queued", "learning", "rendering", "assembling"].includes(job.state);
+    if (filter === "active" && !(active && !job.paused)) continue;
+    if (filter === "paused" && !job.paused) continue;
+    if (filter && !["active", "paused"].includes(filter) && job.state !== filter) continue;
+    rows.push(jobRow(job, document.getElementById("job-" + job.id)));
+  }
+  // Same rows in the same order: nothing moves; otherwise the body takes the new list.
+  if (rows.length !== body.children.length || rows.some((r, k) => body.children[k] !== r)) body.replaceChildren(...rows);
+}
+
+async function jobAction(id, verb) {
+  const r = await api("POST", `/v1/jobs/${id}/${verb}`);
+  if (r.status !== 200) return say(`${verb} ${id}: ${r.data ? r.data.error : r.status}`, true);
+  say(verb === "requeue-failed" ? `Requeued ${r.data.tasks_requeued} failed tiles of ${id}` : `${verb}: ${id}`);
+}
+
+async function deleteJob(id) {
+  if (!confirm(`Delete job ${id}? Its record and tiles go; assets stay until retention.`)) return;
+  const r = await api("DELETE", `/v1/jobs/${id}`);
+  if (r.status !== 200) return say(`delete ${id}: ${r.data ? r.data.error : r.status}`, true);
+  say(`Deleted 1 job: ${id}`);
+  if (selectedJob === id) closeJob();
+}
+
+// ---- one job
+
+function openJob(id) {
+  selectedJob = id;
+  shownPreviewFor = "";
+  $("jobs-view").hidden = true;
+  $("job-view").hidden = false;
+  renderJob();
+}
+
+function closeJob() {
+  selectedJob = null;
+  $("job-view").hidden = true;
+  $("jobs-view").hidden = false;
+}
+
+let tasksInFlight = false;
+async function renderJob() {
+  const job = state.jobs.find((j) => j.id === selectedJob);
+  if (!job) return;
+  $("job-title").textContent = `${job.id}: ${job.state}${job.paused ? " (paused)" : ""}, ${job.tiles_done}/${job.tiles_total} tiles`;
+  const actions = $("job-actions");
+  actions.dataset.paused = job.paused ? "yes" : "no";
+  actions.dataset.state = job.state;
+  if (actions.dataset.key !== job.id + actionsKey(job)) {
+    actions.dataset.key = job.id + actionsKey(job);
+    actions.replaceChildren();
+    addJobActions(job, actions);
+  }
+  $("job-params").textContent = JSON.stringify(job.request, null, 2) +
+    (job.errors.length ? "\n\nerrors:\n" + job.errors.map((e) => `${e.task} ${e.worker}: ${e.message}`).join("\n") : "");
+  const previewKey = `${job.id}:${job.tiles_done}:${job.state}`;
+  if (previewKey !== shownPreviewFor) {
+    shownPreviewFor = previewKey;
+    const r = await api("GET", `/v1/jobs/${job.id}/preview.png`);
+    if (r.response.ok) {
+      const blob = await r.response.blob();
+      const img = $("preview");
+      if (img.src) URL.revokeObjectURL(img.src);
+      img.src = URL.createObjectURL(blob);
+      img.dataset.tiles = String(job.tiles_done);
+      $("preview-caption").textContent = `preview after ${job.tiles_done} of ${job.tiles_total} tiles`;
+    }
+  }
+  if (tasksInFlight) return;
+  tasksInFlight = true;
+  try {
+    const r = await api("GET", `/v1/jobs/${job.id}/tasks`);
+    if (r.status === 200) drawTiles(job, r.data.tasks);
+  } finally {
+    tasksInFlight = false;
+  }
+}
+
+function drawTiles(job, tasks) {
+  const map = $("tile-map");
+  const width = job.request.width, height = job.request.height;
+  const scale = Math.min(1, 480 / width);
+  map.style.width = width * scale + "px";
+  map.style.height = height * scale + "px";
+  map.replaceChildren();
+  for (const t of tasks) {
+    if (t.kind !== "tile") continue;
+    const d = document.createElement("div");
+    d.className = "tile s-" + t.state;
+    d.dataset.state = t.state;
+    d.style.left = t.rect.x0 * scale + "px";
+    d.style.top = t.rect.y0 * scale + "px";
+    d.style.width = (t.rect.x1 - t.rect.x0) * scale + "px";
+    d.style.height = (t.rect.y1 - t.rect.y0) * scale + "px";
+    d.title = `${t.id}: ${t.state}`;
+    d.onclick = () => {
+      $("tile-info").textContent = `${t.id}: ${t.state}, worker ${t.worker_id || "-"}, attempts ${t.attempts}, ` +
+        `${t.seconds.toFixed(2)} s`;
+    };
+    map.appendChild(d);
+  }
+}
+
+async function download(path, name) {
+  const r = await api("GET", path);
+  if (!r.response.ok) return say(`${name}: ${r.data ? r.data.error : r.status}`, true);
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(await r.response.blob());
+  a.download = name;
+  a.click();
+  URL.revokeObjectURL(a.href);
+}
+
+// ---- workers
+
+function renderWorkers() {
+  const body = $("workers").querySelector("tbody");
+  const rows = [];
+  for (const w of state.workers) {
+    let tr = document.getElementById("worker-" + w.id);
+    if (!tr) {
+      tr = document.createElement("tr");
+      tr.id = "worker-" + w.id;
+      tr.innerHTML = `<td class="name"></td><td class="version"></td><td class="threads"></td><td class="seen"></td>` +
+        `<td class="task"></td><td class="done"></td><td class="failed"></td><td class="state"></td><td class="actions"></td>`;
+    }
+    tr.dataset.draining = w.draining ? "yes" : "no";
+    const cell = (cls, text) => {
+      const c = tr.querySelector("." + cls);
+      if (c.textContent !== text) c.textContent = text;
+    };
+    cell("name", `${w.name} (${w.id})`);
+    cell("version", w.version || "-");
+    cell("threads", String(w.threads));
+    cell("seen", `${Math.round(w.seconds_since_seen)} s ago`);
+    cell("task", w.current_task || "-");
+    cell("done", String(w.tasks_done));
+    cell("failed", String(w.tasks_failed));
+    cell("state", w.draining ? "draining" : "working");
+    const actions = tr.querySelector(".actions");
+    if (actions.dataset.key !== String(w.draining)) {
+      actions.dataset.key = String(w.draining);
+      actions.replaceChildren();
+      if (!w.draining) addButton(actions, "Drain", "act-drain", async () => {
+        const r = await api("POST", `/v1/workers/${w.id}/drain`);
+        say(r.status === 200 ? `Draining ${w.name}: it finishes its task, then exits` : `drain: ${r.data.error}`, r.status !== 200);
+      });
+      addButton(actions, "Remove", "act-remove", async () => {
+        if (!confirm(`Remove worker ${w.name}? Its running task goes back to the queue.`)) return;
+        const r = await api("DELETE", `/v1/workers/${w.id}`);
+        say(r.status === 200 ? `Removed ${w.name}; ${r.data.tasks_requeued} task(s) requeued` : `remove: ${r.data.error}`,
+          r.status !== 200);
+      });
+    }
+    rows.push(tr);
+  }
+  if (rows.length !== body.children.length || rows.some((r, k) => body.children[k] !== r)) body.replaceChildren(...rows);
+}
+
+function addButton(container, label, cls, action) {
+  const b = document.createElement("button");
+  b.type = "button";
+  b.textContent = label;
+  b.className = cls;
+  b.onclick = action;
+  container.appendChild(b);
+}
+
+
+// ---- wiring
+
+function showTab(name) {
+  for (const t of ["jobs", "workers"]) $("tab-" + t).classList.toggle("active", t === name);
+  $("workers-view").hidden = name !== "workers";
+  $("jobs-view").hidden = name !== "jobs" || selectedJob !== null;
+  $("job-view").hidden = name !== "jobs" || selectedJob === null;
+}
+
+window.addEventListener("DOMContentLoaded", () => {
+  $("login-form").onsubmit = (e) => {
+    e.preventDefault();
+    login($("token").value.trim());
+  };
+  $("logout").onclick = () => logout("");
+  $("tab-jobs").onclick = () => showTab("jobs");
+  $("tab-workers").onclick = () => showTab("workers");
+  $("job-filter").onchange = renderJobs;
+  $("back").onclick = closeJob;
+  $("download-exr").onclick = (e) => {
+    e.preventDefault();
+    download(`/v1/jobs/${selectedJob}/image.exr`, `${selectedJob}.exr`);
+  };
+  $("download-preview").onclick = (e) => {
+    e.preventDefault();
+    download(`/v1/jobs/${selectedJob}/preview.png`, `${selectedJob}.png`);
+  };
+  if (token) showApp();
+});

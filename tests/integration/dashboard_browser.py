@@ -1,0 +1,134 @@
+#!/usr/bin/env python3
+"""The dashboard in a real browser (Debian's chromium + chromium-driver, Selenium from PyPI): a page
+without a token shows only the login form, a wrong token is refused, the right one shows the farm;
+a job paused from the page gets no tile while a worker waits, resumes from the page, its preview
+changes as tiles arrive, it completes; a worker drained from the page exits 0. Screenshots of each
+step go to SHOTS (CI keeps build/ as artifacts).
+
+usage: dashboard_browser.py BIN URL ADMIN_TOKEN WORKER_TOKEN_FILE SCENE ENV WORK SHOTS
+"""
+import json, os, subprocess, sys, time, urllib.request
+
+from selenium import webdriver
+from selenium.common.exceptions import NoSuchElementException, StaleElementReferenceException
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+
+
+def main():
+    bin_dir, url, token, worker_token_file, scene, env, work, shots = sys.argv[1:9]
+    os.makedirs(shots, exist_ok=True)
+
+    def api(method, path, body=None):
+        req = urllib.request.Request(url + path, data=None if body is None else json.dumps(body).encode(), method=method)
+        req.add_header("Authorization", "Bearer " + token)
+        with urllib.request.urlopen(req, timeout=30) as r:
+            return json.loads(r.read())
+
+    # A job big enough to watch (about 20 s on one thread), submitted before any worker runs.
+    out = subprocess.run([os.path.join(bin_dir, "envgrid-server"), "submit", "--server", url, "--token-file",
+                          os.path.join(work, "admin.token"), scene, "--env", env, "-o", os.path.join(work, "b.exr"),
+                          "--width", "320", "--height", "240", "--spp", "64", "--bucket", "32", "--learn-paths", "20000",
+                          "--no-wait", "-q"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    job_id = api("GET", "/v1/jobs")["jobs"][-1]["id"]
+
+    options = webdriver.ChromeOptions()
+    for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1400,1000"):
+        options.add_argument(a)
+    options.binary_location = "/usr/bin/chromium"
+    driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+    worker = None
+    step = [0]
+
+    def shot(name):
+        step[0] += 1
+        driver.save_screenshot(os.path.join(shots, "%02d-%s.png" % (step[0], name)))
+
+    def wait_for(what, condition, timeout=60):
+        end = time.time() + timeout
+        while time.time() < end:
+            try:
+                if condition():
+                    return
+            except (NoSuchElementException, StaleElementReferenceException):
+                pass
+            time.sleep(0.2)
+        shot("timeout")
+        raise AssertionError("timed out waiting for " + what)
+
+    def row():
+        return driver.find_element(By.ID, "job-" + job_id)
+
+    try:
+        driver.get(url + "/")
+        shot("login")
+        assert driver.find_element(By.ID, "login").is_displayed()
+        assert not driver.find_element(By.ID, "app").is_displayed()
+        assert job_id not in driver.page_source, "a page without a token must not show jobs"
+        driver.find_element(By.ID, "token").send_keys("not-the-token")
+        driver.find_element(By.ID, "login-button").click()
+        wait_for("the refusal", lambda: "not the admin token" in driver.find_element(By.ID, "login-error").text)
+        shot("wrong-token")
+        driver.find_element(By.ID, "token").clear()
+        driver.find_element(By.ID, "token").send_keys(token)
+        driver.find_element(By.ID, "login-button").click()
+        wait_for("the job list", lambda: row().is_displayed())
+        wait_for("live updates", lambda: driver.find_element(By.ID, "connection").text == "live")
+        assert token not in driver.current_url
+        shot("jobs")
+
+        row().find_element(By.CLASS_NAME, "act-pause").click()
+        wait_for("the job paused", lambda: row().get_attribute("data-paused") == "yes")
+        shot("paused")
+        worker_log = open(os.path.join(work, "worker-browser.log"), "w")
+        worker = subprocess.Popen([os.path.join(bin_dir, "envgrid-worker"), "work", "--server", url, "--token-file",
+                                   worker_token_file, "--cache-dir", os.path.join(work, "cache-browser"), "--name",
+                                   "browser-worker", "--threads", "1"], stdout=worker_log, stderr=subprocess.STDOUT)
+        time.sleep(4)  # the worker registers and asks for work: a paused job hands out nothing
+        job = api("GET", "/v1/jobs/" + job_id)
+        assert job["tiles_done"] == 0 and job["learn_parts_done"] == 0, job
+        assert len(api("GET", "/v1/workers")["workers"]) == 1
+
+        # On the job's own page: resume there and watch the frame come in.
+        row().find_element(By.CLASS_NAME, "open").click()
+        actions = lambda: driver.find_element(By.ID, "job-actions")
+        wait_for("the job page", lambda: actions().get_attribute("data-paused") == "yes")
+        actions().find_element(By.CLASS_NAME, "act-resume").click()
+        wait_for("the job resumed", lambda: actions().get_attribute("data-paused") == "no")
+        previews = set()
+
+        def preview_grows():
+            img = driver.find_element(By.ID, "preview")
+            tiles = img.get_attribute("data-tiles")
+            if tiles and img.get_attribute("src"):
+                if tiles not in previews:
+                    previews.add(tiles)
+                    shot("preview-%s-tiles" % tiles)
+            return len(previews) >= 3
+        wait_for("the preview to change as tiles arrive", preview_grows, timeout=120)
+        tiles = driver.find_elements(By.CSS_SELECTOR, "#tile-map .tile")
+        assert len(tiles) == 80, len(tiles)  # 320 x 240 in 32-pixel buckets
+        tiles[0].click()
+        wait_for("the tile's details", lambda: "worker" in driver.find_element(By.ID, "tile-info").text)
+        driver.find_element(By.ID, "back").click()
+        wait_for("the job completed", lambda: row().get_attribute("data-state") == "completed", timeout=180)
+        shot("completed")
+
+        driver.find_element(By.ID, "tab-workers").click()
+        wid = api("GET", "/v1/workers")["workers"][0]["id"]
+        wait_for("the worker row", lambda: driver.find_element(By.ID, "worker-" + wid).is_displayed())
+        driver.find_element(By.ID, "worker-" + wid).find_element(By.CLASS_NAME, "act-drain").click()
+        wait_for("the worker draining", lambda: driver.find_element(By.ID, "worker-" + wid).get_attribute("data-draining") == "yes")
+        shot("draining")
+        assert worker.wait(timeout=60) == 0, "a drained worker exits 0"
+        worker = None
+        print("dashboard: login, pause, resume, %d previews, completed, drain: all seen" % len(previews))
+    finally:
+        if worker is not None:
+            worker.kill()
+        driver.quit()
+
+
+if __name__ == "__main__":
+    main()
