@@ -1,4 +1,5 @@
-// envgrid-server: `serve` runs the job server (optionally with local workers); `submit` sends a job.
+// envgrid-server: `serve` runs the job server (optionally with local workers); `submit` sends a job;
+// `healthcheck` probes a server's /readyz.
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include "common/util/log.h"
+#include "server/healthcheck.h"
 #include "server/http_api.h"
 #include "server/submit.h"
 
@@ -90,10 +92,14 @@ int main(int argc, char** argv) {
                    "no thread)")
       ->capture_default_str()
       ->check(CLI::Range(0, 3600));
+  envgrid::HealthcheckOptions healthcheck;
+  auto* healthcheck_cmd = app.add_subcommand("healthcheck", "Exit 0 when the server is ready (a container probe)");
+  envgrid::add_healthcheck_options(*healthcheck_cmd, healthcheck);
   envgrid::SubmitOptions submit;
   auto* submit_cmd = app.add_subcommand("submit", "Upload a scene and map, submit a job, wait and download the EXR");
   envgrid::add_submit_options(*submit_cmd, submit);
   CLI11_PARSE(app, argc, argv);
+  if (*healthcheck_cmd) return envgrid::run_healthcheck(healthcheck);
 
   if (*submit_cmd) return envgrid::run_submit(submit);
 

@@ -56,6 +56,10 @@ HttpResponse HttpClient::request(const std::string& method, const std::string& p
     curl_easy_setopt(c, CURLOPT_POSTFIELDS, body ? body : "");
     curl_easy_setopt(c, CURLOPT_POSTFIELDSIZE_LARGE, curl_off_t(size));
   }
+  if (timeout_ms_ > 0) {  // set last: it replaces the defaults above
+    curl_easy_setopt(c, CURLOPT_TIMEOUT_MS, timeout_ms_);
+    curl_easy_setopt(c, CURLOPT_CONNECTTIMEOUT_MS, std::min(timeout_ms_, 5000L));
+  }
   CURLcode rc = curl_easy_perform(c);
   if (rc == CURLE_OK) {
     curl_easy_getinfo(c, CURLINFO_RESPONSE_CODE, &r.status);

@@ -1,6 +1,7 @@
 // A small blocking HTTP client on libcurl for workers and the submit command: bearer auth, bodies in
 // memory, retries with backoff on connection failures (a server restart is ridden out).
 #pragma once
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <string>
@@ -30,8 +31,12 @@ class HttpClient {
   HttpResponse with_retries(F&& call, double give_up_after_s = 0, const std::atomic<bool>* stop = nullptr,
                             bool retry_insufficient_storage = true) const;
   const std::string& base_url() const { return base_; }
+  // Bounds each request, connecting included, to `seconds` instead of the defaults (5 s to connect,
+  // 600 s in all), for a probe that must answer within its own deadline.
+  void set_timeout(double seconds) { timeout_ms_ = std::max(1L, long(seconds * 1000)); }
 
  private:
+  long timeout_ms_ = 0;  // 0 = the defaults
   HttpResponse request(const std::string& method, const std::string& path, const void* body, size_t size,
                        const char* content_type) const;
   std::string base_, token_;

@@ -1,6 +1,7 @@
 # envgrid on Kubernetes (docs/farm.md): the job server as a StatefulSet with its state on a volume, the
 # workers as a Deployment that drains on scale-down (SIGTERM: finish the task held, upload, exit 0).
-# Image: built from this repository (binaries in /usr/local/bin); replace `envgrid:latest` with yours.
+# Image: deploy/container/Containerfile (binaries in /usr/local/bin); `command` replaces its entry point, so
+# the one image runs both. Replace `envgrid:latest` with where you pushed it.
 # Tokens: replace the two values below (any long random strings), e.g.
 #   kubectl create secret generic envgrid-tokens --from-literal=admin=$(openssl rand -hex 32) \
 #     --from-literal=worker=$(openssl rand -hex 32)
@@ -50,8 +51,8 @@ spec:
       containers:
         - name: server
           image: envgrid:latest
-          args: ["envgrid-server", "serve", "--listen", "0.0.0.0:8420", "--state-dir", "/var/lib/envgrid",
-                 "--admin-token", "$(ADMIN_TOKEN)", "--worker-token", "$(WORKER_TOKEN)"]
+          command: ["envgrid-server", "serve", "--listen", "0.0.0.0:8420", "--state-dir", "/var/lib/envgrid",
+                   "--admin-token", "$(ADMIN_TOKEN)", "--worker-token", "$(WORKER_TOKEN)"]
           env:
             - name: ADMIN_TOKEN
               valueFrom:
@@ -109,9 +110,9 @@ spec:
       containers:
         - name: worker
           image: envgrid:latest
-          args: ["envgrid-worker", "work", "--server", "http://envgrid-server:8420",
-                 "--token-file", "/etc/envgrid/worker", "--cache-dir", "/var/cache/envgrid",
-                 "--name", "$(POD_NAME)"]
+          command: ["envgrid-worker", "work", "--server", "http://envgrid-server:8420",
+                   "--token-file", "/etc/envgrid/worker", "--cache-dir", "/var/cache/envgrid",
+                   "--name", "$(POD_NAME)"]
           env:
             - name: POD_NAME
               valueFrom:
