@@ -23,6 +23,11 @@ add_test(NAME Deploy.systemd_units_verify COMMAND ${CMAKE_SOURCE_DIR}/deploy/sys
 set_tests_properties(Deploy.systemd_units_verify PROPERTIES SKIP_RETURN_CODE 77)
 add_test(NAME Deploy.kubernetes_manifests_validate COMMAND ${CMAKE_SOURCE_DIR}/deploy/kubernetes/validate.sh)
 set_tests_properties(Deploy.kubernetes_manifests_validate PROPERTIES SKIP_RETURN_CODE 77)
+# The container image's runtime stage in a debootstrapped Debian 12 (needs root and deb.debian.org, else
+# skipped): its packages, user, binaries, health check and a render (deploy/container/check_debootstrap.sh).
+add_test(NAME Deploy.container_debootstrap_check
+         COMMAND ${CMAKE_SOURCE_DIR}/deploy/container/check_debootstrap.sh ${CMAKE_BINARY_DIR}/bin)
+set_tests_properties(Deploy.container_debootstrap_check PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
 
 # Integration tests of the render service: real server and worker processes on loopback.
 find_package(Python3 COMPONENTS Interpreter)
