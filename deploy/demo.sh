@@ -14,6 +14,7 @@ $bin/envgrid-server serve --listen 127.0.0.1:$port --state-dir "$state" --local-
 server=$!
 trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null || true' EXIT
 for _ in $(seq 100); do curl -fs http://127.0.0.1:$port/healthz >/dev/null 2>&1 && break; sleep 0.1; done
+echo "demo: dashboard at http://127.0.0.1:$port/ (log in with the token in $(pwd)/$state/admin.token)"
 $bin/envgrid-server submit --server http://127.0.0.1:$port --token-file "$state/admin.token" \
   demo/room.gltf --env demo/sky.exr -o demo.exr --preview demo.png \
   --width ${WIDTH:-640} --height ${HEIGHT:-480} --spp ${SPP:-64} --max-depth 8 "$@"

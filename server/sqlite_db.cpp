@@ -10,7 +10,23 @@ SqliteDb::SqliteDb(const std::string& path) {
 }
 
 SqliteDb::~SqliteDb() {
+  for (auto& [sql, st] : statements_) sqlite3_finalize(st);
   if (db_) sqlite3_close(db_);
+}
+
+sqlite3_stmt* SqliteDb::prepared(const std::string& sql) {
+  auto it = statements_.find(sql);
+  if (it != statements_.end()) return it->second;
+  // The SQL texts are the code's own (a few hundred); a bound keeps a mistake from growing it forever.
+  if (statements_.size() >= 512) {
+    for (auto& [text, st] : statements_) sqlite3_finalize(st);
+    statements_.clear();
+  }
+  sqlite3_stmt* st = nullptr;
+  if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &st, nullptr) != SQLITE_OK)
+    throw std::runtime_error("sqlite: " + std::string(sqlite3_errmsg(db_)) + " in: " + sql);
+  statements_.emplace(sql, st);
+  return st;
 }
 
 void SqliteDb::exec(const std::string& sql) {
@@ -23,9 +39,17 @@ void SqliteDb::exec(const std::string& sql) {
 }
 
 std::vector<SqlRow> SqliteDb::query(const std::string& sql, const std::vector<SqlValue>& params) {
-  sqlite3_stmt* st = nullptr;
-  if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &st, nullptr) != SQLITE_OK)
-    throw std::runtime_error("sqlite: " + std::string(sqlite3_errmsg(db_)) + " in: " + sql);
+  std::lock_guard<std::mutex> lock(statements_mutex_);
+  sqlite3_stmt* st = prepared(sql);
+  // Reset and unbound after every use, on every path: a statement left mid-step holds its read
+  // transaction open.
+  struct Done {
+    sqlite3_stmt* st;
+    ~Done() {
+      sqlite3_reset(st);
+      sqlite3_clear_bindings(st);
+    }
+  } done{st};
   for (size_t i = 0; i < params.size(); ++i) {
     int k = int(i) + 1;
     const SqlValue& v = params[i];
@@ -38,11 +62,7 @@ std::vector<SqlRow> SqliteDb::query(const std::string& sql, const std::vector<Sq
   for (;;) {
     int rc = sqlite3_step(st);
     if (rc == SQLITE_DONE) break;
-    if (rc != SQLITE_ROW) {
-      std::string msg = sqlite3_errmsg(db_);
-      sqlite3_finalize(st);
-      throw std::runtime_error("sqlite: " + msg);
-    }
+    if (rc != SQLITE_ROW) throw std::runtime_error("sqlite: " + std::string(sqlite3_errmsg(db_)));
     SqlRow row;
     for (int c = 0; c < sqlite3_column_count(st); ++c) {
       switch (sqlite3_column_type(st, c)) {
@@ -54,7 +74,6 @@ std::vector<SqlRow> SqliteDb::query(const std::string& sql, const std::vector<Sq
     }
     rows.push_back(std::move(row));
   }
-  sqlite3_finalize(st);
   return rows;
 }
 

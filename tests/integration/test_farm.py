@@ -652,6 +652,35 @@ class FarmTest(unittest.TestCase):
         self.assert_identical(out, self.local_render(heavy))
         self.assertEqual(farm.http.json("POST", "/v1/workers/worker-000000/drain")[0], 404)
 
+    def test_scale_down_two_of_three_workers(self):
+        """Three workers on a job, then two get SIGTERM at once while they hold tiles (a Kubernetes scale-down
+        from 3 to 1): both finish and upload their tile and exit 0, no lease expires, nothing is rendered
+        twice, and the image equals the local render."""
+        farm = self.new_farm("scaledown")
+        heavy = ["--spp", "96", "--width", "160", "--height", "120"]  # 80 tiles: every worker gets some
+        out = os.path.join(farm.root, "scaled.exr")
+        for name in ("a", "b", "c"):
+            farm.start_worker(name)
+        job_id, _ = self.submit(farm, out, heavy, wait=False)
+        (a, a_log), (b, b_log) = farm.workers[0], farm.workers[1]
+        held = [self.wait_for_tile_start(a_log), self.wait_for_tile_start(b_log)]
+        a.send_signal(signal.SIGTERM)
+        b.send_signal(signal.SIGTERM)
+        self.assertEqual((a.wait(timeout=120), b.wait(timeout=120)), (0, 0))
+        for log, tile in ((a_log, held[0]), (b_log, held[1])):
+            self.assertRegex(open(log).read(), r"msg=\"task done\" task=%s status=200" % re.escape(tile))
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 0, metrics)
+        started = re.findall(r"msg=\"task started\" task=(\S+)", "".join(open(l).read() for _, l in farm.workers))
+        tiles = [t for t in started if "-tile-" in t]
+        self.assertEqual(len(tiles), len(set(tiles)), "a tile rendered twice")
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 200)
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(heavy))
+
     def test_server_killed_and_restarted(self):
         farm = self.new_farm("killserver")
         heavy = ["--spp", "48"]
