@@ -652,6 +652,47 @@ class FarmTest(unittest.TestCase):
         self.assert_identical(out, self.local_render(heavy))
         self.assertEqual(farm.http.json("POST", "/v1/workers/worker-000000/drain")[0], 404)
 
+    def test_requeue_failed_tiles_completes_the_job(self):
+        """A tile that failed on 3 workers fails its frame and the job; POST /v1/jobs/{id}/requeue-failed puts
+        it (and the tiles canceled with it) back, the job runs again and its image equals the one the same
+        request rendered before. The grid comes from the grid cache (a first job learned it), so the failed
+        frame has its grid and only tiles failed."""
+        farm = self.new_farm("requeue")
+        h = farm.http
+        w = farm.start_worker("a")
+        first = os.path.join(farm.root, "first.exr")
+        self.submit(farm, first)
+        w.send_signal(signal.SIGTERM)
+        self.assertEqual(w.wait(timeout=60), 0)
+        job_id, text = self.submit(farm, os.path.join(farm.root, "second.exr"), wait=False)
+        self.assertIn("grid cache hit", text)
+        wh = Http(farm.url, farm.worker_token)
+        failed_tile = None
+        for k in range(3):  # three workers fail the same (first queued) tile
+            _, reg = wh.json("POST", "/v1/workers/register", {"name": "faulty-%d" % k, "threads": 1})
+            status, task = wh.json("POST", "/v1/workers/%s/lease" % reg["worker_id"], {})
+            self.assertEqual((status, task["kind"]), (200, "tile"), task)
+            failed_tile = failed_tile or task["task_id"]
+            self.assertEqual(task["task_id"], failed_tile)
+            status, _ = wh.json("POST", "/v1/tasks/%s/fail" % task["task_id"],
+                                {"worker_id": reg["worker_id"], "lease_id": task["lease_id"], "message": "GPU fell off"})
+            self.assertEqual(status, 200)
+        status, job = h.json("GET", "/v1/jobs/" + job_id)
+        self.assertEqual((job["state"], job["tiles_failed"]), ("failed", 1), job)
+        status, r = h.json("POST", "/v1/jobs/%s/requeue-failed" % job_id)
+        self.assertEqual(status, 200, r)
+        self.assertEqual(r["tasks_requeued"], job["tiles_total"], r)  # the failed one and the canceled rest
+        self.assertEqual((r["job"]["state"], r["job"]["tiles_failed"]), ("queued", 0), r)
+        status, tasks = h.json("GET", "/v1/jobs/%s/tasks" % job_id)
+        self.assertEqual([t["attempts"] for t in tasks["tasks"] if t["id"] == failed_tile], [0])
+        farm.start_worker("b")
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        status, exr = h.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        again = os.path.join(farm.root, "again.exr")
+        open(again, "wb").write(exr)
+        self.assert_identical(again, first)
+
     def test_scale_down_two_of_three_workers(self):
         """Three workers on a job, then two get SIGTERM at once while they hold tiles (a Kubernetes scale-down
         from 3 to 1): both finish and upload their tile and exit 0, no lease expires, nothing is rendered
