@@ -2,7 +2,8 @@
 """The dashboard in a real browser (Debian's chromium + chromium-driver, Selenium from PyPI): a page
 without a token shows only the login form, a wrong token is refused, the right one shows the farm;
 a job paused from the page gets no tile while a worker waits, resumes from the page, its preview
-changes as tiles arrive, it completes; a worker drained from the page exits 0. Screenshots of each
+changes as tiles arrive, it completes; a worker drained from the page exits 0; with the event stream
+blocked the page falls back to polling and still follows the farm. Screenshots of each
 step go to SHOTS (CI keeps build/ as artifacts).
 
 usage: dashboard_browser.py BIN URL ADMIN_TOKEN WORKER_TOKEN_FILE SCENE ENV WORK SHOTS
@@ -123,7 +124,18 @@ def main():
         shot("draining")
         assert worker.wait(timeout=60) == 0, "a drained worker exits 0"
         worker = None
-        print("dashboard: login, pause, resume, %d previews, completed, drain: all seen" % len(previews))
+
+        # Without the event stream (blocked in the browser) the page polls, and still follows the farm:
+        # a job deleted through the API leaves the list. The token survives the reload (no new login).
+        driver.execute_cdp_cmd("Network.enable", {})
+        driver.execute_cdp_cmd("Network.setBlockedURLs", {"urls": ["*/v1/events*"]})
+        driver.refresh()
+        wait_for("the polling fallback", lambda: driver.find_element(By.ID, "connection").text == "polling", timeout=30)
+        wait_for("the job list by polling", lambda: row().is_displayed())
+        api("DELETE", "/v1/jobs/" + job_id)
+        wait_for("the deleted job to leave the list", lambda: not driver.find_elements(By.ID, "job-" + job_id))
+        shot("polling")
+        print("dashboard: login, pause, resume, %d previews, completed, drain, polling: all seen" % len(previews))
     finally:
         if worker is not None:
             worker.kill()
