@@ -64,6 +64,20 @@ void reply_error(httplib::Response& res, int status, const std::string& message)
   reply_json(res, status, {{"error", message}});
 }
 
+// A 405 naming the methods allowed (also as the Allow header).
+void reply_method_not_allowed(httplib::Response& res, const std::string& what, const std::set<std::string>& allowed) {
+  std::string allow;
+  for (const auto& m : allowed) allow += (allow.empty() ? "" : ", ") + m;
+  res.set_header("Allow", allow);
+  reply_error(res, 405, what + " (allowed: " + allow + ")");
+}
+
+// A frame number given as a query parameter: digits only, at most 8 of them.
+std::optional<int> frame_number_param(const std::string& text) {
+  if (text.empty() || text.size() > 8 || text.find_first_not_of("0123456789") != std::string::npos) return std::nullopt;
+  return std::stoi(text);
+}
+
 // The reason phrase of the statuses httplib answers by itself.
 std::string status_text(int status) {
   switch (status) {
@@ -138,15 +152,25 @@ struct Server::Impl {
         if (r.method == "GET") allowed.insert("HEAD");
       }
     if (allowed.count(req.method)) return httplib::Server::HandlerResponse::Unhandled;
-    if (allowed.empty()) {
-      reply_error(res, 404, "no such endpoint: " + req.path + " (proto/openapi.yaml lists them)");
-    } else {
-      std::string allow;
-      for (const auto& m : allowed) allow += (allow.empty() ? "" : ", ") + m;
-      res.set_header("Allow", allow);
-      reply_error(res, 405, "method " + req.method + " not allowed on " + req.path + " (allowed: " + allow + ")");
-    }
+    if (allowed.empty()) reply_error(res, 404, "no such endpoint: " + req.path + " (proto/openapi.yaml lists them)");
+    else reply_method_not_allowed(res, "method " + req.method + " not allowed on " + req.path, allowed);
     return httplib::Server::HandlerResponse::Handled;
+  }
+  // The dashboard's event payload (the job list and the workers), built at most twice a second however
+  // many browsers follow the stream: with 1,000 jobs it takes about 100 ms.
+  std::mutex events_mutex;
+  double events_built_at = -1;
+  std::string events_payload;
+  std::string events_state() {
+    std::lock_guard<std::mutex> lock(events_mutex);
+    const double now = now_seconds();
+    if (now - events_built_at >= 0.5) {
+      events_payload = "event: state\ndata: " +
+                       json{{"jobs", jobs->jobs_json()["jobs"]}, {"workers", jobs->workers_json()["workers"]}}.dump() +
+                       "\n\n";
+      events_built_at = now;
+    }
+    return events_payload;
   }
   std::atomic<uint64_t> bytes_served{0};
   std::atomic<bool> stopping{false};
@@ -242,12 +266,13 @@ struct Server::Impl {
   static int64_t field_integer(const json& j, const char* key, int64_t lo, int64_t hi, int64_t fallback) {
     if (!j.contains(key)) return fallback;
     if (!j[key].is_number_integer()) throw std::invalid_argument(std::string(key) + ": must be an integer");
-    const bool in_range = j[key].is_number_unsigned() ? j[key].get<uint64_t>() <= uint64_t(hi) && hi >= 0
-                                                      : j[key].get<int64_t>() >= lo && j[key].get<int64_t>() <= hi;
-    if (!in_range || (j[key].is_number_unsigned() && lo > 0 && j[key].get<uint64_t>() < uint64_t(lo)))
+    // An unsigned value above INT64_MAX is out of any range here (hi is an int64).
+    const bool fits = !j[key].is_number_unsigned() || j[key].get<uint64_t>() <= uint64_t(INT64_MAX);
+    const int64_t v = fits ? j[key].get<int64_t>() : 0;
+    if (!fits || v < lo || v > hi)
       throw std::invalid_argument(std::string(key) + ": " + j[key].dump() + " is outside [" + std::to_string(lo) +
                                   ", " + std::to_string(hi) + "]");
-    return j[key].get<int64_t>();
+    return v;
   }
   static void only(const json& j, const std::set<std::string>& allowed) {
     for (const auto& [k, v] : j.items())
@@ -614,8 +639,7 @@ void Server::Impl::routes() {
         sink.done();
         return true;
       }
-      const json state = {{"jobs", jobs->jobs_json()["jobs"]}, {"workers", jobs->workers_json()["workers"]}};
-      const std::string event = "event: state\ndata: " + state.dump() + "\n\n";
+      const std::string event = events_state();
       if (!sink.write(event.data(), event.size())) return false;
       for (int i = 0; i < 10 && !stopping; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
       return true;
@@ -782,10 +806,8 @@ void Server::Impl::routes() {
     if (!guard(req, res, true, false)) return;
     std::optional<int> frame;
     if (req.has_param("frame")) {
-      const std::string f = req.get_param_value("frame");
-      if (f.empty() || f.size() > 8 || f.find_first_not_of("0123456789") != std::string::npos)
-        return reply_error(res, 400, "frame: '" + f + "' is not a frame number");
-      frame = std::stoi(f);
+      frame = frame_number_param(req.get_param_value("frame"));
+      if (!frame) return reply_error(res, 400, "frame: '" + req.get_param_value("frame") + "' is not a frame number");
     }
     auto t = jobs->tasks_json(req.matches[1], frame);
     if (!t) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
@@ -975,10 +997,7 @@ void Server::Impl::routes() {
         if (res.status == 400 && !req.method.empty() && !parsed.count(req.method)) {
           std::set<std::string> methods = {"HEAD"};
           for (const Route& r : route_table) methods.insert(r.method);
-          std::string allow;
-          for (const auto& m : methods) allow += (allow.empty() ? "" : ", ") + m;
-          res.set_header("Allow", allow);
-          reply_error(res, 405, "method " + req.method + " is not one this API has (" + allow + ")");
+          reply_method_not_allowed(res, "method " + req.method + " is not one this API has", methods);
           return httplib::Server::HandlerResponse::Handled;
         }
         reply_error(res, res.status, status_text(res.status));

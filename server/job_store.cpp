@@ -15,6 +15,11 @@
 
 namespace envgrid {
 
+namespace {
+// A job in one of these states takes no more work (and may be deleted).
+bool job_ended(const std::string& state) { return state == "completed" || state == "failed" || state == "canceled"; }
+}  // namespace
+
 using json = nlohmann::json;
 
 double now_seconds() {
@@ -124,8 +129,7 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
   const int64_t stride = int64_t(ranges.size() + 1 + buckets.size());
   std::map<std::string, int> learned_by;  // grid key -> the frame of this job that learns it
   int cache_hits = 0, reused = 0, learned = 0;
-  db_.exec("BEGIN IMMEDIATE");
-  try {
+  db_.transaction([&] {
     int64_t seq = SqliteDb::as_int(db_.query("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs")[0][0]);
     db_.query(
         "INSERT INTO jobs(id, seq, state, request, priority, grid_key, cache_hit, created) VALUES(?,?,?,?,?,?,?,?)",
@@ -197,11 +201,7 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
           "INSERT INTO counters(name, value) VALUES('grids_reused_between_frames', ?) "
           "ON CONFLICT(name) DO UPDATE SET value = value + excluded.value",
           {int64_t(reused)});
-    db_.exec("COMMIT");
-  } catch (...) {
-    db_.exec("ROLLBACK");
-    throw;
-  }
+  });
   log_info("job created", {{"job", id},
                            {"frames", std::to_string(frames.size())},
                            {"grids_to_learn", std::to_string(learned)},
@@ -342,7 +342,7 @@ int JobStore::cancel_job(const std::string& id) {
   auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {id});
   if (rows.empty()) return 404;
   std::string state = SqliteDb::as_text(rows[0][0]);
-  if (state == "completed" || state == "failed" || state == "canceled") return 409;
+  if (job_ended(state)) return 409;
   db_.query("UPDATE jobs SET state='canceled', finished=? WHERE id=?", {now_seconds(), id});
   db_.query("UPDATE tasks SET state='canceled' WHERE job_id=? AND state IN ('blocked','queued','leased')", {id});
   db_.query("UPDATE frames SET state='canceled' WHERE job_id=? AND state IN ('active','assembling')", {id});
@@ -575,8 +575,7 @@ JobStore::Completion JobStore::complete(
     return SqliteDb::as_text(again[0][1]) == result
                ? Completion{200, "already done", "", 0}
                : Completion{409, "task " + task_id + " is already done with a different result", "", 0};
-  db_.exec("BEGIN IMMEDIATE");
-  try {
+  db_.transaction([&] {
     db_.query("UPDATE tasks SET state='done', result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=?",
               {result, worker_id, seconds, samples, task_id});
     if (kind == "learn_part") {
@@ -615,11 +614,7 @@ JobStore::Completion JobStore::complete(
           db_.query("UPDATE jobs SET state='assembling' WHERE id=?", {job_id});
       }
     }
-    db_.exec("COMMIT");
-  } catch (...) {
-    db_.exec("ROLLBACK");
-    throw;
-  }
+  });
   refresh_job_state_locked(job_id);
   return c;
 }
@@ -768,13 +763,8 @@ JobStore::RetentionResult JobStore::delete_jobs_ended_before(double before) {
                  "ORDER BY seq",
                  {before}))
     out.deleted_jobs.push_back(SqliteDb::as_text(r[0]));
-  db_.exec("BEGIN IMMEDIATE");
-  try {
-    for (const auto& id : out.deleted_jobs) {
-      for (const char* table : {"tasks", "frames", "task_failures"})
-        db_.query(std::string("DELETE FROM ") + table + " WHERE job_id=?", {id});
-      db_.query("DELETE FROM jobs WHERE id=?", {id});
-    }
+  db_.transaction([&] {
+    for (const auto& id : out.deleted_jobs) delete_job_rows_locked(id);
     auto add = [&](const SqlValue& v) {
       if (!SqliteDb::is_null(v) && !SqliteDb::as_text(v).empty()) out.referenced.insert(SqliteDb::as_text(v));
     };
@@ -798,11 +788,7 @@ JobStore::RetentionResult JobStore::delete_jobs_ended_before(double before) {
     // predecessors are kept).
     for (const auto& r : db_.query("SELECT key, digest FROM grid_cache"))
       if (!out.referenced.count(SqliteDb::as_text(r[1]))) db_.query("DELETE FROM grid_cache WHERE key=?", {r[0]});
-    db_.exec("COMMIT");
-  } catch (...) {
-    db_.exec("ROLLBACK");
-    throw;
-  }
+  });
   return out;
 }
 
@@ -822,12 +808,18 @@ json JobStore::metrics() {
   return m;
 }
 
+void JobStore::delete_job_rows_locked(const std::string& job_id) {
+  for (const char* table : {"tasks", "frames", "task_failures"})
+    db_.query(std::string("DELETE FROM ") + table + " WHERE job_id=?", {job_id});
+  db_.query("DELETE FROM jobs WHERE id=?", {job_id});
+}
+
 int JobStore::set_paused(const std::string& job_id, bool paused) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {job_id});
   if (rows.empty()) return 404;
   const std::string state = SqliteDb::as_text(rows[0][0]);
-  if (state == "completed" || state == "failed" || state == "canceled") return 409;
+  if (job_ended(state)) return 409;
   db_.query("UPDATE jobs SET paused=? WHERE id=?", {int64_t(paused), job_id});
   log_info(paused ? "job paused" : "job resumed", {{"job", job_id}});
   return 200;
@@ -839,8 +831,7 @@ int JobStore::requeue_failed(const std::string& job_id, int64_t* applied) {
   if (rows.empty()) return 404;
   if (SqliteDb::as_text(rows[0][0]) == "canceled") return 409;
   *applied = 0;
-  db_.exec("BEGIN IMMEDIATE");
-  try {
+  db_.transaction([&] {
     // Frames that failed with their grid in hand: only tiles failed (or were canceled with the frame).
     const auto frames =
         db_.query("SELECT frame FROM frames WHERE job_id=? AND state='failed' AND grid_digest IS NOT NULL", {job_id});
@@ -861,11 +852,7 @@ int JobStore::requeue_failed(const std::string& job_id, int64_t* applied) {
       db_.query("UPDATE jobs SET state='queued', finished=NULL, error=NULL WHERE id=?", {job_id});
       refresh_job_state_locked(job_id);
     }
-    db_.exec("COMMIT");
-  } catch (...) {
-    db_.exec("ROLLBACK");
-    throw;
-  }
+  });
   log_info("failed tiles requeued", {{"job", job_id}, {"tasks", std::to_string(*applied)}});
   return 200;
 }
@@ -875,17 +862,8 @@ int JobStore::delete_job(const std::string& job_id) {
   auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {job_id});
   if (rows.empty()) return 404;
   const std::string state = SqliteDb::as_text(rows[0][0]);
-  if (state != "completed" && state != "failed" && state != "canceled") return 409;
-  db_.exec("BEGIN IMMEDIATE");
-  try {
-    for (const char* table : {"tasks", "frames", "task_failures"})
-      db_.query(std::string("DELETE FROM ") + table + " WHERE job_id=?", {job_id});
-    db_.query("DELETE FROM jobs WHERE id=?", {job_id});
-    db_.exec("COMMIT");
-  } catch (...) {
-    db_.exec("ROLLBACK");
-    throw;
-  }
+  if (!job_ended(state)) return 409;
+  db_.transaction([&] { delete_job_rows_locked(job_id); });
   log_info("job deleted", {{"job", job_id}});
   return 200;
 }

@@ -135,6 +135,7 @@ class JobStore {
   void learning_rounds_in_locked(const std::string& job_id, int frame, const nlohmann::json& request);
   void fail_frame_locked(const std::string& job_id, int frame, const std::string& message);
   void finish_job_if_done_locked(const std::string& job_id);
+  void delete_job_rows_locked(const std::string& job_id);  // the job, its frames, tasks and failures
   SqliteDb db_;
   std::function<bool(const nlohmann::json&, const std::vector<std::string>&)> learning_stops_;
   LeasePolicy policy_;

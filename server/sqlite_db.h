@@ -28,6 +28,18 @@ class SqliteDb {
   // Runs one statement with bound parameters; returns all result rows.
   std::vector<SqlRow> query(const std::string& sql, const std::vector<SqlValue>& params = {});
   int64_t changes() const { return sqlite3_changes(db_); }
+  // Runs `body` in one write transaction: committed when it returns, rolled back when it throws.
+  template <class Body>
+  void transaction(Body&& body) {
+    exec("BEGIN IMMEDIATE");
+    try {
+      body();
+      exec("COMMIT");
+    } catch (...) {
+      exec("ROLLBACK");
+      throw;
+    }
+  }
 
   static int64_t as_int(const SqlValue& v) { return std::holds_alternative<int64_t>(v) ? std::get<int64_t>(v) : 0; }
   static double as_real(const SqlValue& v) {

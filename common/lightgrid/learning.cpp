@@ -205,10 +205,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         if (!is_black(f) || cosine > 0) {
           ++pc.shadow;
           ++pc.rays;
-          const float tmax = std::isinf(lamp.distance) ? kInf : lamp.distance * (1 - 1e-4f);
-          const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal,
-                                              lamp.direction, scene.ray_offset_near_zero);
-          if (!scene.occluded(from, lamp.direction, tmax))
+          if (lamp_unoccluded(scene, surface, sp, lamp))
             records.add_scattered(bounce, f * lamp.irradiance / lamp.pick_probability,
                                   lamp.irradiance * (cosine / lamp.pick_probability));
         }

@@ -53,6 +53,17 @@ struct ShadingPoint {
 };
 ShadingPoint shade(const Scene& scene, const SurfaceHit& hit, Vec3 ray_direction);
 
+// Whether a lamp sample reaches the shading point: the one shadow-ray rule of the render and the light
+// cache's prepass. The ray starts where shadow_ray_origin puts it (the terminator's lift on smooth
+// meshes) and stops short of the lamp (a lamp inside a shade: the shade's inside is not between them).
+inline bool lamp_unoccluded(const Scene& scene, const SurfaceHit& surface, const ShadingPoint& sp,
+                            const LampSample& lamp) {
+  const float tmax = std::isinf(lamp.distance) ? std::numeric_limits<float>::infinity() : lamp.distance * (1 - 1e-4f);
+  const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal, lamp.direction,
+                                      scene.ray_offset_near_zero);
+  return !scene.occluded(from, lamp.direction, tmax);
+}
+
 template <class EnvLight>
 Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& light, const PathSettings& settings,
                 Vec3 origin, Vec3 direction, PixelRng& rng, RayCounters& counters) {
@@ -132,12 +143,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         const Vec3 f = bsdf.eval(wo, lamp.direction);
         if (!is_black(f)) {
           ++counters.shadow;
-          // The shadow ray stops short of the lamp (a lamp inside a shade: the shade's inside is not
-          // between them); offset_ray_origin moved the origin by at most a few ulps.
-          const float tmax = std::isinf(lamp.distance) ? kInf : lamp.distance * (1 - 1e-4f);
-          const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal,
-                                              lamp.direction, scene.ray_offset_near_zero);
-          if (!scene.occluded(from, lamp.direction, tmax))
+          if (lamp_unoccluded(scene, surface, sp, lamp))
             radiance += throughput * f * lamp.irradiance / lamp.pick_probability;
         }
       }

@@ -12,8 +12,19 @@ usage: make_smooth_interior_scene.py SCENES_DIR
 import base64, json, math, os, struct, sys
 
 
+def grid_triangles(rows, cols):
+    """Two triangles per cell of a (rows + 1) x (cols + 1) vertex grid, wound like the sphere's."""
+    idx = []
+    for r in range(rows):
+        for c in range(cols):
+            a = r * (cols + 1) + c
+            b = a + cols + 1
+            idx += [a, a + 1, b, a + 1, b + 1, b]
+    return idx
+
+
 def sphere(centre, radius, rings, segs):
-    pos, nrm, idx = [], [], []
+    pos, nrm = [], []
     for r in range(rings + 1):
         th = math.pi * r / rings
         for s in range(segs + 1):
@@ -21,12 +32,7 @@ def sphere(centre, radius, rings, segs):
             n = (math.sin(th) * math.cos(ph), math.cos(th), math.sin(th) * math.sin(ph))
             pos.append(tuple(c + radius * v for c, v in zip(centre, n)))
             nrm.append(n)
-    for r in range(rings):
-        for s in range(segs):
-            a = r * (segs + 1) + s
-            b = a + segs + 1
-            idx += [a, a + 1, b, a + 1, b + 1, b]
-    return pos, nrm, idx
+    return pos, nrm, grid_triangles(rings, segs)
 
 
 def column(base, radius, height, segs):
@@ -45,7 +51,7 @@ def column(base, radius, height, segs):
 
 
 def torus(centre, major, minor, segs, sides):
-    pos, nrm, idx = [], [], []
+    pos, nrm = [], []
     for i in range(segs + 1):
         u = 2 * math.pi * i / segs
         for j in range(sides + 1):
@@ -54,12 +60,7 @@ def torus(centre, major, minor, segs, sides):
             ring = (major * math.cos(u), 0.0, major * math.sin(u))
             pos.append(tuple(c + r + minor * k for c, r, k in zip(centre, ring, n)))
             nrm.append(n)
-    for i in range(segs):
-        for j in range(sides):
-            a = i * (sides + 1) + j
-            b = a + sides + 1
-            idx += [a, a + 1, b, a + 1, b + 1, b]
-    return pos, nrm, idx
+    return pos, nrm, grid_triangles(segs, sides)
 
 
 def axis_angle(axis, angle):
