@@ -50,6 +50,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   // The loader reads files: the input becomes a .gltf (or .glb, by its first byte) in a private folder.
   static const std::string dir = [] {
     auto d = std::filesystem::temp_directory_path() / ("envgrid-fuzz-" + std::to_string(::getpid()));
+    std::filesystem::remove_all(d);  // a folder left by an earlier run with the same PID holds files a URI could name
     std::filesystem::create_directories(d);
     return d.string();
   }();

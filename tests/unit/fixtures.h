@@ -1,5 +1,7 @@
 // Scenes and maps the tests build in code, written to a fresh temporary folder.
 #pragma once
+#include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -13,9 +15,28 @@
 
 namespace envgrid::test {
 
+// One folder per test process, new even when the PID of an earlier run comes again (CI machines reuse PIDs
+// and keep /tmp), removed when the process ends unless ENVGRID_KEEP_TEST_FILES is set.
+inline const std::filesystem::path& test_process_dir() {
+  // Never destroyed, so the exit handler can still read it.
+  static const std::filesystem::path* const base = [] {
+    const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
+    auto dir = std::filesystem::temp_directory_path() /
+               ("envgrid-test-" + std::to_string(::getpid()) + "-" + std::to_string(stamp));
+    std::filesystem::remove_all(dir);
+    std::filesystem::create_directories(dir);
+    if (!std::getenv("ENVGRID_KEEP_TEST_FILES"))
+      std::atexit([] {
+        std::error_code ignored;
+        std::filesystem::remove_all(test_process_dir(), ignored);
+      });
+    return new std::filesystem::path(dir);
+  }();
+  return *base;
+}
+
 inline std::filesystem::path temp_dir(const std::string& name) {
-  auto base = std::filesystem::temp_directory_path() / ("envgrid-test-" + std::to_string(::getpid()));
-  auto d = base / name;
+  auto d = test_process_dir() / name;
   std::filesystem::create_directories(d);
   return d;
 }
