@@ -42,6 +42,9 @@ class ClassicEnvSampler {
   void prefetch_at(Context, uint64_t /*bits*/) const {}
   void prefetch_sample(Context, uint64_t /*bits*/) const {}
 
+  // Starts loading what texel_pdf(x, y) reads.
+  void prefetch_texel_pdf(int x, int y) const { map_->sat().prefetch_texel(x, y); }
+
   float texel_pdf(int x, int y) const {
     if (total_ == 0) return 0.0f;
     return float(double(map_->sat().texel(x, y)) / double(total_) / map_->texel_solid_angle(y));

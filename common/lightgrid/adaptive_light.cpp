@@ -1,5 +1,7 @@
 #include "common/lightgrid/adaptive_light.h"
 
+#include <chrono>
+
 #include "common/util/sha256.h"
 
 namespace envgrid {
@@ -47,6 +49,7 @@ AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettin
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
   a.grid = std::make_unique<LightGrid>(finish_learning(rounds.all(), rounds.odd(), *a.tiles, ls, &a.stats));
+  const auto tables_start = std::chrono::steady_clock::now();
   a.classic = std::make_unique<ClassicEnvSampler>(env);
   a.sampler =
       std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()), *a.classic);
@@ -55,6 +58,8 @@ AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettin
     a.cache = std::make_unique<LightCache>(finish_light_cache(rounds.all(), scene, camera, width, height, env, ls));
   a.blob = serialize_grid_blob(*a.grid, a.provenance, a.cache.get());
   a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
+  // The learning time a render pays includes the sampler's tables, the cache, the blob and its digest.
+  a.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tables_start).count();
   return a;
 }
 

@@ -154,6 +154,10 @@ LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPar
       if (int64_t(index) <= last || index >= into.size() || value == 0)
         fail(std::string(what) + " entry " + std::to_string(i) + " (index " + std::to_string(index) +
              ") is out of range, out of order or zero");
+      // Learning adds to a cell's hits with every value it adds: pooling reads only cells with hits.
+      if (&into == &part.values && part.hits[index / tiles] == 0)
+        fail("value entry " + std::to_string(i) + " (index " + std::to_string(index) + ") is in cell " +
+             std::to_string(index / tiles) + ", which has no hits");
       into[index] = value;
       last = index;
     }

@@ -141,27 +141,35 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     if (bsdf.has_non_delta()) {
       if (learning) ++pc.vertices;
       // One sample from the mixture of the classic sampler and a cosine lobe around the shading normal.
+      // Its texel's radiance and classic pdf (two cache misses in the map's arrays) are read only once
+      // its shadow ray has escaped, which indoors it mostly does not; until then they load into cache.
       Vec3 d;
       bool have = false;
+      int tx = 0, ty = 0;
+      float classic_pdf = -1;  // known for a classic sample (its draw's own pdf, bit for bit pdf_direction's)
       if (pick < s.classic_fraction) {
         EnvSample es;
         if (classic.sample_direction(bits, u1, u2, es)) {
           d = es.direction;
+          const size_t texel = size_t(es.texel - &env.texel(0, 0));
+          tx = int(texel % size_t(env.width()));
+          ty = int(texel / size_t(env.width()));
+          classic_pdf = es.pdf;
           have = true;
         }
       } else {
         float r = std::sqrt(u1), phi = 2 * kPi * u2;
         Frame f = Frame::from_normal(sp.shading_normal);
         d = f.to_world(Vec3(r * std::cos(phi), r * std::sin(phi), std::sqrt(std::max(0.0f, 1 - u1))));
+        env.texel_of(d, tx, ty);
+        __builtin_prefetch(&env.texel(tx, ty));
+        classic.prefetch_texel_pdf(tx, ty);
         have = true;
       }
-      if (have) {
+      // A tile without sampling weight in the map can never be drawn, and the grid keeps it at 0.
+      const int tile = have ? tiles.tile_of_texel(tx, ty) : 0;
+      if (have && tiles.sum(tile) > 0) {
         const float cos_s = dot(d, sp.shading_normal);
-        const double p_mix = mixture_pdf(d, sp.shading_normal);
-        int tx, ty;
-        env.texel_of(d, tx, ty);
-        const Vec3 le_rgb = env.texel(tx, ty) * env.intensity();  // radiance, as env.eval gives it
-        const double le = luminance(env.texel(tx, ty));           // learning's weights: intensity-free
         double g = 0;
         Vec3 f(0);
         const bool want_cache = records.count() > 0;
@@ -174,19 +182,26 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
           }
         }
         const bool cache_light = want_cache && !is_black(f);
-        if (le > 0 && p_mix > 0 && (g > 0 || cache_light)) {
+        if (g > 0 || cache_light) {
           ++pc.shadow;
           ++pc.rays;
           if (!scene.occluded(above, d, kInf)) {
-            if (g > 0) {
-              int cell = cells.cell_of(sp.position);
-              acc.add(size_t(cell), size_t(cell) * tile_count + tiles.tile_of_texel(tx, ty),
-                      le * g / p_mix * inv_energy * kLearnFixedPointScale);
-            }
-            if (cache_light) {
-              const float w = power_heuristic(float(p_mix), bsdf.pdf(wo, d));
-              records.add_scattered(bounce, f * le_rgb * float(w / p_mix),
-                                    le_rgb * float(arriving_cosine(d, sp) * w / p_mix));
+            if (classic_pdf < 0) classic_pdf = classic.texel_pdf(tx, ty);
+            // mixture_pdf(d, shading normal), with the classic pdf already at hand.
+            const double p_mix = s.classic_fraction * double(classic_pdf) +
+                                 (1 - s.classic_fraction) * std::max(0.0, double(cos_s)) * kInvPi;
+            const Vec3 le_rgb = env.texel(tx, ty) * env.intensity();  // radiance, as env.eval gives it
+            const double le = luminance(env.texel(tx, ty));           // learning's weights: intensity-free
+            if (le > 0 && p_mix > 0) {
+              if (g > 0) {
+                int cell = cells.cell_of(sp.position);
+                acc.add(size_t(cell), size_t(cell) * tile_count + tile, le * g / p_mix * inv_energy * kLearnFixedPointScale);
+              }
+              if (cache_light) {
+                const float w = power_heuristic(float(p_mix), bsdf.pdf(wo, d));
+                records.add_scattered(bounce, f * le_rgb * float(w / p_mix),
+                                      le_rgb * float(arriving_cosine(d, sp) * w / p_mix));
+              }
             }
           }
         }
@@ -267,29 +282,98 @@ void pool_cell(const ValueAt& value, const std::vector<uint64_t>& hits, GridSize
     }
 }
 
-// Every cell pooled; learned_only skips cells without hits (learning's own sums: no hits, no values),
-// whose rows stay 0.
-template <class Value>
-std::vector<double> pool_all_cells(const std::vector<Value>& values, const std::vector<uint64_t>& hits, GridSize grid,
-                                   int tiles, double weight, double full_below_hits, bool learned_only) {
-  std::vector<double> out(values.size());
-  const size_t T = size_t(tiles);
-  const auto value = [&](size_t i) { return values[i]; };
-  for (int gy = 0; gy < grid.y; ++gy)
-    for (int gx = 0; gx < grid.x; ++gx) {
-      const size_t cell = size_t(gy) * grid.x + gx;
-      if (learned_only && hits[cell] == 0) continue;
-      pool_cell(value, hits, grid, T, gx, gy, weight, full_below_hits, &out[cell * T]);
-    }
-  return out;
-}
-
 }  // namespace
 
 std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, const std::vector<uint64_t>& hits,
                                          GridSize grid, int tiles, double weight, double full_below_hits) {
-  return pool_all_cells(weights, hits, grid, tiles, weight, full_below_hits, false);
+  std::vector<double> out(weights.size());
+  const size_t T = size_t(tiles);
+  const auto value = [&](size_t i) { return weights[i]; };
+  for (int gy = 0; gy < grid.y; ++gy)
+    for (int gx = 0; gx < grid.x; ++gx)
+      pool_cell(value, hits, grid, T, gx, gy, weight, full_below_hits, &out[(size_t(gy) * grid.x + gx) * T]);
+  return out;
 }
+
+namespace {
+
+// The tiles where each cell's learned sums are non-zero, ascending. Learning adds to a cell's hits with
+// every value it adds (and a part's parser refuses values without hits), so a cell without hits has
+// none: pooling and the stopping rule visit only these, a few per cell indoors, instead of every one of
+// the grid's 2.5 million mostly empty sums in every round.
+struct CellSupport {
+  std::vector<size_t> begin;    // cells + 1 offsets into tiles
+  std::vector<uint32_t> tiles;  // each cell's non-zero tiles
+};
+
+CellSupport support_of(const std::vector<uint64_t>& values, const std::vector<uint64_t>& hits, size_t T) {
+  CellSupport s;
+  s.begin.assign(hits.size() + 1, 0);
+  for (size_t c = 0; c < hits.size(); ++c) {
+    if (hits[c] != 0) {
+      const uint64_t* v = &values[c * T];
+      for (size_t t = 0; t < T; ++t)
+        if (v[t] != 0) s.tiles.push_back(uint32_t(t));
+    }
+    s.begin[c + 1] = s.tiles.size();
+  }
+  return s;
+}
+
+// pool_cell for learning's sums, visiting only the tiles of CellSupport. row() holds T values, zero
+// where touched() does not list a tile; the additions are pool_cell's in the same order, less those of
+// zero, so every value is the same bits.
+class SparsePooledRow {
+ public:
+  explicit SparsePooledRow(size_t tiles) : row_(tiles, 0.0), mask_((tiles + 63) / 64, 0) {}
+
+  template <class ValueAt>
+  void pool(const ValueAt& value, const std::vector<uint64_t>& hits, const CellSupport& support, GridSize grid,
+            size_t T, int gx, int gy, double weight, double full_below_hits) {
+    clear();
+    const size_t cell = size_t(gy) * grid.x + gx;
+    double own = 0;
+    for (size_t i = support.begin[cell]; i < support.begin[cell + 1]; ++i) {
+      const uint32_t t = support.tiles[i];
+      row_[t] = double(value(cell * T + t));
+      own += row_[t];
+      mark(t);
+    }
+    if (own > 0 && weight > 0) {
+      const double w = weight * std::min(1.0, full_below_hits / std::max(1.0, double(hits[cell])));
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int ny = gy + dy, nx = (gx + dx + grid.x) % grid.x;
+          if ((dx == 0 && dy == 0) || ny < 0 || ny >= grid.y || (nx == gx && dy == 0)) continue;
+          const size_t neighbour = size_t(ny) * grid.x + nx;
+          for (size_t i = support.begin[neighbour]; i < support.begin[neighbour + 1]; ++i) {
+            const uint32_t t = support.tiles[i];
+            row_[t] += w * double(value(neighbour * T + t));
+            mark(t);
+          }
+        }
+    }
+    for (size_t k = 0; k < mask_.size(); ++k) {
+      for (uint64_t bits = mask_[k]; bits != 0; bits &= bits - 1)
+        touched_.push_back(uint32_t(k * 64 + size_t(__builtin_ctzll(bits))));
+      mask_[k] = 0;
+    }
+  }
+  const double* row() const { return row_.data(); }
+  const std::vector<uint32_t>& touched() const { return touched_; }
+
+ private:
+  void clear() {
+    for (uint32_t t : touched_) row_[t] = 0;
+    touched_.clear();
+  }
+  void mark(uint32_t t) { mask_[t >> 6] |= uint64_t(1) << (t & 63); }
+  std::vector<double> row_;
+  std::vector<uint64_t> mask_;
+  std::vector<uint32_t> touched_;
+};
+
+}  // namespace
 
 namespace {
 
@@ -412,38 +496,40 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
   return out;
 }
 
-namespace {
-
-// The learned sums pooled as finish_learning pools them (straight from the integers, no dense copy).
-std::vector<double> pooled_weights(const std::vector<uint64_t>& values, const std::vector<uint64_t>& hits,
-                                   const LearnSettings& s, int tiles) {
-  return pool_all_cells(values, hits, s.grid, tiles, s.neighbour_weight, s.pool_full_below_hits, true);
-}
-
-}  // namespace
-
 bool learning_may_stop_early(const LearnSettings& s) { return s.gi == GiMode::brute && s.stop_change > 0; }
 
-double learned_change(const LearnPartial& all, std::vector<double>& distribution, const LearnSettings& s, int tiles) {
+double learned_change(const LearnPartial& all, LearnedDistributions& previous, const LearnSettings& s, int tiles) {
   const size_t cells = size_t(s.grid.cells()), T = size_t(tiles);
-  const bool first = distribution.size() != cells * T;
-  if (first) distribution.assign(cells * T, 0.0);
-  std::vector<double> row(T);
+  const bool first = previous.row_of_cell.size() != cells;
+  if (first) {
+    previous.row_of_cell.assign(cells, -1);
+    previous.rows.clear();
+  }
+  const CellSupport support = support_of(all.values, all.hits, T);
+  SparsePooledRow pooled(T);
   double weighted = 0, weight = 0;
   for (int gy = 0; gy < s.grid.y; ++gy)
     for (int gx = 0; gx < s.grid.x; ++gx) {
       const size_t cell = size_t(gy) * s.grid.x + gx;
       if (all.hits[cell] == 0) continue;  // cells that learned nothing stay 0 (pooling adds only to learned cells)
-      pool_cell([&](size_t i) { return all.values[i]; }, all.hits, s.grid, T, gx, gy, s.neighbour_weight,
-                s.pool_full_below_hits, row.data());
+      pooled.pool([&](size_t i) { return all.values[i]; }, all.hits, support, s.grid, T, gx, gy, s.neighbour_weight,
+                  s.pool_full_below_hits);
+      const double* row = pooled.row();
       double sum = 0;
-      for (size_t t = 0; t < T; ++t) sum += row[t];
+      for (uint32_t t : pooled.touched()) sum += row[t];
+      int32_t& r = previous.row_of_cell[cell];
+      if (r < 0) {
+        r = int32_t(previous.rows.size() / T);
+        previous.rows.resize(previous.rows.size() + T, 0.0);
+      }
+      // A pooled row's non-zero tiles only grow from round to round (sums and weights are positive), so
+      // the tiles it touches now hold every difference from the previous round's distribution.
+      double* before = &previous.rows[size_t(r) * T];
       double tv = 0;
-      double* previous = &distribution[cell * T];
-      for (size_t t = 0; t < T; ++t) {
+      for (uint32_t t : pooled.touched()) {
         const double p = sum > 0 ? row[t] / sum : 0.0;
-        tv += std::fabs(p - previous[t]);
-        previous[t] = p;
+        tv += std::fabs(p - before[t]);
+        before[t] = p;
       }
       weighted += double(all.hits[cell]) * 0.5 * (first ? 2.0 : tv);
       weight += double(all.hits[cell]);
@@ -540,31 +626,41 @@ LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& 
     throw std::invalid_argument("learned sums cover paths [" + std::to_string(all.path_begin) + ", " +
                                 std::to_string(all.path_end) + "), not whole rounds of the frame's " +
                                 std::to_string(s.paths));
-  const std::vector<double> pooled = pooled_weights(all.values, all.hits, s, int(T));
+  // The learned cells' pooled rows (the others learned nothing: classic_empty), and from the halves
+  // (even rounds = all - odd; pooling is linear, so each half pooled with the same weights) each learned
+  // cell's choice of classic.
+  const CellSupport support = support_of(all.values, all.hits, T);
+  std::vector<int32_t> row_of_cell(cells, -1);
+  std::vector<double> rows;
   std::vector<double> fallback(T);
   for (size_t t = 0; t < T; ++t) fallback[t] = double(tiles.sum(int(t)));
-  std::vector<uint8_t> classic_chosen;
-  if (!odd.empty() && s.classic_below_gain > 0) {
-    // The halves: even rounds = all - odd. Pooling is linear, so pool each half with the same weights;
-    // cell by cell, learned cells only (the others have nothing to choose).
-    double fallback_sum = 0;
-    for (double f : fallback) fallback_sum += f;
-    std::vector<double> classic(T, 0.0), even_row(T), odd_row(T);
-    for (size_t t = 0; t < T; ++t) classic[t] = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
-    classic_chosen.assign(cells, 0);
-    const auto even = [&](size_t i) { return all.values[i] - odd[i]; };
-    const auto odd_at = [&](size_t i) { return odd[i]; };
-    for (int gy = 0; gy < s.grid.y; ++gy)
-      for (int gx = 0; gx < s.grid.x; ++gx) {
-        const size_t cell = size_t(gy) * s.grid.x + gx;
-        if (all.hits[cell] == 0) continue;
-        pool_cell(even, all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, even_row.data());
-        pool_cell(odd_at, all.hits, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits, odd_row.data());
-        classic_chosen[cell] =
-            cell_gains_too_little(even_row.data(), odd_row.data(), classic.data(), int(T), s.classic_below_gain);
-      }
-  }
-  LightGrid grid = LightGrid::from_weights(s.grid, int(T), pooled, fallback, s.defensive_mix, classic_chosen);
+  double fallback_sum = 0;
+  for (double f : fallback) fallback_sum += f;
+  std::vector<double> classic(T, 0.0);
+  for (size_t t = 0; t < T; ++t) classic[t] = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
+  const bool choose_classic = !odd.empty() && s.classic_below_gain > 0;
+  std::vector<uint8_t> classic_chosen(choose_classic ? cells : 0, 0);
+  SparsePooledRow pooled(T), even_row(T), odd_row(T);
+  const auto all_at = [&](size_t i) { return all.values[i]; };
+  const auto even_at = [&](size_t i) { return all.values[i] - odd[i]; };
+  const auto odd_at = [&](size_t i) { return odd[i]; };
+  for (int gy = 0; gy < s.grid.y; ++gy)
+    for (int gx = 0; gx < s.grid.x; ++gx) {
+      const size_t cell = size_t(gy) * s.grid.x + gx;
+      if (all.hits[cell] == 0) continue;
+      pooled.pool(all_at, all.hits, support, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits);
+      row_of_cell[cell] = int32_t(rows.size() / T);
+      rows.resize(rows.size() + T, 0.0);
+      double* row = &rows[size_t(row_of_cell[cell]) * T];
+      for (uint32_t t : pooled.touched()) row[t] = pooled.row()[t];
+      if (!choose_classic) continue;
+      even_row.pool(even_at, all.hits, support, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits);
+      odd_row.pool(odd_at, all.hits, support, s.grid, T, gx, gy, s.neighbour_weight, s.pool_full_below_hits);
+      classic_chosen[cell] =
+          cell_gains_too_little(even_row.row(), odd_row.row(), classic.data(), int(T), s.classic_below_gain);
+    }
+  LightGrid grid =
+      LightGrid::from_weight_rows(s.grid, int(T), row_of_cell, rows, fallback, s.defensive_mix, classic_chosen);
   if (stats) {
     stats->seconds = all.seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stats->vertices = all.vertices;

@@ -49,7 +49,7 @@ struct LearnSettings {
 };
 
 struct LearnStats {
-  double seconds = 0;
+  double seconds = 0;  // paths, pooling and tables (with AdaptiveLight: also the sampler, cache, blob, digest)
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
   int learned_cells = 0, classic_cells = 0;  // classic: learned, but sampling classic (classic_below_gain)
   int rounds = 0;                            // learning rounds used (of kLearnRounds)
@@ -110,6 +110,12 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
                            const ClassicEnvSampler& classic, const EnvTiles& tiles, const LearnSettings& settings,
                            uint64_t path_begin, uint64_t path_end, int threads,
                            const std::function<void(size_t, size_t)>& progress = {});
+// The learned cells' normalised pooled distributions after a round (rows for learned cells only).
+struct LearnedDistributions {
+  std::vector<int32_t> row_of_cell;  // per cell: its row in rows, -1 while it has learned nothing
+  std::vector<double> rows;          // tiles values per row
+};
+
 // Rounds in order -> the stopping rule, from integer sums only (so the same rounds and bytes for any
 // thread count and any split of a round into parts). Feed each round's summed parts to add_round until
 // it returns true (converged, or the budget is spent); then finish with all() and odd().
@@ -134,13 +140,13 @@ class LearnRounds {
   bool done_ = false;
   LearnPartial all_;
   std::vector<uint64_t> odd_;
-  std::vector<double> previous_;  // the cells' normalised pooled distributions after the previous round
+  LearnedDistributions previous_;  // the cells' normalised pooled distributions after the previous round
 };
 
 // The distribution change between rounds: the hits-weighted mean over learned cells of the total
-// variation between the normalised pooled distributions of now and of `distribution` (the previous
+// variation between the normalised pooled distributions of now and of `previous` (the previous
 // round's, empty at the first: change 1), which is then overwritten with now's.
-double learned_change(const LearnPartial& all, std::vector<double>& distribution, const LearnSettings& s, int tiles);
+double learned_change(const LearnPartial& all, LearnedDistributions& previous, const LearnSettings& s, int tiles);
 
 // The summed rounds [0, k) -> neighbour pooling, defensive mix, quantised CDFs, and each learned cell's
 // choice of classic (odd: the odd rounds' sums; empty = no classic choice).

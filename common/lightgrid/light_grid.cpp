@@ -45,7 +45,22 @@ LightGrid::LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::v
 LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<double>& weights,
                                   const std::vector<double>& fallback, double defensive_mix,
                                   const std::vector<uint8_t>& classic_chosen) {
+  std::vector<int32_t> row_of_cell(size_t(std::max(0, grid.cells())));
+  for (size_t c = 0; c < row_of_cell.size(); ++c) row_of_cell[c] = int32_t(c);
+  if (weights.size() != row_of_cell.size() * size_t(std::max(0, tiles)))
+    throw std::invalid_argument("light grid: weights do not match the grid and tile counts");
+  return from_weight_rows(grid, tiles, row_of_cell, weights, fallback, defensive_mix, classic_chosen);
+}
+
+LightGrid LightGrid::from_weight_rows(GridSize grid, int tiles, const std::vector<int32_t>& row_of_cell,
+                                      const std::vector<double>& weights, const std::vector<double>& fallback,
+                                      double defensive_mix, const std::vector<uint8_t>& classic_chosen) {
   const int cells = grid.cells();
+  if (row_of_cell.size() != size_t(cells) || fallback.size() != size_t(tiles))
+    throw std::invalid_argument("light grid: weight rows do not match the grid and tile counts");
+  for (int32_t r : row_of_cell)
+    if (r >= 0 && (size_t(r) + 1) * size_t(tiles) > weights.size())
+      throw std::invalid_argument("light grid: a cell's weight row is outside the rows given");
   std::vector<uint32_t> cdf(size_t(cells) * tiles);
   std::vector<uint8_t> learned(cells, 0);
   double fallback_sum = 0;
@@ -65,9 +80,11 @@ LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<do
   // The classic tile distribution's row, the same for every cell that learned nothing: built once.
   std::vector<uint32_t> classic_row;
   for (int c = 0; c < cells; ++c) {
-    const double* v = &weights[size_t(c) * tiles];
+    const int32_t row = row_of_cell[size_t(c)];
+    const double* v = row >= 0 ? &weights[size_t(row) * tiles] : nullptr;
     double sum = 0;
-    for (int t = 0; t < tiles; ++t) sum += v[t];
+    if (v)
+      for (int t = 0; t < tiles; ++t) sum += v[t];
     learned[c] = uint8_t(!(sum > 0)                                             ? CellMode::classic_empty
                          : !classic_chosen.empty() && classic_chosen[size_t(c)] ? CellMode::classic_chosen
                                                                                 : CellMode::learned);

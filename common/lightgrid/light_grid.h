@@ -118,6 +118,11 @@ class LightGrid {
   static LightGrid from_weights(GridSize grid, int tiles, const std::vector<double>& weights,
                                 const std::vector<double>& fallback, double defensive_mix,
                                 const std::vector<uint8_t>& classic_chosen = {});
+  // The same from weights given for some cells only: row_of_cell[c] is c's row in rows (tiles values
+  // each), or -1 for a cell with no weights (learning's few learned cells, without a dense copy).
+  static LightGrid from_weight_rows(GridSize grid, int tiles, const std::vector<int32_t>& row_of_cell,
+                                    const std::vector<double>& rows, const std::vector<double>& fallback,
+                                    double defensive_mix, const std::vector<uint8_t>& classic_chosen = {});
 
  private:
   GridSize grid_;

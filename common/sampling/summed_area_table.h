@@ -28,6 +28,11 @@ class SummedAreaTable {
     return at(r.x1, r.y1) - at(r.x0, r.y1) - at(r.x1, r.y0) + at(r.x0, r.y0);
   }
   uint32_t texel(int x, int y) const { return rect_sum({x, y, x + 1, y + 1}); }
+  // Starts loading the two table rows texel(x, y) reads.
+  void prefetch_texel(int x, int y) const {
+    __builtin_prefetch(&table_[size_t(y) * size_t(width_ + 1) + size_t(x)]);
+    __builtin_prefetch(&table_[size_t(y + 1) * size_t(width_ + 1) + size_t(x)]);
+  }
 
   // Picks a texel of r with probability texel(x, y) / rect_sum(r), from 64 uniform random bits.
   // Returns false (and touches nothing) when the rectangle's sum is 0.

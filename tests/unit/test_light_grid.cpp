@@ -384,6 +384,14 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
       serialize_learn_part(learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, cuts[1], cuts[2], 2),
                            make_provenance(other, *f.env, W, H, f.scene->digest, f.env_digest, cam));
   refused(foreign, "learned for another frame");
+  // Values in a cell without hits: pooling reads only cells with hits, so such a part is refused.
+  LearnPartial hitless = learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[1], cuts[2], 2);
+  const auto lit = std::find_if(hitless.hits.begin(), hitless.hits.end(), [](uint64_t h) { return h > 0; });
+  ASSERT_NE(lit, hitless.hits.end());
+  *lit = 0;
+  auto without_hits = bytes;
+  without_hits[1] = serialize_learn_part(hitless, prov);
+  refused(without_hits, "which has no hits");
 }
 
 // The fuzzer's seed must be a blob this build accepts, or fuzzing starts from the version check and never
