@@ -1,7 +1,10 @@
 #include "common/lightgrid/adaptive_light.h"
 
 #include <chrono>
+#include <exception>
+#include <thread>
 
+#include "common/util/parallel.h"
 #include "common/util/sha256.h"
 
 namespace envgrid {
@@ -40,24 +43,46 @@ AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int
   const EnvTiles tiles(env, ls.tiles_u, ls.tiles_v);
   return finish(learn_in_rounds(scene, camera, width, height, env, classic, tiles, ls, threads, progress), ls,
                 make_provenance(ls, env, width, height, scene.digest, env_digest, camera), scene, env, camera, width,
-                height);
+                height, threads);
 }
 
 AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettings& ls,
                                     const GridProvenance& provenance, const Scene& scene, const EnvironmentMap& env,
-                                    const Camera& camera, int width, int height) {
+                                    const Camera& camera, int width, int height, int threads) {
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
   a.grid = std::make_unique<LightGrid>(finish_learning(rounds.all(), rounds.odd(), *a.tiles, ls, &a.stats));
   const auto tables_start = std::chrono::steady_clock::now();
   a.classic = std::make_unique<ClassicEnvSampler>(env);
-  a.sampler =
-      std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()), *a.classic);
-  a.provenance = provenance;
-  if (ls.gi == GiMode::lightcache)
-    a.cache = std::make_unique<LightCache>(finish_light_cache(rounds.all(), scene, camera, width, height, env, ls));
-  a.blob = serialize_grid_blob(*a.grid, a.provenance, a.cache.get());
-  a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
+  auto make_sampler = [&] {
+    a.sampler =
+        std::make_unique<AdaptiveEnvSampler>(env, *a.tiles, *a.grid, CellMapper(camera, a.grid->grid()), *a.classic);
+  };
+  // The texel tables (8 MB for a 1k map) and the blob's two digests are each a few milliseconds: a
+  // fixed cost that an open object's sub-second render feels.
+  std::exception_ptr tables_error;
+  std::thread tables;
+  if (resolve_threads(threads) > 1)
+    tables = std::thread([&] {
+      try {
+        make_sampler();
+      } catch (...) {
+        tables_error = std::current_exception();
+      }
+    });
+  else make_sampler();
+  try {
+    a.provenance = provenance;
+    if (ls.gi == GiMode::lightcache)
+      a.cache = std::make_unique<LightCache>(finish_light_cache(rounds.all(), scene, camera, width, height, env, ls));
+    a.blob = serialize_grid_blob(*a.grid, a.provenance, a.cache.get());
+    a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());
+  } catch (...) {
+    if (tables.joinable()) tables.join();
+    throw;
+  }
+  if (tables.joinable()) tables.join();
+  if (tables_error) std::rethrow_exception(tables_error);
   // The learning time a render pays includes the sampler's tables, the cache, the blob and its digest.
   a.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tables_start).count();
   return a;

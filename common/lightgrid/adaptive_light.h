@@ -31,10 +31,11 @@ struct AdaptiveLight {
                              const LearnSettings& settings, int threads,
                              const std::function<void(size_t, size_t)>& progress = {});
   // The grid (and the light cache) from the prepass sums of the rounds learning used (one process, or
-  // merged farm parts); odd: the odd rounds' sums.
+  // merged farm parts); odd: the odd rounds' sums. With threads > 1 the sampler's texel tables are
+  // built while the blob is written and digested.
   static AdaptiveLight finish(const LearnRounds& rounds, const LearnSettings& settings,
                               const GridProvenance& provenance, const Scene& scene, const EnvironmentMap& env,
-                              const Camera& camera, int width, int height);
+                              const Camera& camera, int width, int height, int threads = 1);
   // Refuses (std::runtime_error) a blob that is malformed or was learned for something else.
   static AdaptiveLight from_blob(std::vector<uint8_t> blob, const GridProvenance& expected, const EnvironmentMap& env,
                                  const Camera& camera, const std::string& name);

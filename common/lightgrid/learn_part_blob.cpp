@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 #include <stdexcept>
+#include <type_traits>
 
 #include "common/util/byte_fields.h"
 #include "common/util/sha256.h"
@@ -35,8 +36,10 @@ enum : size_t {
 };
 constexpr size_t kEntryBytes = 12;  // u32 index, u64 value
 
-void put_entries(std::vector<uint8_t>& b, size_t& off, const std::vector<uint64_t>& v) {
-  for (size_t i = 0; i < v.size(); ++i)
+// The non-zero entries of v[begin, end), in index order.
+template <class Values>
+void put_entries(std::vector<uint8_t>& b, size_t& off, const Values& v, size_t begin, size_t end) {
+  for (size_t i = begin; i < end; ++i)
     if (v[i]) {
       put_field<uint32_t>(b, off, uint32_t(i));
       put_field<uint64_t>(b, off + 4, v[i]);
@@ -44,14 +47,24 @@ void put_entries(std::vector<uint8_t>& b, size_t& off, const std::vector<uint64_
     }
 }
 
-uint64_t nonzero(const std::vector<uint64_t>& v) {
-  return uint64_t(std::count_if(v.begin(), v.end(), [](uint64_t x) { return x != 0; }));
+uint64_t nonzero(const uint64_t* v, size_t n) {
+  return uint64_t(std::count_if(v, v + n, [](uint64_t x) { return x != 0; }));
+}
+
+// The values' rows of cells with hits (the others hold no values and are not read).
+template <class F>
+void for_each_hit_row(const LearnPartial& part, F&& row) {
+  const size_t T = part.hits.empty() ? 0 : part.values.size() / part.hits.size();
+  for (size_t c = 0; c < part.hits.size(); ++c)
+    if (part.hits[c] != 0) row(c * T, (c + 1) * T);
 }
 
 }  // namespace
 
 std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridProvenance& p) {
-  const uint64_t hit_entries = nonzero(part.hits), value_entries = nonzero(part.values);
+  const uint64_t hit_entries = nonzero(part.hits.data(), part.hits.size());
+  uint64_t value_entries = 0;
+  for_each_hit_row(part, [&](size_t begin, size_t end) { value_entries += nonzero(&part.values[begin], end - begin); });
   std::vector<uint8_t> cache;
   if (p.gi == GiMode::lightcache) append_sums_section(cache, part.cache);
   std::vector<uint8_t> b(kLearnPartHeaderBytes + size_t(hit_entries + value_entries) * kEntryBytes, 0);
@@ -72,8 +85,8 @@ std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridPr
   put_field<double>(b, kOffSeconds, part.seconds);
   put_digest_field(b, kOffProvenance, provenance_digest(p));
   size_t off = kLearnPartHeaderBytes;
-  put_entries(b, off, part.hits);
-  put_entries(b, off, part.values);
+  put_entries(b, off, part.hits, 0, part.hits.size());
+  for_each_hit_row(part, [&](size_t begin, size_t end) { put_entries(b, off, part.values, begin, end); });
   b.insert(b.end(), cache.begin(), cache.end());
   put_field<uint64_t>(b, kOffCacheBytes, uint64_t(cache.size()));
   put_digest_field(b, kOffPayloadDigest,
@@ -144,9 +157,10 @@ LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPar
   part.seconds = get_field<double>(b, kOffSeconds);
   if (!(part.seconds >= 0 && part.seconds < 1e9)) fail("seconds out of range");
   part.hits.assign(size_t(cells), 0);
-  part.values.assign(size_t(cells * tiles), 0);
+  part.values = ZeroedArray<uint64_t>(size_t(cells * tiles));
   size_t off = kLearnPartHeaderBytes;
-  auto read_entries = [&](std::vector<uint64_t>& into, uint64_t n, const char* what) {
+  auto read_entries = [&](auto& into, uint64_t n, const char* what) {
+    constexpr bool kValues = std::is_same_v<std::decay_t<decltype(into)>, ZeroedArray<uint64_t>>;
     int64_t last = -1;
     for (uint64_t i = 0; i < n; ++i, off += kEntryBytes) {
       const uint32_t index = get_field<uint32_t>(b, off);
@@ -155,7 +169,7 @@ LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPar
         fail(std::string(what) + " entry " + std::to_string(i) + " (index " + std::to_string(index) +
              ") is out of range, out of order or zero");
       // Learning adds to a cell's hits with every value it adds: pooling reads only cells with hits.
-      if (&into == &part.values && part.hits[index / tiles] == 0)
+      if (kValues && part.hits[index / tiles] == 0)
         fail("value entry " + std::to_string(i) + " (index " + std::to_string(index) + ") is in cell " +
              std::to_string(index / tiles) + ", which has no hits");
       into[index] = value;

@@ -195,7 +195,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
             if (le > 0 && p_mix > 0) {
               if (g > 0) {
                 int cell = cells.cell_of(sp.position);
-                acc.add(size_t(cell), size_t(cell) * tile_count + tile, le * g / p_mix * inv_energy * kLearnFixedPointScale);
+                acc.add(size_t(cell), size_t(cell) * tile_count + tile,
+                        le * g / p_mix * inv_energy * kLearnFixedPointScale);
               }
               if (cache_light) {
                 const float w = power_heuristic(float(p_mix), bsdf.pdf(wo, d));
@@ -306,7 +307,7 @@ struct CellSupport {
   std::vector<uint32_t> tiles;  // each cell's non-zero tiles
 };
 
-CellSupport support_of(const std::vector<uint64_t>& values, const std::vector<uint64_t>& hits, size_t T) {
+CellSupport support_of(const ZeroedArray<uint64_t>& values, const std::vector<uint64_t>& hits, size_t T) {
   CellSupport s;
   s.begin.assign(hits.size() + 1, 0);
   for (size_t c = 0; c < hits.size(); ++c) {
@@ -409,7 +410,11 @@ void LearnPartial::add(const LearnPartial& o) {
   if (o.values.size() != values.size() || o.hits.size() != hits.size())
     throw std::invalid_argument("learning parts of different grid or tile counts cannot be added");
   // Exact: every part's values were capped against the whole learning run, so no sum can wrap.
-  for (size_t i = 0; i < values.size(); ++i) values[i] += o.values[i];
+  // Cells without hits have no values: their rows stay unread (and their pages unmapped).
+  const size_t T = hits.empty() ? 0 : values.size() / hits.size();
+  for (size_t c = 0; c < hits.size(); ++c)
+    if (o.hits[c] != 0)
+      for (size_t i = c * T; i < (c + 1) * T; ++i) values[i] += o.values[i];
   for (size_t i = 0; i < hits.size(); ++i) hits[i] += o.hits[i];
   vertices += o.vertices;
   shadow_rays += o.shadow_rays;
@@ -489,7 +494,7 @@ LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, 
   LearnPartial out;
   out.path_begin = path_begin;
   out.path_end = path_end;
-  out.values.assign(size_t(s.grid.cells()) * size_t(tiles.count()), 0);
+  out.values = ZeroedArray<uint64_t>(size_t(s.grid.cells()) * size_t(tiles.count()));
   out.hits.assign(size_t(s.grid.cells()), 0);
   learn_into(out, nullptr, scene, camera, width, height, env, classic, tiles, s, path_begin, path_end, threads,
              progress);
@@ -540,9 +545,9 @@ double learned_change(const LearnPartial& all, LearnedDistributions& previous, c
 LearnRounds::LearnRounds(const LearnSettings& s, int tile_count) : settings_(s), tiles_(tile_count) {
   check_settings(s, tile_count);
   const size_t cells = size_t(s.grid.cells()), T = size_t(tile_count);
-  all_.values.assign(cells * T, 0);
+  all_.values = ZeroedArray<uint64_t>(cells * T);
   all_.hits.assign(cells, 0);
-  odd_.assign(cells * T, 0);
+  odd_ = ZeroedArray<uint64_t>(cells * T);
   done_ = s.paths == 0;
 }
 
@@ -556,7 +561,9 @@ bool LearnRounds::add_round(const LearnPartial& round) {
                                 std::to_string(begin) + ", " + std::to_string(end) + ")");
   all_.add(round);
   if (rounds_ % 2 == 1)
-    for (size_t i = 0; i < odd_.size(); ++i) odd_[i] += round.values[i];
+    for (size_t c = 0; c < round.hits.size(); ++c)
+      if (round.hits[c] != 0)
+        for (size_t i = c * size_t(tiles_); i < (c + 1) * size_t(tiles_); ++i) odd_[i] += round.values[i];
   return close_round(end);
 }
 
@@ -613,7 +620,7 @@ std::vector<uint8_t> choose_classic_cells(const std::vector<double>& even, const
   return out;
 }
 
-LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& odd, const EnvTiles& tiles,
+LightGrid finish_learning(const LearnPartial& all, const ZeroedArray<uint64_t>& odd, const EnvTiles& tiles,
                           const LearnSettings& s, LearnStats* stats) {
   auto start = std::chrono::steady_clock::now();
   check_settings(s, tiles.count());

@@ -13,6 +13,7 @@
 #include "common/lightcache/light_cache.h"
 #include "common/lightgrid/light_grid.h"
 #include "common/scene/scene.h"
+#include "common/util/zeroed_array.h"
 
 namespace envgrid {
 
@@ -98,7 +99,7 @@ std::vector<double> pool_neighbour_cells(const std::vector<double>& weights, con
 // any number of farm workers, gets the same grid bits as one pass.
 struct LearnPartial {
   uint64_t path_begin = 0, path_end = 0;
-  std::vector<uint64_t> values;  // cells x tiles, fixed point
+  ZeroedArray<uint64_t> values;  // cells x tiles, fixed point (zero outside cells with hits)
   std::vector<uint64_t> hits;    // cells: learning samples that added something
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
   double seconds = 0;                   // compute time of the part(s)
@@ -130,7 +131,7 @@ class LearnRounds {
   int rounds() const { return rounds_; }
   bool done() const { return done_; }
   const LearnPartial& all() const { return all_; }
-  const std::vector<uint64_t>& odd() const { return odd_; }  // sums of the odd rounds only
+  const ZeroedArray<uint64_t>& odd() const { return odd_; }  // sums of the odd rounds only
 
  private:
   bool close_round(uint64_t end);
@@ -139,7 +140,7 @@ class LearnRounds {
   int rounds_ = 0;
   bool done_ = false;
   LearnPartial all_;
-  std::vector<uint64_t> odd_;
+  ZeroedArray<uint64_t> odd_;
   LearnedDistributions previous_;  // the cells' normalised pooled distributions after the previous round
 };
 
@@ -150,7 +151,7 @@ double learned_change(const LearnPartial& all, LearnedDistributions& previous, c
 
 // The summed rounds [0, k) -> neighbour pooling, defensive mix, quantised CDFs, and each learned cell's
 // choice of classic (odd: the odd rounds' sums; empty = no classic choice).
-LightGrid finish_learning(const LearnPartial& all, const std::vector<uint64_t>& odd, const EnvTiles& tiles,
+LightGrid finish_learning(const LearnPartial& all, const ZeroedArray<uint64_t>& odd, const EnvTiles& tiles,
                           const LearnSettings& settings, LearnStats* stats = nullptr);
 
 // Cells (1 = sample classic) where even a perfect tile distribution would gain less than

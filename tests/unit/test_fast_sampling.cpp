@@ -346,3 +346,60 @@ TEST(Learning, EveryRoundSamplesTheWholeFrame) {
   EXPECT_GT(above, 2);
   EXPECT_GT(below, 2) << "the first round learned only the top of the frame";
 }
+
+// Pooling and the stopping rule visit only the learned cells' non-zero tiles; they must give exactly the
+// dense definitions: the grid from_weights builds from pool_neighbour_cells of the dense sums, and the
+// hits-weighted total variation between the dense pooled distributions of successive rounds.
+TEST(Learning, SparsePoolingAndChangeAreTheDenseSumsBitForBit) {
+  const DemoFrame f("sparse_pooling");
+  const Camera& cam = f.scene->cameras[0];
+  const int W = 48, H = 32;
+  LearnSettings ls;
+  ls.paths = 24000;
+  ls.max_depth = 3;
+  ls.grid = {24, 12};
+  ls.classic_below_gain = 0;  // the classic choice has its own tests; here the pooled weights alone
+  const size_t cells = size_t(ls.grid.cells()), T = size_t(f.tiles.count());
+  std::vector<double> fallback(T);
+  for (size_t t = 0; t < T; ++t) fallback[t] = double(f.tiles.sum(int(t)));
+  auto dense_pooled = [&](const LearnPartial& sums) {
+    return pool_neighbour_cells(std::vector<double>(sums.values.begin(), sums.values.end()), sums.hits, ls.grid, int(T),
+                                ls.neighbour_weight, ls.pool_full_below_hits);
+  };
+  LearnPartial all = learn_partial(*f.scene, cam, W, H, f.env, f.classic, f.tiles, ls, 0, 0, 1);
+  LearnedDistributions previous;
+  std::vector<double> dense_previous(cells * T, 0.0);
+  int learned_rows = 0;
+  for (int r = 0; r < 3; ++r) {
+    all.add(learn_partial(*f.scene, cam, W, H, f.env, f.classic, f.tiles, ls, learn_round_begin(ls.paths, r),
+                          learn_round_begin(ls.paths, r + 1), 2));
+    all.path_end = learn_round_begin(ls.paths, r + 1);
+    const std::vector<double> pooled = dense_pooled(all);
+    double weighted = 0, weight = 0;
+    learned_rows = 0;
+    for (size_t c = 0; c < cells; ++c) {
+      if (all.hits[c] == 0) continue;
+      ++learned_rows;
+      double sum = 0, tv = 0;
+      for (size_t t = 0; t < T; ++t) sum += pooled[c * T + t];
+      for (size_t t = 0; t < T; ++t) {
+        const double p = sum > 0 ? pooled[c * T + t] / sum : 0.0;
+        tv += std::fabs(p - dense_previous[c * T + t]);
+        dense_previous[c * T + t] = p;
+      }
+      weighted += double(all.hits[c]) * 0.5 * (r == 0 ? 2.0 : tv);
+      weight += double(all.hits[c]);
+    }
+    const double change = learned_change(all, previous, ls, int(T));
+    EXPECT_EQ(change, weighted / weight) << "round " << r;  // the same bits, not merely close
+    if (r > 0) {
+      EXPECT_LT(change, 1.0) << "round " << r;
+    }
+  }
+  EXPECT_GT(learned_rows, 20);
+  const LightGrid sparse = finish_learning(all, {}, f.tiles, ls);
+  const LightGrid dense = LightGrid::from_weights(ls.grid, int(T), dense_pooled(all), fallback, ls.defensive_mix);
+  ASSERT_EQ(sparse.cdf().size(), dense.cdf().size());
+  EXPECT_TRUE(sparse.cdf() == dense.cdf());
+  EXPECT_TRUE(sparse.modes() == dense.modes());
+}

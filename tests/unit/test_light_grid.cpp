@@ -8,6 +8,7 @@
 #include "common/lightgrid/learn_part_blob.h"
 #include "common/sampling/rng.h"
 #include "common/scene/demo_scene.h"
+#include "common/util/byte_fields.h"
 #include "common/util/sha256.h"
 #include "tests/unit/fixtures.h"
 #include "tests/unit/stats.h"
@@ -384,13 +385,15 @@ TEST(Learning, PartsMergedAreBitIdenticalToOnePass) {
       serialize_learn_part(learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, other, cuts[1], cuts[2], 2),
                            make_provenance(other, *f.env, W, H, f.scene->digest, f.env_digest, cam));
   refused(foreign, "learned for another frame");
-  // Values in a cell without hits: pooling reads only cells with hits, so such a part is refused.
-  LearnPartial hitless = learn_partial(*f.scene, cam, W, H, *f.env, *f.classic, tiles, ls, cuts[1], cuts[2], 2);
-  const auto lit = std::find_if(hitless.hits.begin(), hitless.hits.end(), [](uint64_t h) { return h > 0; });
-  ASSERT_NE(lit, hitless.hits.end());
-  *lit = 0;
+  // Values in a cell without hits (pooling reads only cells with hits): the first hit entry removed
+  // from a part, its counts and digest made consistent again (offsets of proto/learn_part.md).
   auto without_hits = bytes;
-  without_hits[1] = serialize_learn_part(hitless, prov);
+  std::vector<uint8_t>& b = without_hits[1];
+  constexpr size_t kHeader = 192, kEntry = 12, kHitEntries = 80, kPayloadDigest = 136;
+  ASSERT_GT(get_field<uint64_t>(b, kHitEntries), 0u);
+  put_field<uint64_t>(b, kHitEntries, get_field<uint64_t>(b, kHitEntries) - 1);
+  b.erase(b.begin() + long(kHeader), b.begin() + long(kHeader + kEntry));
+  put_digest_field(b, kPayloadDigest, sha256_hex(b.data() + kHeader, b.size() - kHeader));
   refused(without_hits, "which has no hits");
 }
 
