@@ -1,5 +1,6 @@
 #include "common/lightgrid/grid_blob.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -98,20 +99,21 @@ std::string provenance_digest(const GridProvenance& p) {
 std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProvenance& p, const LightCache* cache) {
   if ((p.gi == GiMode::lightcache) != (cache != nullptr))
     throw std::invalid_argument("light-grid blob: a light cache must be given exactly when gi = lightcache");
-  const size_t cells = size_t(grid.grid().cells()), tiles = size_t(grid.tiles());
+  const size_t cells = size_t(grid.grid().cells());
   std::vector<uint8_t> section;
   if (cache) append_cache_section(section, *cache);
-  const size_t payload = cells * tiles * 4 + cells + section.size();
+  // Modes, then the learned cells' CDF rows only (the others sample classic and have none).
+  const std::vector<uint32_t>& rows = grid.cdf();
+  const size_t payload = cells + rows.size() * 4 + section.size();
   std::vector<uint8_t> b(kGridBlobHeaderBytes + payload, 0);
   write_provenance(b, p);
   put_field<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
   put_field<uint32_t>(b, kOffGridY, uint32_t(grid.grid().y));
   put_field<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
-  const std::vector<uint32_t>& cdf = grid.cdf();
-  std::memcpy(b.data() + kGridBlobHeaderBytes, cdf.data(), cells * tiles * 4);
-  std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4, grid.modes().data(), cells);
-  if (!section.empty())
-    std::memcpy(b.data() + kGridBlobHeaderBytes + cells * tiles * 4 + cells, section.data(), section.size());
+  uint8_t* out = b.data() + kGridBlobHeaderBytes;
+  std::memcpy(out, grid.modes().data(), cells);
+  if (!rows.empty()) std::memcpy(out + cells, rows.data(), rows.size() * 4);
+  if (!section.empty()) std::memcpy(out + cells + rows.size() * 4, section.data(), section.size());
   put_digest_field(b, kOffPayloadDigest, sha256_hex(b.data() + kGridBlobHeaderBytes, payload));
   return b;
 }
@@ -138,18 +140,23 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
       p.tiles_u > 4096 || p.tiles_v > 4096)
     fail("grid or tile counts out of range");
   const uint64_t cells = uint64_t(p.grid.cells()), tiles = uint64_t(p.tiles_u) * uint64_t(p.tiles_v);
-  const uint64_t grid_payload = cells * tiles * 4 + cells;
   const uint32_t gi = get_field<uint32_t>(b, kOffGi);
   if (gi > 1) fail("unknown gi mode " + std::to_string(gi));
   const uint64_t payload = get_field<uint64_t>(b, kOffPayloadBytes);
-  if (gi == 0 ? payload != grid_payload : payload <= grid_payload)
-    fail("payload size " + std::to_string(payload) + " does not match the grid and tile counts" +
-         (gi == 1 ? " and a light-cache section" : ""));
   if (b.size() != kGridBlobHeaderBytes + payload)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " +
-         std::to_string(kGridBlobHeaderBytes + payload));
+         std::to_string(kGridBlobHeaderBytes) + " + payload_bytes " + std::to_string(payload));
+  if (payload < cells) fail("payload size " + std::to_string(payload) + " is smaller than the grid's cell modes");
   if (sha256_hex(b.data() + kGridBlobHeaderBytes, payload) != get_digest_field(b, kOffPayloadDigest))
     fail("payload checksum mismatch (corrupted)");
+  // The modes say how many CDF rows follow: one per learned cell.
+  const uint8_t* modes_at = b.data() + kGridBlobHeaderBytes;
+  const uint64_t learned_cells = uint64_t(std::count(modes_at, modes_at + cells, uint8_t(CellMode::learned)));
+  const uint64_t grid_payload = cells + learned_cells * tiles * 4;
+  if (gi == 0 ? payload != grid_payload : payload <= grid_payload)
+    fail("payload size " + std::to_string(payload) + " does not match the grid's " + std::to_string(cells) +
+         " cells of which " + std::to_string(learned_cells) + " learned, x " + std::to_string(tiles) + " tiles" +
+         (gi == 1 ? ", and a light-cache section" : ""));
   p.env_width = int(get_field<uint32_t>(b, kOffEnvW));
   p.env_height = int(get_field<uint32_t>(b, kOffEnvH));
   p.image_width = int(get_field<uint32_t>(b, kOffImageW));
@@ -170,10 +177,9 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   p.scene_digest = get_digest_field(b, kOffSceneDigest);
   p.env_digest = get_digest_field(b, kOffEnvDigest);
   p.camera_digest = get_digest_field(b, kOffCameraDigest);
-  std::vector<uint32_t> cdf(cells * tiles);
-  std::memcpy(cdf.data(), b.data() + kGridBlobHeaderBytes, cells * tiles * 4);
-  std::vector<uint8_t> learned(b.begin() + kGridBlobHeaderBytes + cells * tiles * 4,
-                               b.begin() + kGridBlobHeaderBytes + grid_payload);
+  std::vector<uint8_t> modes(modes_at, modes_at + cells);
+  std::vector<uint32_t> rows(learned_cells * tiles);
+  if (!rows.empty()) std::memcpy(rows.data(), modes_at + cells, rows.size() * 4);
   if (gi == 1) {
     try {
       LightCache parsed =
@@ -185,7 +191,7 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   }
   if (out) *out = p;
   try {
-    return LightGrid(p.grid, int(tiles), std::move(cdf), std::move(learned));
+    return LightGrid(p.grid, int(tiles), std::move(modes), std::move(rows));
   } catch (const std::exception& e) {
     fail(e.what());
   }

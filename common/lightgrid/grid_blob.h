@@ -10,7 +10,7 @@
 
 namespace envgrid {
 
-constexpr uint32_t kGridBlobVersion = 5;
+constexpr uint32_t kGridBlobVersion = 6;
 constexpr size_t kGridBlobHeaderBytes = 256;
 
 // What a grid was learned for. Two provenances match when every field is equal.

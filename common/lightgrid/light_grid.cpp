@@ -8,38 +8,42 @@
 
 namespace envgrid {
 
-LightGrid::LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::vector<uint8_t> modes)
+LightGrid::LightGrid(GridSize grid, int tiles, std::vector<uint8_t> modes, std::vector<uint32_t> learned_cdf)
     : grid_(grid), tiles_(tiles), modes_(std::move(modes)) {
-  if (grid.x <= 0 || grid.y <= 0 || tiles <= 0 || cdf.size() != size_t(grid.cells()) * tiles ||
-      modes_.size() != size_t(grid.cells()))
-    throw std::invalid_argument("light grid: arrays do not match the grid and tile counts");
+  if (grid.x <= 0 || grid.y <= 0 || tiles <= 0 || modes_.size() != size_t(grid.cells()))
+    throw std::invalid_argument("light grid: modes do not match the grid and tile counts");
   const size_t T = size_t(tiles);
-  totals_.resize(size_t(grid.cells()));
+  totals_.assign(size_t(grid.cells()), 0);
   entry_row_.assign(size_t(grid.cells()), kNoEntries);
   size_t learned = 0;
   for (int c = 0; c < grid.cells(); ++c) {
     if (modes_[size_t(c)] > uint8_t(CellMode::classic_chosen))
       throw std::invalid_argument("light grid: cell " + std::to_string(c) + " has an unknown mode " +
                                   std::to_string(modes_[size_t(c)]));
-    const uint32_t* cell_cdf = &cdf[size_t(c) * T];
+    if (modes_[size_t(c)] != uint8_t(CellMode::learned)) continue;
+    if ((learned + 1) * T > learned_cdf.size())
+      throw std::invalid_argument("light grid: fewer CDF rows than learned cells");
+    const uint32_t* cell_cdf = &learned_cdf[learned * T];
     for (size_t t = 1; t < T; ++t)
       if (cell_cdf[t] < cell_cdf[t - 1])
         throw std::invalid_argument("light grid: cell " + std::to_string(c) + " has a decreasing CDF");
     totals_[size_t(c)] = cell_cdf[T - 1];
-    if (modes_[size_t(c)] == uint8_t(CellMode::learned)) entry_row_[size_t(c)] = uint32_t(learned++);
+    entry_row_[size_t(c)] = uint32_t(learned++);
   }
-  // Only learned cells are drawn from (the others call the classic sampler): only they get alias
-  // buckets, so an open scene's grid (a few dozen learned cells) does not allocate 40 MB of them. An
+  if (learned * T != learned_cdf.size())
+    throw std::invalid_argument("light grid: " + std::to_string(learned_cdf.size() / T) + " CDF rows for " +
+                                std::to_string(learned) + " learned cells");
+  // Only learned cells are drawn from (the others call the classic sampler): only they get rows and
+  // alias buckets, so an open scene's grid (a few dozen learned cells) is a few hundred kilobytes. An
   // empty cell is refused by its total.
   entries_.resize(learned * T);
   std::vector<uint32_t> counts(T);
-  for (int c = 0; c < grid.cells(); ++c) {
-    if (entry_row_[size_t(c)] == kNoEntries) continue;
-    const uint32_t* cell_cdf = &cdf[size_t(c) * T];
+  for (size_t row = 0; row < learned; ++row) {
+    const uint32_t* cell_cdf = &learned_cdf[row * T];
     for (size_t t = 0; t < T; ++t) counts[t] = t == 0 ? cell_cdf[0] : cell_cdf[t] - cell_cdf[t - 1];
-    build_alias_buckets(counts.data(), T, &entries_[size_t(entry_row_[size_t(c)]) * T]);
+    build_alias_buckets(counts.data(), T, &entries_[row * T]);
   }
-  cdf_ = std::move(cdf);
+  cdf_ = std::move(learned_cdf);
 }
 
 LightGrid LightGrid::from_weights(GridSize grid, int tiles, const std::vector<double>& weights,
@@ -61,43 +65,23 @@ LightGrid LightGrid::from_weight_rows(GridSize grid, int tiles, const std::vecto
   for (int32_t r : row_of_cell)
     if (r >= 0 && (size_t(r) + 1) * size_t(tiles) > weights.size())
       throw std::invalid_argument("light grid: a cell's weight row is outside the rows given");
-  std::vector<uint32_t> cdf(size_t(cells) * tiles);
-  std::vector<uint8_t> learned(cells, 0);
+  std::vector<uint32_t> cdf;
+  std::vector<uint8_t> modes(size_t(cells), uint8_t(CellMode::classic_empty));
   double fallback_sum = 0;
   for (double f : fallback) fallback_sum += f;
-  std::vector<double> w(tiles);
-  // Quantises w into cell c's CDF row.
-  auto quantise_row = [&](int c) {
-    double wsum = 0;
-    for (double x : w) wsum += x;
-    const double scale = quantization_scale(wsum, size_t(tiles));
-    uint32_t running = 0;
-    for (int t = 0; t < tiles; ++t) {
-      running += quantize_weight(w[t], scale);
-      cdf[size_t(c) * tiles + t] = running;
-    }
-  };
-  // The classic tile distribution's row, the same for every cell that learned nothing: built once.
-  std::vector<uint32_t> classic_row;
+  std::vector<double> w(static_cast<size_t>(tiles));
   for (int c = 0; c < cells; ++c) {
     const int32_t row = row_of_cell[size_t(c)];
     const double* v = row >= 0 ? &weights[size_t(row) * tiles] : nullptr;
     double sum = 0;
     if (v)
       for (int t = 0; t < tiles; ++t) sum += v[t];
-    learned[c] = uint8_t(!(sum > 0)                                             ? CellMode::classic_empty
-                         : !classic_chosen.empty() && classic_chosen[size_t(c)] ? CellMode::classic_chosen
-                                                                                : CellMode::learned);
-    if (!(sum > 0)) {
-      if (classic_row.empty()) {
-        for (int t = 0; t < tiles; ++t) w[t] = fallback[t] > 0 && fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
-        quantise_row(c);
-        classic_row.assign(cdf.begin() + long(size_t(c) * tiles), cdf.begin() + long(size_t(c + 1) * tiles));
-      } else {
-        std::copy(classic_row.begin(), classic_row.end(), cdf.begin() + long(size_t(c) * tiles));
-      }
+    if (!(sum > 0)) continue;  // learned nothing: classic_empty
+    if (!classic_chosen.empty() && classic_chosen[size_t(c)]) {
+      modes[size_t(c)] = uint8_t(CellMode::classic_chosen);
       continue;
     }
+    modes[size_t(c)] = uint8_t(CellMode::learned);
     for (int t = 0; t < tiles; ++t) {
       // Tiles without energy in the map stay impossible whatever was learned or mixed in.
       if (fallback[t] <= 0) {
@@ -107,9 +91,16 @@ LightGrid LightGrid::from_weight_rows(GridSize grid, int tiles, const std::vecto
       const double classic = fallback_sum > 0 ? fallback[t] / fallback_sum : 0;
       w[t] = (1 - defensive_mix) * (v[t] / sum) + defensive_mix * classic;
     }
-    quantise_row(c);
+    double wsum = 0;
+    for (double x : w) wsum += x;
+    const double scale = quantization_scale(wsum, size_t(tiles));
+    uint32_t running = 0;
+    for (int t = 0; t < tiles; ++t) {
+      running += quantize_weight(w[t], scale);
+      cdf.push_back(running);
+    }
   }
-  return LightGrid(grid, tiles, std::move(cdf), std::move(learned));
+  return LightGrid(grid, tiles, std::move(modes), std::move(cdf));
 }
 
 AdaptiveEnvSampler::AdaptiveEnvSampler(const EnvironmentMap& map, const EnvTiles& tiles, const LightGrid& grid,

@@ -74,13 +74,14 @@ enum class CellMode : uint8_t {
 
 class LightGrid {
  public:
-  // cdf: cells x tiles cumulative counts (entry j = sum of q over tiles [0, j]); modes: one per cell
-  // (CellMode values; the CDF of a classic cell is kept, for inspection, but not sampled).
-  LightGrid(GridSize grid, int tiles, std::vector<uint32_t> cdf, std::vector<uint8_t> modes);
+  // modes: one per cell (CellMode values); learned_cdf: for each learned cell, in cell order, its tiles'
+  // cumulative counts (entry j = sum of q over tiles [0, j]). Classic cells sample the classic sampler
+  // and have no row.
+  LightGrid(GridSize grid, int tiles, std::vector<uint8_t> modes, std::vector<uint32_t> learned_cdf);
 
   GridSize grid() const { return grid_; }
   int tiles() const { return tiles_; }
-  // The cumulative counts it was built from (the blob's layout).
+  // The learned cells' cumulative counts it was built from, in cell order (the blob's layout).
   const std::vector<uint32_t>& cdf() const { return cdf_; }
   const std::vector<uint8_t>& modes() const { return modes_; }
   CellMode mode(int cell) const { return CellMode(modes_[size_t(cell)]); }
@@ -90,9 +91,12 @@ class LightGrid {
            (cdf_.size() + totals_.size() + entry_row_.size()) * sizeof(uint32_t);
   }
 
+  // A learned cell's total count and tile counts (0 for a classic cell, which draws no tile).
   uint32_t cell_total(int cell) const { return totals_[size_t(cell)]; }
   uint32_t tile_count(int cell, int tile) const {
-    const size_t i = size_t(cell) * tiles_ + tile;
+    const uint32_t row = entry_row_[size_t(cell)];
+    if (row == kNoEntries) return 0;
+    const size_t i = size_t(row) * tiles_ + tile;
     return tile == 0 ? cdf_[i] : cdf_[i] - cdf_[i - 1];
   }
   // A tile with probability tile_count / cell_total, and that count, in one bucket read (an integer
@@ -130,9 +134,9 @@ class LightGrid {
   std::vector<uint8_t> modes_;
   static constexpr uint32_t kNoEntries = 0xffffffffu;
   const AliasBucket* learned_buckets(int cell) const { return &entries_[size_t(entry_row_[size_t(cell)]) * tiles_]; }
-  std::vector<uint32_t> cdf_;         // cells x tiles cumulative counts, every cell (the blob's layout)
-  std::vector<uint32_t> totals_;      // per cell: its total count
-  std::vector<uint32_t> entry_row_;   // per cell: its row of buckets in entries_, kNoEntries if not learned
+  std::vector<uint32_t> cdf_;         // learned cells x tiles cumulative counts (the blob's layout)
+  std::vector<uint32_t> totals_;      // per cell: its total count (0 when not learned)
+  std::vector<uint32_t> entry_row_;   // per cell: its row in cdf_ and entries_, kNoEntries if not learned
   std::vector<AliasBucket> entries_;  // per learned cell, one bucket per tile: a draw reads one of them
 };
 

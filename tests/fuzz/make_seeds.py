@@ -12,10 +12,10 @@ def put(target, name, data):
 
 
 # Light-grid blob (proto/lightgrid_blob.md): 1x1 cells, 2x1 tiles.
-payload = struct.pack("<2I", 3, 7) + b"\x01"
+payload = b"\x01" + struct.pack("<2I", 3, 7)  # the cell's mode (learned), then its CDF row
 h = bytearray(256)
 h[0:8] = b"ENVGRIDB"
-struct.pack_into("<3I", h, 8, 5, 256, 1)  # format version 5
+struct.pack_into("<3I", h, 8, 6, 256, 1)  # format version 6
 struct.pack_into("<9I", h, 20, 1, 2, 1, 4, 2, 8, 8, 0, 0)
 struct.pack_into("<Q", h, 48, 100)
 struct.pack_into("<II", h, 56, 1, 2)

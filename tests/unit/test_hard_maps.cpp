@@ -128,7 +128,10 @@ void check_hard_map(const EnvironmentMap& map, const std::string& label, int n) 
   const char* kinds[] = {"fallback cell", "one-hot sun cell", "one-hot sky cell", "huge+tiny cell", "full cell"};
   for (int cell = 0; cell < 5; ++cell) {
     std::vector<double> share(tiles.count());
-    for (int t = 0; t < tiles.count(); ++t) share[t] = double(grid.tile_count(cell, t)) / grid.cell_total(cell);
+    // A cell that learned nothing samples classic (it has no counts of its own).
+    for (int t = 0; t < tiles.count(); ++t)
+      share[t] =
+          grid.samples_classic(cell) ? classic_share[t] : double(grid.tile_count(cell, t)) / grid.cell_total(cell);
     const int only = cell == 1 || cell == 3 ? sun_tile : cell == 2 ? sky_tile : -1;
     if (cell == 3) {
       ASSERT_EQ(grid.tile_count(cell, sky_tile), 0u) << "1e-300 next to 1e300 quantises to zero";

@@ -47,7 +47,9 @@ void chi_square_cell(const EnvironmentMap& map, const EnvTiles& tiles, const Lig
   for (int y = 0; y < H; ++y)
     for (int x = 0; x < W; ++x) {
       int t = tiles.tile_of_texel(x, y);
-      double p_tile = double(grid.tile_count(cell, t)) / grid.cell_total(cell);
+      // A cell that learned nothing samples classic (it has no counts of its own).
+      double p_tile = grid.samples_classic(cell) ? double(tiles.sum(t)) / tiles.total()
+                                                 : double(grid.tile_count(cell, t)) / grid.cell_total(cell);
       exp[y * W + x] = tiles.sum(t) ? n * p_tile * map.sat().texel(x, y) / tiles.sum(t) : 0;
     }
   PixelRng rng(5, uint32_t(cell), 0, 0);
@@ -452,12 +454,29 @@ TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
   j.adaptive = loaded.sampler.get();
   Image b = checked_render_frame(j, 8, 2);
   EXPECT_EQ(0, std::memcmp(a.rgba.data(), b.rgba.data(), a.rgba.size() * sizeof(float)));
-  // Default sizes: 100 x 50 cells x 512 tiles x 4 bytes + one flag per cell + the header.
+  // Default sizes: the header, one mode per cell, and 512 tiles x 4 bytes per learned cell: every cell
+  // learned (the largest blob, 10.24 MB), and 37 learned, 5 chosen classic and the rest empty.
   EXPECT_EQ(serialize_grid_blob(LightGrid::from_weights({100, 50}, 512, std::vector<double>(5000 * 512, 1.0),
                                                         std::vector<double>(512, 1.0), 0),
                                 expected)
                 .size(),
             kGridBlobHeaderBytes + 5000u * 512u * 4u + 5000u);
+  std::vector<double> some(5000 * 512, 0.0);
+  std::vector<uint8_t> chosen(5000, 0);
+  for (size_t c = 0; c < 42; ++c) {
+    some[c * 97 * 512 + c] = 1.0;
+    chosen[c * 97] = c < 5;
+  }
+  const LightGrid sparse = LightGrid::from_weights({100, 50}, 512, some, std::vector<double>(512, 1.0), 0.2, chosen);
+  const std::vector<uint8_t> small = serialize_grid_blob(sparse, expected);
+  EXPECT_EQ(small.size(), kGridBlobHeaderBytes + 5000u + 37u * 512u * 4u);
+  const LightGrid read = parse_grid_blob(small, nullptr);
+  EXPECT_TRUE(read.modes() == sparse.modes());
+  EXPECT_TRUE(read.cdf() == sparse.cdf());
+  EXPECT_EQ(std::count(read.modes().begin(), read.modes().end(), uint8_t(CellMode::classic_chosen)), 5);
+  EXPECT_EQ(read.cell_total(97 * 41), sparse.cell_total(97 * 41));
+  EXPECT_GT(read.tile_count(97 * 41, 41), read.tile_count(97 * 41, 40));
+  EXPECT_EQ(read.tile_count(1, 0), 0u) << "an empty cell has no counts";
 }
 
 TEST(GridBlob, CorruptedTruncatedOrMismatchedBlobIsRefused) {
