@@ -259,8 +259,12 @@ int main(int argc, char** argv) {
       if (prepasses.count(c.gi) || (c.gi == GiMode::brute && c.sampler == SamplerKind::classic)) continue;
       LearnSettings s = ls;
       s.gi = c.gi;
+      // The prepass as a render pays it: learning, the tables, the blob and its digest, timed outside.
+      const auto prepass_start = std::chrono::steady_clock::now();
       AdaptiveLight light =
           AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
+      light.stats.seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - prepass_start).count();
       std::printf(
           "prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
           "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
