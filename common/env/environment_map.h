@@ -7,6 +7,7 @@
 
 #include "common/math/vec.h"
 #include "common/sampling/summed_area_table.h"
+#include "common/util/prefetch.h"
 
 namespace envgrid {
 
@@ -80,7 +81,7 @@ struct EnvSample {
 inline void set_sample_texel(const EnvironmentMap& map, int x, int y, EnvSample& out) {
   out.texel = &map.texel(x, y);
   out.intensity = map.intensity();
-  __builtin_prefetch(out.texel);
+  prefetch_line(out.texel);
 }
 
 }  // namespace envgrid

@@ -13,6 +13,7 @@
 #include "common/render/renderer.h"
 #include "common/sampling/rng.h"
 #include "common/util/parallel.h"
+#include "common/util/prefetch.h"
 
 namespace envgrid {
 
@@ -162,7 +163,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         Frame f = Frame::from_normal(sp.shading_normal);
         d = f.to_world(Vec3(r * std::cos(phi), r * std::sin(phi), std::sqrt(std::max(0.0f, 1 - u1))));
         env.texel_of(d, tx, ty);
-        __builtin_prefetch(&env.texel(tx, ty));
+        prefetch_line(&env.texel(tx, ty));
         classic.prefetch_texel_pdf(tx, ty);
         have = true;
       }

@@ -22,6 +22,7 @@
 #include "common/lightgrid/tile_texel_sampler.h"
 #include "common/sampling/quantize.h"
 #include "common/scene/scene.h"
+#include "common/util/prefetch.h"
 
 namespace envgrid {
 
@@ -114,7 +115,7 @@ class LightGrid {
   // A cache hint for sample_tile(cell, random_bits, ...): starts loading the bucket it will read.
   void prefetch_tile_draw(int cell, uint64_t random_bits) const {
     if (entry_row_[size_t(cell)] == kNoEntries) return;
-    __builtin_prefetch(learned_buckets(cell) + alias_bucket_of(uint32_t(tiles_), random_bits));
+    prefetch_line(learned_buckets(cell) + alias_bucket_of(uint32_t(tiles_), random_bits));
   }
 
   // Per-cell weights -> quantised CDFs (cells that learned nothing get the fallback weights and mode

@@ -12,6 +12,7 @@
 #include "common/lightgrid/env_tiles.h"
 #include "common/sampling/alias_table.h"
 #include "common/sampling/rng.h"
+#include "common/util/prefetch.h"
 
 namespace envgrid {
 
@@ -34,7 +35,7 @@ class TileTexelSampler {
   // Starts loading the bucket sample(tile, random_bits, ...) reads.
   void prefetch(int tile, uint64_t random_bits) const {
     const TileLayout& t = layout_[size_t(tile)];
-    __builtin_prefetch(&texel_buckets_[t.texel_offset + alias_bucket_of(t.width * t.height, random_bits)]);
+    prefetch_line(&texel_buckets_[t.texel_offset + alias_bucket_of(t.width * t.height, random_bits)]);
   }
 
   size_t memory_bytes() const {

@@ -7,7 +7,8 @@
 // Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls. The light
 // provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&),
 // pdf_direction(context, direction), and two cache hints with no effect on values: prefetch_at(context,
-// bits) at the hit and prefetch_sample(context, bits) before the light sample.
+// bits) at the hit and prefetch_sample(context, bits) before the continuation ray, after which the
+// vertex's light sample is finished (its table reads then have the ray's time to arrive).
 #pragma once
 #include <atomic>
 #include <cstdint>
@@ -75,10 +76,45 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
   bool previous_rough = false;  // the bounce that found this vertex came from a rough, non-delta event
   Vec3 previous_position = origin;
   int bounces = 0;
+  // The environment sample of a vertex is finished after its continuation ray has been traced (or at
+  // once when the path ends there): the table reads its prefetches started then have a whole ray's time
+  // to arrive. Radiance is summed in the order it would be if it were finished at its vertex, so every
+  // value is the same bits.
+  struct PendingLightSample {
+    bool active = false;
+    typename EnvLight::Context context{};
+    uint64_t bits = 0;
+    float u1 = 0, u2 = 0;
+    Bsdf bsdf;
+    Vec3 wo, throughput;
+    SurfaceHit surface;
+    Vec3 position, geometric_normal, shading_normal;
+  } pending;
+  auto finish_light_sample = [&] {
+    if (!pending.active) return;
+    pending.active = false;
+    EnvSample ls;
+    if (light.sample_direction(pending.context, pending.bits, pending.u1, pending.u2, ls) && ls.pdf > 0) {
+      Vec3 f = pending.bsdf.eval(pending.wo, ls.direction);
+      // A drawn texel has a count > 0, so its radiance is not black (unless the intensity is 0, and then
+      // this adds zeros): it is read only if the shadow ray escapes.
+      if (!is_black(f)) {
+        ++counters.shadow;
+        const Vec3 from = shadow_ray_origin(pending.surface, pending.position, pending.geometric_normal,
+                                            pending.shading_normal, ls.direction, scene.ray_offset_near_zero);
+        if (!scene.occluded(from, ls.direction, kInf)) {
+          float w = power_heuristic(ls.pdf, pending.bsdf.pdf(pending.wo, ls.direction));
+          radiance += pending.throughput * f * ls.radiance() * (w / ls.pdf);
+        }
+      }
+    }
+  };
   ++counters.camera;
   for (;;) {
     RayHit hit;
-    if (!scene.intersect(origin, direction, kInf, hit)) {
+    const bool found = scene.intersect(origin, direction, kInf, hit);
+    finish_light_sample();
+    if (!found) {
       Vec3 le = env.eval(direction);
       float weight = 1;
       if (!previous_delta)
@@ -127,9 +163,6 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     uint64_t light_bits = rng.next_u64();
     float lu1 = rng.next_float(), lu2 = rng.next_float();
     const bool samples_light = bsdf.has_non_delta();
-    if (samples_light) light.prefetch_sample(context, light_bits);
-    // The continuation's BSDF sample does not depend on the light sample: taken first, it gives the light
-    // table's read (started just above) time to arrive. Same random numbers, same values.
     BsdfSample bs;
     float bu0 = rng.next_float(), bu1 = rng.next_float(), bu2 = rng.next_float();
     const bool continues = bsdf.sample(wo, bu0, bu1, bu2, bs);
@@ -149,21 +182,18 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       }
     }
     if (samples_light) {
-      EnvSample ls;
-      if (light.sample_direction(context, light_bits, lu1, lu2, ls) && ls.pdf > 0) {
-        Vec3 f = bsdf.eval(wo, ls.direction);
-        // A drawn texel has a count > 0, so its radiance is not black (unless the intensity is 0, and then
-        // this adds zeros): it is read only if the shadow ray escapes.
-        if (!is_black(f)) {
-          ++counters.shadow;
-          const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal,
-                                              ls.direction, scene.ray_offset_near_zero);
-          if (!scene.occluded(from, ls.direction, kInf)) {
-            float w = power_heuristic(ls.pdf, bsdf.pdf(wo, ls.direction));
-            radiance += throughput * f * ls.radiance() * (w / ls.pdf);
-          }
-        }
-      }
+      pending.active = true;
+      pending.context = context;
+      pending.bits = light_bits;
+      pending.u1 = lu1;
+      pending.u2 = lu2;
+      pending.bsdf = bsdf;
+      pending.wo = wo;
+      pending.throughput = throughput;
+      pending.surface = surface;
+      pending.position = sp.position;
+      pending.geometric_normal = sp.geometric_normal;
+      pending.shading_normal = sp.shading_normal;
     }
     if (!continues) break;
     throughput *= bs.weight;
@@ -185,7 +215,11 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
                  : offset_ray_origin(sp.position, -sp.geometric_normal, scene.ray_offset_near_zero);
     direction = bs.wi;
     ++counters.bounce;
+    // The light sample is finished after the next ray: read its tile now (its bucket was prefetched at
+    // the hit and has had the shading's time) and start loading its texel bucket, which then has the ray's.
+    if (pending.active) light.prefetch_sample(pending.context, pending.bits);
   }
+  finish_light_sample();  // the path ended at a vertex whose continuation was not traced
   if (!is_finite(radiance)) {
     ++counters.invalid_samples;
     return Vec3(0);

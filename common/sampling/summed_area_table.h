@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "common/util/prefetch.h"
+
 namespace envgrid {
 
 struct TexelRect {
@@ -30,8 +32,8 @@ class SummedAreaTable {
   uint32_t texel(int x, int y) const { return rect_sum({x, y, x + 1, y + 1}); }
   // Starts loading the two table rows texel(x, y) reads.
   void prefetch_texel(int x, int y) const {
-    __builtin_prefetch(&table_[size_t(y) * size_t(width_ + 1) + size_t(x)]);
-    __builtin_prefetch(&table_[size_t(y + 1) * size_t(width_ + 1) + size_t(x)]);
+    prefetch_line(&table_[size_t(y) * size_t(width_ + 1) + size_t(x)]);
+    prefetch_line(&table_[size_t(y + 1) * size_t(width_ + 1) + size_t(x)]);
   }
 
   // Picks a texel of r with probability texel(x, y) / rect_sum(r), from 64 uniform random bits.

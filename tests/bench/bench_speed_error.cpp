@@ -263,8 +263,7 @@ int main(int argc, char** argv) {
       const auto prepass_start = std::chrono::steady_clock::now();
       AdaptiveLight light =
           AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
-      light.stats.seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - prepass_start).count();
+      light.stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - prepass_start).count();
       std::printf(
           "prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
           "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
