@@ -66,7 +66,7 @@ LightGrid LightGrid::from_weight_rows(GridSize grid, int tiles, const std::vecto
     if (r >= 0 && (size_t(r) + 1) * size_t(tiles) > weights.size())
       throw std::invalid_argument("light grid: a cell's weight row is outside the rows given");
   std::vector<uint32_t> cdf;
-  std::vector<uint8_t> modes(size_t(cells), uint8_t(CellMode::classic_empty));
+  std::vector<uint8_t> modes(static_cast<size_t>(cells), uint8_t(CellMode::classic_empty));
   double fallback_sum = 0;
   for (double f : fallback) fallback_sum += f;
   std::vector<double> w(static_cast<size_t>(tiles));
