@@ -167,7 +167,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         classic.prefetch_texel_pdf(tx, ty);
         have = true;
       }
-      // A tile without sampling weight in the map can never be drawn, and the grid keeps it at 0.
+      // A tile without sampling weight in the map can never be drawn, and the grid keeps it at 0 (its
+      // texels quantised to count 0: light below the SAT's resolution of the map's total).
       const int tile = have ? tiles.tile_of_texel(tx, ty) : 0;
       if (have && tiles.sum(tile) > 0) {
         const float cos_s = dot(d, sp.shading_normal);
