@@ -12,13 +12,7 @@ GET /healthz and POST /v1/workers/{id}/lease (a fresh connection each, as a work
 """
 import argparse, http.client, json, os, signal, socket, subprocess, sys, tempfile, threading, time, shutil
 
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
+from local_server import start_server
 
 
 def percentile(values, q):
@@ -28,18 +22,10 @@ def percentile(values, q):
 
 def run(args, threads, keep_alive):
     root = tempfile.mkdtemp(prefix="envgrid-conn-bench-")
-    port = free_port()
-    server = subprocess.Popen([os.path.join(args.bin, "envgrid-server"), "serve", "--listen", "127.0.0.1:%d" % port,
-                               "--state-dir", os.path.join(root, "state"), "--http-threads", str(threads),
-                               "--keep-alive", str(keep_alive)],
-                              stdout=open(os.path.join(root, "server.log"), "w"), stderr=subprocess.STDOUT)
+    server, _, port = start_server(args.bin, os.path.join(root, "state"),
+                                   ["--http-threads", str(threads), "--keep-alive", str(keep_alive)],
+                                   log=os.path.join(root, "server.log"))
     try:
-        for _ in range(200):
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=1).close()
-                break
-            except OSError:
-                time.sleep(0.05)
         worker_token = open(os.path.join(root, "state", "worker.token")).read().strip()
         admin_token = open(os.path.join(root, "state", "admin.token")).read().strip()
         c = http.client.HTTPConnection("127.0.0.1", port, timeout=5)

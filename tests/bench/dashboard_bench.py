@@ -8,7 +8,9 @@ GET /v1/events (what the live page gets); median and max in ms.
 
 usage: dashboard_bench.py BIN_DIR [--jobs N] [--repeats R]
 """
-import argparse, json, os, socket, statistics, subprocess, sys, tempfile, time, urllib.request
+import argparse, json, os, statistics, subprocess, sys, tempfile, time, urllib.request
+
+from local_server import start_server
 
 
 def main():
@@ -20,21 +22,8 @@ def main():
     tmp = tempfile.mkdtemp(prefix="envgrid-dash-")
     subprocess.run([os.path.join(a.bin, "envgrid-worker"), "make-demo", os.path.join(tmp, "demo")], check=True,
                    capture_output=True)
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    url = "http://127.0.0.1:%d" % port
-    server = subprocess.Popen([os.path.join(a.bin, "envgrid-server"), "serve", "--listen", "127.0.0.1:%d" % port,
-                               "--state-dir", os.path.join(tmp, "state")], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    server, url, _ = start_server(a.bin, os.path.join(tmp, "state"))
     try:
-        for _ in range(100):
-            try:
-                urllib.request.urlopen(url + "/healthz", timeout=1)
-                break
-            except Exception:
-                time.sleep(0.05)
         token = open(os.path.join(tmp, "state", "admin.token")).read().strip()
 
         def call(method, path, body=None, raw=False):

@@ -8,15 +8,9 @@ threads each; the job is submitted with RENDER_OPTIONS and --frames; prints, per
 (from the previous frame's completion, the first from submission), the learning and tile compute
 seconds, the learning share of the frame's compute, and whether the frame learned or reused a grid.
 """
-import argparse, json, os, re, shutil, signal, socket, subprocess, sys, tempfile, time, urllib.request
+import argparse, json, os, re, shutil, signal, subprocess, sys, tempfile, time, urllib.request
 
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from local_server import start_server
 
 
 def get(url, token):
@@ -26,20 +20,10 @@ def get(url, token):
 
 
 def run_farm(args, workers, root):
-    port = free_port()
-    url = "http://127.0.0.1:%d" % port
     state = os.path.join(root, "state")
-    server = subprocess.Popen([os.path.join(args.bin, "envgrid-server"), "serve", "--listen", "127.0.0.1:%d" % port,
-                               "--state-dir", state], stdout=open(os.path.join(root, "server.log"), "w"),
-                              stderr=subprocess.STDOUT)
+    server, url, _ = start_server(args.bin, state, log=os.path.join(root, "server.log"))
     procs = []
     try:
-        for _ in range(200):
-            try:
-                urllib.request.urlopen(url + "/healthz", timeout=1)
-                break
-            except Exception:
-                time.sleep(0.05)
         for w in range(workers):
             procs.append(subprocess.Popen(
                 [os.path.join(args.bin, "envgrid-worker"), "work", "--server", url, "--token-file",
