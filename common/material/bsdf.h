@@ -28,7 +28,7 @@ struct BsdfParams {
 class Bsdf {
  public:
   // shading_normal and geometric_normal must face the side of wo (the caller flips them).
-  Bsdf() = default;  // an empty slot (the path tracer's pending light sample), assigned before use
+  Bsdf() = default;  // an unset slot (the path tracer keeps a vertex's BSDF across iterations), assigned before use
   Bsdf(const BsdfParams& p, Vec3 shading_normal, Vec3 geometric_normal, bool front_face);
 
   // f(wo, wi) * |cos(n_s, wi)| for the non-delta lobes.

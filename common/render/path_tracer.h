@@ -79,31 +79,33 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
   // The environment sample of a vertex is finished after its continuation ray has been traced (or at
   // once when the path ends there): the table reads its prefetches started then have a whole ray's time
   // to arrive. Radiance is summed in the order it would be if it were finished at its vertex, so every
-  // value is the same bits.
+  // value is the same bits. The vertex's surface, shading and BSDF live across iterations for it: they
+  // are overwritten only after it is finished.
+  SurfaceHit surface;
+  ShadingPoint sp;
+  Bsdf bsdf;
+  Vec3 wo;
   struct PendingLightSample {
     bool active = false;
     typename EnvLight::Context context{};
     uint64_t bits = 0;
     float u1 = 0, u2 = 0;
-    Bsdf bsdf;
-    Vec3 wo, throughput;
-    SurfaceHit surface;
-    Vec3 position, geometric_normal, shading_normal;
+    Vec3 throughput;
   } pending;
   auto finish_light_sample = [&] {
     if (!pending.active) return;
     pending.active = false;
     EnvSample ls;
     if (light.sample_direction(pending.context, pending.bits, pending.u1, pending.u2, ls) && ls.pdf > 0) {
-      Vec3 f = pending.bsdf.eval(pending.wo, ls.direction);
+      Vec3 f = bsdf.eval(wo, ls.direction);
       // A drawn texel has a count > 0, so its radiance is not black (unless the intensity is 0, and then
       // this adds zeros): it is read only if the shadow ray escapes.
       if (!is_black(f)) {
         ++counters.shadow;
-        const Vec3 from = shadow_ray_origin(pending.surface, pending.position, pending.geometric_normal,
-                                            pending.shading_normal, ls.direction, scene.ray_offset_near_zero);
+        const Vec3 from = shadow_ray_origin(surface, sp.position, sp.geometric_normal, sp.shading_normal, ls.direction,
+                                            scene.ray_offset_near_zero);
         if (!scene.occluded(from, ls.direction, kInf)) {
-          float w = power_heuristic(ls.pdf, pending.bsdf.pdf(pending.wo, ls.direction));
+          float w = power_heuristic(ls.pdf, bsdf.pdf(wo, ls.direction));
           radiance += pending.throughput * f * ls.radiance() * (w / ls.pdf);
         }
       }
@@ -122,18 +124,18 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       radiance += throughput * le * weight;
       break;
     }
-    const SurfaceHit surface = scene.surface(hit, direction);
+    surface = scene.surface(hit, direction);
     // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
     // light sample here and the MIS weight of the BSDF sample that leaves from here.
     const typename EnvLight::Context context = light.context(surface.position);
     // The light sample's first table read misses the cache; start it now, before shading, with the bits
     // that sample will draw (a hint only: a wrong guess costs a wasted load, never a value).
     light.prefetch_at(context, rng.peek_u64());
-    ShadingPoint sp = shade(scene, surface, direction);
+    sp = shade(scene, surface, direction);
     radiance += throughput * sp.emission;
     if (bounces > settings.max_depth) break;
-    const Vec3 wo = -direction;
-    Bsdf bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
+    wo = -direction;
+    bsdf = Bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
     const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
     if (settings.cache && bounces >= 1 && bounces <= kCacheWindows && previous_rough &&
         is_cacheable(sp.bsdf, settings.cache->settings())) {
@@ -187,13 +189,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       pending.bits = light_bits;
       pending.u1 = lu1;
       pending.u2 = lu2;
-      pending.bsdf = bsdf;
-      pending.wo = wo;
       pending.throughput = throughput;
-      pending.surface = surface;
-      pending.position = sp.position;
-      pending.geometric_normal = sp.geometric_normal;
-      pending.shading_normal = sp.shading_normal;
     }
     if (!continues) break;
     throughput *= bs.weight;

@@ -45,9 +45,6 @@ class ZeroedArray {
   T* end() { return data() + size_; }
   const T* begin() const { return data(); }
   const T* end() const { return data() + size_; }
-  bool operator==(const ZeroedArray& o) const {
-    return size_ == o.size_ && (size_ == 0 || std::memcmp(data(), o.data(), size_ * sizeof(T)) == 0);
-  }
 
  private:
   struct Free {
