@@ -480,11 +480,13 @@ paths:
     post:
       tags: [jobs]
       operationId: requeueFailed
-      summary: Queue a job's failed tiles again.
+      summary: Queue a job's failed tasks again.
       description: |
-        Tiles that failed on 3 workers (and the tiles canceled with their frame) of frames whose grid
-        exists go back to the queue with their failure history cleared; those frames and the job are
-        active again. Frames that failed in learning stay failed (tasks_requeued counts what moved).
+        Every failed frame is active again, and the job with it. Its tasks that failed on 3 workers, and
+        those canceled with the frame, go back to the queue with their failure history cleared: tiles
+        are queued when the frame has its grid (or needs none), and wait for it otherwise; a frame whose
+        learning failed learns again from the rounds already done (the same grid as an unbroken run).
+        tasks_requeued counts the tasks that moved; a job without failed frames is left as it is (0).
       security:
         - adminToken: []
       responses:

@@ -827,33 +827,71 @@ int JobStore::set_paused(const std::string& job_id, bool paused) {
 
 int JobStore::requeue_failed(const std::string& job_id, int64_t* applied) {
   std::lock_guard<std::mutex> lock(mutex_);
-  auto rows = db_.query("SELECT state FROM jobs WHERE id=?", {job_id});
+  auto rows = db_.query("SELECT state, request FROM jobs WHERE id=?", {job_id});
   if (rows.empty()) return 404;
   if (SqliteDb::as_text(rows[0][0]) == "canceled") return 409;
+  const json request = json::parse(SqliteDb::as_text(rows[0][1]));
   *applied = 0;
   db_.transaction([&] {
-    // Frames that failed with their grid in hand: only tiles failed (or were canceled with the frame).
     const auto frames =
-        db_.query("SELECT frame FROM frames WHERE job_id=? AND state='failed' AND grid_digest IS NOT NULL", {job_id});
+        db_.query("SELECT frame, learn_frame, grid_digest FROM frames WHERE job_id=? AND state='failed'", {job_id});
+    // Failures of the tasks put back are forgotten, so every worker may take them again.
+    auto requeue = [&](const SqlValue& frame, const char* kinds, const std::string& to) {
+      db_.query(std::string("DELETE FROM task_failures WHERE task_id IN (SELECT id FROM tasks WHERE job_id=? AND "
+                            "frame=? AND kind IN ") +
+                    kinds + " AND state IN ('failed','canceled'))",
+                {job_id, frame});
+      db_.query(std::string("UPDATE tasks SET state=?, lease_id=NULL, worker_id=NULL, progress=0 WHERE job_id=? AND "
+                            "frame=? AND kind IN ") +
+                    kinds + " AND state IN ('failed','canceled')",
+                {to, job_id, frame});
+      *applied += db_.changes();
+    };
+    std::set<int64_t> relearn;  // frames whose learning failed (or was canceled with the job)
     for (const auto& f : frames) {
-      const SqlValue frame = f[0];
+      // A frame renders at once when it has its grid or needs none (no prepass); else its tiles wait
+      // for the grid of the frame that learns it, whose learning is put back below.
+      const bool has_grid = !SqliteDb::is_null(f[2]) || SqliteDb::is_null(f[1]);
+      requeue(f[0], "('tile')", has_grid ? "queued" : "blocked");
+      if (!has_grid) relearn.insert(SqliteDb::as_int(f[1]));
+      db_.query("UPDATE frames SET state='active', error=NULL WHERE job_id=? AND frame=?", {job_id, f[0]});
+    }
+    const bool may_stop = learning_may_stop_early(job_request_from_json(request).frame.learn_settings());
+    for (const int64_t g : relearn) {
+      // A learning part goes back to the state it had: queued if its round had been released (a part of
+      // it was done or failed, or the round is never held back), blocked otherwise. The stopping rule
+      // then decides again, from the same finished rounds, what it decided before.
+      const SqlValue frame = g;
+      if (may_stop)
+        db_.query(
+            "UPDATE tasks SET state='blocked', lease_id=NULL, worker_id=NULL WHERE job_id=? AND frame=? AND "
+            "kind='learn_part' AND state='canceled' AND y0 >= ? AND NOT EXISTS (SELECT 1 FROM tasks o WHERE "
+            "o.job_id=tasks.job_id AND o.frame=tasks.frame AND o.kind='learn_part' AND o.y0=tasks.y0 AND o.state IN "
+            "('done','failed'))",
+            {job_id, frame, int64_t(kLearnMinRounds)});
+      *applied += db_.changes();
+      requeue(frame, "('learn_part')", "queued");
       db_.query(
-          "DELETE FROM task_failures WHERE task_id IN (SELECT id FROM tasks WHERE job_id=? AND frame=? AND "
-          "kind='tile' AND state IN ('failed','canceled'))",
-          {job_id, frame});
-      db_.query(
-          "UPDATE tasks SET state='queued', lease_id=NULL, worker_id=NULL, progress=0 WHERE job_id=? AND "
-          "frame=? AND kind='tile' AND state IN ('failed','canceled')",
+          "UPDATE tasks SET state='blocked', lease_id=NULL, worker_id=NULL WHERE job_id=? AND frame=? AND "
+          "kind='learn' AND state IN ('failed','canceled')",
           {job_id, frame});
       *applied += db_.changes();
-      db_.query("UPDATE frames SET state='active', error=NULL WHERE job_id=? AND frame=?", {job_id, frame});
+      db_.query(
+          "DELETE FROM task_failures WHERE task_id IN (SELECT id FROM tasks WHERE job_id=? AND frame=? AND "
+          "kind='learn')",
+          {job_id, frame});
+      // Nothing of the frame's learning left to run: release the next round or the merge, as complete() would.
+      if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' "
+                                     "AND state NOT IN ('done','blocked')",
+                                     {job_id, frame})[0][0]) == 0)
+        learning_rounds_in_locked(job_id, int(g), request);
     }
     if (!frames.empty()) {
       db_.query("UPDATE jobs SET state='queued', finished=NULL, error=NULL WHERE id=?", {job_id});
       refresh_job_state_locked(job_id);
     }
   });
-  log_info("failed tiles requeued", {{"job", job_id}, {"tasks", std::to_string(*applied)}});
+  log_info("failed tasks requeued", {{"job", job_id}, {"tasks", std::to_string(*applied)}});
   return 200;
 }
 

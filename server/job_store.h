@@ -116,8 +116,9 @@ class JobStore {
   // worker) or 409 (not in a state that allows it); *applied says how many tasks or rows it changed.
   // Pause: no new task of the job is leased (running ones finish); resume undoes it.
   int set_paused(const std::string& job_id, bool paused);
-  // Failed tiles of frames whose grid exists go back to the queue with their failure history cleared,
-  // their frames active again and the job with them; frames that failed in learning stay failed.
+  // Every failed frame is active again, and the job with it: its failed and canceled tasks go back
+  // (failure history cleared): tiles queued, or blocked while the frame's grid is still to be learned;
+  // learning parts as their round was (released or held back), the merge blocked until they are in.
   int requeue_failed(const std::string& job_id, int64_t* applied);
   // Deletes an ended job (completed, failed, canceled) with its frames, tasks and failures.
   int delete_job(const std::string& job_id);

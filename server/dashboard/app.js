@@ -212,7 +212,7 @@ function renderJobs() {
 async function jobAction(id, verb) {
   const r = await api("POST", `/v1/jobs/${id}/${verb}`);
   if (r.status !== 200) return say(`${verb} ${id}: ${r.data ? r.data.error : r.status}`, true);
-  say(verb === "requeue-failed" ? `Requeued ${r.data.tasks_requeued} failed tiles of ${id}` : `${verb}: ${id}`);
+  say(verb === "requeue-failed" ? `Requeued ${r.data.tasks_requeued} failed task(s) of ${id}` : `${verb}: ${id}`);
 }
 
 async function deleteJob(id) {

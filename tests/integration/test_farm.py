@@ -693,6 +693,60 @@ class FarmTest(unittest.TestCase):
         open(again, "wb").write(exr)
         self.assert_identical(again, first)
 
+    def test_requeue_failed_learning_and_gridless_frames(self):
+        """requeue-failed puts back any failed frame: a classic-sampler job (no grid at all) whose tile failed
+        on 3 workers, and an adaptive job whose learning failed on 3 workers (its rounds held back, its merge
+        and tiles canceled with the frame). Both then complete, equal to their local renders."""
+        farm = self.new_farm("requeue-learning")
+        h = farm.http
+        wh = Http(farm.url, farm.worker_token)
+        faulty = [wh.json("POST", "/v1/workers/register", {"name": "faulty-%d" % k, "threads": 1})[1]["worker_id"]
+                  for k in range(3)]
+
+        def fail_first_task_three_times(kind):
+            failed = None
+            for worker in faulty:
+                status, task = wh.json("POST", "/v1/workers/%s/lease" % worker, {})
+                self.assertEqual((status, task["kind"]), (200, kind), task)
+                failed = failed or task["task_id"]
+                self.assertEqual(task["task_id"], failed)
+                status, _ = wh.json("POST", "/v1/tasks/%s/fail" % failed,
+                                    {"worker_id": worker, "lease_id": task["lease_id"], "message": "disk fell off"})
+                self.assertEqual(status, 200)
+            return failed
+
+        classic = ["--sampler", "classic"]
+        classic_id, _ = self.submit(farm, os.path.join(farm.root, "classic.exr"), classic, wait=False)
+        fail_first_task_three_times("tile")
+        adaptive_id, _ = self.submit(farm, os.path.join(farm.root, "adaptive.exr"), wait=False)
+        failed_part = fail_first_task_three_times("learn_part")
+        for job_id in (classic_id, adaptive_id):
+            status, job = h.json("GET", "/v1/jobs/" + job_id)
+            self.assertEqual(job["state"], "failed", job)
+        status, tasks = h.json("GET", "/v1/jobs/%s/tasks" % adaptive_id)
+        before = {t["id"]: t["state"] for t in tasks["tasks"]}
+        self.assertEqual(before[failed_part], "failed", before)
+        self.assertTrue(all(s in ("failed", "canceled") for s in before.values()), before)
+        for job_id in (classic_id, adaptive_id):
+            status, r = h.json("POST", "/v1/jobs/%s/requeue-failed" % job_id)
+            self.assertEqual(status, 200, r)
+            self.assertEqual(r["tasks_requeued"], len(h.json("GET", "/v1/jobs/%s/tasks" % job_id)[1]["tasks"]), r)
+            self.assertNotEqual(r["job"]["state"], "failed", r)
+        status, tasks = h.json("GET", "/v1/jobs/%s/tasks" % adaptive_id)
+        after = {t["id"]: (t["kind"], t["state"], t["attempts"]) for t in tasks["tasks"]}
+        self.assertEqual(after[failed_part], ("learn_part", "queued", 0), after)
+        # Tiles and the merge wait for the grid; rounds from the third wait for the stopping rule.
+        self.assertTrue(all(st == "blocked" for k, st, _ in after.values() if k in ("tile", "learn")), after)
+        self.assertIn("blocked", [st for k, st, _ in after.values() if k == "learn_part"], after)
+        self.assertEqual(h.json("POST", "/v1/jobs/%s/requeue-failed" % adaptive_id)[1]["tasks_requeued"], 0)
+        farm.start_worker("good")
+        for job_id, out, extra in ((classic_id, "classic.exr", classic), (adaptive_id, "adaptive.exr", [])):
+            job = farm.wait_job(job_id)
+            self.assertEqual(job["state"], "completed", job)
+            status, exr = h.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+            open(os.path.join(farm.root, out), "wb").write(exr)
+            self.assert_identical(os.path.join(farm.root, out), self.local_render(extra))
+
     def test_scale_down_two_of_three_workers(self):
         """Three workers on a job, then two get SIGTERM at once while they hold tiles (a Kubernetes scale-down
         from 3 to 1): both finish and upload their tile and exit 0, no lease expires, nothing is rendered
@@ -834,10 +888,8 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(len(workers), 2, job["errors"])
         self.assertTrue(all("fake.png" in e["message"] for e in job["errors"] if e["worker"]), job["errors"])
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
-        # The dashboard's actions on it: its frame failed in learning, so requeueing failed tiles changes
-        # nothing and says so; it has ended, so it can be deleted (once); a worker can be removed.
-        status, r = h.json("POST", "/v1/jobs/%s/requeue-failed" % job["id"])
-        self.assertEqual((status, r["tasks_requeued"], r["job"]["state"]), (200, 0, "failed"), r)
+        # The dashboard's actions on it: it has ended, so it cannot be paused but can be deleted (once); a
+        # worker can be removed.
         self.assertEqual(h.json("POST", "/v1/jobs/%s/pause" % job["id"])[0], 409)
         status, listing = h.json("GET", "/v1/workers")
         self.assertEqual([w["tasks_failed"] >= 1 for w in listing["workers"]], [True, True], listing)
