@@ -396,8 +396,14 @@ paths:
       operationId: events
       summary: Live state as Server-Sent Events.
       description: |
-        Every second an event `state` whose data is `{"jobs": [Job], "workers": [Worker]}`. The stream
-        ends after `max_seconds` (each stream holds one connection thread); clients reconnect.
+        First an event `state` whose data is the whole state, `{"version": n, "jobs": [Job], "workers":
+        [Worker]}` (jobs in submission order). Then, once a second, an event `changes` with only what
+        changed since the stream's previous event: `{"version": n, "jobs": [Job], "workers": [Worker],
+        "removed_jobs": [id], "removed_workers": [id]}` (a listed row replaces the one with its id, or
+        is new and comes last), or an SSE comment line when nothing changed. A worker's
+        `seconds_since_seen` alone does not make it changed: clients age the value they have. A stream
+        that falls too far behind is sent `state` again. The stream ends after `max_seconds` (each
+        stream holds one connection thread); clients reconnect.
       security:
         - adminToken: []
       parameters:

@@ -20,6 +20,7 @@
 #include "common/util/sha256.h"
 #include "common/util/utf8.h"
 #include "server/dashboard_files.h"
+#include "server/event_feed.h"
 
 namespace envgrid {
 
@@ -156,22 +157,9 @@ struct Server::Impl {
     else reply_method_not_allowed(res, "method " + req.method + " not allowed on " + req.path, allowed);
     return httplib::Server::HandlerResponse::Handled;
   }
-  // The dashboard's event payload (the job list and the workers), built at most twice a second however
-  // many browsers follow the stream: with 1,000 jobs it takes about 100 ms.
-  std::mutex events_mutex;
-  double events_built_at = -1;
-  std::string events_payload;
-  std::string events_state() {
-    std::lock_guard<std::mutex> lock(events_mutex);
-    const double now = now_seconds();
-    if (now - events_built_at >= 0.5) {
-      events_payload = "event: state\ndata: " +
-                       json{{"jobs", jobs->jobs_json()["jobs"]}, {"workers", jobs->workers_json()["workers"]}}.dump() +
-                       "\n\n";
-      events_built_at = now;
-    }
-    return events_payload;
-  }
+  // The dashboard's live feed, shared by every browser that follows GET /v1/events (rebuilt at most
+  // twice a second: with 1,000 jobs a rebuild takes about 100 ms).
+  EventFeed events{[this] { return jobs->jobs_json()["jobs"]; }, [this] { return jobs->workers_json()["workers"]; }};
   std::atomic<uint64_t> bytes_served{0};
   std::atomic<bool> stopping{false};
   std::thread reaper;
@@ -618,9 +606,9 @@ void Server::Impl::routes() {
      [serve_dashboard](const httplib::Request&, httplib::Response& res) { serve_dashboard("index.html", res); });
   on("GET", R"(/dashboard/([^/]+))",
      [serve_dashboard](const httplib::Request& req, httplib::Response& res) { serve_dashboard(req.matches[1], res); });
-  // Live state for the dashboard as Server-Sent Events: every second an event `state` with the job list
-  // and the workers. Each stream holds one connection thread, so it ends after max_seconds (the page
-  // reconnects); behind nginx, X-Accel-Buffering passes events through unbuffered.
+  // Live state for the dashboard as Server-Sent Events: the whole state, then every second what changed
+  // (server/event_feed.h). Each stream holds one connection thread, so it ends after max_seconds (the
+  // page reconnects); behind nginx, X-Accel-Buffering passes events through unbuffered.
   on("GET", "/v1/events", [this](const httplib::Request& req, httplib::Response& res) {
     if (!guard(req, res, true, false)) return;
     double max_seconds = 600;
@@ -634,12 +622,16 @@ void Server::Impl::routes() {
     res.set_header("Cache-Control", "no-store");
     res.set_header("X-Accel-Buffering", "no");
     const double until = now_seconds() + max_seconds;
-    res.set_chunked_content_provider("text/event-stream", [this, until](size_t, httplib::DataSink& sink) {
+    auto seen = std::make_shared<uint64_t>(0);
+    res.set_chunked_content_provider("text/event-stream", [this, until, seen](size_t, httplib::DataSink& sink) {
       if (stopping || now_seconds() > until) {
         sink.done();
         return true;
       }
-      const std::string event = events_state();
+      // The whole state first, then what changed; a comment when nothing did (a dead client shows up
+      // as a failed write).
+      std::string event = events.next_event(seen.get());
+      if (event.empty()) event = ": no change\n\n";
       if (!sink.write(event.data(), event.size())) return false;
       for (int i = 0; i < 10 && !stopping; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
       return true;

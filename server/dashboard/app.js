@@ -53,9 +53,12 @@ function logout(reason) {
   $("login-error").textContent = reason || "";
 }
 
+let ageTimer = null;
 function showApp() {
   $("login").hidden = true;
   $("app").hidden = false;
+  // Ages tick between events (an unchanged worker is not sent again).
+  if (!ageTimer) ageTimer = setInterval(() => token && renderWorkers(), 1000);
   startLive();
 }
 
@@ -80,13 +83,14 @@ async function startLive() {
         buffer += decoder.decode(value, { stream: true });
         let end;
         while ((end = buffer.indexOf("\n\n")) >= 0) {
-          const message = buffer.slice(0, end);
+          const lines = buffer.slice(0, end).split("\n");
           buffer = buffer.slice(end + 2);
-          const data = message.split("\n").filter((l) => l.startsWith("data: ")).map((l) => l.slice(6)).join("\n");
+          const name = (lines.find((l) => l.startsWith("event: ")) || "event: message").slice(7);
+          const data = lines.filter((l) => l.startsWith("data: ")).map((l) => l.slice(6)).join("\n");
           if (data) {
             gotEvent = true;
             failures = 0;
-            update(JSON.parse(data));
+            applyEvent(name, JSON.parse(data));
           }
         }
       }
@@ -109,7 +113,7 @@ async function poll(generation) {
   for (let i = 0; i < 30 && generation === liveGeneration; i++) {
     try {
       const [jobs, workers] = await Promise.all([api("GET", "/v1/jobs"), api("GET", "/v1/workers")]);
-      update({ jobs: jobs.data.jobs, workers: workers.data.workers });
+      update({ jobs: stamp(jobs.data.jobs), workers: stamp(workers.data.workers) });
     } catch (e) {
       setConnection("server not answering");
     }
@@ -122,6 +126,36 @@ function setConnection(text) {
 }
 
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
+// The feed sends the whole state once (`state`), then what changed (`changes`): rows that replace the
+// ones with their ids or are new (last), and the ids that went away.
+function applyEvent(name, data) {
+  if (name === "state") return update({ jobs: stamp(data.jobs), workers: stamp(data.workers) });
+  if (name !== "changes") return;
+  update({
+    jobs: merge(state.jobs, stamp(data.jobs), data.removed_jobs),
+    workers: merge(state.workers, stamp(data.workers), data.removed_workers),
+  });
+}
+
+function merge(rows, changed, removed) {
+  const gone = new Set(removed);
+  const fresh = new Map(changed.map((r) => [r.id, r]));
+  const out = [];
+  for (const r of rows) {
+    if (gone.has(r.id)) continue;
+    out.push(fresh.get(r.id) || r);
+    fresh.delete(r.id);
+  }
+  return out.concat([...fresh.values()]);
+}
+
+// When each row arrived: a worker's age is its seconds_since_seen then plus the time since.
+function stamp(rows) {
+  const now = performance.now();
+  for (const r of rows) r.receivedAt = now;
+  return rows;
+}
 
 function update(next) {
   state = next;
@@ -333,7 +367,7 @@ function renderWorkers() {
     cell("name", `${w.name} (${w.id})`);
     cell("version", w.version || "-");
     cell("threads", String(w.threads));
-    cell("seen", `${Math.round(w.seconds_since_seen)} s ago`);
+    cell("seen", `${Math.round(w.seconds_since_seen + (performance.now() - w.receivedAt) / 1000)} s ago`);
     cell("task", w.current_task || "-");
     cell("done", String(w.tasks_done));
     cell("failed", String(w.tasks_failed));

@@ -4,9 +4,11 @@
 Starts a server, submits N small jobs of the demo scene (no workers: they stay queued, the heaviest
 kind of row), then times, R times each, what the page needs before it can draw: the page and its two
 files, GET /v1/jobs and GET /v1/workers (the polling fallback's pair), and the first event of
-GET /v1/events (what the live page gets); median and max in ms.
+GET /v1/events (what the live page gets); median and max in ms. Then follows the event stream for
+--stream-seconds while one job a second is canceled (a farm where something changes every second)
+and reports the bytes a browser is sent.
 
-usage: dashboard_bench.py BIN_DIR [--jobs N] [--repeats R]
+usage: dashboard_bench.py BIN_DIR [--jobs N] [--repeats R] [--stream-seconds S]
 """
 import argparse, json, os, statistics, subprocess, sys, tempfile, time, urllib.request
 
@@ -18,6 +20,7 @@ def main():
     p.add_argument("bin")
     p.add_argument("--jobs", type=int, default=1000)
     p.add_argument("--repeats", type=int, default=10)
+    p.add_argument("--stream-seconds", type=int, default=10)
     a = p.parse_args()
     tmp = tempfile.mkdtemp(prefix="envgrid-dash-")
     subprocess.run([os.path.join(a.bin, "envgrid-worker"), "make-demo", os.path.join(tmp, "demo")], check=True,
@@ -44,9 +47,10 @@ def main():
         job = {"scene": {"main": "room.gltf", "files": {"room.gltf": files["room.gltf"], "room.bin": files["room.bin"]}},
                "env": files["sky.exr"], "width": 64, "height": 48, "spp": 4, "bucket": 16}
         t0 = time.time()
+        ids = []
         for i in range(a.jobs):
             job["seed"] = i
-            call("POST", "/v1/jobs", json.dumps(job).encode())
+            ids.append(json.loads(call("POST", "/v1/jobs", json.dumps(job).encode()))["id"])
         print("submitted %d jobs in %.1f s" % (a.jobs, time.time() - t0))
 
         def timed(fn):
@@ -78,6 +82,31 @@ def main():
                          ("first event of GET /v1/events", first_event)):
             median, worst = timed(fn)
             print("%-32s median %7.1f ms   max %7.1f ms   (%d runs)" % (name, median, worst, a.repeats))
+
+        import threading
+        stop = threading.Event()
+
+        def cancel_one_a_second():
+            for job_id in ids:
+                if stop.wait(1.0):
+                    return
+                call("POST", "/v1/jobs/%s/cancel" % job_id)
+
+        canceler = threading.Thread(target=cancel_one_a_second)
+        canceler.start()
+        req = urllib.request.Request(url + "/v1/events?max_seconds=%d" % a.stream_seconds)
+        req.add_header("Authorization", "Bearer " + token)
+        events, first, total = 0, 0, 0
+        with urllib.request.urlopen(req, timeout=120) as r:
+            for line in r:
+                total += len(line)
+                if line.startswith(b"data: "):
+                    events += 1
+                    first = first or total
+        stop.set()
+        canceler.join()
+        print("GET /v1/events for %d s, a job canceled each second: %d bytes (first event %d), %d data events"
+              % (a.stream_seconds, total, first, events))
     finally:
         server.terminate()
         server.wait(timeout=30)

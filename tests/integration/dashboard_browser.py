@@ -26,13 +26,16 @@ def main():
         with urllib.request.urlopen(req, timeout=30) as r:
             return json.loads(r.read())
 
+    def submit():
+        out = subprocess.run([os.path.join(bin_dir, "envgrid-server"), "submit", "--server", url, "--token-file",
+                              os.path.join(work, "admin.token"), scene, "--env", env, "-o", os.path.join(work, "b.exr"),
+                              "--width", "320", "--height", "240", "--spp", "64", "--bucket", "32", "--learn-paths",
+                              "20000", "--no-wait", "-q"], capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stdout + out.stderr
+        return api("GET", "/v1/jobs")["jobs"][-1]["id"]
+
     # A job big enough to watch (about 20 s on one thread), submitted before any worker runs.
-    out = subprocess.run([os.path.join(bin_dir, "envgrid-server"), "submit", "--server", url, "--token-file",
-                          os.path.join(work, "admin.token"), scene, "--env", env, "-o", os.path.join(work, "b.exr"),
-                          "--width", "320", "--height", "240", "--spp", "64", "--bucket", "32", "--learn-paths", "20000",
-                          "--no-wait", "-q"], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stdout + out.stderr
-    job_id = api("GET", "/v1/jobs")["jobs"][-1]["id"]
+    job_id = submit()
 
     options = webdriver.ChromeOptions()
     for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1400,1000"):
@@ -124,6 +127,20 @@ def main():
         shot("draining")
         assert worker.wait(timeout=60) == 0, "a drained worker exits 0"
         worker = None
+
+        # The stream sends only what changed: the gone worker's age still ticks on the page, and a job
+        # submitted, then canceled and deleted through the API, comes into the list and leaves it.
+        seen = lambda: int(driver.find_element(By.ID, "worker-" + wid).find_element(By.CLASS_NAME, "seen").text.split()[0])
+        first_seen = seen()
+        wait_for("the worker's age to tick", lambda: seen() >= first_seen + 2, timeout=20)
+        driver.find_element(By.ID, "tab-jobs").click()
+        other = submit()
+        wait_for("the new job in the list", lambda: driver.find_element(By.ID, "job-" + other).is_displayed())
+        api("POST", "/v1/jobs/%s/cancel" % other)
+        wait_for("the job canceled", lambda: driver.find_element(By.ID, "job-" + other).get_attribute("data-state") == "canceled")
+        api("DELETE", "/v1/jobs/" + other)
+        wait_for("the deleted job to leave the live list", lambda: not driver.find_elements(By.ID, "job-" + other))
+        assert driver.find_element(By.ID, "connection").text == "live"
 
         # Without the event stream (blocked in the browser) the page polls, and still follows the farm:
         # a job deleted through the API leaves the list. The token survives the reload (no new login).
