@@ -39,7 +39,7 @@ class EventFeed {
   struct Collection {
     std::vector<Row> rows;                              // display order
     std::deque<std::pair<uint64_t, std::string>> gone;  // (version, id) of removed rows
-    uint64_t forgotten = 0;  // removals up to this version are no longer kept
+    uint64_t forgotten = 0;                             // removals up to this version are no longer kept
   };
   void rebuild_if_due();
   bool update(Collection& c, const nlohmann::json& list, const std::string& ignored);

@@ -234,23 +234,11 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
       ns = n;
       s.smooth = true;
       s.smooth_normal = n;
-      // The terminator lift (Hanika's parabola through the vertex normals, bounded by the vertices'
-      // tangent planes), in object space where the normals are given, for both sides of the facet.
-      const Vec3 v0 = prim.positions[idx[0]], v1 = prim.positions[idx[1]], v2 = prim.positions[idx[2]];
-      const Vec3 p = v0 * w + v1 * u + v2 * v;
-      const float a = dot(n2 - n0, v0 - v2), b = dot(n2 - n1, v1 - v2), c = dot(n1 - n0, v1 - v0);
-      const float parabola = a * w * (w - 1) + (a + b + c) * w * u + b * u * (u - 1);
-      auto envelope = [&](Vec3 vi, Vec3 vj, Vec3 vk, Vec3 ni, float side) {
-        const float reach = std::max(std::max(side * dot(vj - vi, ni), side * dot(vk - vi, ni)), 0.0f);
-        return std::max(side * dot(vi - p, ni) + reach, 0.0f);
-      };
-      const float up =
-          std::min(std::min(envelope(v0, v1, v2, n0, 1), envelope(v1, v0, v2, n1, 1)), envelope(v2, v0, v1, n2, 1));
-      const float down =
-          std::min(std::min(envelope(v0, v1, v2, n0, -1), envelope(v1, v0, v2, n1, -1)), envelope(v2, v0, v1, n2, -1));
-      s.lift_up = inst.to_world.vector(n_obj * std::max(up, 0.5f * parabola));
-      s.lift_down = inst.to_world.vector(n_obj * std::min(-down, 0.5f * parabola));
-      if (!is_finite(s.lift_up) || !is_finite(s.lift_down)) s.smooth = false;
+      s.primitive = &prim;
+      s.instance = &inst;
+      s.triangle = idx;
+      s.bary_u = u;
+      s.bary_v = v;
     }
   }
   const Material& m = material(prim.material);
@@ -272,6 +260,28 @@ SurfaceHit Scene::surface(const RayHit& hit, Vec3 direction) const {
   return s;
 }
 
+Vec3 terminator_lift(const SurfaceHit& hit, bool up) {
+  // In object space, where the normals are given.
+  const Primitive& prim = *hit.primitive;
+  const uint32_t* idx = hit.triangle;
+  const float u = hit.bary_u, v = hit.bary_v, w = 1 - u - v;
+  const Vec3 n0 = prim.normals[idx[0]], n1 = prim.normals[idx[1]], n2 = prim.normals[idx[2]];
+  const Vec3 n_obj = n0 * w + n1 * u + n2 * v;
+  const Vec3 v0 = prim.positions[idx[0]], v1 = prim.positions[idx[1]], v2 = prim.positions[idx[2]];
+  const Vec3 p = v0 * w + v1 * u + v2 * v;
+  const float a = dot(n2 - n0, v0 - v2), b = dot(n2 - n1, v1 - v2), c = dot(n1 - n0, v1 - v0);
+  const float parabola = a * w * (w - 1) + (a + b + c) * w * u + b * u * (u - 1);
+  const float side = up ? 1.0f : -1.0f;
+  auto envelope = [&](Vec3 vi, Vec3 vj, Vec3 vk, Vec3 ni) {
+    const float reach = std::max(std::max(side * dot(vj - vi, ni), side * dot(vk - vi, ni)), 0.0f);
+    return std::max(side * dot(vi - p, ni) + reach, 0.0f);
+  };
+  const float bound = std::min(std::min(envelope(v0, v1, v2, n0), envelope(v1, v0, v2, n1)), envelope(v2, v0, v1, n2));
+  const Vec3 lift = hit.instance->to_world.vector(
+      n_obj * (up ? std::max(bound, 0.5f * parabola) : std::min(-bound, 0.5f * parabola)));
+  return is_finite(lift) ? lift : Vec3(0, 0, 0);  // a broken lift leaves the point where it is
+}
+
 Vec3 shadow_ray_origin(const SurfaceHit& hit, Vec3 position, Vec3 facing_normal, Vec3 shading_normal, Vec3 to_light,
                        float near_zero_offset, float terminator_cutoff) {
   const float nl = dot(shading_normal, to_light);
@@ -281,7 +291,7 @@ Vec3 shadow_ray_origin(const SurfaceHit& hit, Vec3 position, Vec3 facing_normal,
     const float ngl = dot(ng, to_light);
     const float amount = nl < terminator_cutoff ? std::clamp(2 - (ngl + nl) / terminator_cutoff, 0.0f, 1.0f)
                                                 : std::clamp(1 - ngl / terminator_cutoff, 0.0f, 1.0f);
-    if (amount > 0) p = p + (dot(hit.smooth_normal, ng) > 0 ? hit.lift_up : hit.lift_down) * amount;
+    if (amount > 0) p = p + terminator_lift(hit, dot(hit.smooth_normal, ng) > 0) * amount;
   }
   // Cycles' shadow rays also skip their own triangle; emulating that by starting past the facet
   // leaked light through thin smooth surfaces (grey_white_room made Lambert: +2.5 % in a quarter of the

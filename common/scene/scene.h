@@ -71,12 +71,20 @@ struct SurfaceHit {
   Rgba color{1, 1, 1, 1};  // COLOR_0 (white where the primitive has none): multiplies the base colour
   int material = -1;
   float error_scale = 0;  // magnitude of the position, for the ray offset
-  // Smooth (vertex-normal) triangles: the interpolated normal (world, unit, as the vertices give it) and
-  // the shadow-terminator lifts onto the round surface those normals describe, for a facing side
-  // along the normal and the other (Scene::shadow_ray_origin).
+  // Smooth (vertex-normal) triangles: the interpolated normal (world, unit, as the vertices give it), and
+  // where the hit lies on its triangle, from which shadow_ray_origin computes the shadow-terminator lift
+  // when a light sample needs it (most do not, so it is not computed per hit).
   bool smooth = false;
-  Vec3 smooth_normal, lift_up, lift_down;
+  Vec3 smooth_normal;
+  const Primitive* primitive = nullptr;  // the triangle's mesh data (object space) and its instance
+  const Instance* instance = nullptr;
+  const uint32_t* triangle = nullptr;  // its three vertex indices
+  float bary_u = 0, bary_v = 0;
 };
+
+// The terminator lift of a smooth hit onto the round surface its vertex normals describe (Hanika's
+// parabola, bounded by the vertices' tangent planes), towards the side the normal faces (up) or away.
+Vec3 terminator_lift(const SurfaceHit& hit, bool up);
 
 struct RayHit {
   float t = 0;
