@@ -8,7 +8,7 @@ add_custom_command(OUTPUT ${dashboard_cpp}
   DEPENDS ${dashboard_paths} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
   COMMENT "Embedding the dashboard" VERBATIM)
 
-add_executable(envgrid-server main.cpp asset_store.cpp sqlite_db.cpp job_store.cpp http_api.cpp event_feed.cpp submit.cpp
+add_executable(envgrid-server main.cpp asset_store.cpp sqlite_db.cpp job_store.cpp http_api.cpp event_feed.cpp submit.cpp admin_command.cpp
   ${dashboard_cpp} healthcheck.cpp ${CMAKE_SOURCE_DIR}/worker/render_command.cpp)
 target_include_directories(envgrid-server PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(envgrid-server PRIVATE envgrid_common CLI11::CLI11 SQLite::SQLite3 PkgConfig::HTTPLIB)

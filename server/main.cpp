@@ -1,5 +1,5 @@
 // envgrid-server: `serve` runs the job server (optionally with local workers); `submit` sends a job;
-// `healthcheck` probes a server's /readyz.
+// `healthcheck` probes a server's /readyz; `jobs`, `job`, `workers`, `worker` list and act on them.
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "common/util/log.h"
+#include "server/admin_command.h"
 #include "server/healthcheck.h"
 #include "server/http_api.h"
 #include "server/submit.h"
@@ -98,7 +99,10 @@ int main(int argc, char** argv) {
   envgrid::SubmitOptions submit;
   auto* submit_cmd = app.add_subcommand("submit", "Upload a scene and map, submit a job, wait and download the EXR");
   envgrid::add_submit_options(*submit_cmd, submit);
+  envgrid::AdminOptions admin;
+  const envgrid::AdminCommands admin_cmds = envgrid::add_admin_commands(app, admin);
   CLI11_PARSE(app, argc, argv);
+  if (admin_cmds.given()) return envgrid::run_admin(admin_cmds, admin);
   if (*healthcheck_cmd) return envgrid::run_healthcheck(healthcheck);
 
   if (*submit_cmd) return envgrid::run_submit(submit);

@@ -33,15 +33,6 @@ void add_submit_options(CLI::App& cmd, SubmitOptions& o) {
 
 namespace {
 
-std::string read_token(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw std::runtime_error(path + ": cannot read the token file");
-  std::string t;
-  std::getline(f, t);
-  if (t.empty()) throw std::runtime_error(path + ": token file is empty");
-  return t;
-}
-
 // The scene file and the files it references (relative to it), as bundle paths.
 std::map<std::string, std::string> bundle_files(const std::string& scene, std::string& main_name) {
   fs::path p(scene);
@@ -73,14 +64,6 @@ std::map<std::string, std::string> bundle_files(const std::string& scene, std::s
 // keep, and a submission that hangs helps nobody. A 507 (the server's storage is full) ends it at once.
 constexpr double kSubmitRetrySeconds = 120;
 
-// The server's {"error": ...} text, or the body as it came.
-std::string server_message(const HttpResponse& r) {
-  json e = json::parse(r.body, nullptr, false);
-  if (!e.is_discarded() && e.is_object() && e.contains("error") && e["error"].is_string())
-    return e["error"].get<std::string>();
-  return r.body;
-}
-
 void upload(const HttpClient& http, const std::string& local, std::string& digest_out) {
   auto bytes = read_file_bytes(local);
   std::string d = sha256_hex(bytes.data(), bytes.size());
@@ -100,7 +83,7 @@ void upload(const HttpClient& http, const std::string& local, std::string& diges
 
 int run_submit(const SubmitOptions& o) {
   try {
-    HttpClient http(o.server, read_token(o.token_file), o.ca_file);
+    HttpClient http(o.server, read_token_file(o.token_file), o.ca_file);
     std::string main_name;
     JobRequest req;
     for (const auto& [bundle_path, local] : bundle_files(o.render.scene, main_name)) {

@@ -36,7 +36,7 @@ if(Python3_Interpreter_FOUND)
   foreach(t two_workers_bit_identical_to_local_render lightcache_job_bit_identical_to_local_render
             worker_killed_mid_tile server_killed_and_restarted scale_down_two_of_three_workers
             requeue_failed_tiles_completes_the_job
-            requeue_failed_learning_and_gridless_frames
+            requeue_failed_learning_and_gridless_frames admin_cli_lists_and_acts
             uploads_auth_and_hostile_scene duplicate_and_late_results_change_nothing
             failing_task_fails_the_job_with_the_workers_messages assembled_exr_names_the_ignored_extensions
             queue_depth_storage_metrics_and_access_log drain_and_sigterm_lose_no_work

@@ -27,17 +27,9 @@ namespace {
 std::atomic<bool> g_stop{false};
 void on_signal(int) { g_stop = true; }
 
-std::string read_token(const std::string& path) {
-  std::ifstream f(path);
-  std::string t;
-  std::getline(f, t);
-  if (t.empty()) throw std::runtime_error(path + ": cannot read the worker token");
-  return t;
-}
-
 class Worker {
  public:
-  Worker(const WorkOptions& o) : o_(o), http_(o.server, read_token(o.token_file), o.ca_file) {
+  Worker(const WorkOptions& o) : o_(o), http_(o.server, read_token_file(o.token_file), o.ca_file) {
     fs::create_directories(fs::path(o.cache_dir) / "assets");
     threads_ = o.threads > 0 ? o.threads : int(std::max(1u, std::thread::hardware_concurrency()));
     name_ = o.name.empty() ? "worker-" + std::to_string(::getpid()) : o.name;

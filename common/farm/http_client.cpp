@@ -3,7 +3,10 @@
 #include <curl/curl.h>
 
 #include <chrono>
+#include <fstream>
 #include <mutex>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
 #include <thread>
 
 namespace envgrid {
@@ -92,6 +95,23 @@ HttpResponse HttpClient::post_json(const std::string& path, const std::string& j
 }
 HttpResponse HttpClient::put_bytes(const std::string& path, const void* data, size_t size) const {
   return request("PUT", path, data, size, "application/octet-stream");
+}
+HttpResponse HttpClient::del(const std::string& path) const { return request("DELETE", path, nullptr, 0, nullptr); }
+
+std::string read_token_file(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw std::runtime_error(path + ": cannot read the token file");
+  std::string t;
+  std::getline(f, t);
+  if (t.empty()) throw std::runtime_error(path + ": token file is empty");
+  return t;
+}
+
+std::string server_message(const HttpResponse& r) {
+  const auto e = nlohmann::json::parse(r.body, nullptr, false);
+  if (!e.is_discarded() && e.is_object() && e.contains("error") && e["error"].is_string())
+    return e["error"].get<std::string>();
+  return r.body;
 }
 
 }  // namespace envgrid

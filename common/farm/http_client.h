@@ -29,6 +29,7 @@ class HttpClient {
   HttpResponse head(const std::string& path) const;
   HttpResponse post_json(const std::string& path, const std::string& json) const;
   HttpResponse put_bytes(const std::string& path, const void* data, size_t size) const;
+  HttpResponse del(const std::string& path) const;
   // Retries while there is no response or a 5xx, with exponential backoff up to max_wait_s between tries,
   // until `give_up_after_s` (0 = forever) or *stop is set. A client for which retrying a 507 (the
   // server's storage is full) cannot help sets retry_insufficient_storage false and gets it at once.
@@ -46,6 +47,12 @@ class HttpClient {
                        const char* content_type) const;
   std::string base_, token_, ca_file_;
 };
+
+// The first line of a token file (admin or worker token); throws naming the file when it is unreadable or
+// empty.
+std::string read_token_file(const std::string& path);
+// What the server said: its {"error": ...} text, or the body as it came.
+std::string server_message(const HttpResponse& r);
 
 void sleep_seconds(double s);
 double monotonic_seconds();

@@ -11,6 +11,7 @@ let state = { jobs: [], workers: [] };
 let selectedJob = null;
 let shownPreviewFor = "";
 let liveGeneration = 0;
+const selected = new Set();  // job ids ticked in the list, for the bulk actions
 
 async function api(method, path, body) {
   const headers = { Authorization: "Bearer " + token };
@@ -173,11 +174,18 @@ function jobRow(job, tr) {
     tr = document.createElement("tr");
     tr.id = "job-" + job.id;
     tr.innerHTML =
-      `<td><a href="#" class="open"></a></td><td class="state"></td>` +
+      `<td><input type="checkbox" class="select"></td><td><a href="#" class="open"></a></td><td class="state"></td>` +
       `<td><div class="bar"><span class="done"></span><span class="running"></span><span class="failed"></span></div>` +
       `<span class="tiles"></span></td><td class="learning"></td><td class="created"></td><td class="workers"></td>` +
       `<td class="rate"></td><td class="grid"></td><td class="actions"></td>`;
     tr.querySelector(".open").textContent = job.id;
+    const box = tr.querySelector(".select");
+    box.checked = selected.has(job.id);
+    box.onchange = () => {
+      if (box.checked) selected.add(job.id);
+      else selected.delete(job.id);
+      showSelection();
+    };
     tr.querySelector(".open").onclick = (e) => {
       e.preventDefault();
       openJob(job.id);
@@ -190,7 +198,8 @@ function jobRow(job, tr) {
     const c = tr.querySelector("." + cls);
     if (c.textContent !== text) c.textContent = text;
   };
-  cell("state", job.state + (job.paused ? " (paused)" : ""));
+  const ended = !["queued", "learning", "rendering", "assembling"].includes(job.state);
+  cell("state", job.state + (job.paused && !ended ? " (paused)" : ""));
   cell("tiles", `${job.tiles_done}/${job.tiles_total}`);
   cell("learning", job.learn_progress === null ? "-" : Math.round(100 * job.learn_progress) + " %");
   cell("created", job.created_at);
@@ -241,6 +250,52 @@ function renderJobs() {
   }
   // Same rows in the same order: nothing moves; otherwise the body takes the new list.
   if (rows.length !== body.children.length || rows.some((r, k) => body.children[k] !== r)) body.replaceChildren(...rows);
+  // A job that left the list (deleted, or filtered out) leaves the selection.
+  const shown = new Set(rows.map((r) => r.id.slice(4)));
+  for (const id of [...selected]) if (!shown.has(id)) selected.delete(id);
+  for (const r of rows) r.querySelector(".select").checked = selected.has(r.id.slice(4));
+  showSelection();
+}
+
+function showSelection() {
+  $("bulk-count").textContent = `${selected.size} selected`;
+  const rows = $("jobs").querySelector("tbody").children;
+  $("select-all").checked = rows.length > 0 && selected.size === rows.length;
+  for (const b of $("bulk").querySelectorAll("button")) b.disabled = selected.size === 0;
+}
+
+function selectAllShown(on) {
+  for (const r of $("jobs").querySelector("tbody").children) {
+    if (on) selected.add(r.id.slice(4));
+    else selected.delete(r.id.slice(4));
+    r.querySelector(".select").checked = on;
+  }
+  showSelection();
+}
+
+// One action on every selected job, one request each (the API the CLI's `job ACTION` uses), then
+// how many applied and why the others did not.
+const PAST = { pause: "Paused", resume: "Resumed", cancel: "Canceled", "requeue-failed": "Requeued failed tasks of", delete: "Deleted" };
+async function bulkAction(verb) {
+  const ids = [...$("jobs").querySelector("tbody").children].map((r) => r.id.slice(4)).filter((id) => selected.has(id));
+  if (ids.length === 0) return;
+  if (verb === "delete" && !confirm(`Delete ${ids.length} job(s)? Their records and tiles go; assets stay until retention.`)) return;
+  const refused = [];
+  let applied = 0, tasks = 0;
+  for (const id of ids) {
+    const r = verb === "delete" ? await api("DELETE", `/v1/jobs/${id}`) : await api("POST", `/v1/jobs/${id}/${verb}`);
+    if (r.status === 200) {
+      applied++;
+      if (verb === "requeue-failed") tasks += r.data.tasks_requeued;
+    } else {
+      refused.push(`${id}: ${r.data ? r.data.error : r.status}`);
+    }
+  }
+  const requeued = verb === "requeue-failed" ? ` (${tasks} task(s) requeued)` : "";
+  say(`${PAST[verb]} ${applied} of ${ids.length} selected jobs${requeued}` + (refused.length ? `; not applied: ${refused.join("; ")}` : ""),
+    refused.length > 0);
+  if (verb === "delete") for (const id of ids) selected.delete(id);
+  showSelection();
 }
 
 async function jobAction(id, verb) {
@@ -420,6 +475,8 @@ window.addEventListener("DOMContentLoaded", () => {
   $("tab-jobs").onclick = () => showTab("jobs");
   $("tab-workers").onclick = () => showTab("workers");
   $("job-filter").onchange = renderJobs;
+  $("select-all").onchange = (e) => selectAllShown(e.target.checked);
+  for (const b of $("bulk").querySelectorAll("button")) b.onclick = () => bulkAction(b.dataset.verb);
   $("back").onclick = closeJob;
   $("download-exr").onclick = (e) => {
     e.preventDefault();

@@ -142,6 +142,29 @@ def main():
         wait_for("the deleted job to leave the live list", lambda: not driver.find_elements(By.ID, "job-" + other))
         assert driver.find_element(By.ID, "connection").text == "live"
 
+        # Bulk actions on a selection, each saying how many of the selected jobs it applied to: two queued
+        # jobs and the completed one ticked, paused (only the two can be), canceled, then the two deleted.
+        pair = [submit(), submit()]
+        message = lambda: driver.find_element(By.ID, "message").text
+        tick = lambda j: driver.find_element(By.ID, "job-" + j).find_element(By.CLASS_NAME, "select").click()
+        for j in pair + [job_id]:
+            wait_for("job %s in the list" % j, lambda: driver.find_element(By.ID, "job-" + j).is_displayed())
+            tick(j)
+        wait_for("3 selected", lambda: driver.find_element(By.ID, "bulk-count").text == "3 selected")
+        driver.find_element(By.CSS_SELECTOR, "#bulk .bulk-pause").click()
+        wait_for("the bulk pause's count", lambda: message().startswith("Paused 2 of 3 selected jobs; not applied: " + job_id))
+        assert all(api("GET", "/v1/jobs/" + j)["paused"] for j in pair)
+        tick(job_id)
+        driver.find_element(By.CSS_SELECTOR, "#bulk .bulk-cancel").click()
+        wait_for("the bulk cancel's count", lambda: message() == "Canceled 2 of 2 selected jobs")
+        wait_for("both canceled", lambda: all(driver.find_element(By.ID, "job-" + j).get_attribute("data-state") == "canceled" for j in pair))
+        shot("bulk-canceled")
+        driver.find_element(By.CSS_SELECTOR, "#bulk .bulk-delete").click()
+        driver.switch_to.alert.accept()
+        wait_for("the bulk delete's count", lambda: message() == "Deleted 2 of 2 selected jobs")
+        wait_for("both gone", lambda: not any(driver.find_elements(By.ID, "job-" + j) for j in pair))
+        assert driver.find_element(By.ID, "bulk-count").text == "0 selected"
+
         # Without the event stream (blocked in the browser) the page polls, and still follows the farm:
         # a job deleted through the API leaves the list. The token survives the reload (no new login).
         driver.execute_cdp_cmd("Network.enable", {})
@@ -152,7 +175,8 @@ def main():
         api("DELETE", "/v1/jobs/" + job_id)
         wait_for("the deleted job to leave the list", lambda: not driver.find_elements(By.ID, "job-" + job_id))
         shot("polling")
-        print("dashboard: login, pause, resume, %d previews, completed, drain, polling: all seen" % len(previews))
+        print("dashboard: login, pause, resume, %d previews, completed, drain, bulk actions, polling: all seen"
+              % len(previews))
     finally:
         if worker is not None:
             worker.kill()

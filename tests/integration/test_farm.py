@@ -747,6 +747,48 @@ class FarmTest(unittest.TestCase):
             open(os.path.join(farm.root, out), "wb").write(exr)
             self.assert_identical(os.path.join(farm.root, out), self.local_render(extra))
 
+    def test_admin_cli_lists_and_acts(self):
+        """envgrid-server jobs / job ACTION / workers / worker ACTION: the dashboard's lists and actions from a
+        shell. Each action says what each id answered and "N of M applied", exits 0 only when all were;
+        --state applies to every job in a state, and a delete by state needs --yes."""
+        farm = self.new_farm("admin-cli")
+        admin = [os.path.join(BIN, "envgrid-server")]
+        conn = ["--server", farm.url, "--token-file", os.path.join(farm.state, "admin.token")]
+        cli = lambda *a, check=True: run(*admin, a[0], *conn, *a[1:], check=check)
+        ids = [self.submit(farm, os.path.join(farm.root, "a.exr"), ["--seed", str(k)], wait=False)[0] for k in range(3)]
+        table = cli("jobs").stdout
+        self.assertTrue(all(re.search(r"^%s\s+queued" % i, table, re.M) for i in ids), table)
+        self.assertIn("3 jobs", table)
+        r = cli("job", "pause", ids[0], "job-0000000000000000", check=False)
+        self.assertEqual(r.returncode, 1, r.stdout)
+        self.assertIn("%s: paused" % ids[0], r.stdout)
+        self.assertIn("job-0000000000000000: not applied (404)", r.stdout)
+        self.assertIn("job pause: 1 of 2 applied", r.stdout)
+        self.assertEqual([j["id"] for j in json.loads(cli("jobs", "--state", "paused", "--json").stdout)], [ids[0]])
+        r = cli("job", "cancel", "--state", "queued")
+        self.assertIn("job cancel: 3 of 3 applied", r.stdout)
+        self.assertEqual(cli("job", "pause", ids[1], check=False).returncode, 1)  # ended: 409, said so
+        r = cli("job", "delete", "--state", "canceled", check=False)
+        self.assertEqual(r.returncode, 2, r.stdout)
+        self.assertIn("--yes", r.stdout)
+        self.assertEqual(len(json.loads(cli("jobs", "--json").stdout)), 3)  # nothing deleted
+        r = cli("job", "delete", "--state", "canceled", "--yes")
+        self.assertIn("job delete: 3 of 3 applied", r.stdout)
+        self.assertEqual(json.loads(cli("jobs", "--json").stdout), [])
+        w = farm.start_worker("w")
+        end = time.time() + 30
+        while time.time() < end and not json.loads(cli("workers", "--json").stdout):
+            time.sleep(0.1)
+        workers = json.loads(cli("workers", "--json").stdout)
+        self.assertEqual([x["name"] for x in workers], ["w"], workers)
+        self.assertRegex(cli("workers").stdout, r"%s\s+w\s+working" % workers[0]["id"])
+        r = cli("worker", "drain", workers[0]["id"])
+        self.assertIn("worker drain: 1 of 1 applied", r.stdout)
+        self.assertEqual(w.wait(timeout=60), 0)
+        r = cli("worker", "remove", workers[0]["id"])
+        self.assertIn("removed, 0 task(s) requeued", r.stdout)
+        self.assertEqual(json.loads(cli("workers", "--json").stdout), [])
+
     def test_scale_down_two_of_three_workers(self):
         """Three workers on a job, then two get SIGTERM at once while they hold tiles (a Kubernetes scale-down
         from 3 to 1): both finish and upload their tile and exit 0, no lease expires, nothing is rendered
