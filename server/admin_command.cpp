@@ -17,8 +17,8 @@ constexpr double kAdminRetrySeconds = 30;
 const std::vector<std::string> kJobActions = {"pause", "resume", "cancel", "requeue-failed", "delete"};
 const std::vector<std::string> kWorkerActions = {"drain", "remove"};
 // Job states, and 'paused' (a job's flag), as filters.
-const std::vector<std::string> kJobFilters = {"queued", "learning", "rendering", "assembling",
-                                              "completed", "failed", "canceled", "paused"};
+const std::vector<std::string> kJobFilters = {"queued",    "learning", "rendering", "assembling",
+                                              "completed", "failed",   "canceled",  "paused"};
 
 void add_connection_options(CLI::App& cmd, AdminOptions& o) {
   cmd.add_option("--server", o.server, "Server URL")->capture_default_str();
@@ -30,8 +30,9 @@ void add_connection_options(CLI::App& cmd, AdminOptions& o) {
 json get_json(const HttpClient& http, const std::string& path) {
   const HttpResponse r = http.with_retries([&] { return http.get(path); }, kAdminRetrySeconds, nullptr, false);
   if (r.status != 200)
-    throw std::runtime_error("GET " + path + ": " +
-                             (r.status == 0 ? "no answer: " + r.error : std::to_string(r.status) + " " + server_message(r)));
+    throw std::runtime_error(
+        "GET " + path + ": " +
+        (r.status == 0 ? "no answer: " + r.error : std::to_string(r.status) + " " + server_message(r)));
   json j = json::parse(r.body, nullptr, false);
   if (j.is_discarded()) throw std::runtime_error("GET " + path + ": the answer is not JSON");
   return j;
@@ -55,7 +56,8 @@ int list_jobs(const HttpClient& http, const AdminOptions& o) {
   std::printf("%-22s %-20s %13s %7s %9s  %s\n", "JOB", "STATE", "TILES", "FAILED", "LEARNING", "SUBMITTED");
   for (const auto& j : jobs) {
     const std::string state = j.value("state", "") + (j.value("paused", false) ? " (paused)" : "");
-    const std::string tiles = std::to_string(j.value("tiles_done", 0)) + "/" + std::to_string(j.value("tiles_total", 0));
+    const std::string tiles =
+        std::to_string(j.value("tiles_done", 0)) + "/" + std::to_string(j.value("tiles_total", 0));
     std::string learning = "-";
     if (j.contains("learn_progress") && j["learn_progress"].is_number())
       learning = std::to_string(int(100 * j["learn_progress"].get<double>() + 0.5)) + " %";
@@ -72,8 +74,8 @@ int list_workers(const HttpClient& http, const AdminOptions& o) {
     std::printf("%s\n", list["workers"].dump(2).c_str());
     return 0;
   }
-  std::printf("%-20s %-16s %-10s %7s %9s %6s %6s  %s\n", "WORKER", "NAME", "STATE", "THREADS", "SEEN", "DONE",
-              "FAILED", "TASK");
+  std::printf("%-20s %-16s %-10s %7s %9s %6s %6s  %s\n", "WORKER", "NAME", "STATE", "THREADS", "SEEN", "DONE", "FAILED",
+              "TASK");
   for (const auto& w : list["workers"]) {
     const std::string seen = std::to_string(int(w.value("seconds_since_seen", 0.0))) + " s ago";
     const std::string task = w.contains("current_task") && w["current_task"].is_string() ? w["current_task"] : "-";
@@ -89,7 +91,9 @@ int list_workers(const HttpClient& http, const AdminOptions& o) {
 HttpResponse act(const HttpClient& http, const std::string& kind, const std::string& action, const std::string& id) {
   const std::string path = (kind == "job" ? "/v1/jobs/" : "/v1/workers/") + id;
   return http.with_retries(
-      [&] { return action == "delete" || action == "remove" ? http.del(path) : http.post_json(path + "/" + action, "{}"); },
+      [&] {
+        return action == "delete" || action == "remove" ? http.del(path) : http.post_json(path + "/" + action, "{}");
+      },
       kAdminRetrySeconds, nullptr, false);
 }
 
@@ -120,7 +124,8 @@ int apply_action(const HttpClient& http, const std::string& kind, const AdminOpt
       ++applied;
       std::printf("%s: %s\n", id.c_str(), applied_text(o.action, json::parse(r.body, nullptr, false)).c_str());
     } else {
-      std::printf("%s: not applied (%s): %s\n", id.c_str(), r.status == 0 ? "no answer" : std::to_string(r.status).c_str(),
+      std::printf("%s: not applied (%s): %s\n", id.c_str(),
+                  r.status == 0 ? "no answer" : std::to_string(r.status).c_str(),
                   r.status == 0 ? r.error.c_str() : server_message(r).c_str());
     }
   }
@@ -134,8 +139,7 @@ AdminCommands add_admin_commands(CLI::App& app, AdminOptions& o) {
   AdminCommands c;
   c.jobs = app.add_subcommand("jobs", "List the server's jobs (a table, or --json)");
   add_connection_options(*c.jobs, o);
-  c.jobs->add_option("--state", o.state, "Only jobs in this state (or 'paused')")
-      ->check(CLI::IsMember(kJobFilters));
+  c.jobs->add_option("--state", o.state, "Only jobs in this state (or 'paused')")->check(CLI::IsMember(kJobFilters));
   c.jobs->add_flag("--json", o.json, "The API's job objects as JSON");
 
   c.job = app.add_subcommand("job", "Pause, resume, cancel, requeue failed tasks of, or delete jobs");
