@@ -576,6 +576,23 @@ paths:
                         attempts:
                           type: integer
                           description: Failures so far.
+                        failures:
+                          type: array
+                          description: Present when attempts > 0 - who failed the task and why, oldest first.
+                          items:
+                            type: object
+                            required: [worker_id, message, at]
+                            properties:
+                              worker_id:
+                                type: string
+                              message:
+                                type: string
+                              at:
+                                type: string
+                                format: date-time
+                        seconds_since_heartbeat:
+                          type: number
+                          description: Leased tasks - seconds since the worker last renewed the lease.
                         rect:
                           $ref: "#/components/schemas/Rect"
         "400":

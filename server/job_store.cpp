@@ -947,11 +947,20 @@ std::optional<json> JobStore::tasks_json(const std::string& job_id, std::optiona
     auto first = db_.query("SELECT frame FROM frames WHERE job_id=? ORDER BY ord LIMIT 1", {job_id});
     frame = first.empty() ? 0 : int(SqliteDb::as_int(first[0][0]));
   }
+  // Who failed each task and why (the tile view's failed-by list), in the order it happened.
+  std::map<std::string, json> failures;
+  for (const auto& f : db_.query("SELECT f.task_id, f.worker_id, f.message, f.at FROM task_failures f JOIN tasks t ON "
+                                 "t.id=f.task_id WHERE t.job_id=? AND t.frame=? ORDER BY f.at",
+                                 {job_id, int64_t(*frame)}))
+    failures[SqliteDb::as_text(f[0])].push_back({{"worker_id", SqliteDb::as_text(f[1])},
+                                                 {"message", SqliteDb::as_text(f[2])},
+                                                 {"at", rfc3339(SqliteDb::as_real(f[3]))}});
+  const double now = now_seconds();
   json list = json::array();
   for (const auto& r :
        db_.query("SELECT t.id, t.kind, t.state, t.x0, t.y0, t.x1, t.y1, t.worker_id, t.seconds, t.progress, "
-                 "(SELECT COUNT(*) FROM task_failures f WHERE f.task_id=t.id) FROM tasks t WHERE t.job_id=? AND "
-                 "t.frame=? ORDER BY t.ord",
+                 "(SELECT COUNT(*) FROM task_failures f WHERE f.task_id=t.id), t.lease_expires FROM tasks t WHERE "
+                 "t.job_id=? AND t.frame=? ORDER BY t.ord",
                  {job_id, int64_t(*frame)})) {
     json t = {{"id", SqliteDb::as_text(r[0])},
               {"kind", SqliteDb::as_text(r[1])},
@@ -960,6 +969,10 @@ std::optional<json> JobStore::tasks_json(const std::string& job_id, std::optiona
               {"seconds", SqliteDb::as_real(r[8])},
               {"progress", SqliteDb::as_real(r[9])},
               {"attempts", SqliteDb::as_int(r[10])}};
+    if (auto it = failures.find(SqliteDb::as_text(r[0])); it != failures.end()) t["failures"] = it->second;
+    // A lease is renewed by each heartbeat to lease_seconds ahead: how long ago the worker last spoke.
+    if (t["state"] == "leased" && !SqliteDb::is_null(r[11]))
+      t["seconds_since_heartbeat"] = std::max(0.0, now - (SqliteDb::as_real(r[11]) - policy_.lease_seconds));
     if (t["kind"] == "tile")
       t["rect"] = {{"x0", SqliteDb::as_int(r[3])},
                    {"y0", SqliteDb::as_int(r[4])},

@@ -384,8 +384,10 @@ function drawTiles(job, tasks) {
     d.style.height = (t.rect.y1 - t.rect.y0) * scale + "px";
     d.title = `${t.id}: ${t.state}`;
     d.onclick = () => {
+      const heartbeat = t.seconds_since_heartbeat === undefined ? "" : `, last heartbeat ${Math.round(t.seconds_since_heartbeat)} s ago`;
+      const failed = (t.failures || []).map((f) => `\n  failed on ${f.worker_id} at ${f.at}: ${f.message}`).join("");
       $("tile-info").textContent = `${t.id}: ${t.state}, worker ${t.worker_id || "-"}, attempts ${t.attempts}, ` +
-        `${t.seconds.toFixed(2)} s`;
+        `${t.seconds.toFixed(2)} s${heartbeat}${failed}`;
     };
     map.appendChild(d);
   }

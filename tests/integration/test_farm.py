@@ -679,6 +679,12 @@ class FarmTest(unittest.TestCase):
             self.assertEqual(status, 200)
         status, job = h.json("GET", "/v1/jobs/" + job_id)
         self.assertEqual((job["state"], job["tiles_failed"]), ("failed", 1), job)
+        # The tile view says who failed the tile and why, oldest first; the other tasks have no list.
+        status, tasks = h.json("GET", "/v1/jobs/%s/tasks" % job_id)
+        failed = [t for t in tasks["tasks"] if t["id"] == failed_tile][0]
+        self.assertEqual((failed["attempts"], [f["message"] for f in failed["failures"]]), (3, ["GPU fell off"] * 3))
+        self.assertEqual(len({f["worker_id"] for f in failed["failures"]}), 3, failed)
+        self.assertTrue(all("failures" not in t for t in tasks["tasks"] if t["id"] != failed_tile), tasks)
         status, r = h.json("POST", "/v1/jobs/%s/requeue-failed" % job_id)
         self.assertEqual(status, 200, r)
         self.assertEqual(r["tasks_requeued"], job["tiles_total"], r)  # the failed one and the canceled rest
@@ -710,6 +716,10 @@ class FarmTest(unittest.TestCase):
                 self.assertEqual((status, task["kind"]), (200, kind), task)
                 failed = failed or task["task_id"]
                 self.assertEqual(task["task_id"], failed)
+                # While leased, the tile view says how long ago the worker last renewed its lease.
+                leased = [t for t in h.json("GET", "/v1/jobs/%s/tasks" % task["job_id"])[1]["tasks"] if t["id"] == failed]
+                self.assertEqual(leased[0]["state"], "leased", leased)
+                self.assertLess(leased[0]["seconds_since_heartbeat"], 30, leased)
                 status, _ = wh.json("POST", "/v1/tasks/%s/fail" % failed,
                                     {"worker_id": worker, "lease_id": task["lease_id"], "message": "disk fell off"})
                 self.assertEqual(status, 200)
