@@ -775,9 +775,21 @@ paths:
           schema:
             type: integer
             minimum: 0
+        - name: width
+          in: query
+          required: false
+          description: |
+            A thumbnail this many pixels wide (the height in proportion; each pixel the mean of those it
+            covers); at or above the frame's width, or absent, the frame's own size.
+          schema:
+            type: integer
+            minimum: 1
+            maximum: 65536
       responses:
         "200":
-          description: PNG; grows as tiles arrive.
+          description: |
+            PNG; grows as tiles arrive. The last one made for each job, frame, width and exposure is
+            kept until another tile is in, so browsers following a job share one.
           content:
             image/png:
               schema:

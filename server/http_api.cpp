@@ -436,13 +436,29 @@ struct Server::Impl {
   }
 
   Image assemble_image(const std::string& job_id, int frame, int width, int height) {
+    return assemble_image(jobs->finished_tiles(job_id, frame), width, height);
+  }
+  Image assemble_image(const std::vector<TileRecord>& tiles, int width, int height) {
     Image img(width, height);
-    for (const auto& t : jobs->finished_tiles(job_id, frame)) {
+    for (const auto& t : tiles) {
       TileResult tr = parse_tile(assets->read(t.result, cfg.max_asset_bytes), t.result);
       img.paste(tr.rect, tr.rgba);
     }
     return img;
   }
+
+  // Live previews: the last PNG made for each (job, frame, width, exposure), kept while the frame's count
+  // of finished tiles stays the same (a done tile is final and its result never changes), so browsers
+  // following a job share one assembly and encoding per tile that comes in.
+  struct CachedPreview {
+    size_t tiles = 0;
+    std::string png;
+    uint64_t used = 0;
+  };
+  static constexpr size_t kPreviewsKept = 32;
+  std::mutex preview_mutex;
+  std::map<std::string, CachedPreview> previews;
+  uint64_t preview_clock = 0;
 
   // The frame's entry in the job's JSON.
   static const json* frame_entry(const json& job, int frame) {
@@ -855,6 +871,16 @@ void Server::Impl::routes() {
     auto j = jobs->job_json(req.matches[1]);
     if (!j) return reply_error(res, 404, "job " + std::string(req.matches[1]) + " not found");
     float exposure = req.has_param("exposure") ? std::strtof(req.get_param_value("exposure").c_str(), nullptr) : 0.0f;
+    if (!std::isfinite(exposure)) exposure = 0.0f;
+    int thumbnail = 0;  // 0: the frame's own width
+    if (req.has_param("width")) {
+      const std::string text = req.get_param_value("width");
+      char* end = nullptr;
+      const long n = std::strtol(text.c_str(), &end, 10);
+      if (text.empty() || *end != '\0' || n < 1 || n > 65536)
+        return reply_error(res, 400, "width: '" + text + "' is not a whole number of pixels in [1, 65536]");
+      thumbnail = int(n);
+    }
     // ?frame=N for a range job (default: its first frame).
     int frame = (*j)["frames"].empty() ? 0 : int((*j)["frames"][0]["frame"].get<int64_t>());
     if (req.has_param("frame")) {
@@ -867,17 +893,42 @@ void Server::Impl::routes() {
     }
     try {
       JobRequest r = job_request_from_json((*j)["request"]);
-      Image img = assemble_image(req.matches[1], frame, r.frame.width, r.frame.height);
-      // The scratch folder (first made by an assembly): a preview before any frame is assembled needs it
-      // too (it answered 500 until the first frame completed).
-      fs::create_directories(fs::path(cfg.state_dir) / "tmp");
-      std::string path =
-          (fs::path(cfg.state_dir) / "tmp" / (std::string(req.matches[1]) + "-" + random_hex(4) + ".png")).string();
-      write_preview_png(path, img, std::isfinite(exposure) ? exposure : 0.0f);
-      auto bytes = read_file_bytes(path);
-      fs::remove(path);
-      bytes_served += bytes.size();
-      res.set_content(std::string(bytes.begin(), bytes.end()), "image/png");
+      if (thumbnail >= r.frame.width) thumbnail = 0;
+      const std::string id = req.matches[1];
+      const auto tiles = jobs->finished_tiles(id, frame);
+      const std::string key =
+          id + "#" + std::to_string(frame) + "#" + std::to_string(thumbnail) + "#" + std::to_string(exposure);
+      std::string png;
+      {
+        std::lock_guard<std::mutex> lock(preview_mutex);
+        auto it = previews.find(key);
+        if (it != previews.end() && it->second.tiles == tiles.size()) {
+          it->second.used = ++preview_clock;
+          png = it->second.png;
+        }
+      }
+      if (png.empty()) {
+        Image img = assemble_image(tiles, r.frame.width, r.frame.height);
+        if (thumbnail > 0) img = shrunk_to_width(img, thumbnail);
+        // The scratch folder (first made by an assembly): a preview before any frame is assembled needs it
+        // too (it answered 500 until the first frame completed).
+        fs::create_directories(fs::path(cfg.state_dir) / "tmp");
+        std::string path = (fs::path(cfg.state_dir) / "tmp" / (id + "-" + random_hex(4) + ".png")).string();
+        write_preview_png(path, img, exposure, 1);
+        auto bytes = read_file_bytes(path);
+        fs::remove(path);
+        png.assign(bytes.begin(), bytes.end());
+        std::lock_guard<std::mutex> lock(preview_mutex);
+        previews[key] = {tiles.size(), png, ++preview_clock};
+        while (previews.size() > kPreviewsKept) {
+          auto oldest = previews.begin();
+          for (auto p = previews.begin(); p != previews.end(); ++p)
+            if (p->second.used < oldest->second.used) oldest = p;
+          previews.erase(oldest);
+        }
+      }
+      bytes_served += png.size();
+      res.set_content(png, "image/png");
     } catch (const std::exception& e) {
       reply_error(res, 500, e.what());
     }

@@ -2,6 +2,7 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -44,7 +45,7 @@ Image read_image(const std::string& path, ImageMetadata* metadata) {
   return img;
 }
 
-void write_preview_png(const std::string& path, const Image& image, float exposure_stops) {
+void write_preview_png(const std::string& path, const Image& image, float exposure_stops, int compression_level) {
   const float scale = std::exp2(exposure_stops);
   std::vector<unsigned char> px(size_t(image.width) * image.height * 3);
   for (size_t i = 0; i < size_t(image.width) * image.height; ++i)
@@ -57,8 +58,56 @@ void write_preview_png(const std::string& path, const Image& image, float exposu
   auto out = OIIO::ImageOutput::create(path);
   if (!out) throw std::runtime_error(path + ": cannot create a PNG writer (" + OIIO::geterror() + ")");
   OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
+  spec.attribute("png:compressionLevel", std::clamp(compression_level, 0, 9));
   if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, px.data()) || !out->close())
     throw std::runtime_error(path + ": PNG write failed (" + out->geterror() + ")");
+}
+
+namespace {
+// The source pixels [i0, i1] that output pixel `o` covers at `scale` source pixels per output pixel,
+// with the first and last one's covered fractions.
+struct Span {
+  int first = 0, last = 0;
+  float first_weight = 1, last_weight = 1;
+};
+Span span_of(int o, double scale, int size) {
+  const double a = o * scale, b = std::min(double(size), (o + 1) * scale);
+  Span s;
+  s.first = int(a);
+  s.last = std::min(size - 1, std::max(s.first, int(std::ceil(b)) - 1));
+  s.first_weight = float(std::min(b, double(s.first + 1)) - a);
+  s.last_weight = s.last == s.first ? s.first_weight : float(b - s.last);
+  return s;
+}
+}  // namespace
+
+Image shrunk_to_width(const Image& image, int width) {
+  if (width >= image.width || image.width == 0 || image.height == 0) return image;
+  width = std::max(width, 1);
+  const int height = std::max(1, int(std::lround(double(image.height) * width / image.width)));
+  const double sx = double(image.width) / width, sy = double(image.height) / height;
+  Image out(width, height);
+  std::vector<Span> columns(width);
+  for (int x = 0; x < width; ++x) columns[x] = span_of(x, sx, image.width);
+  for (int y = 0; y < height; ++y) {
+    const Span rows = span_of(y, sy, image.height);
+    for (int x = 0; x < width; ++x) {
+      const Span& cols = columns[x];
+      double sum[4] = {0, 0, 0, 0}, area = 0;
+      for (int j = rows.first; j <= rows.last; ++j) {
+        const double wy = j == rows.first ? rows.first_weight : (j == rows.last ? rows.last_weight : 1.0);
+        for (int i = cols.first; i <= cols.last; ++i) {
+          const double w = wy * (i == cols.first ? cols.first_weight : (i == cols.last ? cols.last_weight : 1.0));
+          const float* p = image.pixel(i, j);
+          for (int c = 0; c < 4; ++c) sum[c] += w * p[c];
+          area += w;
+        }
+      }
+      float* q = out.pixel(x, y);
+      for (int c = 0; c < 4; ++c) q[c] = area > 0 ? float(sum[c] / area) : 0.0f;
+    }
+  }
+  return out;
 }
 
 }  // namespace envgrid

@@ -30,7 +30,13 @@ using ImageMetadata = std::vector<std::pair<std::string, std::string>>;
 void write_exr(const std::string& path, const Image& image, const ImageMetadata& metadata, bool half = false);
 // Reads any RGBA/RGB image as float (tests, benchmarks, references). Metadata attributes are returned.
 Image read_image(const std::string& path, ImageMetadata* metadata = nullptr);
-// sRGB 8-bit preview with exposure in stops (value * 2^exposure, then clamp and encode).
-void write_preview_png(const std::string& path, const Image& image, float exposure_stops = 0.0f);
+// sRGB 8-bit preview with exposure in stops (value * 2^exposure, then clamp and encode); zlib level
+// 0-9 (a live preview, sent once and replaced, takes 1: its encoding was half its cost at 6).
+void write_preview_png(const std::string& path, const Image& image, float exposure_stops = 0.0f,
+                       int compression_level = 6);
+// The image made `width` pixels wide (the height in proportion, at least 1), each pixel the area-weighted
+// mean of the pixels it covers (a box filter; the image's mean is kept). A width at or above the image's
+// returns a copy.
+Image shrunk_to_width(const Image& image, int width);
 
 }  // namespace envgrid

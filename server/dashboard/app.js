@@ -346,7 +346,8 @@ async function renderJob() {
   const previewKey = `${job.id}:${job.tiles_done}:${job.state}`;
   if (previewKey !== shownPreviewFor) {
     shownPreviewFor = previewKey;
-    const r = await api("GET", `/v1/jobs/${job.id}/preview.png`);
+    // A thumbnail as wide as the page shows it (the server keeps the last one until another tile is in).
+    const r = await api("GET", `/v1/jobs/${job.id}/preview.png?width=${Math.min(640, job.request.width)}`);
     if (r.response.ok) {
       const blob = await r.response.blob();
       const img = $("preview");

@@ -263,6 +263,21 @@ class FarmTest(unittest.TestCase):
         out3 = os.path.join(farm.root, "classic.exr")
         self.submit(farm, out3, ["--sampler", "classic"])
         self.assert_identical(out3, self.local_render(["--sampler", "classic"]))
+        # The live preview: the frame's size, or a thumbnail of the width asked (height in proportion);
+        # asked again, the same bytes; a width that is not a number of pixels is refused.
+        def png_size(body):
+            self.assertEqual(body[:8], b"\x89PNG\r\n\x1a\n")
+            return struct.unpack(">II", body[16:24])
+        preview = "/v1/jobs/%s/preview.png" % job_id
+        status, full = farm.http.call("GET", preview)
+        self.assertEqual((status, png_size(full)), (200, (64, 48)))
+        self.assertEqual(farm.http.call("GET", preview), (200, full))
+        self.assertEqual(png_size(farm.http.call("GET", preview + "?width=16")[1]), (16, 12))
+        self.assertEqual(png_size(farm.http.call("GET", preview + "?width=1000")[1]), (64, 48))
+        for bad in ("0", "-3", "wide", "70000"):
+            status, body = farm.http.call("GET", preview + "?width=" + bad)
+            self.assertEqual(status, 400, body)
+            self.assertIn(b"width", body)
 
     def test_lightcache_job_bit_identical_to_local_render(self):
         # gi = lightcache: the prepass (learning + light cache) runs as parts on both workers, is merged
