@@ -45,6 +45,21 @@ paths:
                 type: string
                 enum: [ok]
 
+  /v1/openapi.yaml:
+    get:
+      tags: [health]
+      operationId: openapi
+      summary: This contract, as the server was built with it.
+      security: []
+      responses:
+        "200":
+          description: The OpenAPI document (a YAML mapping).
+          content:
+            application/yaml:
+              schema:
+                type: object
+                required: [openapi, info, paths]
+
   /readyz:
     get:
       tags: [health]

@@ -1,7 +1,9 @@
 # The dashboard's files become bytes inside the binary (server/dashboard/embed.cmake).
-set(dashboard_files index.html app.js style.css)
+# The HTTP contract ships too, served at /v1/openapi.yaml.
+set(dashboard_files index.html app.js style.css openapi.yaml=${CMAKE_SOURCE_DIR}/proto/openapi.yaml)
 set(dashboard_cpp ${CMAKE_CURRENT_BINARY_DIR}/dashboard_files.cpp)
-list(TRANSFORM dashboard_files PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/ OUTPUT_VARIABLE dashboard_paths)
+set(dashboard_paths ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/index.html ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/app.js
+  ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/style.css ${CMAKE_SOURCE_DIR}/proto/openapi.yaml)
 add_custom_command(OUTPUT ${dashboard_cpp}
   COMMAND ${CMAKE_COMMAND} -DOUT=${dashboard_cpp} -DDIR=${CMAKE_CURRENT_SOURCE_DIR}/dashboard
           "-DFILES=${dashboard_files}" -P ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake

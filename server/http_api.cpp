@@ -622,6 +622,9 @@ void Server::Impl::routes() {
      [serve_dashboard](const httplib::Request&, httplib::Response& res) { serve_dashboard("index.html", res); });
   on("GET", R"(/dashboard/([^/]+))",
      [serve_dashboard](const httplib::Request& req, httplib::Response& res) { serve_dashboard(req.matches[1], res); });
+  // The contract itself, for tools that read it from the server they talk to (no token: it is public).
+  on("GET", "/v1/openapi.yaml",
+     [serve_dashboard](const httplib::Request&, httplib::Response& res) { serve_dashboard("openapi.yaml", res); });
   // Live state for the dashboard as Server-Sent Events: the whole state, then every second what changed
   // (server/event_feed.h). Each stream holds one connection thread, so it ends after max_seconds (the
   // page reconnects); behind nginx, X-Accel-Buffering passes events through unbuffered.

@@ -907,6 +907,9 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(h.call("GET", "/v1/jobs", token="not-a-token")[0], 401)
         self.assertEqual(h.call("GET", "/v1/jobs", token=farm.worker_token)[0], 401)
         self.assertEqual(h.call("POST", "/v1/workers/register", {"name": "x", "threads": 1})[0], 401)
+        # The contract is served as built, without a token.
+        contract = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "proto", "openapi.yaml")
+        self.assertEqual(h.call("GET", "/v1/openapi.yaml", token=""), (200, open(contract, "rb").read()))
         # Validation names the field.
         env = h.upload(open(self.env, "rb").read())
         gltf = h.upload(open(self.scene, "rb").read())
