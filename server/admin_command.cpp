@@ -97,7 +97,8 @@ HttpResponse act(const HttpClient& http, const std::string& kind, const std::str
       kAdminRetrySeconds, nullptr, false);
 }
 
-std::string applied_text(const std::string& action, const json& answer) {
+std::string applied_text(const std::string& action, const json& body) {
+  const json answer = body.is_object() ? body : json::object();
   if (action == "requeue-failed") return std::to_string(answer.value("tasks_requeued", 0)) + " task(s) requeued";
   if (action == "remove") return "removed, " + std::to_string(answer.value("tasks_requeued", 0)) + " task(s) requeued";
   if (action == "drain") return "draining: it finishes its task, then exits";

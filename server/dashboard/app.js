@@ -198,8 +198,7 @@ function jobRow(job, tr) {
     const c = tr.querySelector("." + cls);
     if (c.textContent !== text) c.textContent = text;
   };
-  const ended = !["queued", "learning", "rendering", "assembling"].includes(job.state);
-  cell("state", job.state + (job.paused && !ended ? " (paused)" : ""));
+  cell("state", job.state + (job.paused && isActive(job) ? " (paused)" : ""));
   cell("tiles", `${job.tiles_done}/${job.tiles_total}`);
   cell("learning", job.learn_progress === null ? "-" : Math.round(100 * job.learn_progress) + " %");
   cell("created", job.created_at);
@@ -222,13 +221,16 @@ function jobRow(job, tr) {
   return tr;
 }
 
+// A job that has not ended (completed, failed, canceled).
+const isActive = (job) => ["queued", "learning", "rendering", "assembling"].includes(job.state);
+
 function actionsKey(job) {
   return [job.state, job.paused, job.tiles_failed > 0].join("/");
 }
 
 // The buttons a job's state allows, in the list and on the job's page.
 function addJobActions(job, container) {
-  const active = ["queued", "learning", "rendering", "assembling"].includes(job.state);
+  const active = isActive(job);
   const add = (label, cls, action) => addButton(container, label, cls, action);
   if (active && !job.paused) add("Pause", "act-pause", () => jobAction(job.id, "pause"));
   if (active && job.paused) add("Resume", "act-resume", () => jobAction(job.id, "resume"));
@@ -242,7 +244,7 @@ function renderJobs() {
   const body = $("jobs").querySelector("tbody");
   const rows = [];
   for (const job of state.jobs.slice().reverse()) {
-    const active = ["queued", "learning", "rendering", "assembling"].includes(job.state);
+    const active = isActive(job);
     if (filter === "active" && !(active && !job.paused)) continue;
     if (filter === "paused" && !job.paused) continue;
     if (filter && !["active", "paused"].includes(filter) && job.state !== filter) continue;
