@@ -459,6 +459,47 @@ struct Server::Impl {
   std::mutex preview_mutex;
   std::map<std::string, CachedPreview> previews;
   uint64_t preview_clock = 0;
+  // The frames being previewed, assembled as their tiles come in: a preview pastes only the tiles that
+  // arrived since the last one (reading every tile's result each time was most of a large frame's
+  // preview). At most kCanvasBytes in all, the least recently previewed going first.
+  struct Canvas {
+    Image image;
+    std::set<std::string> pasted;  // the tile results in it
+    uint64_t used = 0;
+  };
+  static constexpr size_t kCanvasBytes = size_t(256) << 20;
+  std::map<std::string, Canvas> canvases;  // under preview_mutex
+
+  // The preview's pixels: the frame so far (at `thumbnail` pixels wide when > 0).
+  Image preview_pixels(const std::string& job_id, int frame, int width, int height,
+                       const std::vector<TileRecord>& tiles, int thumbnail) {
+    const size_t bytes = size_t(width) * height * 4 * sizeof(float);
+    if (bytes > kCanvasBytes) {  // too large to keep: assembled for this preview alone
+      Image img = assemble_image(tiles, width, height);
+      return thumbnail > 0 ? shrunk_to_width(img, thumbnail) : img;
+    }
+    std::lock_guard<std::mutex> lock(preview_mutex);
+    Canvas& c = canvases[job_id + "#" + std::to_string(frame)];
+    if (c.image.width != width || c.image.height != height) c = Canvas{Image(width, height), {}, 0};
+    for (const auto& t : tiles) {
+      if (c.pasted.count(t.result)) continue;
+      TileResult tr = parse_tile(assets->read(t.result, cfg.max_asset_bytes), t.result);
+      c.image.paste(tr.rect, tr.rgba);
+      c.pasted.insert(t.result);
+    }
+    c.used = ++preview_clock;
+    Image out = thumbnail > 0 ? shrunk_to_width(c.image, thumbnail) : c.image;
+    size_t total = 0;
+    for (const auto& [key, canvas] : canvases) total += canvas.image.rgba.size() * sizeof(float);
+    while (total > kCanvasBytes && canvases.size() > 1) {
+      auto oldest = canvases.begin();
+      for (auto it = canvases.begin(); it != canvases.end(); ++it)
+        if (it->second.used < oldest->second.used) oldest = it;
+      total -= oldest->second.image.rgba.size() * sizeof(float);
+      canvases.erase(oldest);
+    }
+    return out;
+  }
 
   // The frame's entry in the job's JSON.
   static const json* frame_entry(const json& job, int frame) {
@@ -911,8 +952,7 @@ void Server::Impl::routes() {
         }
       }
       if (png.empty()) {
-        Image img = assemble_image(tiles, r.frame.width, r.frame.height);
-        if (thumbnail > 0) img = shrunk_to_width(img, thumbnail);
+        const Image img = preview_pixels(id, frame, r.frame.width, r.frame.height, tiles, thumbnail);
         // The scratch folder (first made by an assembly): a preview before any frame is assembled needs it
         // too (it answered 500 until the first frame completed).
         fs::create_directories(fs::path(cfg.state_dir) / "tmp");

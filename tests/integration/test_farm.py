@@ -271,6 +271,12 @@ class FarmTest(unittest.TestCase):
         preview = "/v1/jobs/%s/preview.png" % job_id
         status, full = farm.http.call("GET", preview)
         self.assertEqual((status, png_size(full)), (200, (64, 48)))
+        # The server's preview (its frame assembled tile by tile) has the pixels of the finished EXR's.
+        from_exr = os.path.join(farm.root, "from-exr.png")
+        run(os.path.join(BIN, "envgrid-worker"), "render", self.scene, "--env", self.env, "-o",
+            os.path.join(farm.root, "again.exr"), "--preview", from_exr, "-q", *self.render_args([]))
+        open(os.path.join(farm.root, "served.png"), "wb").write(full)
+        self.assert_identical(os.path.join(farm.root, "served.png"), from_exr)
         self.assertEqual(farm.http.call("GET", preview), (200, full))
         self.assertEqual(png_size(farm.http.call("GET", preview + "?width=16")[1]), (16, 12))
         self.assertEqual(png_size(farm.http.call("GET", preview + "?width=1000")[1]), (64, 48))
