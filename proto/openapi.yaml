@@ -412,7 +412,8 @@ paths:
       summary: Live state as Server-Sent Events.
       description: |
         First an event `state` whose data is the whole state, `{"version": n, "jobs": [Job], "workers":
-        [Worker]}` (jobs in submission order). Then, once a second, an event `changes` with only what
+        [Worker]}` (jobs in submission order; each Job without its `frames` list, which
+        GET /v1/jobs/{id} has). Then, once a second, an event `changes` with only what
         changed since the stream's previous event: `{"version": n, "jobs": [Job], "workers": [Worker],
         "removed_jobs": [id], "removed_workers": [id]}` (a listed row replaces the one with its id, or
         is new and comes last), or an SSE comment line when nothing changed. A worker's

@@ -158,8 +158,14 @@ struct Server::Impl {
     return httplib::Server::HandlerResponse::Handled;
   }
   // The dashboard's live feed, shared by every browser that follows GET /v1/events (rebuilt at most
-  // twice a second: with 1,000 jobs a rebuild takes about 100 ms).
-  EventFeed events{[this] { return jobs->jobs_json()["jobs"]; }, [this] { return jobs->workers_json()["workers"]; }};
+  // twice a second: with 1,000 jobs a rebuild takes about 100 ms). Its job rows leave out the per-frame
+  // list (a range of 1,000 frames would resend it each second it renders); a job's page reads it.
+  EventFeed events{[this] {
+                     json list = jobs->jobs_json()["jobs"];
+                     for (auto& j : list) j.erase("frames");
+                     return list;
+                   },
+                   [this] { return jobs->workers_json()["workers"]; }};
   std::atomic<uint64_t> bytes_served{0};
   std::atomic<bool> stopping{false};
   std::thread reaper;

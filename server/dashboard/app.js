@@ -319,6 +319,9 @@ async function deleteJob(id) {
 function openJob(id) {
   selectedJob = id;
   shownPreviewFor = "";
+  followFrame = true;
+  shownFrame = null;
+  $("tile-info").textContent = "";
   $("jobs-view").hidden = true;
   $("job-view").hidden = false;
   renderJob();
@@ -330,9 +333,47 @@ function closeJob() {
   $("jobs-view").hidden = false;
 }
 
+// A range job's page shows one frame: the one rendering now (followed as the range goes on) until
+// another is picked. The feed's job rows carry no per-frame list; the page reads it from the job.
+let followFrame = true;
+let shownFrame = null;
+let framesInFlight = false;
+async function pickFrame(job) {
+  const pick = $("frame-pick");
+  if (!(job.frames_total > 1)) {
+    pick.hidden = true;
+    shownFrame = null;
+    return job;
+  }
+  if (!framesInFlight) {
+    framesInFlight = true;
+    try {
+      const r = await api("GET", `/v1/jobs/${job.id}`);
+      if (r.status === 200 && selectedJob === job.id) {
+        const frames = r.data.frames;
+        if (followFrame || !frames.some((f) => f.frame === shownFrame)) {
+          const now = frames.find((f) => f.state === "active" || f.state === "assembling") || frames[frames.length - 1];
+          shownFrame = now.frame;
+        }
+        const select = $("frame-select");
+        const options = frames.map((f) => [String(f.frame), `${f.frame}: ${f.state}, ${f.tiles_done}/${f.tiles_total} tiles`]);
+        if (select.options.length !== options.length || options.some(([v, t], k) => select.options[k].value !== v || select.options[k].text !== t))
+          select.replaceChildren(...options.map(([v, t]) => new Option(t, v)));
+        select.value = String(shownFrame);
+        const frame = frames.find((f) => f.frame === shownFrame);
+        job = { ...job, tiles_done: frame.tiles_done, tiles_total: frame.tiles_total, frame_state: frame.state };
+      }
+    } finally {
+      framesInFlight = false;
+    }
+  }
+  pick.hidden = false;
+  return job;
+}
+
 let tasksInFlight = false;
 async function renderJob() {
-  const job = state.jobs.find((j) => j.id === selectedJob);
+  let job = state.jobs.find((j) => j.id === selectedJob);
   if (!job) return;
   $("job-title").textContent = `${job.id}: ${job.state}${job.paused ? " (paused)" : ""}, ${job.tiles_done}/${job.tiles_total} tiles`;
   const actions = $("job-actions");
@@ -345,24 +386,31 @@ async function renderJob() {
   }
   $("job-params").textContent = JSON.stringify(job.request, null, 2) +
     (job.errors.length ? "\n\nerrors:\n" + job.errors.map((e) => `${e.task} ${e.worker}: ${e.message}`).join("\n") : "");
-  const previewKey = `${job.id}:${job.tiles_done}:${job.state}`;
+  // A range job: the frame shown, and its own tile counts.
+  const shown = await pickFrame(job);
+  if (!shown || selectedJob !== job.id) return;
+  job = shown;
+  const frameQuery = shownFrame === null ? "" : `frame=${shownFrame}&`;
+  const previewKey = `${job.id}:${shownFrame}:${job.tiles_done}:${job.state}`;
   if (previewKey !== shownPreviewFor) {
     shownPreviewFor = previewKey;
     // A thumbnail as wide as the page shows it (the server keeps the last one until another tile is in).
-    const r = await api("GET", `/v1/jobs/${job.id}/preview.png?width=${Math.min(640, job.request.width)}`);
+    const r = await api("GET", `/v1/jobs/${job.id}/preview.png?${frameQuery}width=${Math.min(640, job.request.width)}`);
     if (r.response.ok) {
       const blob = await r.response.blob();
       const img = $("preview");
       if (img.src) URL.revokeObjectURL(img.src);
       img.src = URL.createObjectURL(blob);
       img.dataset.tiles = String(job.tiles_done);
-      $("preview-caption").textContent = `preview after ${job.tiles_done} of ${job.tiles_total} tiles`;
+      img.dataset.frame = shownFrame === null ? "" : String(shownFrame);
+      $("preview-caption").textContent = (shownFrame === null ? "" : `frame ${shownFrame}: `) +
+        `preview after ${job.tiles_done} of ${job.tiles_total} tiles`;
     }
   }
   if (tasksInFlight) return;
   tasksInFlight = true;
   try {
-    const r = await api("GET", `/v1/jobs/${job.id}/tasks`);
+    const r = await api("GET", `/v1/jobs/${job.id}/tasks${shownFrame === null ? "" : "?frame=" + shownFrame}`);
     if (r.status === 200) drawTiles(job, r.data.tasks);
   } finally {
     tasksInFlight = false;
@@ -483,6 +531,11 @@ window.addEventListener("DOMContentLoaded", () => {
   $("select-all").onchange = (e) => selectAllShown(e.target.checked);
   for (const b of $("bulk").querySelectorAll("button")) b.onclick = () => bulkAction(b.dataset.verb);
   $("back").onclick = closeJob;
+  $("frame-select").onchange = (e) => {
+    followFrame = false;
+    shownFrame = Number(e.target.value);
+    renderJob();
+  };
   $("download-exr").onclick = (e) => {
     e.preventDefault();
     download(`/v1/jobs/${selectedJob}/image.exr`, `${selectedJob}.exr`);

@@ -14,6 +14,7 @@ from selenium import webdriver
 from selenium.common.exceptions import NoSuchElementException, StaleElementReferenceException
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.by import By
+from selenium.webdriver.support.ui import Select
 
 
 def main():
@@ -26,11 +27,12 @@ def main():
         with urllib.request.urlopen(req, timeout=30) as r:
             return json.loads(r.read())
 
-    def submit():
+    def submit(*extra):
+        size = list(extra) or ["--width", "320", "--height", "240", "--spp", "64", "--bucket", "32"]
         out = subprocess.run([os.path.join(bin_dir, "envgrid-server"), "submit", "--server", url, "--token-file",
                               os.path.join(work, "admin.token"), scene, "--env", env, "-o", os.path.join(work, "b.exr"),
-                              "--width", "320", "--height", "240", "--spp", "64", "--bucket", "32", "--learn-paths",
-                              "20000", "--no-wait", "-q"], capture_output=True, text=True, timeout=120)
+                              *size, "--learn-paths", "20000", "--no-wait", "-q"], capture_output=True, text=True,
+                             timeout=120)
         assert out.returncode == 0, out.stdout + out.stderr
         return api("GET", "/v1/jobs")["jobs"][-1]["id"]
 
@@ -164,6 +166,28 @@ def main():
         wait_for("the bulk delete's count", lambda: message() == "Deleted 2 of 2 selected jobs")
         wait_for("both gone", lambda: not any(driver.find_elements(By.ID, "job-" + j) for j in pair))
         assert driver.find_element(By.ID, "bulk-count").text == "0 selected"
+
+        # A range job's page: a frame picker listing its frames, following the one rendering; a frame picked
+        # shows that frame's preview.
+        worker = subprocess.Popen([os.path.join(bin_dir, "envgrid-worker"), "work", "--server", url, "--token-file",
+                                   worker_token_file, "--cache-dir", os.path.join(work, "cache-browser"), "--name",
+                                   "range-worker", "--threads", "1"], stdout=worker_log, stderr=subprocess.STDOUT)
+        shot_range = submit("--width", "96", "--height", "64", "--spp", "4", "--bucket", "32", "--frames", "1-3")
+        wait_for("the range job in the list", lambda: driver.find_element(By.ID, "job-" + shot_range).is_displayed())
+        driver.find_element(By.ID, "job-" + shot_range).find_element(By.CLASS_NAME, "open").click()
+        picker = lambda: driver.find_element(By.ID, "frame-select")
+        wait_for("the frame picker", lambda: driver.find_element(By.ID, "frame-pick").is_displayed())
+        wait_for("three frames listed", lambda: len(picker().find_elements(By.TAG_NAME, "option")) == 3)
+        wait_for("the range completed", lambda: api("GET", "/v1/jobs/" + shot_range)["state"] == "completed", timeout=120)
+        wait_for("the last frame followed", lambda: driver.find_element(By.ID, "preview").get_attribute("data-frame") == "3")
+        Select(picker()).select_by_value("1")
+        wait_for("frame 1's preview", lambda: driver.find_element(By.ID, "preview").get_attribute("data-frame") == "1")
+        wait_for("its tiles", lambda: "frame 1: preview after 6 of 6 tiles" in driver.find_element(By.ID, "preview-caption").text)
+        shot("range-frame-1")
+        worker.terminate()
+        worker.wait(timeout=60)
+        worker = None
+        driver.find_element(By.ID, "back").click()
 
         # Without the event stream (blocked in the browser) the page polls, and still follows the farm:
         # a job deleted through the API leaves the list. The token survives the reload (no new login).
