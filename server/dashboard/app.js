@@ -122,6 +122,18 @@ async function poll(generation) {
   }
 }
 
+// Refresh: the lists read again at once, whatever the stream or the polling is doing.
+async function refreshNow() {
+  try {
+    const [jobs, workers] = await Promise.all([api("GET", "/v1/jobs"), api("GET", "/v1/workers")]);
+    for (const j of jobs.data.jobs) delete j.frames;  // as the feed's rows (a job's page reads its frames)
+    update({ jobs: stamp(jobs.data.jobs), workers: stamp(workers.data.workers) });
+    say(`Refreshed: ${jobs.data.jobs.length} jobs, ${workers.data.workers.length} workers`);
+  } catch (e) {
+    say("refresh: the server is not answering", true);
+  }
+}
+
 function setConnection(text) {
   $("connection").textContent = text;
 }
@@ -199,7 +211,8 @@ function jobRow(job, tr) {
     if (c.textContent !== text) c.textContent = text;
   };
   cell("state", job.state + (job.paused && isActive(job) ? " (paused)" : ""));
-  cell("tiles", `${job.tiles_done}/${job.tiles_total}`);
+  cell("tiles", `${job.tiles_done}/${job.tiles_total}` +
+    (job.frames_total > 1 ? `, frames ${job.frames_done}/${job.frames_total}` : ""));
   cell("learning", job.learn_progress === null ? "-" : Math.round(100 * job.learn_progress) + " %");
   cell("created", job.created_at);
   cell("workers", String(job.workers.length));
@@ -525,6 +538,7 @@ window.addEventListener("DOMContentLoaded", () => {
     login($("token").value.trim());
   };
   $("logout").onclick = () => logout("");
+  $("refresh").onclick = refreshNow;
   $("tab-jobs").onclick = () => showTab("jobs");
   $("tab-workers").onclick = () => showTab("workers");
   $("job-filter").onchange = renderJobs;
