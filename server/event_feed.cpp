@@ -1,5 +1,6 @@
 #include "server/event_feed.h"
 
+#include <algorithm>
 #include <chrono>
 #include <unordered_map>
 
@@ -12,11 +13,12 @@ double steady_seconds() {
 }
 }  // namespace
 
-EventFeed::EventFeed(Source jobs, Source workers, double rebuild_seconds, std::string ignored_worker_field)
+EventFeed::EventFeed(Source jobs, Source workers, double rebuild_seconds, std::string ignored_worker_field, Clock clock)
     : jobs_source_(std::move(jobs)),
       workers_source_(std::move(workers)),
       rebuild_seconds_(rebuild_seconds),
-      ignored_worker_field_(std::move(ignored_worker_field)) {}
+      ignored_worker_field_(std::move(ignored_worker_field)),
+      clock_(clock ? std::move(clock) : Clock(steady_seconds)) {}
 
 bool EventFeed::update(Collection& c, const json& list, const std::string& ignored) {
   std::unordered_map<std::string, const Row*> before;
@@ -61,12 +63,13 @@ bool EventFeed::update(Collection& c, const json& list, const std::string& ignor
 }
 
 void EventFeed::rebuild_if_due() {
-  const double now = steady_seconds();
-  if (now - built_at_ < rebuild_seconds_) return;
-  built_at_ = now;
+  const double start = clock_();
+  if (start < next_build_at_) return;
   const bool jobs_changed = update(jobs_, jobs_source_(), "");
   const bool workers_changed = update(workers_, workers_source_(), ignored_worker_field_);
   if (jobs_changed || workers_changed) ++version_;
+  const double took = clock_() - start;
+  next_build_at_ = start + std::max(rebuild_seconds_, kRebuildCostFactor * took);
 }
 
 std::string EventFeed::rows_array(const Collection& c, uint64_t after) {

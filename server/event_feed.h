@@ -17,10 +17,13 @@ class EventFeed {
  public:
   // Each source returns a JSON array of objects with a string "id", in display order.
   using Source = std::function<nlohmann::json()>;
+  using Clock = std::function<double()>;  // seconds; steady (tests pass their own)
   // `ignored_worker_field` changes on every rebuild (a worker's age): it does not make a worker row
-  // "changed"; the page ages the value it has.
+  // "changed"; the page ages the value it has. Rebuilds are at least `rebuild_seconds` apart, and at
+  // least kRebuildCostFactor times the last rebuild's duration apart, so a store too large to list twice
+  // a second costs the server at most 1/kRebuildCostFactor of a core while browsers follow it.
   EventFeed(Source jobs, Source workers, double rebuild_seconds = 0.5,
-            std::string ignored_worker_field = "seconds_since_seen");
+            std::string ignored_worker_field = "seconds_since_seen", Clock clock = {});
 
   // The SSE event for a stream that has seen the feed up to version *seen (0: nothing yet):
   //   event: state    data: {"version", "jobs", "workers"}                 (the whole state)
@@ -30,6 +33,7 @@ class EventFeed {
 
   // How many removals are remembered; a stream further behind gets the whole state again.
   static constexpr size_t kRemovalsKept = 4096;
+  static constexpr double kRebuildCostFactor = 5;
 
  private:
   struct Row {
@@ -49,8 +53,9 @@ class EventFeed {
   Source jobs_source_, workers_source_;
   double rebuild_seconds_;
   std::string ignored_worker_field_;
+  Clock clock_;
   std::mutex mutex_;
-  double built_at_ = -1e300;
+  double next_build_at_ = -1e300;
   uint64_t version_ = 1;  // 0 is a stream's "nothing seen yet"
   Collection jobs_, workers_;
 };
