@@ -160,11 +160,7 @@ struct Server::Impl {
   // The dashboard's live feed, shared by every browser that follows GET /v1/events (rebuilt at most
   // twice a second: with 1,000 jobs a rebuild takes about 100 ms). Its job rows leave out the per-frame
   // list (a range of 1,000 frames would resend it each second it renders); a job's page reads it.
-  EventFeed events{[this] {
-                     json list = jobs->jobs_json()["jobs"];
-                     for (auto& j : list) j.erase("frames");
-                     return list;
-                   },
+  EventFeed events{[this] { return jobs->jobs_json(false)["jobs"]; },
                    [this] { return jobs->workers_json()["workers"]; }};
   std::atomic<uint64_t> bytes_served{0};
   std::atomic<bool> stopping{false};
@@ -462,6 +458,14 @@ struct Server::Impl {
     uint64_t used = 0;
   };
   static constexpr size_t kPreviewsKept = 32;
+  // Drops the entry of `cache` (values with a `used` stamp) used longest ago.
+  template <class Map>
+  static void drop_least_recently_used(Map& cache) {
+    auto oldest = cache.begin();
+    for (auto it = cache.begin(); it != cache.end(); ++it)
+      if (it->second.used < oldest->second.used) oldest = it;
+    cache.erase(oldest);
+  }
   std::mutex preview_mutex;
   std::map<std::string, CachedPreview> previews;
   uint64_t preview_clock = 0;
@@ -495,15 +499,13 @@ struct Server::Impl {
     }
     c.used = ++preview_clock;
     Image out = thumbnail > 0 ? shrunk_to_width(c.image, thumbnail) : c.image;
-    size_t total = 0;
-    for (const auto& [key, canvas] : canvases) total += canvas.image.rgba.size() * sizeof(float);
-    while (total > kCanvasBytes && canvases.size() > 1) {
-      auto oldest = canvases.begin();
-      for (auto it = canvases.begin(); it != canvases.end(); ++it)
-        if (it->second.used < oldest->second.used) oldest = it;
-      total -= oldest->second.image.rgba.size() * sizeof(float);
-      canvases.erase(oldest);
-    }
+    auto canvas_bytes = [&] {
+      size_t total = 0;
+      for (const auto& [key, canvas] : canvases) total += canvas.image.rgba.size() * sizeof(float);
+      return total;
+    };
+    // The one just used is the most recent: it is never the one dropped.
+    while (canvas_bytes() > kCanvasBytes && canvases.size() > 1) drop_least_recently_used(canvases);
     return out;
   }
 
@@ -969,12 +971,7 @@ void Server::Impl::routes() {
         png.assign(bytes.begin(), bytes.end());
         std::lock_guard<std::mutex> lock(preview_mutex);
         previews[key] = {tiles.size(), png, ++preview_clock};
-        while (previews.size() > kPreviewsKept) {
-          auto oldest = previews.begin();
-          for (auto p = previews.begin(); p != previews.end(); ++p)
-            if (p->second.used < oldest->second.used) oldest = p;
-          previews.erase(oldest);
-        }
+        while (previews.size() > kPreviewsKept) drop_least_recently_used(previews);
       }
       bytes_served += png.size();
       res.set_content(png, "image/png");

@@ -210,7 +210,7 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
   return id;
 }
 
-std::optional<json> JobStore::job_json(const std::string& id) {
+std::optional<json> JobStore::job_json(const std::string& id, bool with_frames) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto rows = db_.query(
       "SELECT id, state, request, grid_digest, cache_hit, learn_seconds, image_digest, created, started, "
@@ -269,7 +269,7 @@ std::optional<json> JobStore::job_json(const std::string& id) {
                                  {id}))
     frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2]), SqliteDb::as_real(t[3])};
   json frames = json::array();
-  int64_t frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
+  int64_t frames_total = 0, frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
   double learn_total = 0;
   for (const auto& f : db_.query("SELECT frame, state, learn_frame, grid_digest, cache_hit, learn_seconds, "
                                  "image_digest, error, finished FROM frames WHERE job_id=? ORDER BY ord",
@@ -284,6 +284,8 @@ std::optional<json> JobStore::job_json(const std::string& id) {
     grids_cached += cache_hit;
     grids_reused += !cache_hit && !SqliteDb::is_null(f[2]) && !learned_here;
     if (learned_here && !SqliteDb::is_null(f[5])) learn_total += SqliteDb::as_real(f[5]);
+    ++frames_total;
+    if (!with_frames) continue;
     json jf = {
         {"frame", number},
         {"state", fstate},
@@ -301,8 +303,8 @@ std::optional<json> JobStore::job_json(const std::string& id) {
     if (!SqliteDb::is_null(f[7])) jf["error"] = SqliteDb::as_text(f[7]);
     frames.push_back(jf);
   }
-  j["frames"] = frames;
-  j["frames_total"] = int64_t(frames.size());
+  if (with_frames) j["frames"] = frames;
+  j["frames_total"] = frames_total;
   j["frames_done"] = frames_done;
   j["frames_failed"] = frames_failed;
   j["grids_learned"] = grids_learned;
@@ -325,7 +327,7 @@ std::optional<json> JobStore::job_json(const std::string& id) {
   return j;
 }
 
-json JobStore::jobs_json() {
+json JobStore::jobs_json(bool with_frames) {
   std::vector<std::string> ids;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -333,7 +335,7 @@ json JobStore::jobs_json() {
   }
   json list = json::array();
   for (const auto& id : ids)
-    if (auto j = job_json(id)) list.push_back(*j);
+    if (auto j = job_json(id, with_frames)) list.push_back(*j);
   return {{"jobs", list}};
 }
 
@@ -871,15 +873,7 @@ int JobStore::requeue_failed(const std::string& job_id, int64_t* applied) {
             {job_id, frame, int64_t(kLearnMinRounds)});
       *applied += db_.changes();
       requeue(frame, "('learn_part')", "queued");
-      db_.query(
-          "UPDATE tasks SET state='blocked', lease_id=NULL, worker_id=NULL WHERE job_id=? AND frame=? AND "
-          "kind='learn' AND state IN ('failed','canceled')",
-          {job_id, frame});
-      *applied += db_.changes();
-      db_.query(
-          "DELETE FROM task_failures WHERE task_id IN (SELECT id FROM tasks WHERE job_id=? AND frame=? AND "
-          "kind='learn')",
-          {job_id, frame});
+      requeue(frame, "('learn')", "blocked");  // the merge waits for the parts
       // Nothing of the frame's learning left to run: release the next round or the merge, as complete() would.
       if (SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind='learn_part' "
                                      "AND state NOT IN ('done','blocked')",

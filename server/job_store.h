@@ -57,8 +57,9 @@ class JobStore {
   // learning inputs: a frame learns unless the grid cache holds its key or an earlier frame of the job
   // learns the same key (then its tiles wait for that frame's grid).
   std::string create_job(const JobRequest& request, const std::vector<std::string>& grid_keys);
-  std::optional<nlohmann::json> job_json(const std::string& id);
-  nlohmann::json jobs_json();
+  // with_frames false leaves out the per-frame list (its counts stay): the dashboard feed's rows.
+  std::optional<nlohmann::json> job_json(const std::string& id, bool with_frames = true);
+  nlohmann::json jobs_json(bool with_frames = true);
   // 200 canceled, 404 unknown, 409 already finished.
   int cancel_job(const std::string& id);
 

@@ -113,8 +113,7 @@ async function poll(generation) {
   setConnection("polling");
   for (let i = 0; i < 30 && generation === liveGeneration; i++) {
     try {
-      const [jobs, workers] = await Promise.all([api("GET", "/v1/jobs"), api("GET", "/v1/workers")]);
-      update({ jobs: stamp(jobs.data.jobs), workers: stamp(workers.data.workers) });
+      update(await readLists());
     } catch (e) {
       setConnection("server not answering");
     }
@@ -122,13 +121,19 @@ async function poll(generation) {
   }
 }
 
+// The job list and the workers as the feed gives them (a job's page reads its frames itself).
+async function readLists() {
+  const [jobs, workers] = await Promise.all([api("GET", "/v1/jobs"), api("GET", "/v1/workers")]);
+  for (const j of jobs.data.jobs) delete j.frames;
+  return { jobs: stamp(jobs.data.jobs), workers: stamp(workers.data.workers) };
+}
+
 // Refresh: the lists read again at once, whatever the stream or the polling is doing.
 async function refreshNow() {
   try {
-    const [jobs, workers] = await Promise.all([api("GET", "/v1/jobs"), api("GET", "/v1/workers")]);
-    for (const j of jobs.data.jobs) delete j.frames;  // as the feed's rows (a job's page reads its frames)
-    update({ jobs: stamp(jobs.data.jobs), workers: stamp(workers.data.workers) });
-    say(`Refreshed: ${jobs.data.jobs.length} jobs, ${workers.data.workers.length} workers`);
+    const lists = await readLists();
+    update(lists);
+    say(`Refreshed: ${lists.jobs.length} jobs, ${lists.workers.length} workers`);
   } catch (e) {
     say("refresh: the server is not answering", true);
   }

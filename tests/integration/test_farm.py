@@ -6,15 +6,10 @@ usage: test_farm.py BIN_DIR [unittest args]   (python3 standard library only)
 import hashlib, json, os, re, shutil, signal, socket, struct, subprocess, sys, tempfile, time, unittest
 import urllib.error, urllib.request
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "bench"))
+from local_server import free_port  # noqa: E402  (the farm benchmarks' helper)
+
 BIN = None
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Http:
