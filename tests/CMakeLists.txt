@@ -14,6 +14,8 @@ gtest_discover_tests(envgrid-unit-tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 
 add_executable(envgrid-bench-core bench/bench_core.cpp)
 target_link_libraries(envgrid-bench-core PRIVATE envgrid_common CLI11::CLI11)
 target_compile_definitions(envgrid-bench-core PRIVATE ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_executable(envgrid-bench-rooms bench/make_rooms.cpp)
+target_link_libraries(envgrid-bench-rooms PRIVATE envgrid_common CLI11::CLI11)
 add_executable(envgrid-bench bench/bench_speed_error.cpp)
 target_link_libraries(envgrid-bench PRIVATE envgrid_common CLI11::CLI11)
 target_compile_definitions(envgrid-bench PRIVATE ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -34,6 +34,7 @@ class ClassicEnvSampler {
   // The integrator's light interface: the classic sampler does not depend on the shading point.
   struct Context {};
   Context context(Vec3 /*position*/) const { return {}; }
+  Context at_vertex(Context c, int /*vertex*/) const { return c; }
   bool sample_direction(Context, uint64_t texel_bits, float u1, float u2, EnvSample& out) const {
     return sample_direction(texel_bits, u1, u2, out);
   }

@@ -108,6 +108,10 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
   bool previous_delta = true;
   float previous_bsdf_pdf = 0;
   Vec3 previous_normal;
+  // What the grid learns from the previous vertex's BSDF sample if it escapes: its cell (-1: that vertex
+  // does not learn) and the sample's value g / p_bsdf in the contribution's units.
+  int previous_cell = -1;
+  double previous_g_over_pdf = 0;
   auto mixture_pdf = [&](Vec3 d, Vec3 normal) {
     return s.classic_fraction * double(classic.pdf_direction(d)) +
            (1 - s.classic_fraction) * std::max(0.0, double(dot(d, normal))) * kInvPi;
@@ -116,6 +120,20 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     RayHit hit;
     ++pc.rays;
     if (!scene.intersect(origin, direction, kInf, hit)) {
+      // The BSDF sample found the sky: a second sample of the same tile integral as the light sample's,
+      // both weighted by the balance heuristic so that together they count it once. Indoors it is what
+      // reaches the windows' tiles most often (the light sample's classic half aims at a sun the vertex
+      // rarely sees).
+      if (previous_cell >= 0 && !previous_delta) {
+        int tx, ty;
+        env.texel_of(direction, tx, ty);
+        const int tile = tiles.tile_of_texel(tx, ty);
+        const double le = luminance(env.texel(tx, ty));
+        const double p_mix = mixture_pdf(direction, previous_normal), p_bsdf = previous_bsdf_pdf;
+        if (tiles.sum(tile) > 0 && le > 0 && p_bsdf > 0)
+          acc.add(size_t(previous_cell), size_t(previous_cell) * tile_count + tile,
+                  le * previous_g_over_pdf * (p_bsdf / (p_bsdf + p_mix)) * inv_energy * kLearnFixedPointScale);
+      }
       if (records.count() > 0) {
         const float w =
             previous_delta ? 1.0f : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
@@ -139,6 +157,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       pc.shadow += probes;
       pc.rays += probes;
     }
+    const int cell = learning ? cells.cell_of(sp.position) : -1;
     if (bsdf.has_non_delta()) {
       if (learning) ++pc.vertices;
       // One sample from the mixture of the classic sampler and a cosine lobe around the shading normal.
@@ -196,9 +215,10 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
             const double le = luminance(env.texel(tx, ty));           // learning's weights: intensity-free
             if (le > 0 && p_mix > 0) {
               if (g > 0) {
-                int cell = cells.cell_of(sp.position);
+                // Balance heuristic against the BSDF sample, which learns from its escapes too.
+                const double p_bsdf = bsdf.pdf(wo, d), w = p_mix / (p_mix + p_bsdf);
                 acc.add(size_t(cell), size_t(cell) * tile_count + tile,
-                        le * g / p_mix * inv_energy * kLearnFixedPointScale);
+                        le * g * w / p_mix * inv_energy * kLearnFixedPointScale);
               }
               if (cache_light) {
                 const float w = power_heuristic(float(p_mix), bsdf.pdf(wo, d));
@@ -238,6 +258,16 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     previous_delta = bs.delta;
     previous_bsdf_pdf = bs.pdf;
     previous_normal = sp.shading_normal;
+    previous_cell = learning && !bs.delta ? cell : -1;
+    if (previous_cell >= 0) {
+      // g(wi) / p_bsdf for the contribution: bs.weight is f cos / p_bsdf.
+      const float cos_i = dot(bs.wi, sp.geometric_normal) > 0 ? std::max(0.0f, dot(bs.wi, sp.shading_normal)) : 0.0f;
+      switch (s.contribution) {
+        case LearnContribution::radiance: previous_g_over_pdf = 1.0 / bs.pdf; break;
+        case LearnContribution::cosine: previous_g_over_pdf = cos_i / bs.pdf; break;
+        case LearnContribution::bsdf: previous_g_over_pdf = luminance(bs.weight); break;
+      }
+    }
     float rr = rng.next_float();
     if (bounce + 1 > 3) {
       // With open records, roulette follows the largest of their throughputs too: a record's value is
@@ -248,6 +278,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       if (rr >= survive) break;
       throughput = throughput / survive;
       records.scale(1.0f / survive);
+      previous_g_over_pdf /= survive;  // the escape is seen only by the paths that survive
     }
     origin = dot(bs.wi, sp.geometric_normal) > 0
                  ? above
@@ -443,7 +474,8 @@ void learn_into(LearnPartial& into, uint64_t* odd_values, const Scene& scene, co
   acc.hits = into.hits.data();
   acc.odd = odd_values;
   // The cap depends on the whole run's paths, not this part's, so that parts add up without overflow.
-  const double max_samples = std::max(1.0, double(s.paths) * double(s.max_depth + 1));
+  // Two samples a vertex at most: its light sample and its BSDF sample's escape.
+  const double max_samples = std::max(1.0, 2.0 * double(s.paths) * double(s.max_depth + 1));
   acc.cap = uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
   const double inv_energy = energy > 0 ? 1.0 / energy : 0.0;
   const uint64_t pixel_stride = learning_pixel_stride(uint64_t(width) * uint64_t(height));

@@ -156,6 +156,13 @@ class AdaptiveEnvSampler {
     const int cell = cells_.cell_of(position);
     return {grid_->samples_classic(cell) ? -1 : cell};
   }
+  // Vertices after kGridLastVertex sample classic: a cell's tiles are learned from the points it pools,
+  // and a deep vertex (a sill, a shelf's underside, a grazing glossy lobe) is where one point sees light
+  // its cell's others do not; its throughput is small, so the grid gains little there, while a tile the
+  // cell under-weights made a firefly (grey_white_room: one pixel of one seed held 92 % of the image's
+  // error; measured in docs/adaptive_sampling.md, issue 22).
+  static constexpr int kGridLastVertex = 1;
+  Context at_vertex(Context c, int vertex) const { return vertex > kGridLastVertex ? Context{-1} : c; }
   bool sample_direction(Context c, uint64_t bits, float u1, float u2, EnvSample& out) const {
     return c.cell < 0 ? classic_->sample_direction(bits, u1, u2, out) : sample_learned(c.cell, bits, u1, u2, out);
   }

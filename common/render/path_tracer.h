@@ -5,11 +5,13 @@
 // "max bounces" does: 0 = direct lighting only (the camera vertex scatters once more only to find light).
 //
 // Templated on the environment light (classic or adaptive) so the hot loop has no virtual calls. The light
-// provides Context context(position), sample_direction(context, bits, u1, u2, EnvSample&),
+// provides Context context(position), at_vertex(context, bounces) (the context a vertex that deep
+// samples with), sample_direction(context, bits, u1, u2, EnvSample&),
 // pdf_direction(context, direction), and two cache hints with no effect on values: prefetch_at(context,
 // bits) at the hit and prefetch_sample(context, bits) before the continuation ray, after which the
 // vertex's light sample is finished (its table reads then have the ray's time to arrive).
 #pragma once
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <limits>
@@ -65,9 +67,19 @@ inline bool lamp_unoccluded(const Scene& scene, const SurfaceHit& surface, const
   return !scene.occluded(from, lamp.direction, tmax);
 }
 
+// A path's radiance split by where it comes from (the bench's diagnosis): [0] light reaching the camera
+// hit directly (and what the camera sees), [1] light reaching it through one surface (that vertex's
+// direct light, emission and light-cache answer), [2] the rest. The three sum to the path's radiance.
+struct PathComponents {
+  static constexpr int kCount = 3;
+  Vec3 by[kCount];
+  void add(int vertex, Vec3 value) { by[std::clamp(vertex, 0, kCount - 1)] += value; }
+};
+
 template <class EnvLight>
 Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& light, const PathSettings& settings,
-                Vec3 origin, Vec3 direction, PixelRng& rng, RayCounters& counters) {
+                Vec3 origin, Vec3 direction, PixelRng& rng, RayCounters& counters,
+                PathComponents* components = nullptr) {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   Vec3 radiance(0), throughput(1);
   bool previous_delta = true;  // the camera ray: no MIS on what it sees
@@ -91,7 +103,14 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     uint64_t bits = 0;
     float u1 = 0, u2 = 0;
     Vec3 throughput;
+    int vertex = 0;
   } pending;
+  // Every addition to the radiance goes through here: `vertex` is the path vertex the light reaches
+  // (for the components only; the sum is the same bits with or without them).
+  auto add = [&](int vertex, Vec3 value) {
+    radiance += value;
+    if (components) components->add(vertex, value);
+  };
   auto finish_light_sample = [&] {
     if (!pending.active) return;
     pending.active = false;
@@ -106,7 +125,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
                                             scene.ray_offset_near_zero);
         if (!scene.occluded(from, ls.direction, kInf)) {
           float w = power_heuristic(ls.pdf, bsdf.pdf(wo, ls.direction));
-          radiance += pending.throughput * f * ls.radiance() * (w / ls.pdf);
+          add(pending.vertex, pending.throughput * f * ls.radiance() * (w / ls.pdf));
         }
       }
     }
@@ -121,18 +140,18 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       float weight = 1;
       if (!previous_delta)
         weight = power_heuristic(previous_bsdf_pdf, light.pdf_direction(previous_context, direction));
-      radiance += throughput * le * weight;
+      add(bounces - 1, throughput * le * weight);
       break;
     }
     surface = scene.surface(hit, direction);
     // What the light needs of this vertex (the adaptive sampler: its grid cell), computed once for the
     // light sample here and the MIS weight of the BSDF sample that leaves from here.
-    const typename EnvLight::Context context = light.context(surface.position);
+    const typename EnvLight::Context context = light.at_vertex(light.context(surface.position), bounces);
     // The light sample's first table read misses the cache; start it now, before shading, with the bits
     // that sample will draw (a hint only: a wrong guess costs a wasted load, never a value).
     light.prefetch_at(context, rng.peek_u64());
     sp = shade(scene, surface, direction);
-    radiance += throughput * sp.emission;
+    add(bounces - 1, throughput * sp.emission);
     if (bounces > settings.max_depth) break;
     wo = -direction;
     bsdf = Bsdf(sp.bsdf, sp.shading_normal, sp.geometric_normal, sp.front_face);
@@ -155,7 +174,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
           BsdfSample as;
           const float a0 = rng.next_float(), a1 = rng.next_float(), a2 = rng.next_float();
           if (bsdf.sample(wo, a0, a1, a2, as) && !as.delta && is_finite(as.weight))
-            radiance += throughput * as.weight * irradiance * kInvPi;
+            add(bounces, throughput * as.weight * irradiance * kInvPi);
           break;
         }
       }
@@ -179,7 +198,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
         if (!is_black(f)) {
           ++counters.shadow;
           if (lamp_unoccluded(scene, surface, sp, lamp))
-            radiance += throughput * f * lamp.irradiance / lamp.pick_probability;
+            add(bounces, throughput * f * lamp.irradiance / lamp.pick_probability);
         }
       }
     }
@@ -190,6 +209,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
       pending.u1 = lu1;
       pending.u2 = lu2;
       pending.throughput = throughput;
+      pending.vertex = bounces;
     }
     if (!continues) break;
     throughput *= bs.weight;

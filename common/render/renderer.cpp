@@ -46,7 +46,45 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
     }
   stats.samples += r.pixel_count() * size_t(job.spp);
 }
+template <class EnvLight>
+void render_components_row(const RenderJob& job, const EnvLight& light, int y,
+                           std::array<Image, PathComponents::kCount>& out, RayCounters& rays) {
+  for (int x = 0; x < job.width; ++x) {
+    PathComponents sum;
+    for (int s = 0; s < job.spp; ++s) {
+      PixelRng rng(job.seed, uint32_t(x), uint32_t(y), uint32_t(s));
+      float jx = rng.next_float(), jy = rng.next_float();
+      Vec3 o, d;
+      camera_ray(job.camera, job.width, job.height, float(x) + jx, float(y) + jy, o, d);
+      PathComponents one;
+      const Vec3 l = trace_path(*job.scene, *job.env, light, job.path, o, d, rng, rays, &one);
+      (void)l;
+      if (!is_finite(one.by[0] + one.by[1] + one.by[2])) continue;  // dropped, as render_frame drops it
+      for (int k = 0; k < PathComponents::kCount; ++k) sum.by[k] += one.by[k];
+    }
+    for (int k = 0; k < PathComponents::kCount; ++k) {
+      float* px = out[size_t(k)].pixel(x, y);
+      px[0] = sum.by[k].x / float(job.spp);
+      px[1] = sum.by[k].y / float(job.spp);
+      px[2] = sum.by[k].z / float(job.spp);
+      px[3] = 1.0f;
+    }
+  }
+}
 }  // namespace
+
+std::array<Image, PathComponents::kCount> render_frame_components(const RenderJob& job, int threads) {
+  if (!job.scene || !job.env || !job.classic || (job.sampler == SamplerKind::adaptive && !job.adaptive))
+    throw std::invalid_argument("render_frame_components: job is missing scene, environment or light grid");
+  std::array<Image, PathComponents::kCount> out;
+  for (Image& img : out) img = Image(job.width, job.height);
+  parallel_for(size_t(job.height), resolve_threads(threads), [&](size_t y, int) {
+    RayCounters rays;
+    if (job.sampler == SamplerKind::classic) render_components_row(job, *job.classic, int(y), out, rays);
+    else render_components_row(job, *job.adaptive, int(y), out, rays);
+  });
+  return out;
+}
 
 std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats) {
   if (!job.scene || !job.env || !job.classic)

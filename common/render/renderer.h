@@ -2,6 +2,7 @@
 // sampler, sample count and seed. A whole frame is a loop over buckets on a pool of threads. Pixels
 // depend only on (seed, pixel, sample), so any tiling, bucket order or thread count gives the same bits.
 #pragma once
+#include <array>
 #include <atomic>
 #include <functional>
 #include <string>
@@ -71,5 +72,9 @@ struct FrameStats {
 using ProgressFn = std::function<void(size_t, size_t)>;
 Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStats* stats = nullptr,
                    const ProgressFn& progress = {});
+
+// The frame split by where its light comes from (PathComponents: direct at the camera hit, through one
+// surface, the rest), for the bench's diagnosis; the three images sum to render_frame's within rounding.
+std::array<Image, PathComponents::kCount> render_frame_components(const RenderJob& job, int threads);
 
 }  // namespace envgrid

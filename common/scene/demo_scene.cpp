@@ -1,5 +1,6 @@
 #include "common/scene/demo_scene.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -28,12 +29,17 @@ std::vector<Vec3> make_sun_sky_texels(int width, int height, const SunSky& sky) 
   return t;
 }
 
-std::string write_demo_scene(const std::string& dir) {
+std::string write_demo_scene(const std::string& dir) { return write_window_room(dir, WindowRoom{}); }
+
+std::string write_window_room(const std::string& dir, const WindowRoom& room) {
   namespace fs = std::filesystem;
   fs::create_directories(dir);
   GltfWriter w;
   int wall = w.add_material({.name = "wall", .base_color = {0.8f, 0.78f, 0.74f}, .roughness = 0.9f});
-  int floor = w.add_material({.name = "floor", .base_color = {0.45f, 0.3f, 0.2f}, .roughness = 0.5f});
+  int floor = w.add_material({.name = "floor",
+                              .base_color = room.floor_color,
+                              .metallic = room.floor_metallic,
+                              .roughness = room.floor_roughness});
   int box_red = w.add_material({.name = "box", .base_color = {0.7f, 0.15f, 0.1f}, .roughness = 0.6f});
   int metal = w.add_material({.name = "metal", .base_color = {0.95f, 0.8f, 0.5f}, .metallic = 1, .roughness = 0.25f});
 
@@ -91,10 +97,11 @@ std::string write_demo_scene(const std::string& dir) {
   int cam = w.add_camera(60.0f * kPi / 180.0f, "main");
   w.add_camera_node(cam, {-1.6f, 1.6f, 2.6f}, {0.6f, 0.7f, -1.0f}, "main_camera");
 
-  std::string gltf = (fs::path(dir) / "room.gltf").string();
+  std::string gltf = (fs::path(dir) / (room.name + ".gltf")).string();
   w.write(gltf);
   SunSky sky;
-  write_env_exr((fs::path(dir) / "sky.exr").string(), 1024, 512, make_sun_sky_texels(1024, 512, sky));
+  const int mw = room.map_width, mh = std::max(1, room.map_width / 2);
+  write_env_exr((fs::path(dir) / "sky.exr").string(), mw, mh, make_sun_sky_texels(mw, mh, sky));
   return gltf;
 }
 

@@ -22,4 +22,15 @@ std::vector<Vec3> make_sun_sky_texels(int width, int height, const SunSky& sky =
 // Writes DIR/room.gltf, DIR/room.bin and DIR/sky.exr. Returns the path of room.gltf.
 std::string write_demo_scene(const std::string& dir);
 
+// The demo room with its floor's material given: the adaptive sampler's hard cases (a glossy floor under
+// a sun through the window; a matte one whose sun patch has sharp shadow edges). Writes DIR/NAME.gltf,
+// DIR/NAME.bin and DIR/sky.exr (map_width x map_width / 2); returns the .gltf path.
+struct WindowRoom {
+  std::string name = "room";
+  Vec3 floor_color{0.45f, 0.3f, 0.2f};
+  float floor_roughness = 0.5f, floor_metallic = 0;
+  int map_width = 1024;
+};
+std::string write_window_room(const std::string& dir, const WindowRoom& room);
+
 }  // namespace envgrid

@@ -6,6 +6,7 @@
 // reference's own noise subtracted (estimated from its halves); the light cache's bias counts as error.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -17,6 +18,7 @@
 
 #include "common/env/classic_env_sampler.h"
 #include "common/image/image.h"
+#include "common/image/image_error.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
 #include "common/render/renderer.h"
@@ -38,21 +40,47 @@ struct Reference {
   bool split() const { return !half_a.rgba.empty(); }
 };
 
+ErrorReference error_reference(const Reference& ref) {
+  ErrorReference r;
+  r.mean = &ref.mean;
+  if (ref.split()) {
+    r.half_a = &ref.half_a;
+    r.half_b = &ref.half_b;
+  }
+  return r;
+}
+
 double rel_mse(const Image& img, const Reference& ref, double exposure = 1.0) {
+  const std::vector<double> e = pixel_rel_mse(img, error_reference(ref), exposure);
   double sum = 0;
-  size_t n = 0;
-  for (size_t i = 0; i < img.rgba.size(); i += 4)
+  for (double x : e) sum += x;
+  return e.empty() ? 0.0 : sum / double(e.size());
+}
+
+// A component's error in the image's relMSE units: its squared error (its reference's noise subtracted)
+// over the full reference's (R^2 + 1e-2), so the components' errors add up to about the image's (the
+// components' errors are correlated only through the path they share).
+std::vector<double> pixel_rel_mse_weighted(const Image& img, const Reference& part, const Image& full) {
+  std::vector<double> out(size_t(img.width) * size_t(img.height));
+  for (size_t p = 0; p < out.size(); ++p) {
+    double sum = 0;
     for (int c = 0; c < 3; ++c) {
-      const double r = exposure * ref.mean.rgba[i + c], d = exposure * img.rgba[i + c] - r;
-      double e = d * d;
-      if (ref.split()) {
-        const double h = 0.5 * exposure * (double(ref.half_a.rgba[i + c]) - double(ref.half_b.rgba[i + c]));
-        e -= h * h;
-      }
-      sum += e / (r * r + 1e-2);
-      ++n;
+      const size_t i = p * 4 + size_t(c);
+      const double d = double(img.rgba[i]) - double(part.mean.rgba[i]);
+      const double h = 0.5 * (double(part.half_a.rgba[i]) - double(part.half_b.rgba[i]));
+      const double r = full.rgba[i];
+      sum += (d * d - h * h) / (r * r + 1e-2);
     }
-  return sum / double(n);
+    out[p] = sum / 3;
+  }
+  return out;
+}
+
+// Where the error is (issue 22's diagnosis): per 16x16 block, the share of the image's error the worst
+// 1 % and 5 % of blocks hold.
+constexpr int kDiagnosisBlock = 16;
+std::vector<double> image_blocks(const Image& img, const Reference& ref) {
+  return block_rel_mse(pixel_rel_mse(img, error_reference(ref)), img.width, img.height, kDiagnosisBlock).error;
 }
 
 struct Point {
@@ -186,10 +214,22 @@ int main(int argc, char** argv) {
     } else {
       job.spp = std::max(1, ref_spp / 2);
       FrameStats st_a, st_b;
-      job.seed = 1000003;
-      reference.half_a = render_frame(job, 32, threads, &st_a);
-      job.seed = 2000003;
-      reference.half_b = render_frame(job, 32, threads, &st_b);
+      // Each half by its components (written beside it for the diagnosis); the half is their sum.
+      auto render_half = [&](uint64_t seed, FrameStats& st, const char* half) {
+        job.seed = seed;
+        const auto start = std::chrono::steady_clock::now();
+        const auto parts = render_frame_components(job, threads);
+        st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        Image sum(job.width, job.height);
+        for (int k = 0; k < PathComponents::kCount; ++k) {
+          write_exr(ref_stem + "_c" + std::to_string(k) + "_" + half + ".exr", parts[size_t(k)], {});
+          for (size_t i = 0; i < sum.rgba.size(); ++i) sum.rgba[i] += parts[size_t(k)].rgba[i];
+        }
+        for (size_t i = 3; i < sum.rgba.size(); i += 4) sum.rgba[i] = 1.0f;
+        return sum;
+      };
+      reference.half_a = render_half(1000003, st_a, "a");
+      reference.half_b = render_half(2000003, st_b, "b");
       reference.mean = reference.half_a;
       for (size_t i = 0; i < reference.mean.rgba.size(); ++i)
         reference.mean.rgba[i] = 0.5f * (reference.half_a.rgba[i] + reference.half_b.rgba[i]);
@@ -237,6 +277,9 @@ int main(int argc, char** argv) {
       std::string name;
       double prepass_seconds = 0;
       std::vector<Point> points;
+      std::vector<double> blocks;  // block errors of the largest spp's image (seed 7)
+      int worst_pixel = 0;         // its pixel with the largest error term
+      double worst_pixel_error = 0, worst_pixel_value = 0, image_error = 0;
     };
     std::vector<Config> configs;
     for (const std::string& g : split_list(gi_list))
@@ -336,7 +379,17 @@ int main(int argc, char** argv) {
             pt.rays_per_sample);
         if (seeds > 1) std::printf("  (mean of %d seeds; median %.4g)", seeds, median);
         std::printf("\n");
-        if (spp == spps.back()) write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
+        if (spp == spps.back()) {
+          write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
+          c.blocks = image_blocks(img, reference);
+          const std::vector<double> pe = pixel_rel_mse(img, error_reference(reference));
+          c.worst_pixel = int(std::max_element(pe.begin(), pe.end()) - pe.begin());
+          c.worst_pixel_error = pe[size_t(c.worst_pixel)];
+          c.image_error = 0;
+          for (double x : pe) c.image_error += x;
+          const float* v = &img.rgba[size_t(c.worst_pixel) * 4];
+          c.worst_pixel_value = luminance({v[0], v[1], v[2]});
+        }
         std::fflush(stdout);
       }
     // The light cache's bias floor: a render floor_factor x longer than the largest; its relMSE stops
@@ -374,6 +427,80 @@ int main(int argc, char** argv) {
             b > 0 ? a / b : 0.0, rel_mse(img, same), rel_mse(img, same, exposure));
       }
     }
+
+    // Where the error is: the worst blocks of each configuration, and adaptive against classic block by
+    // block (the method must not lose a region: its worst blocks no worse than classic's).
+    for (const Config& c : configs) {
+      const ErrorTail t1 = worst_blocks(c.blocks, 0.01), t5 = worst_blocks(c.blocks, 0.05);
+      const float* r = &ref_image.rgba[size_t(c.worst_pixel) * 4];
+      std::printf(
+          "BLOCKS %s %s at %d spp: %zu blocks of %dx%d; worst 1%% (%d) hold %.1f%% of the error (mean %.4g), "
+          "worst 5%% (%d) %.1f%% (mean %.4g); worst pixel (%d, %d) holds %.1f%% of the image's error: "
+          "luminance %.4g, reference %.4g\n",
+          label.c_str(), c.name.c_str(), spps.back(), c.blocks.size(), kDiagnosisBlock, kDiagnosisBlock, t1.blocks,
+          100 * t1.share, t1.mean, t5.blocks, 100 * t5.share, t5.mean, c.worst_pixel % width, c.worst_pixel / width,
+          100 * c.worst_pixel_error / std::max(1e-30, c.image_error), c.worst_pixel_value,
+          luminance({r[0], r[1], r[2]}));
+    }
+    // The error by where the light comes from (the reference's components, when it was rendered here):
+    // each configuration's largest-spp render (seed 7, the same paths as its kept image) split likewise.
+    std::array<Reference, PathComponents::kCount> component_refs;
+    bool have_components = true;
+    for (int k = 0; k < PathComponents::kCount && have_components; ++k) {
+      const std::string a = ref_stem + "_c" + std::to_string(k) + "_a.exr",
+                        b = ref_stem + "_c" + std::to_string(k) + "_b.exr";
+      if (!fs::exists(a) || !fs::exists(b)) {
+        have_components = false;
+        break;
+      }
+      Reference& r = component_refs[size_t(k)];
+      r.half_a = read_image(a);
+      r.half_b = read_image(b);
+      r.mean = r.half_a;
+      for (size_t i = 0; i < r.mean.rgba.size(); ++i) r.mean.rgba[i] = 0.5f * (r.half_a.rgba[i] + r.half_b.rgba[i]);
+    }
+    if (!have_components)
+      std::printf("COMPONENTS skipped: the reference's components are not in %s\n", out_dir.c_str());
+    if (have_components)
+      for (const Config& c : configs) {
+        set_up(c);
+        job.spp = spps.back();
+        job.seed = 7;
+        const auto parts = render_frame_components(job, threads);
+        // Squared error summed per component (same relMSE weights as the image's: the reference's own).
+        double e[PathComponents::kCount], total = 0;
+        for (int k = 0; k < PathComponents::kCount; ++k) {
+          const std::vector<double> pe =
+              pixel_rel_mse_weighted(parts[size_t(k)], component_refs[size_t(k)], reference.mean);
+          e[k] = 0;
+          for (double x : pe) e[k] += x / double(pe.size());
+          total += e[k];
+        }
+        std::printf(
+            "COMPONENTS %s %s at %d spp: relMSE of direct light at the camera hit %.4g (%.0f%%), through one "
+            "surface %.4g (%.0f%%), the rest %.4g (%.0f%%)\n",
+            label.c_str(), c.name.c_str(), spps.back(), e[0], 100 * e[0] / std::max(1e-30, total), e[1],
+            100 * e[1] / std::max(1e-30, total), e[2], 100 * e[2] / std::max(1e-30, total));
+      }
+    for (const Config& base : configs)
+      for (const Config& c : configs) {
+        if (base.gi != c.gi || base.sampler != SamplerKind::classic || c.sampler != SamplerKind::adaptive) continue;
+        double sum_base = 0, sum_c = 0;
+        int worse2 = 0, better = 0;
+        for (size_t k = 0; k < c.blocks.size(); ++k) {
+          sum_base += base.blocks[k];
+          sum_c += c.blocks[k];
+          if (c.blocks[k] > 2 * base.blocks[k] && c.blocks[k] > 0) ++worse2;
+          if (c.blocks[k] < base.blocks[k]) ++better;
+        }
+        const ErrorTail b1 = worst_blocks(base.blocks, 0.01), c1 = worst_blocks(c.blocks, 0.01);
+        const ErrorTail b5 = worst_blocks(base.blocks, 0.05), c5 = worst_blocks(c.blocks, 0.05);
+        std::printf(
+            "BLOCKS %s %s vs %s: summed block error %.2fx less; worst 1%% of blocks %.2fx less, worst 5%% "
+            "%.2fx less; adaptive better in %d of %zu blocks, over 2x worse in %d\n",
+            label.c_str(), c.name.c_str(), base.name.c_str(), sum_base / std::max(1e-30, sum_c),
+            b1.mean / std::max(1e-30, c1.mean), b5.mean / std::max(1e-30, c5.mean), better, c.blocks.size(), worse2);
+      }
 
     const std::string csv_path = (fs::path(out_dir) / (label + ".csv")).string();
     std::ofstream csv(csv_path);

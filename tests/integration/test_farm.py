@@ -123,7 +123,7 @@ def run(*args, check=True):
 
 class FarmTest(unittest.TestCase):
     # Small frames; RENDER are the options shared by the farm job and the local reference render.
-    RENDER = {"--width": "64", "--height": "48", "--spp": "8", "--max-depth": "3", "--learn-paths": "40000",
+    RENDER = {"--width": "64", "--height": "48", "--spp": "8", "--max-depth": "3", "--learn-paths": "80000",
               "--bucket": "16", "--seed": "5"}
 
     def render_args(self, extra):
