@@ -467,20 +467,42 @@ int main(int argc, char** argv) {
         job.spp = spps.back();
         job.seed = 7;
         const auto parts = render_frame_components(job, threads);
-        // Squared error summed per component (same relMSE weights as the image's: the reference's own).
-        double e[PathComponents::kCount], total = 0;
+        // Each part's error in the image's relMSE units, and the error of the image without its direct
+        // light's (parts 1 + 2 against the reference's): what a perfect environment sampler at the camera
+        // hit would leave. The parts' errors do not add up: they are correlated (the camera hit's BSDF
+        // sample either escapes, lighting part 0, or finds a surface; the cache either answers or not).
+        auto sum_of = [&](const std::array<Image, PathComponents::kCount>& in, int from) {
+          Image out = in[size_t(from)];
+          for (int k = from + 1; k < PathComponents::kCount; ++k)
+            for (size_t i = 0; i < out.rgba.size(); ++i) out.rgba[i] += in[size_t(k)].rgba[i];
+          return out;
+        };
+        auto error_of = [&](const Image& img, const Reference& ref) {
+          const std::vector<double> pe = pixel_rel_mse_weighted(img, ref, reference.mean);
+          double e = 0;
+          for (double x : pe) e += x / double(pe.size());
+          return e;
+        };
+        Reference indirect_ref;
+        std::array<Image, PathComponents::kCount> ref_a, ref_b;
         for (int k = 0; k < PathComponents::kCount; ++k) {
-          const std::vector<double> pe =
-              pixel_rel_mse_weighted(parts[size_t(k)], component_refs[size_t(k)], reference.mean);
-          e[k] = 0;
-          for (double x : pe) e[k] += x / double(pe.size());
-          total += e[k];
+          ref_a[size_t(k)] = component_refs[size_t(k)].half_a;
+          ref_b[size_t(k)] = component_refs[size_t(k)].half_b;
         }
+        indirect_ref.half_a = sum_of(ref_a, 1);
+        indirect_ref.half_b = sum_of(ref_b, 1);
+        indirect_ref.mean = indirect_ref.half_a;
+        for (size_t i = 0; i < indirect_ref.mean.rgba.size(); ++i)
+          indirect_ref.mean.rgba[i] = 0.5f * (indirect_ref.half_a.rgba[i] + indirect_ref.half_b.rgba[i]);
+        double e[PathComponents::kCount];
+        for (int k = 0; k < PathComponents::kCount; ++k) e[k] = error_of(parts[size_t(k)], component_refs[size_t(k)]);
+        const double without_direct = error_of(sum_of(parts, 1), indirect_ref);
         std::printf(
-            "COMPONENTS %s %s at %d spp: relMSE of direct light at the camera hit %.4g (%.0f%%), through one "
-            "surface %.4g (%.0f%%), the rest %.4g (%.0f%%)\n",
-            label.c_str(), c.name.c_str(), spps.back(), e[0], 100 * e[0] / std::max(1e-30, total), e[1],
-            100 * e[1] / std::max(1e-30, total), e[2], 100 * e[2] / std::max(1e-30, total));
+            "COMPONENTS %s %s at %d spp (seed 7): image relMSE %.4g; direct light at the camera hit %.4g, through "
+            "one surface %.4g, the rest %.4g (correlated parts: they need not add up); with the direct light "
+            "exact the image would have %.4g (%.0f%%)\n",
+            label.c_str(), c.name.c_str(), spps.back(), error_of(sum_of(parts, 0), reference), e[0], e[1], e[2],
+            without_direct, 100 * without_direct / std::max(1e-30, error_of(sum_of(parts, 0), reference)));
       }
     for (const Config& base : configs)
       for (const Config& c : configs) {
