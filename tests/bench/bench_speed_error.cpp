@@ -106,6 +106,34 @@ std::vector<int> parse_list(const std::string& s) {
   return out;
 }
 
+// The cells the camera hits see (one primary ray through each pixel centre): how many there are and
+// how many lit learning samples each holds, the samples the grid learned the camera hit's light from.
+void print_cells_in_view(const Scene& scene, const Camera& camera, int width, int height, const CellMapper& cells,
+                         const std::vector<uint64_t>& hits, const char* name) {
+  std::vector<uint8_t> in_view(hits.size(), 0);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      Vec3 o, d;
+      camera_ray(camera, width, height, float(x) + 0.5f, float(y) + 0.5f, o, d);
+      RayHit hit;
+      if (scene.intersect(o, d, std::numeric_limits<float>::infinity(), hit))
+        in_view[size_t(cells.cell_of(scene.surface(hit, d).position))] = 1;
+    }
+  std::vector<uint64_t> lit;
+  int unlearned = 0;
+  for (size_t c = 0; c < hits.size(); ++c) {
+    if (!in_view[c]) continue;
+    if (hits[c] == 0) ++unlearned;
+    lit.push_back(hits[c]);
+  }
+  std::sort(lit.begin(), lit.end());
+  auto at = [&](double q) { return lit.empty() ? 0ull : (unsigned long long)lit[size_t(q * double(lit.size() - 1))]; };
+  std::printf(
+      "VIEW %s: %zu cells in view, %d of them learned nothing; lit samples per cell in view: median %llu, "
+      "10th percentile %llu, 90th %llu\n",
+      name, lit.size(), unlearned, at(0.5), at(0.1), at(0.9));
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -304,9 +332,14 @@ int main(int argc, char** argv) {
       s.gi = c.gi;
       // The prepass as a render pays it: learning, the tables, the blob and its digest, timed outside.
       const auto prepass_start = std::chrono::steady_clock::now();
-      AdaptiveLight light =
-          AdaptiveLight::learn(*scene, job.camera, width, height, env, classic, env_digest, s, threads);
+      // AdaptiveLight::learn's two steps, so that the rounds' sums stay at hand for the diagnosis below.
+      const EnvTiles tiles(env, s.tiles_u, s.tiles_v);
+      const LearnRounds rounds = learn_in_rounds(*scene, job.camera, width, height, env, classic, tiles, s, threads);
+      AdaptiveLight light = AdaptiveLight::finish(
+          rounds, s, make_provenance(s, env, width, height, scene->digest, env_digest, job.camera), *scene, env,
+          job.camera, width, height, threads);
       light.stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - prepass_start).count();
+      print_cells_in_view(*scene, job.camera, width, height, light.sampler->cells(), rounds.all().hits, gi_name(c.gi));
       std::printf(
           "prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
           "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
