@@ -1,4 +1,4 @@
-// Equirectangular environment map: radiance lookup, the direction <-> texel mapping of ALGORITHM.md §1
+// Equirectangular environment map: radiance lookup, the direction <-> texel mapping of docs/method/algorithm.md §1
 // (row 0 = zenith, +X at the image centre, -Z at s = 0.25), rotation about +Y, and the integer SAT of
 // its sampling weights (luminance x solid angle) that both environment samplers draw from.
 #pragma once

@@ -1,4 +1,4 @@
-// Error of a rendered image against a reference, per pixel and per block (ALGORITHM.md §7's relMSE):
+// Error of a rendered image against a reference, per pixel and per block (docs/method/algorithm.md §7's relMSE):
 // what the speed-against-error bench reports and what the sampler's "never lose a region" tests assert.
 // A reference rendered in two independent halves A and B has its own noise subtracted: E[(I - R)^2] =
 // MSE(I) + Var(R), and ((A - B) / 2)^2 estimates Var(R) without bias (so a pixel's term can be negative).

@@ -1,4 +1,4 @@
-// The learning phase (ALGORITHM.md §4): camera paths traced before rendering; at every non-delta path
+// The learning phase (docs/method/algorithm.md §4): camera paths traced before rendering; at every non-delta path
 // vertex one environment sample and its shadow ray; the sample's contribution is added to (cell of the
 // vertex, tile of the sample) in 64-bit fixed point with integer atomics, so the learned grid is
 // bit-identical for any thread count or schedule. Then per cell a quantised CDF over tiles.
@@ -87,7 +87,7 @@ constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
 // Neighbour pooling: a cell that learned something gets, added to its own values, w_c times the values of
 // each of its 8 neighbours (azimuth wraps around; polar angle does not), w_c = weight x min(1,
 // full_below_hits / hits_c), hits_c = the cell's learning samples that added something. Learning noise
-// limits the sampler more than cell size does (ALGORITHM.md §4): in the shared interiors the median
+// limits the sampler more than cell size does (docs/method/algorithm.md §4): in the shared interiors the median
 // learned cell has 4-8 lit samples, and weight 0.25 did as much as 3x the learning paths; a small open
 // object's cells (~1300 lit samples each) lost 20-30 % when blurred, hence the scaling. Cells that
 // learned nothing are left empty, so they keep the classic fallback. weights: cells x tiles.

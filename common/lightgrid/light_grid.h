@@ -1,4 +1,4 @@
-// The light grid (ALGORITHM.md §3-5): a Gx x Gy spherical grid of cells in camera space, each holding an
+// The light grid (docs/method/algorithm.md §3-5): a Gx x Gy spherical grid of cells in camera space, each holding an
 // integer CDF over the environment tiles. A shading point's cell is the cell of the direction from the
 // camera centre to it, in the camera frame: azimuth around the camera's up axis (0 = forward) across
 // Gx, polar angle from up across Gy. Every point, in front of or behind the camera, has a cell.

@@ -1,4 +1,4 @@
-// The direction inside a tile in O(1) (ALGORITHM.md §5): per tile one alias table over its texels in row
+// The direction inside a tile in O(1) (docs/method/algorithm.md §5): per tile one alias table over its texels in row
 // order (counts = the SAT's texel counts). One bucket read picks texel (x, y) of tile t with probability
 // exactly q_texel / Q_tile, the same integers the pdf reads, so replacing the SAT's two bisections
 // (12 dependent reads in rows far apart) changes no pdf and no image's expectation. One table per tile,

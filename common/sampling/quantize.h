@@ -1,5 +1,5 @@
 // Quantises non-negative double weights to uint32 counts whose sum stays below 2^32, with every
-// positive weight kept at >= 1 (ALGORITHM.md §2): the rule the SAT and the light grid's CDFs share,
+// positive weight kept at >= 1 (docs/method/algorithm.md §2): the rule the SAT and the light grid's CDFs share,
 // so that sampling and pdf read the same exact integers.
 #pragma once
 #include <cmath>

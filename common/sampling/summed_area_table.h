@@ -1,5 +1,5 @@
 // Integer summed-area table over a W x H grid of non-negative weights, with exact rectangle sums and
-// sampling of a texel inside any rectangle with probability q_texel / Q_rect (ALGORITHM.md §2).
+// sampling of a texel inside any rectangle with probability q_texel / Q_rect (docs/method/algorithm.md §2).
 //
 // Weights are quantised once, in double, to integers q with sum(q) < 2^32 and q >= 1 wherever w > 0, so
 // every rectangle sum read from the uint32 table with wrap-around arithmetic is exact. Sampling and the

@@ -15,7 +15,7 @@ struct SunSky {
   Vec3 zenith{0.25f, 0.45f, 1.0f}, horizon{0.9f, 0.95f, 1.1f}, ground{0.18f, 0.16f, 0.14f};
 };
 
-// Texels of an equirectangular map (ALGORITHM.md §1) of the analytic sky: a gradient, a ground, a sun
+// Texels of an equirectangular map (docs/method/algorithm.md §1) of the analytic sky: a gradient, a ground, a sun
 // disk evaluated at each texel centre.
 std::vector<Vec3> make_sun_sky_texels(int width, int height, const SunSky& sky = {});
 

@@ -1,5 +1,5 @@
 // A decoded glTF texture image with its sampler: bilinear lookups with REPEAT / CLAMP / MIRROR wrap,
-// no mip-mapping (ALGORITHM.md §1). 8-bit images stay 8-bit and decode through a lookup table; an 8-bit
+// no mip-mapping (docs/method/algorithm.md §1). 8-bit images stay 8-bit and decode through a lookup table; an 8-bit
 // sRGB image is interpolated in its sRGB values and decoded after, as Cycles samples byte images (it
 // keeps them as sRGB bytes and converts the filtered value), so a texture's edges blend as in Blender.
 #pragma once

@@ -1,4 +1,4 @@
-// Speed against error (ALGORITHM.md §7): renders a brute-force reference in two independent halves (or
+// Speed against error (docs/method/algorithm.md §7): renders a brute-force reference in two independent halves (or
 // reads one), then each configuration (secondary GI brute|lightcache x sampler classic|adaptive) at a
 // series of sample counts, timing each; writes a CSV (configuration, seconds, spp, relMSE, prepass
 // seconds, relMSE_exposed, mean ratio), a log-log plot (through plot_speed_error.py when matplotlib is
@@ -30,7 +30,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// relMSE of ALGORITHM.md §7 on the images scaled by `exposure` (1 = scene-referred radiance). The
+// relMSE of docs/method/algorithm.md §7 on the images scaled by `exposure` (1 = scene-referred radiance). The
 // reference is itself a Monte Carlo image: with its two independent halves A and B (mean R), E[(I - R)^2]
 // = MSE(I) + Var(R), and ((A - B) / 2)^2 is an unbiased estimate of Var(R), so it is subtracted. Without
 // that, the reference's own noise pulls every measured speedup towards 1 (at 256 spp against a 1024-spp

@@ -12,7 +12,7 @@ Writes (deterministically; needs only numpy and the OpenEXR module):
   soft.exr               256 x 128 smooth sky only (no sun)
   marker.exr             256 x 128 map for the orientation check (orientation_check.py)
 
-Conventions: envgrid ALGORITHM.md section 1 (glTF, +Y up, metres; cameras look down local -Z;
+Conventions: envgrid docs/method/algorithm.md §1 (glTF, +Y up, metres; cameras look down local -Z;
 equirect s = 1/2 + atan2(z, x) / (2 pi), t = acos(y) / pi, row 0 = zenith).
 All materials: metallicFactor 0, roughnessFactor 1, KHR_materials_specular specularFactor 0,
 so the glTF BRDF is exactly Lambert with albedo baseColorFactor.
@@ -29,7 +29,7 @@ WIN_Z = (-0.7, 0.9)
 WIN_Y = (1.0, 2.2)
 
 SUN_ELEV_DEG = 35.0
-SUN_AZIM_DEG = 20.0           # alpha in ALGORITHM.md 1: d = (sin th cos a, cos th, sin th sin a)
+SUN_AZIM_DEG = 20.0           # alpha in docs/method/algorithm.md §1: d = (sin th cos a, cos th, sin th sin a)
 SUN_RADIUS_DEG = 1.5          # disk 3 degrees wide
 SUN_RADIANCE = (2000.0, 1900.0, 1700.0)
 
@@ -335,7 +335,7 @@ def make_open(outdir):
 
 # ----------------------------------------------------------------------------- environment maps
 def texel_directions(W, H):
-    """World directions of texel centres, (H, W, 3), per ALGORITHM.md 1."""
+    """World directions of texel centres, (H, W, 3), per docs/method/algorithm.md §1."""
     s = (np.arange(W) + 0.5) / W
     t = (np.arange(H) + 0.5) / H
     S, T = np.meshgrid(s, t)

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Check ALGORITHM.md section 1's camera and equirect conventions against Blender Cycles.
+"""Check docs/method/algorithm.md §1's camera and equirect conventions against Blender Cycles.
 
 usage: PYTHON_WITH_BPY orientation_check.py [--tools DIR] [--work DIR] [--threads 1]
 
@@ -127,7 +127,7 @@ def main():
         print(f"{name:10s} {str(np.round(cc, 3).tolist()):>26s}  {' ' * 23}" +
               " ".join(f"{e:13.4f}" for e in errs) + ("" if good else "   <-- MISMATCH"))
     print(f"work dir: {work}")
-    print("PASS: Cycles matches ALGORITHM.md section 1" if ok else "FAIL: Cycles disagrees with ALGORITHM.md section 1")
+    print("PASS: Cycles matches docs/method/algorithm.md §1" if ok else "FAIL: Cycles disagrees with docs/method/algorithm.md §1")
     return 0 if ok else 1
 
 

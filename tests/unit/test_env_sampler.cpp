@@ -1,4 +1,4 @@
-// The integer SAT and the classic environment sampler against their pdf (ALGORITHM.md §2).
+// The integer SAT and the classic environment sampler against their pdf (docs/method/algorithm.md §2).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -44,7 +44,7 @@ void expect_sampler_matches_pdf(const EnvironmentMap& map, int n, const char* la
     ASSERT_NEAR(length(es.direction), 1.0f, 1e-5f);
     float pdf_back = sampler.pdf_direction(es.direction);
     if (std::abs(pdf_back - es.pdf) > 1e-5f * es.pdf) ++pdf_mismatch;
-    // Bin in the map's frame with the formulas of ALGORITHM.md §1, written out here independently.
+    // Bin in the map's frame with the formulas of docs/method/algorithm.md §1, written out here independently.
     Vec3 d = map.to_map(es.direction);
     double sc = 0.5 + std::atan2(double(d.z), double(d.x)) / (2 * M_PI);
     if (sc >= 1) sc -= 1;
@@ -201,7 +201,7 @@ TEST(EnvironmentMap, NonFiniteAndNegativeTexelsAreZeroedAndCounted) {
 }
 
 TEST(EnvironmentMap, DirectionsMapToTheTexelsOfTheConvention) {
-  // ALGORITHM.md §1: +X at the image centre, -Z at s = 0.25, +Z at s = 0.75, +Y row 0.
+  // docs/method/algorithm.md §1: +X at the image centre, -Z at s = 0.25, +Z at s = 0.75, +Y row 0.
   auto map = make_map(8, 4, [](int, int) { return Vec3(1); });
   int x, y;
   map.texel_of({1, 0.01f, 0}, x, y);

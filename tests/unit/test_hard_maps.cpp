@@ -1,4 +1,5 @@
-// Hard environment maps (ALGORITHM.md §2, §8): why the SAT is integer, huge dynamic range, degenerate sizes.
+// Hard environment maps (docs/method/algorithm.md §2, §8): why the SAT is integer, huge dynamic range, degenerate
+// sizes.
 #include <gtest/gtest.h>
 
 #include <cmath>

@@ -1,4 +1,4 @@
-// The adaptive sampler (ALGORITHM.md §3-6): per-cell chi-square and pdf normalisation, zero-probability
+// The adaptive sampler (docs/method/algorithm.md §3-6): per-cell chi-square and pdf normalisation, zero-probability
 // tiles, unbiasedness against the classic sampler, determinism of learning, the blob.
 #include <gtest/gtest.h>
 

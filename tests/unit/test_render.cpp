@@ -1,5 +1,5 @@
 // Whole-pipeline properties: white furnace, determinism across threads and buckets, orientation of the
-// environment as ALGORITHM.md §1 predicts, robustness to bad texels.
+// environment as docs/method/algorithm.md §1 predicts, robustness to bad texels.
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -94,7 +94,7 @@ TEST(Render, BucketsAssembleToTheFrame) {
               std::memcmp(&px[size_t(y - r.y0) * r.width() * 4], frame.pixel(r.x0, y), r.width() * 4 * sizeof(float)));
 }
 
-// Six 90-degree cameras along +-X, +-Y, +-Z see markers painted where ALGORITHM.md §1 puts them.
+// Six 90-degree cameras along +-X, +-Y, +-Z see markers painted where docs/method/algorithm.md §1 puts them.
 TEST(Render, EnvironmentOrientationMatchesTheConvention) {
   const int W = 256, H = 128;
   struct Marker {
