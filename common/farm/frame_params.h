@@ -29,7 +29,7 @@ struct FrameParams {
   float env_rotation = 0, env_intensity = 1;
   int bucket = 64;
   // Secondary GI: brute (path tracing everywhere) or lightcache (the prepass's cache answers the bounces
-  // after the first, LIGHTCACHE.md); learn_paths is then the prepass size of both.
+  // after the first, docs/method/lightcache.md); learn_paths is then the prepass size of both.
   std::string gi = "brute";
   double lc_sample_size = 0.02;
   // Animation (common/scene/animation.h): a frame number (time = frame / fps) or a time in seconds;

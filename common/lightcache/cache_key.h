@@ -1,4 +1,4 @@
-// Where a light-cache sample lives (LIGHTCACHE.md §6): a cube of the world whose size grows with the
+// Where a light-cache sample lives (docs/method/lightcache.md): a cube of the world whose size grows with the
 // distance from the camera (V-Ray's "screen" sample size: a fraction of the image width at that
 // distance, on power-of-two levels as in SHaRC), the dominant axis and sign of the geometric normal
 // (six classes: the two sides of a wall, or floor and wall, never share a cell) and two side bits from

@@ -1,4 +1,4 @@
-// The light cache (LIGHTCACHE.md): per cell of CacheGeometry, the sum of the prepass's irradiance
+// The light cache (docs/method/lightcache.md): per cell of CacheGeometry, the sum of the prepass's irradiance
 // records (a lookup applies the local albedo / pi, so texture detail survives) in 64-bit fixed point,
 // and their count. Sums are integers, so the cache's bytes are the same for any thread count and any
 // split of the prepass into parts. A record's own emission is never cached (the render adds it).

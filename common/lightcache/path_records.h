@@ -1,4 +1,4 @@
-// The light-cache records of one prepass path (LIGHTCACHE.md §6): at each of its first vertices that is
+// The light-cache records of one prepass path (docs/method/lightcache.md): at each of its first vertices that is
 // rough enough, the indirect irradiance arriving there, estimated by the rest of the path (NEE at the
 // later vertices + what the path finds after them), accumulated backwards with each record's own
 // throughput.

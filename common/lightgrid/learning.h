@@ -44,7 +44,7 @@ struct LearnSettings {
   // noise does not count as gain) samples classic: no grid cost where the grid buys nothing. 0 = never.
   double classic_below_gain = 1.1;
   // With the light cache, the same paths also record the cache (the prepass): learning and the cache
-  // share every vertex and every environment sample and shadow ray (LIGHTCACHE.md §6).
+  // share every vertex and every environment sample and shadow ray (docs/method/lightcache.md).
   GiMode gi = GiMode::brute;
   LightCacheSettings cache;
 };

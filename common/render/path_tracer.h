@@ -29,7 +29,7 @@ struct PathSettings {
   int max_depth = 8;
   int russian_roulette_from = 3;  // bounces before roulette starts
   // gi = lightcache: a vertex after the first that a rough bounce reached from far enough away reads the
-  // cache and the path stops there (LIGHTCACHE.md §6); nullptr = brute force everywhere.
+  // cache and the path stops there (docs/method/lightcache.md); nullptr = brute force everywhere.
   const LightCache* cache = nullptr;
 };
 

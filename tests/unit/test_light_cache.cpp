@@ -1,4 +1,4 @@
-// The light cache (common/lightcache, LIGHTCACHE.md): bytes identical for any thread count and split of
+// The light cache (common/lightcache, docs/method/lightcache.md): bytes identical for any thread count and split of
 // the prepass, no leak through a wall thinner than a cell, no energy counted twice or lost (closed
 // furnace), bias that falls with the sample size and the prepass, and refusals that name the problem.
 #include <gtest/gtest.h>
