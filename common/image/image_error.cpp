@@ -7,9 +7,11 @@
 
 namespace envgrid {
 
-std::vector<double> pixel_rel_mse(const Image& image, const ErrorReference& reference, double exposure) {
+std::vector<double> pixel_rel_mse(const Image& image, const ErrorReference& reference, double exposure,
+                                  const Image* denominator) {
   const Image& ref = *reference.mean;
-  if (image.width != ref.width || image.height != ref.height)
+  const Image& den = denominator ? *denominator : ref;
+  if (image.width != ref.width || image.height != ref.height || den.width != ref.width || den.height != ref.height)
     throw std::invalid_argument("pixel_rel_mse: image is " + std::to_string(image.width) + "x" +
                                 std::to_string(image.height) + ", reference " + std::to_string(ref.width) + "x" +
                                 std::to_string(ref.height));
@@ -25,7 +27,8 @@ std::vector<double> pixel_rel_mse(const Image& image, const ErrorReference& refe
         const double h = 0.5 * exposure * (double(reference.half_a->rgba[i]) - double(reference.half_b->rgba[i]));
         e -= h * h;
       }
-      sum += e / (r * r + 1e-2);
+      const double q = exposure * den.rgba[i];
+      sum += e / (q * q + 1e-2);
     }
     out[p] = sum / 3;
   }

@@ -15,8 +15,10 @@ struct ErrorReference {
   const Image* half_b = nullptr;
 };
 
-// Per pixel: the mean over RGB of ((exposure (I - R))^2 - noise) / ((exposure R)^2 + 1e-2).
-std::vector<double> pixel_rel_mse(const Image& image, const ErrorReference& reference, double exposure = 1.0);
+// Per pixel: the mean over RGB of ((exposure (I - R))^2 - noise) / ((exposure D)^2 + 1e-2), D the
+// reference itself or `denominator` (a part of an image scored in the whole image's units).
+std::vector<double> pixel_rel_mse(const Image& image, const ErrorReference& reference, double exposure = 1.0,
+                                  const Image* denominator = nullptr);
 
 // Blocks of block x block pixels (the last row and column of blocks may be smaller): each block's mean
 // pixel term, in row-major block order.

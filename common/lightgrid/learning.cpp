@@ -68,6 +68,32 @@ float arriving_cosine(Vec3 wi, const ShadingPoint& sp) {
   return dot(wi, sp.geometric_normal) > 0 ? std::max(0.0f, dot(wi, sp.shading_normal)) : 0.0f;
 }
 
+// A learning sample's weight g / pdf in the contribution's units (the radiance aside): 1, the arriving
+// cosine, or the BSDF's f cos, each over the pdf it was drawn with. f_cos_over_pdf is f cos / pdf.
+double learn_weight(LearnContribution c, float pdf, float cosine, double f_cos_over_pdf) {
+  switch (c) {
+    case LearnContribution::radiance: return 1.0 / pdf;
+    case LearnContribution::cosine: return cosine / pdf;
+    case LearnContribution::bsdf: return f_cos_over_pdf;
+  }
+  return 0;
+}
+
+// A learning vertex's BSDF sample that escaped to the sky in `direction`: a second sample of the tile
+// integral its light sample estimates, both weighted by the balance heuristic (p_mix: the light
+// sample's pdf of this direction) so that together they count it once. Indoors it is what reaches the
+// windows' tiles most often (the light sample's classic half aims at a sun the vertex rarely sees).
+void learn_escape(const EnvironmentMap& env, const EnvTiles& tiles, int cell, double weight, float bsdf_pdf,
+                  double p_mix, Vec3 direction, double inv_energy, Accumulator& acc) {
+  int tx, ty;
+  env.texel_of(direction, tx, ty);
+  const int tile = tiles.tile_of_texel(tx, ty);
+  const double le = luminance(env.texel(tx, ty));
+  if (tiles.sum(tile) > 0 && le > 0 && bsdf_pdf > 0)
+    acc.add(size_t(cell), size_t(cell) * tiles.count() + tile,
+            le * weight * (bsdf_pdf / (bsdf_pdf + p_mix)) * inv_energy * kLearnFixedPointScale);
+}
+
 // What one thread of the prepass writes to the light cache (nullptr when gi = brute).
 struct CacheOutput {
   const CacheGeometry* geometry;
@@ -109,9 +135,9 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
   float previous_bsdf_pdf = 0;
   Vec3 previous_normal;
   // What the grid learns from the previous vertex's BSDF sample if it escapes: its cell (-1: that vertex
-  // does not learn) and the sample's value g / p_bsdf in the contribution's units.
+  // does not learn) and the sample's learn_weight.
   int previous_cell = -1;
-  double previous_g_over_pdf = 0;
+  double previous_weight = 0;
   auto mixture_pdf = [&](Vec3 d, Vec3 normal) {
     return s.classic_fraction * double(classic.pdf_direction(d)) +
            (1 - s.classic_fraction) * std::max(0.0, double(dot(d, normal))) * kInvPi;
@@ -120,20 +146,9 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     RayHit hit;
     ++pc.rays;
     if (!scene.intersect(origin, direction, kInf, hit)) {
-      // The BSDF sample found the sky: a second sample of the same tile integral as the light sample's,
-      // both weighted by the balance heuristic so that together they count it once. Indoors it is what
-      // reaches the windows' tiles most often (the light sample's classic half aims at a sun the vertex
-      // rarely sees).
-      if (previous_cell >= 0 && !previous_delta) {
-        int tx, ty;
-        env.texel_of(direction, tx, ty);
-        const int tile = tiles.tile_of_texel(tx, ty);
-        const double le = luminance(env.texel(tx, ty));
-        const double p_mix = mixture_pdf(direction, previous_normal), p_bsdf = previous_bsdf_pdf;
-        if (tiles.sum(tile) > 0 && le > 0 && p_bsdf > 0)
-          acc.add(size_t(previous_cell), size_t(previous_cell) * tile_count + tile,
-                  le * previous_g_over_pdf * (p_bsdf / (p_bsdf + p_mix)) * inv_energy * kLearnFixedPointScale);
-      }
+      if (previous_cell >= 0 && !previous_delta)
+        learn_escape(env, tiles, previous_cell, previous_weight, previous_bsdf_pdf,
+                     mixture_pdf(direction, previous_normal), direction, inv_energy, acc);
       if (records.count() > 0) {
         const float w =
             previous_delta ? 1.0f : power_heuristic(previous_bsdf_pdf, float(mixture_pdf(direction, previous_normal)));
@@ -195,13 +210,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
         Vec3 f(0);
         const bool want_cache = records.count() > 0;
         if (learning || want_cache) f = bsdf.eval(wo, d);
-        if (learning) {
-          switch (s.contribution) {
-            case LearnContribution::radiance: g = 1; break;
-            case LearnContribution::cosine: g = dot(d, sp.geometric_normal) > 0 ? std::max(0.0f, cos_s) : 0.0; break;
-            case LearnContribution::bsdf: g = luminance(f); break;
-          }
-        }
+        if (learning) g = learn_weight(s.contribution, 1.0f, arriving_cosine(d, sp), luminance(f));
         const bool cache_light = want_cache && !is_black(f);
         if (g > 0 || cache_light) {
           ++pc.shadow;
@@ -259,15 +268,8 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
     previous_bsdf_pdf = bs.pdf;
     previous_normal = sp.shading_normal;
     previous_cell = learning && !bs.delta ? cell : -1;
-    if (previous_cell >= 0) {
-      // g(wi) / p_bsdf for the contribution: bs.weight is f cos / p_bsdf.
-      const float cos_i = dot(bs.wi, sp.geometric_normal) > 0 ? std::max(0.0f, dot(bs.wi, sp.shading_normal)) : 0.0f;
-      switch (s.contribution) {
-        case LearnContribution::radiance: previous_g_over_pdf = 1.0 / bs.pdf; break;
-        case LearnContribution::cosine: previous_g_over_pdf = cos_i / bs.pdf; break;
-        case LearnContribution::bsdf: previous_g_over_pdf = luminance(bs.weight); break;
-      }
-    }
+    if (previous_cell >= 0)  // bs.weight is f cos / p_bsdf
+      previous_weight = learn_weight(s.contribution, bs.pdf, arriving_cosine(bs.wi, sp), luminance(bs.weight));
     float rr = rng.next_float();
     if (bounce + 1 > 3) {
       // With open records, roulette follows the largest of their throughputs too: a record's value is
@@ -278,7 +280,7 @@ void learn_path(const Scene& scene, const Camera& camera, int width, int height,
       if (rr >= survive) break;
       throughput = throughput / survive;
       records.scale(1.0f / survive);
-      previous_g_over_pdf /= survive;  // the escape is seen only by the paths that survive
+      previous_weight /= survive;  // the escape is seen only by the paths that survive
     }
     origin = dot(bs.wi, sp.geometric_normal) > 0
                  ? above

@@ -238,6 +238,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
   finish_light_sample();  // the path ended at a vertex whose continuation was not traced
   if (!is_finite(radiance)) {
     ++counters.invalid_samples;
+    if (components) *components = PathComponents{};  // dropped whole, its parts with it
     return Vec3(0);
   }
   return radiance;

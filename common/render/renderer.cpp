@@ -21,6 +21,17 @@ void camera_ray(const Camera& c, int width, int height, float px, float py, Vec3
 }
 
 namespace {
+// Sample s of pixel (x, y): its counter-based random numbers, its camera ray, its path.
+template <class EnvLight>
+Vec3 trace_pixel_sample(const RenderJob& job, const EnvLight& light, int x, int y, int s, RayCounters& rays,
+                        PathComponents* components = nullptr) {
+  PixelRng rng(job.seed, uint32_t(x), uint32_t(y), uint32_t(s));
+  float jx = rng.next_float(), jy = rng.next_float();
+  Vec3 o, d;
+  camera_ray(job.camera, job.width, job.height, float(x) + jx, float(y) + jy, o, d);
+  return trace_path(*job.scene, *job.env, light, job.path, o, d, rng, rays, components);
+}
+
 template <class EnvLight>
 void render_bucket_with(const RenderJob& job, const EnvLight& light, const PixelRect& r, std::vector<float>& out,
                         BucketStats& stats) {
@@ -29,11 +40,7 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
     for (int x = r.x0; x < r.x1; ++x) {
       double sum[3] = {0, 0, 0};
       for (int s = 0; s < job.spp; ++s) {
-        PixelRng rng(job.seed, uint32_t(x), uint32_t(y), uint32_t(s));
-        float jx = rng.next_float(), jy = rng.next_float();
-        Vec3 o, d;
-        camera_ray(job.camera, job.width, job.height, float(x) + jx, float(y) + jy, o, d);
-        Vec3 l = trace_path(*job.scene, *job.env, light, job.path, o, d, rng, stats.rays);
+        const Vec3 l = trace_pixel_sample(job, light, x, y, s, stats.rays);
         sum[0] += l.x;
         sum[1] += l.y;
         sum[2] += l.z;
@@ -52,14 +59,8 @@ void render_components_row(const RenderJob& job, const EnvLight& light, int y,
   for (int x = 0; x < job.width; ++x) {
     PathComponents sum;
     for (int s = 0; s < job.spp; ++s) {
-      PixelRng rng(job.seed, uint32_t(x), uint32_t(y), uint32_t(s));
-      float jx = rng.next_float(), jy = rng.next_float();
-      Vec3 o, d;
-      camera_ray(job.camera, job.width, job.height, float(x) + jx, float(y) + jy, o, d);
       PathComponents one;
-      const Vec3 l = trace_path(*job.scene, *job.env, light, job.path, o, d, rng, rays, &one);
-      (void)l;
-      if (!is_finite(one.by[0] + one.by[1] + one.by[2])) continue;  // dropped, as render_frame drops it
+      trace_pixel_sample(job, light, x, y, s, rays, &one);
       for (int k = 0; k < PathComponents::kCount; ++k) sum.by[k] += one.by[k];
     }
     for (int k = 0; k < PathComponents::kCount; ++k) {

@@ -40,6 +40,16 @@ struct Reference {
   bool split() const { return !half_a.rgba.empty(); }
 };
 
+// A reference from two independent halves: their mean, and they themselves for the noise.
+Reference from_halves(Image a, Image b) {
+  Reference r;
+  r.half_a = std::move(a);
+  r.half_b = std::move(b);
+  r.mean = r.half_a;
+  for (size_t i = 0; i < r.mean.rgba.size(); ++i) r.mean.rgba[i] = 0.5f * (r.half_a.rgba[i] + r.half_b.rgba[i]);
+  return r;
+}
+
 ErrorReference error_reference(const Reference& ref) {
   ErrorReference r;
   r.mean = &ref.mean;
@@ -57,31 +67,9 @@ double rel_mse(const Image& img, const Reference& ref, double exposure = 1.0) {
   return e.empty() ? 0.0 : sum / double(e.size());
 }
 
-// A component's error in the image's relMSE units: its squared error (its reference's noise subtracted)
-// over the full reference's (R^2 + 1e-2), so the components' errors add up to about the image's (the
-// components' errors are correlated only through the path they share).
-std::vector<double> pixel_rel_mse_weighted(const Image& img, const Reference& part, const Image& full) {
-  std::vector<double> out(size_t(img.width) * size_t(img.height));
-  for (size_t p = 0; p < out.size(); ++p) {
-    double sum = 0;
-    for (int c = 0; c < 3; ++c) {
-      const size_t i = p * 4 + size_t(c);
-      const double d = double(img.rgba[i]) - double(part.mean.rgba[i]);
-      const double h = 0.5 * (double(part.half_a.rgba[i]) - double(part.half_b.rgba[i]));
-      const double r = full.rgba[i];
-      sum += (d * d - h * h) / (r * r + 1e-2);
-    }
-    out[p] = sum / 3;
-  }
-  return out;
-}
-
 // Where the error is (issue 22's diagnosis): per 16x16 block, the share of the image's error the worst
 // 1 % and 5 % of blocks hold.
 constexpr int kDiagnosisBlock = 16;
-std::vector<double> image_blocks(const Image& img, const Reference& ref) {
-  return block_rel_mse(pixel_rel_mse(img, error_reference(ref)), img.width, img.height, kDiagnosisBlock).error;
-}
 
 struct Point {
   std::string sampler;  // the configuration, gi+sampler
@@ -225,19 +213,13 @@ int main(int argc, char** argv) {
       reference.mean = read_image(reference_path);
       if (!reference_b_path.empty()) {
         // Two independent halves given: their mean is the reference, their difference its noise.
-        reference.half_a = reference.mean;
-        reference.half_b = read_image(reference_b_path);
-        if (reference.half_b.width != reference.half_a.width || reference.half_b.height != reference.half_a.height)
+        Image b = read_image(reference_b_path);
+        if (b.width != reference.mean.width || b.height != reference.mean.height)
           throw std::runtime_error(reference_b_path + ": size differs from " + reference_path);
-        for (size_t i = 0; i < reference.mean.rgba.size(); ++i)
-          reference.mean.rgba[i] = 0.5f * (reference.half_a.rgba[i] + reference.half_b.rgba[i]);
+        reference = from_halves(std::move(reference.mean), std::move(b));
       }
     } else if (fs::exists(ref_stem + "_a.exr") && fs::exists(ref_stem + "_b.exr")) {
-      reference.half_a = read_image(ref_stem + "_a.exr");
-      reference.half_b = read_image(ref_stem + "_b.exr");
-      reference.mean = reference.half_a;
-      for (size_t i = 0; i < reference.mean.rgba.size(); ++i)
-        reference.mean.rgba[i] = 0.5f * (reference.half_a.rgba[i] + reference.half_b.rgba[i]);
+      reference = from_halves(read_image(ref_stem + "_a.exr"), read_image(ref_stem + "_b.exr"));
       std::printf("reusing reference halves %s_{a,b}.exr\n", ref_stem.c_str());
     } else {
       job.spp = std::max(1, ref_spp / 2);
@@ -256,11 +238,8 @@ int main(int argc, char** argv) {
         for (size_t i = 3; i < sum.rgba.size(); i += 4) sum.rgba[i] = 1.0f;
         return sum;
       };
-      reference.half_a = render_half(1000003, st_a, "a");
-      reference.half_b = render_half(2000003, st_b, "b");
-      reference.mean = reference.half_a;
-      for (size_t i = 0; i < reference.mean.rgba.size(); ++i)
-        reference.mean.rgba[i] = 0.5f * (reference.half_a.rgba[i] + reference.half_b.rgba[i]);
+      Image half_a = render_half(1000003, st_a, "a");
+      reference = from_halves(std::move(half_a), render_half(2000003, st_b, "b"));
       const ImageMetadata meta{{"spp", std::to_string(job.spp)}, {"sampler", "classic"}};
       write_exr(ref_stem + "_a.exr", reference.half_a, meta);
       write_exr(ref_stem + "_b.exr", reference.half_b, meta);
@@ -414,8 +393,8 @@ int main(int argc, char** argv) {
         std::printf("\n");
         if (spp == spps.back()) {
           write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
-          c.blocks = image_blocks(img, reference);
           const std::vector<double> pe = pixel_rel_mse(img, error_reference(reference));
+          c.blocks = block_rel_mse(pe, width, height, kDiagnosisBlock).error;
           c.worst_pixel = int(std::max_element(pe.begin(), pe.end()) - pe.begin());
           c.worst_pixel_error = pe[size_t(c.worst_pixel)];
           c.image_error = 0;
@@ -486,14 +465,20 @@ int main(int argc, char** argv) {
         have_components = false;
         break;
       }
-      Reference& r = component_refs[size_t(k)];
-      r.half_a = read_image(a);
-      r.half_b = read_image(b);
-      r.mean = r.half_a;
-      for (size_t i = 0; i < r.mean.rgba.size(); ++i) r.mean.rgba[i] = 0.5f * (r.half_a.rgba[i] + r.half_b.rgba[i]);
+      component_refs[size_t(k)] = from_halves(read_image(a), read_image(b));
     }
     if (!have_components)
       std::printf("COMPONENTS skipped: the reference's components are not in %s\n", out_dir.c_str());
+    // The reference's light that does not reach the camera hit directly (parts 1 + 2 of each half).
+    Reference indirect_ref;
+    if (have_components) {
+      auto indirect_half = [&](Image Reference::*half) {
+        Image out = component_refs[1].*half;
+        for (size_t i = 0; i < out.rgba.size(); ++i) out.rgba[i] += (component_refs[2].*half).rgba[i];
+        return out;
+      };
+      indirect_ref = from_halves(indirect_half(&Reference::half_a), indirect_half(&Reference::half_b));
+    }
     if (have_components)
       for (const Config& c : configs) {
         set_up(c);
@@ -511,31 +496,21 @@ int main(int argc, char** argv) {
           return out;
         };
         auto error_of = [&](const Image& img, const Reference& ref) {
-          const std::vector<double> pe = pixel_rel_mse_weighted(img, ref, reference.mean);
+          const std::vector<double> pe = pixel_rel_mse(img, error_reference(ref), 1.0, &reference.mean);
           double e = 0;
           for (double x : pe) e += x / double(pe.size());
           return e;
         };
-        Reference indirect_ref;
-        std::array<Image, PathComponents::kCount> ref_a, ref_b;
-        for (int k = 0; k < PathComponents::kCount; ++k) {
-          ref_a[size_t(k)] = component_refs[size_t(k)].half_a;
-          ref_b[size_t(k)] = component_refs[size_t(k)].half_b;
-        }
-        indirect_ref.half_a = sum_of(ref_a, 1);
-        indirect_ref.half_b = sum_of(ref_b, 1);
-        indirect_ref.mean = indirect_ref.half_a;
-        for (size_t i = 0; i < indirect_ref.mean.rgba.size(); ++i)
-          indirect_ref.mean.rgba[i] = 0.5f * (indirect_ref.half_a.rgba[i] + indirect_ref.half_b.rgba[i]);
         double e[PathComponents::kCount];
         for (int k = 0; k < PathComponents::kCount; ++k) e[k] = error_of(parts[size_t(k)], component_refs[size_t(k)]);
+        const double image = error_of(sum_of(parts, 0), reference);
         const double without_direct = error_of(sum_of(parts, 1), indirect_ref);
         std::printf(
             "COMPONENTS %s %s at %d spp (seed 7): image relMSE %.4g; direct light at the camera hit %.4g, through "
             "one surface %.4g, the rest %.4g (correlated parts: they need not add up); with the direct light "
             "exact the image would have %.4g (%.0f%%)\n",
-            label.c_str(), c.name.c_str(), spps.back(), error_of(sum_of(parts, 0), reference), e[0], e[1], e[2],
-            without_direct, 100 * without_direct / std::max(1e-30, error_of(sum_of(parts, 0), reference)));
+            label.c_str(), c.name.c_str(), spps.back(), image, e[0], e[1], e[2], without_direct,
+            100 * without_direct / std::max(1e-30, image));
       }
     for (const Config& base : configs)
       for (const Config& c : configs) {
