@@ -10,7 +10,17 @@ add_custom_command(OUTPUT ${dashboard_cpp}
   DEPENDS ${dashboard_paths} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
   COMMENT "Embedding the dashboard" VERBATIM)
 
-add_executable(envgrid-server main.cpp asset_store.cpp sqlite_db.cpp job_store.cpp http_api.cpp event_feed.cpp submit.cpp admin_command.cpp
+# The farm's store (jobs, frames, tasks, workers in SQLite): a library of its own, for its unit tests.
+add_library(envgrid_farm_store STATIC sqlite_db.cpp farm_states.cpp farm_transitions.cpp job_store.cpp)
+target_include_directories(envgrid_farm_store PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(envgrid_farm_store PUBLIC envgrid_common SQLite::SQLite3)
+
+# The HTTP API: the server (http_api.cpp, its route table), one handler file per OpenAPI tag (api/), and
+# what the handlers use (storage health, previews, frame assembly, job admission, result checks).
+set(api_sources http_api.cpp api/api_context.cpp api/route_table.cpp api/health.cpp api/dashboard.cpp
+  api/assets.cpp api/jobs.cpp api/workers.cpp storage_health.cpp preview_cache.cpp frame_assembly.cpp
+  job_admission.cpp result_validation.cpp)
+add_executable(envgrid-server main.cpp asset_store.cpp ${api_sources} event_feed.cpp submit.cpp admin_command.cpp
   ${dashboard_cpp} healthcheck.cpp ${CMAKE_SOURCE_DIR}/worker/render_command.cpp)
 target_include_directories(envgrid-server PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(envgrid-server PRIVATE envgrid_common CLI11::CLI11 SQLite::SQLite3 PkgConfig::HTTPLIB)
+target_link_libraries(envgrid-server PRIVATE envgrid_farm_store envgrid_common CLI11::CLI11 PkgConfig::HTTPLIB)

@@ -136,28 +136,30 @@ AssetStore::PutResult AssetStore::put_stream(
     last_errno_ = 0;
     return PutResult::io_error;
   }
+  return keep_upload(tmp, digest, md, mdlen);
+}
+
+// The upload complete in `tmp`: moved to its place when it hashes to `digest` and is new, else dropped.
+AssetStore::PutResult AssetStore::keep_upload(const std::string& tmp, const std::string& digest,
+                                              const unsigned char* md, unsigned mdlen) const {
   static const char* hex = "0123456789abcdef";
   std::string got;
   for (unsigned i = 0; i < mdlen; ++i) {
     got += hex[md[i] >> 4];
     got += hex[md[i] & 15];
   }
-  if (got != digest) {
-    cleanup();
-    return PutResult::digest_mismatch;
-  }
-  if (has(digest)) {
-    cleanup();
-    return PutResult::already_present;
-  }
+  const bool stays = got == digest && !has(digest);
   std::error_code ec;
-  fs::create_directories(fs::path(path(digest)).parent_path(), ec);
-  if (!ec) fs::rename(tmp, path(digest), ec);
-  if (ec) {
-    cleanup();
-    return failed(ec.value());
+  if (stays) {
+    fs::create_directories(fs::path(path(digest)).parent_path(), ec);
+    if (!ec) fs::rename(tmp, path(digest), ec);
   }
-  return PutResult::stored;
+  if (stays && !ec) return PutResult::stored;
+  ::unlink(tmp.c_str());
+  if (got != digest) return PutResult::digest_mismatch;
+  if (!stays) return PutResult::already_present;
+  last_errno_ = ec.value();
+  return ec.value() == ENOSPC || ec.value() == EDQUOT ? PutResult::no_space : PutResult::io_error;
 }
 
 AssetStore::PutResult AssetStore::put_bytes(const std::string& digest, const void* data, size_t size) {

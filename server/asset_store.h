@@ -35,6 +35,8 @@ class AssetStore {
   std::string last_error() const;
 
  private:
+  PutResult keep_upload(const std::string& tmp, const std::string& digest, const unsigned char* md,
+                        unsigned mdlen) const;
   std::string dir_;
   static thread_local int last_errno_;
 };

@@ -43,56 +43,120 @@ std::vector<pid_t> start_local_workers(int count, const std::string& url, const 
 }
 }  // namespace
 
-int main(int argc, char** argv) {
-  CLI::App app{"envgrid render-farm job server"};
-  app.require_subcommand(1);
+namespace {
+
+struct ServeOptions {
   envgrid::ServerConfig cfg;
   std::string listen = "127.0.0.1:8420";
   int local_workers = 0, worker_threads = 0;
-  auto* serve = app.add_subcommand("serve", "Run the job server");
-  serve->add_option("--listen", listen, "HOST:PORT to listen on (port 0 = any free port)")->capture_default_str();
-  serve->add_option("--state-dir", cfg.state_dir, "Database, assets and tokens")->capture_default_str();
-  serve->add_option("--local-workers", local_workers, "Start N worker processes on this machine")
+};
+
+void add_serve_options(CLI::App& serve, ServeOptions& o) {
+  envgrid::ServerConfig& cfg = o.cfg;
+  serve.add_option("--listen", o.listen, "HOST:PORT to listen on (port 0 = any free port)")->capture_default_str();
+  serve.add_option("--state-dir", cfg.state_dir, "Database, assets and tokens")->capture_default_str();
+  serve.add_option("--local-workers", o.local_workers, "Start N worker processes on this machine")
       ->capture_default_str();
-  serve->add_option("--worker-threads", worker_threads, "Threads per local worker (0 = cores / N)")
+  serve.add_option("--worker-threads", o.worker_threads, "Threads per local worker (0 = cores / N)")
       ->capture_default_str();
-  serve->add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")
+  serve.add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 86400.0));
   serve
-      ->add_option("--learn-parts", cfg.lease.learn_parts,
-                   "Split each frame's learning into this many tasks, learned by any workers at once (the grid is the "
-                   "same for any split)")
+      .add_option("--learn-parts", cfg.lease.learn_parts,
+                  "Split each frame's learning into this many tasks, learned by any workers at once (the grid is the "
+                  "same for any split)")
       ->capture_default_str()
       ->check(CLI::Range(1, 256));
-  serve->add_option("--admin-token", cfg.admin_token, "Admin token (default: DIR/admin.token, created on first start)");
-  serve->add_option("--worker-token", cfg.worker_token, "Worker token (default: DIR/worker.token)");
-  serve->add_option("--max-asset-bytes", cfg.max_asset_bytes, "Largest accepted upload")->capture_default_str();
+  serve.add_option("--admin-token", cfg.admin_token, "Admin token (default: DIR/admin.token, created on first start)");
+  serve.add_option("--worker-token", cfg.worker_token, "Worker token (default: DIR/worker.token)");
+  serve.add_option("--max-asset-bytes", cfg.max_asset_bytes, "Largest accepted upload")->capture_default_str();
   serve
-      ->add_option("--http-threads", cfg.http_threads,
-                   "Connection threads: at least the clients served at once (workers, submitters, probes)")
+      .add_option("--http-threads", cfg.http_threads,
+                  "Connection threads: at least the clients served at once (workers, submitters, probes)")
       ->capture_default_str()
       ->check(CLI::Range(4, 4096));
   serve
-      ->add_option("--read-timeout", cfg.read_timeout_seconds,
-                   "Seconds a client may stay silent in the middle of a request before it is dropped")
+      .add_option("--read-timeout", cfg.read_timeout_seconds,
+                  "Seconds a client may stay silent in the middle of a request before it is dropped")
       ->capture_default_str()
       ->check(CLI::Range(1, 3600));
   serve
-      ->add_option("--min-free-bytes", cfg.min_free_bytes,
-                   "Free space the state folder keeps: below it uploads get 507 and /readyz is not ready")
+      .add_option("--min-free-bytes", cfg.min_free_bytes,
+                  "Free space the state folder keeps: below it uploads get 507 and /readyz is not ready")
       ->capture_default_str();
   serve
-      ->add_option("--retention-days", cfg.retention_days,
-                   "Delete jobs that ended this many days ago, and the assets only they used (0 = keep all)")
+      .add_option("--retention-days", cfg.retention_days,
+                  "Delete jobs that ended this many days ago, and the assets only they used (0 = keep all)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 36500.0));
   serve
-      ->add_option("--keep-alive", cfg.keep_alive_seconds,
-                   "Seconds an idle connection is kept open (0: one request per connection, so idle clients hold "
-                   "no thread)")
+      .add_option("--keep-alive", cfg.keep_alive_seconds,
+                  "Seconds an idle connection is kept open (0: one request per connection, so idle clients hold "
+                  "no thread)")
       ->capture_default_str()
       ->check(CLI::Range(0, 3600));
+}
+
+// --listen HOST:PORT into the config; false (said on stderr) when it is not one.
+bool parse_listen(const std::string& listen, envgrid::ServerConfig& cfg) {
+  auto colon = listen.rfind(':');
+  if (colon == std::string::npos) {
+    std::fprintf(stderr, "error: --listen: expected HOST:PORT, got '%s'\n", listen.c_str());
+    return false;
+  }
+  cfg.listen_host = listen.substr(0, colon);
+  const std::string port_text = listen.substr(colon + 1);
+  char* end = nullptr;
+  long port = std::strtol(port_text.c_str(), &end, 10);
+  if (port_text.empty() || *end != '\0' || port < 0 || port > 65535) {
+    std::fprintf(stderr, "error: --listen: port must be a number in [0, 65535], got '%s'\n", port_text.c_str());
+    return false;
+  }
+  cfg.port = int(port);
+  return true;
+}
+
+int run_serve(const ServeOptions& o) {
+  const envgrid::ServerConfig& cfg = o.cfg;
+  try {
+    envgrid::Server server(cfg);
+    int port = server.bind();
+    if (port < 0) {
+      std::fprintf(stderr, "error: cannot listen on %s\n", o.listen.c_str());
+      return 2;
+    }
+    g_server = &server;
+    signal(SIGINT, on_signal);
+    signal(SIGTERM, on_signal);
+    std::string url = "http://" + cfg.listen_host + ":" + std::to_string(port);
+    envgrid::log_info("serving", {{"url", url}, {"state_dir", cfg.state_dir}});
+    std::printf("listening on %s\n", url.c_str());
+    std::fflush(stdout);
+    std::vector<pid_t> workers;
+    if (o.local_workers > 0) {
+      int threads = o.worker_threads > 0 ? o.worker_threads
+                                         : std::max(1, int(std::thread::hardware_concurrency()) / o.local_workers);
+      workers = start_local_workers(o.local_workers, url, cfg.state_dir, threads);
+    }
+    server.serve_bound();
+    for (pid_t p : workers) kill(p, SIGTERM);
+    for (pid_t p : workers) waitpid(p, nullptr, 0);
+    envgrid::log_info("stopped");
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return 1;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"envgrid render-farm job server"};
+  app.require_subcommand(1);
+  ServeOptions serve;
+  add_serve_options(*app.add_subcommand("serve", "Run the job server"), serve);
   envgrid::HealthcheckOptions healthcheck;
   auto* healthcheck_cmd = app.add_subcommand("healthcheck", "Exit 0 when the server is ready (a container probe)");
   envgrid::add_healthcheck_options(*healthcheck_cmd, healthcheck);
@@ -104,52 +168,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (admin_cmds.given()) return envgrid::run_admin(admin_cmds, admin);
   if (*healthcheck_cmd) return envgrid::run_healthcheck(healthcheck);
-
   if (*submit_cmd) return envgrid::run_submit(submit);
-
-  auto colon = listen.rfind(':');
-  if (colon == std::string::npos) {
-    std::fprintf(stderr, "error: --listen: expected HOST:PORT, got '%s'\n", listen.c_str());
-    return 2;
-  }
-  cfg.listen_host = listen.substr(0, colon);
-  {
-    const std::string port_text = listen.substr(colon + 1);
-    char* end = nullptr;
-    long port = std::strtol(port_text.c_str(), &end, 10);
-    if (port_text.empty() || *end != '\0' || port < 0 || port > 65535) {
-      std::fprintf(stderr, "error: --listen: port must be a number in [0, 65535], got '%s'\n", port_text.c_str());
-      return 2;
-    }
-    cfg.port = int(port);
-  }
-  try {
-    envgrid::Server server(cfg);
-    int port = server.bind();
-    if (port < 0) {
-      std::fprintf(stderr, "error: cannot listen on %s\n", listen.c_str());
-      return 2;
-    }
-    g_server = &server;
-    signal(SIGINT, on_signal);
-    signal(SIGTERM, on_signal);
-    std::string url = "http://" + cfg.listen_host + ":" + std::to_string(port);
-    envgrid::log_info("serving", {{"url", url}, {"state_dir", cfg.state_dir}});
-    std::printf("listening on %s\n", url.c_str());
-    std::fflush(stdout);
-    std::vector<pid_t> workers;
-    if (local_workers > 0) {
-      int threads =
-          worker_threads > 0 ? worker_threads : std::max(1, int(std::thread::hardware_concurrency()) / local_workers);
-      workers = start_local_workers(local_workers, url, cfg.state_dir, threads);
-    }
-    server.serve_bound();
-    for (pid_t p : workers) kill(p, SIGTERM);
-    for (pid_t p : workers) waitpid(p, nullptr, 0);
-    envgrid::log_info("stopped");
-    return 0;
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
-  }
+  if (!parse_listen(serve.listen, serve.cfg)) return 2;
+  return run_serve(serve);
 }

@@ -81,118 +81,154 @@ void upload(const HttpClient& http, const std::string& local, std::string& diges
 
 }  // namespace
 
+namespace {
+
+// Uploads the bundle and the map, then submits the job; returns the job's JSON, or nullopt when the
+// server refused it (said on stderr).
+std::optional<json> submit_job(const HttpClient& http, const SubmitOptions& o, JobRequest& req) {
+  std::string main_name;
+  for (const auto& [bundle_path, local] : bundle_files(o.render.scene, main_name)) {
+    // A path outside the bundle is not uploaded: the server sees it in the scene and refuses the job.
+    if (!is_safe_bundle_path(bundle_path)) continue;
+    if (!fs::exists(local))
+      throw std::runtime_error(o.render.scene + ": references " + bundle_path + ", which does not exist");
+    std::string d;
+    upload(http, local, d);
+    req.scene.files[bundle_path] = d;
+  }
+  req.scene.main = main_name;
+  upload(http, o.render.env, req.env);
+  req.env_name = fs::path(o.render.env).filename().string();
+  req.frame = frame_params_from(o.render);
+  if (!o.render.frames.empty()) req.frames = parse_frame_range(o.render.frames, "--frames");
+  req.priority = o.priority;
+  auto r = http.with_retries([&] { return http.post_json("/v1/jobs", to_json(req).dump()); }, kSubmitRetrySeconds,
+                             nullptr, false);
+  if (r.status != 201) {
+    const std::string msg = r.status == 0 ? "no answer: " + r.error : server_message(r);
+    std::fprintf(stderr, "error: job refused (%ld): %s\n", r.status, msg.c_str());
+    return std::nullopt;
+  }
+  json job = json::parse(r.body);
+  const std::string id = job["id"];
+  if (req.frames)
+    std::printf("job %s submitted: frames %s, %lld grids to learn, %lld reused between frames, %lld cache hits\n",
+                id.c_str(), req.frames->text().c_str(), (long long)job.value("grids_learned", int64_t(0)),
+                (long long)job.value("grids_reused", int64_t(0)), (long long)job.value("grid_cache_hits", int64_t(0)));
+  else
+    std::printf("job %s submitted (grid cache %s)\n", id.c_str(),
+                job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
+  std::fflush(stdout);
+  return job;
+}
+
+// A range job's frames, downloaded as they complete (OUT.####.exr).
+struct FrameDownloads {
+  const HttpClient& http;
+  const SubmitOptions& o;
+  std::string id;
+  std::set<int64_t> downloaded;
+  void take(const json& status) {
+    for (const auto& f : status["frames"]) {
+      const int64_t n = f["frame"].get<int64_t>();
+      if (f["state"] != "completed" || downloaded.count(n)) continue;
+      auto img =
+          http.with_retries([&] { return http.get("/v1/jobs/" + id + "/frames/" + std::to_string(n) + "/image.exr"); });
+      if (img.status != 200)
+        throw std::runtime_error("job " + id + ": frame " + std::to_string(n) + " download failed (" +
+                                 std::to_string(img.status) + ")");
+      const std::string out = frame_output_path(o.render.output, int(n));
+      write_file_bytes(out, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+      if (!o.render.preview.empty())
+        write_preview_png(frame_output_path(o.render.preview, int(n)), read_image(out), o.render.preview_exposure);
+      downloaded.insert(n);
+      log_info("frame downloaded", {{"job", id}, {"frame", std::to_string(n)}, {"output", out}});
+    }
+  }
+};
+
+// Follows the job to its end with progress bars (learning first, its parts in thousandths, then the
+// tiles); returns its final JSON, or nullopt when it failed or was canceled (said on stderr).
+std::optional<json> follow_job(const HttpClient& http, const SubmitOptions& o, const JobRequest& req,
+                               const std::string& id) {
+  const auto mode = o.render.quiet          ? ProgressBar::Mode::silent
+                    : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar
+                                            : ProgressBar::Mode::log;
+  ProgressBar learn_bar("learning " + id, mode), bar("job " + id, mode);
+  FrameDownloads frames{http, o, id, {}};
+  for (;;) {
+    auto s = http.with_retries([&] { return http.get("/v1/jobs/" + id); });
+    if (s.status != 200)
+      throw std::runtime_error("job " + id + ": status request failed (" + std::to_string(s.status) + ")");
+    json job = json::parse(s.body);
+    std::string state = job["state"];
+    if (job.value("learn_parts_total", int64_t(0)) > 0 && job["learn_progress"].is_number()) {
+      const double f = std::clamp(job["learn_progress"].get<double>(), 0.0, 1.0);
+      learn_bar.update(size_t(f * 1000), 1000);
+      if (job.value("learn_parts_done", int64_t(0)) == job["learn_parts_total"].get<int64_t>()) learn_bar.finish();
+    }
+    bar.update(size_t(job["tiles_done"].get<int64_t>()),
+               size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
+    if (req.frames) frames.take(job);
+    if (state == "completed") {
+      bar.finish();
+      return job;
+    }
+    if (state == "failed" || state == "canceled") {
+      bar.finish();
+      std::fprintf(stderr, "error: job %s %s\n", id.c_str(), state.c_str());
+      for (const auto& e : job["errors"])
+        std::fprintf(stderr, "  %s %s: %s\n", e["task"].get<std::string>().c_str(),
+                     e["worker"].get<std::string>().c_str(), e["message"].get<std::string>().c_str());
+      return std::nullopt;
+    }
+    sleep_seconds(0.3);
+  }
+}
+
+std::string learn_seconds_text(const json& job) {
+  return job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>());
+}
+
+// A completed job: a still's image downloaded (a range's frames are), and a summary line.
+void finish_job(const HttpClient& http, const SubmitOptions& o, const JobRequest& req, const json& job) {
+  const std::string id = job["id"];
+  if (req.frames) {
+    std::printf(
+        "job %s completed: %lld frames, %lld tiles, %.3g samples/s, %lld grids learned (%s s), %lld reused "
+        "between frames, %lld cache hits -> %s\n",
+        id.c_str(), (long long)job["frames_total"].get<int64_t>(), (long long)job["tiles_total"].get<int64_t>(),
+        job["samples_per_second"].get<double>(), (long long)job["grids_learned"].get<int64_t>(),
+        learn_seconds_text(job).c_str(), (long long)job["grids_reused"].get<int64_t>(),
+        (long long)job["grid_cache_hits"].get<int64_t>(),
+        frame_output_path(o.render.output, req.frames->first).c_str());
+    return;
+  }
+  auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
+  if (img.status != 200)
+    throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
+  write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+  if (!o.render.preview.empty())
+    write_preview_png(o.render.preview, read_image(o.render.output), o.render.preview_exposure);
+  std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s -> %s\n", id.c_str(),
+              (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
+              learn_seconds_text(job).c_str(),
+              job["grid"]["digest"].is_null() ? "-" : job["grid"]["digest"].get<std::string>().substr(0, 12).c_str(),
+              job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", o.render.output.c_str());
+}
+
+}  // namespace
+
 int run_submit(const SubmitOptions& o) {
   try {
     HttpClient http(o.server, read_token_file(o.token_file), o.ca_file);
-    std::string main_name;
     JobRequest req;
-    for (const auto& [bundle_path, local] : bundle_files(o.render.scene, main_name)) {
-      // A path outside the bundle is not uploaded: the server sees it in the scene and refuses the job.
-      if (!is_safe_bundle_path(bundle_path)) continue;
-      if (!fs::exists(local))
-        throw std::runtime_error(o.render.scene + ": references " + bundle_path + ", which does not exist");
-      std::string d;
-      upload(http, local, d);
-      req.scene.files[bundle_path] = d;
-    }
-    req.scene.main = main_name;
-    upload(http, o.render.env, req.env);
-    req.env_name = fs::path(o.render.env).filename().string();
-    req.frame = frame_params_from(o.render);
-    if (!o.render.frames.empty()) req.frames = parse_frame_range(o.render.frames, "--frames");
-    req.priority = o.priority;
-    auto r = http.with_retries([&] { return http.post_json("/v1/jobs", to_json(req).dump()); }, kSubmitRetrySeconds,
-                               nullptr, false);
-    if (r.status != 201) {
-      const std::string msg = r.status == 0 ? "no answer: " + r.error : server_message(r);
-      std::fprintf(stderr, "error: job refused (%ld): %s\n", r.status, msg.c_str());
-      return 3;
-    }
-    json job = json::parse(r.body);
-    const std::string id = job["id"];
-    if (req.frames)
-      std::printf("job %s submitted: frames %s, %lld grids to learn, %lld reused between frames, %lld cache hits\n",
-                  id.c_str(), req.frames->text().c_str(), (long long)job.value("grids_learned", int64_t(0)),
-                  (long long)job.value("grids_reused", int64_t(0)),
-                  (long long)job.value("grid_cache_hits", int64_t(0)));
-    else
-      std::printf("job %s submitted (grid cache %s)\n", id.c_str(),
-                  job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
-    std::fflush(stdout);
+    const auto submitted = submit_job(http, o, req);
+    if (!submitted) return 3;
     if (o.no_wait) return 0;
-    const auto mode = o.render.quiet          ? ProgressBar::Mode::silent
-                      : isatty(STDERR_FILENO) ? ProgressBar::Mode::bar
-                                              : ProgressBar::Mode::log;
-    // Learning first (its parts, in thousandths), then the tiles.
-    ProgressBar learn_bar("learning " + id, mode), bar("job " + id, mode);
-    // A range job's frames are downloaded as they complete (OUT.####.exr).
-    std::set<int64_t> downloaded;
-    auto download_frames = [&](const json& status) {
-      if (!req.frames) return;
-      for (const auto& f : status["frames"]) {
-        const int64_t n = f["frame"].get<int64_t>();
-        if (f["state"] != "completed" || downloaded.count(n)) continue;
-        auto img = http.with_retries(
-            [&] { return http.get("/v1/jobs/" + id + "/frames/" + std::to_string(n) + "/image.exr"); });
-        if (img.status != 200)
-          throw std::runtime_error("job " + id + ": frame " + std::to_string(n) + " download failed (" +
-                                   std::to_string(img.status) + ")");
-        const std::string out = frame_output_path(o.render.output, int(n));
-        write_file_bytes(out, std::vector<uint8_t>(img.body.begin(), img.body.end()));
-        if (!o.render.preview.empty())
-          write_preview_png(frame_output_path(o.render.preview, int(n)), read_image(out), o.render.preview_exposure);
-        downloaded.insert(n);
-        log_info("frame downloaded", {{"job", id}, {"frame", std::to_string(n)}, {"output", out}});
-      }
-    };
-    for (;;) {
-      auto s = http.with_retries([&] { return http.get("/v1/jobs/" + id); });
-      if (s.status != 200)
-        throw std::runtime_error("job " + id + ": status request failed (" + std::to_string(s.status) + ")");
-      job = json::parse(s.body);
-      std::string state = job["state"];
-      if (job.value("learn_parts_total", int64_t(0)) > 0 && job["learn_progress"].is_number()) {
-        const double f = std::clamp(job["learn_progress"].get<double>(), 0.0, 1.0);
-        learn_bar.update(size_t(f * 1000), 1000);
-        if (job.value("learn_parts_done", int64_t(0)) == job["learn_parts_total"].get<int64_t>()) learn_bar.finish();
-      }
-      bar.update(size_t(job["tiles_done"].get<int64_t>()),
-                 size_t(std::max<int64_t>(1, job["tiles_total"].get<int64_t>())));
-      download_frames(job);
-      if (state == "completed") break;
-      if (state == "failed" || state == "canceled") {
-        bar.finish();
-        std::fprintf(stderr, "error: job %s %s\n", id.c_str(), state.c_str());
-        for (const auto& e : job["errors"])
-          std::fprintf(stderr, "  %s %s: %s\n", e["task"].get<std::string>().c_str(),
-                       e["worker"].get<std::string>().c_str(), e["message"].get<std::string>().c_str());
-        return 4;
-      }
-      sleep_seconds(0.3);
-    }
-    bar.finish();
-    if (req.frames) {
-      std::printf(
-          "job %s completed: %lld frames, %lld tiles, %.3g samples/s, %lld grids learned (%s s), %lld reused "
-          "between frames, %lld cache hits -> %s\n",
-          id.c_str(), (long long)job["frames_total"].get<int64_t>(), (long long)job["tiles_total"].get<int64_t>(),
-          job["samples_per_second"].get<double>(), (long long)job["grids_learned"].get<int64_t>(),
-          job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
-          (long long)job["grids_reused"].get<int64_t>(), (long long)job["grid_cache_hits"].get<int64_t>(),
-          frame_output_path(o.render.output, req.frames->first).c_str());
-      return 0;
-    }
-    auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
-    if (img.status != 200)
-      throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
-    write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
-    if (!o.render.preview.empty())
-      write_preview_png(o.render.preview, read_image(o.render.output), o.render.preview_exposure);
-    std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s -> %s\n", id.c_str(),
-                (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
-                job["learn_seconds"].is_null() ? "-" : std::to_string(job["learn_seconds"].get<double>()).c_str(),
-                job["grid"]["digest"].is_null() ? "-" : job["grid"]["digest"].get<std::string>().substr(0, 12).c_str(),
-                job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", o.render.output.c_str());
+    const auto job = follow_job(http, o, req, (*submitted)["id"]);
+    if (!job) return 4;
+    finish_job(http, o, req, *job);
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

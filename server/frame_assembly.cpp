@@ -1,0 +1,96 @@
+#include "server/frame_assembly.h"
+
+#include <filesystem>
+
+#include "common/lightgrid/grid_blob.h"
+#include "common/scene/gltf_loader.h"
+#include "common/util/log.h"
+#include "common/util/sha256.h"
+#include "server/preview_cache.h"
+
+namespace envgrid {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+const json* frame_entry(const json& job, int frame) {
+  for (const auto& f : job["frames"])
+    if (f["frame"].get<int64_t>() == frame) return &f;
+  return nullptr;
+}
+
+namespace {
+
+// What the EXR says of its render: the local render's keys, and the farm's (job, tiles, workers, grid).
+ImageMetadata frame_metadata(const json& job, const json& frame_json, const JobRequest& r, int frame,
+                             const AssetStore& assets) {
+  std::string workers;
+  for (const auto& w : job["workers"]) {
+    if (!workers.empty()) workers += ",";
+    workers += w.get<std::string>();
+  }
+  ImageMetadata meta;
+  auto add = [&meta](const char* key, std::string value) { meta.emplace_back(key, std::move(value)); };
+  add("spp", std::to_string(r.frame.spp));
+  add("seed", std::to_string(r.frame.seed));
+  add("sampler", r.frame.sampler);
+  add("maxDepth", std::to_string(r.frame.max_depth));
+  add("gi", r.frame.gi);
+  add("rendererVersion", ENVGRID_VERSION);
+  add("sceneDigest", r.scene.files.at(r.scene.main));
+  add("envDigest", r.env);
+  add("jobId", job["id"].get<std::string>());
+  add("tileCount", std::to_string(frame_json["tiles_total"].get<int64_t>()));
+  add("workers", workers);
+  for (const auto& [key, value] : animation_metadata(r.frame_params(frame))) meta.push_back({key, value});
+  const json& grid = frame_json["grid"];
+  if (!grid["digest"].is_null()) meta.push_back({"gridDigest", grid["digest"].get<std::string>()});
+  // What the scene uses that the render left out, as the local render's EXR says it (the workers
+  // loaded the same file; reading its JSON again here keeps the task results as they are).
+  try {
+    const auto ignored = ignored_gltf_extensions_in_file(assets.path(r.scene.files.at(r.scene.main)));
+    if (!ignored.empty()) meta.push_back({"ignored", ignored_summary(ignored)});
+  } catch (const std::exception& e) {
+    log_warn("cannot list the scene's ignored extensions for the EXR",
+             {{"job", job["id"].get<std::string>()}, {"error", e.what()}});
+  }
+  // Learning's time, on the frame that learned (a frame that reused a grid names the frame it came from).
+  if (!frame_json["learn_seconds"].is_null())
+    meta.push_back({"learnSeconds", std::to_string(frame_json["learn_seconds"].get<double>())});
+  else if (!r.frames && !job["learn_seconds"].is_null())
+    meta.push_back({"learnSeconds", std::to_string(job["learn_seconds"].get<double>())});
+  if (r.frames && grid["learned_by_frame"].is_number() && grid["learned_by_frame"].get<int64_t>() != frame)
+    meta.push_back({"gridFromFrame", std::to_string(grid["learned_by_frame"].get<int64_t>())});
+  return meta;
+}
+
+}  // namespace
+
+FrameAssembler::FrameAssembler(JobStore& jobs, AssetStore& assets, std::string state_dir, uint64_t max_asset_bytes)
+    : jobs_(jobs), assets_(assets), state_dir_(std::move(state_dir)), max_asset_bytes_(max_asset_bytes) {}
+
+void FrameAssembler::assemble(const std::string& job_id, int frame) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  try {
+    auto j = jobs_.job_json(job_id);
+    if (!j) return;
+    const json* f = frame_entry(*j, frame);
+    if (!f || (*f)["state"].get<std::string>() != to_text(FrameState::assembling)) return;
+    JobRequest r = job_request_from_json((*j)["request"]);
+    Image img =
+        assemble_tiles(assets_, jobs_.finished_tiles(job_id, frame), r.frame.width, r.frame.height, max_asset_bytes_);
+    fs::path tmp = fs::path(state_dir_) / "tmp";
+    fs::create_directories(tmp);
+    std::string path = (tmp / (job_id + "-" + std::to_string(frame) + ".exr")).string();
+    write_exr(path, img, frame_metadata(*j, *f, r, frame, assets_));
+    auto bytes = read_file_bytes(path);
+    std::string digest = sha256_hex(bytes.data(), bytes.size());
+    assets_.put_bytes(digest, bytes.data(), bytes.size());
+    fs::remove(path);
+    jobs_.set_assembled(job_id, frame, digest);
+  } catch (const std::exception& e) {
+    jobs_.set_frame_failed(job_id, frame, std::string("assembly failed: ") + e.what());
+  }
+}
+
+}  // namespace envgrid
