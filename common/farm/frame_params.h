@@ -14,6 +14,9 @@
 
 namespace envgrid {
 
+// Each field is an option of the table in render_options.h (its JSON field, CLI flags, bounds, help,
+// learning or not); the defaults are these. A new field needs its row there and its property in
+// proto/openapi.yaml (tests/unit/test_render_options.cpp checks that they agree).
 struct FrameParams {
   // Camera: a scene camera (name or index), or look_from/look_at, or automatic framing.
   std::string camera;
