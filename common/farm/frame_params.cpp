@@ -1,10 +1,14 @@
+// The job JSON of frame_params.h: read, validated and written from the table of render options
+// (render_options.h), and the frame ranges, output names and bundle paths that go with it.
 #include "common/farm/frame_params.h"
 
 #include <cstdio>
+#include <limits>
 #include <regex>
 #include <set>
 #include <stdexcept>
 
+#include "common/farm/render_options.h"
 #include "common/util/utf8.h"
 
 namespace envgrid {
@@ -242,39 +246,91 @@ std::optional<Vec3> vec3(const json& j, const std::string& key) {
   return out;
 }
 
+// An integer field within its option's bounds; an unbounded maximum is the type's.
+template <class T>
+T bounded_integer(const json& j, const RenderOption& o, T fallback) {
+  const T hi = o.range.hi == kUnbounded ? std::numeric_limits<T>::max() : T(o.range.hi);
+  return integer<T>(j, o.name, T(o.range.lo), hi, fallback);
+}
+
+// An integer or number option; an absent one keeps the field's value (its default), or is derived.
+void read_scalar(const json& j, const RenderOption& o, FrameParams& f) {
+  const std::string key = o.name;
+  std::visit(
+      [&](auto member) {
+        using M = decltype(member);
+        if constexpr (std::is_same_v<M, int FrameParams::*>) {
+          f.*member = bounded_integer<int>(j, o, f.*member);
+        } else if constexpr (std::is_same_v<M, uint64_t FrameParams::*>) {
+          if (!j.contains(key) && o.derived_default) f.*member = o.derived_default(f);
+          else f.*member = bounded_integer<uint64_t>(j, o, f.*member);
+        } else if constexpr (std::is_same_v<M, std::optional<int> FrameParams::*>) {
+          if (j.contains(key)) f.*member = bounded_integer<int>(j, o, 0);
+        } else if constexpr (std::is_same_v<M, float FrameParams::*>) {
+          f.*member = float(number(j, key, o.range.lo, o.range.hi, f.*member));
+        } else if constexpr (std::is_same_v<M, double FrameParams::*>) {
+          f.*member = number(j, key, o.range.lo, o.range.hi, f.*member);
+        } else if constexpr (std::is_same_v<M, std::optional<double> FrameParams::*>) {
+          if (j.contains(key)) f.*member = number(j, key, o.range.lo, o.range.hi, 0);
+        } else {
+          throw std::logic_error(key + ": not an integer or number field");
+        }
+      },
+      o.field);
+}
+
+// A camera by name or by index (the schema's oneOf): an index becomes its decimal text, as the CLI's.
+void read_text(const json& j, const RenderOption& o, FrameParams& f) {
+  const std::string key = o.name;
+  std::string& s = f.*std::get<std::string FrameParams::*>(o.field);
+  if (j.contains(key) && j[key].is_number_integer()) s = std::to_string(integer<uint64_t>(j, key, 0, UINT64_MAX, 0));
+  else s = text(j, key, s);
+  if (j.contains(key) && s.empty()) bad(key, "must not be empty");
+}
+
+void read_option(const json& j, const RenderOption& o, JobRequest& r) {
+  static const std::regex size_pair("[1-9][0-9]*x[1-9][0-9]*"), range("[0-9]+(-[0-9]+(x[1-9][0-9]*)?)?");
+  const std::string key = o.name;
+  FrameParams& f = r.frame;
+  switch (o.type) {
+    case OptionType::integer:
+    case OptionType::number: read_scalar(j, o, f); break;
+    case OptionType::text: read_text(j, o, f); break;
+    case OptionType::choice: {
+      std::string& s = f.*std::get<std::string FrameParams::*>(o.field);
+      s = one_of(j, key, std::set<std::string>(o.values.begin(), o.values.end()), s);
+      break;
+    }
+    case OptionType::size_pair: {
+      const auto& pair = std::get<SizePairField>(o.field);
+      const std::string t = text(j, key, option_value(o, r).get<std::string>());
+      std::tie(f.*pair.first, f.*pair.second) =
+          parsed(key, t, size_pair, o.form, [&] { return parse_size_pair(t, key); });
+      break;
+    }
+    case OptionType::vec3: f.*std::get<std::optional<Vec3> FrameParams::*>(o.field) = vec3(j, key); break;
+    case OptionType::frame_range:
+      if (j.contains(key)) {
+        const std::string t = text(j, key, "");
+        r.frames = parsed(key, t, range, o.form, [&] { return parse_frame_range(t, key); });
+      }
+      break;
+  }
+}
+
+// Options given together that may not be (frame and time, frames and either).
+void refuse_conflicts(const json& j) {
+  for (const RenderOption& o : render_options())
+    for (const std::string& other : o.excludes)
+      if (j.contains(o.name) && j.contains(other)) bad(o.name, o.conflict);
+}
+
 }  // namespace
 
 JobRequest job_request_from_json(const json& j) {
-  only_fields(j, "",
-              {"scene",
-               "env",
-               "env_name",
-               "camera",
-               "look_from",
-               "look_at",
-               "fov",
-               "width",
-               "height",
-               "spp",
-               "max_depth",
-               "seed",
-               "sampler",
-               "tiles",
-               "grid",
-               "learn_paths",
-               "learn_contribution",
-               "learn_classic_fraction",
-               "learn_mix",
-               "env_rotation",
-               "env_intensity",
-               "bucket",
-               "priority",
-               "gi",
-               "lc_sample_size",
-               "frame",
-               "time",
-               "fps",
-               "frames"});
+  std::set<std::string> allowed = {"scene", "env", "env_name", "priority"};
+  for (const RenderOption& o : render_options()) allowed.insert(o.name);
+  only_fields(j, "", allowed);
   JobRequest r;
   if (!j.contains("scene")) bad("scene", "required");
   const json& sc = j["scene"];
@@ -301,82 +357,23 @@ JobRequest job_request_from_json(const json& j) {
   r.env_name = text(j, "env_name", "env.exr");
   if (!is_safe_bundle_path(r.env_name) || r.env_name.find('/') != std::string::npos)
     unprocessable("env_name", "must be a plain file name");
-  FrameParams& f = r.frame;
-  // A camera by name or by index (the schema's oneOf): an index becomes its decimal text, as the CLI's.
-  if (j.contains("camera") && j["camera"].is_number_integer())
-    f.camera = std::to_string(integer<uint64_t>(j, "camera", 0, UINT64_MAX, 0));
-  else f.camera = text(j, "camera", "");
-  if (j.contains("camera") && f.camera.empty()) bad("camera", "must not be empty");
-  f.look_from = vec3(j, "look_from");
-  f.look_at = vec3(j, "look_at");
-  f.fov = float(number(j, "fov", 0.01, 179, 50));
-  f.width = integer<int>(j, "width", 1, 16384, 640);
-  f.height = integer<int>(j, "height", 1, 16384, 480);
-  f.spp = integer<int>(j, "spp", 1, 1 << 20, 16);
-  f.max_depth = integer<int>(j, "max_depth", 0, 1024, 8);
-  f.seed = integer<uint64_t>(j, "seed", 0, UINT64_MAX, 0);
-  f.sampler = one_of(j, "sampler", {"classic", "adaptive"}, "adaptive");
-  static const std::regex size_pair("[1-9][0-9]*x[1-9][0-9]*");
-  const std::string tiles = text(j, "tiles", "32x16"), grid = text(j, "grid", "100x50");
-  std::tie(f.tiles_u, f.tiles_v) =
-      parsed("tiles", tiles, size_pair, "UxV", [&] { return parse_size_pair(tiles, "tiles"); });
-  std::tie(f.grid_x, f.grid_y) = parsed("grid", grid, size_pair, "XxY", [&] { return parse_size_pair(grid, "grid"); });
-  f.learn_paths = integer<uint64_t>(j, "learn_paths", 1, 10000000000ULL, default_learn_paths(f.width, f.height, f.spp));
-  f.learn_contribution = one_of(j, "learn_contribution", {"radiance", "cosine", "bsdf"}, "bsdf");
-  f.learn_classic_fraction = number(j, "learn_classic_fraction", 0, 1, 0.5);
-  f.learn_mix = number(j, "learn_mix", 0, 1, 0.2);
-  f.env_rotation = float(number(j, "env_rotation", -1e6, 1e6, 0));
-  f.env_intensity = float(number(j, "env_intensity", 0, 1e30, 1));
-  f.bucket = integer<int>(j, "bucket", 8, 4096, 64);
-  f.gi = one_of(j, "gi", {"brute", "lightcache"}, "brute");
-  f.lc_sample_size = number(j, "lc_sample_size", 1e-4, 1, 0.02);
-  f.fps = number(j, "fps", 1e-3, 1e4, 24);
-  if (j.contains("frame")) f.frame = integer<int>(j, "frame", 0, 10000000, 0);
-  if (j.contains("time")) f.time = number(j, "time", -1e9, 1e9, 0);
-  if (j.contains("frames")) {
-    static const std::regex range("[0-9]+(-[0-9]+(x[1-9][0-9]*)?)?");
-    const std::string frames = text(j, "frames", "");
-    r.frames =
-        parsed("frames", frames, range, "N, A-B or A-BxSTEP", [&] { return parse_frame_range(frames, "frames"); });
-  }
-  if (f.frame && f.time) bad("time", "give a frame or a time, not both");
-  if (r.frames && (f.frame || f.time))
-    bad("frames", "a range job takes its frames from 'frames'; leave out 'frame' and 'time'");
+  for (const RenderOption& o : render_options()) read_option(j, o, r);
+  refuse_conflicts(j);
   r.priority = integer<int>(j, "priority", -100, 100, 0);
   return r;
 }
 
 json to_json(const JobRequest& r) {
-  const FrameParams& f = r.frame;
   json j = {{"scene", {{"main", r.scene.main}, {"files", r.scene.files}}},
             {"env", r.env},
             {"env_name", r.env_name},
-            {"fov", f.fov},
-            {"width", f.width},
-            {"height", f.height},
-            {"spp", f.spp},
-            {"max_depth", f.max_depth},
-            {"seed", f.seed},
-            {"sampler", f.sampler},
-            {"tiles", std::to_string(f.tiles_u) + "x" + std::to_string(f.tiles_v)},
-            {"grid", std::to_string(f.grid_x) + "x" + std::to_string(f.grid_y)},
-            {"learn_paths", f.learn_paths},
-            {"learn_contribution", f.learn_contribution},
-            {"learn_classic_fraction", f.learn_classic_fraction},
-            {"learn_mix", f.learn_mix},
-            {"env_rotation", f.env_rotation},
-            {"env_intensity", f.env_intensity},
-            {"bucket", f.bucket},
-            {"gi", f.gi},
-            {"lc_sample_size", f.lc_sample_size},
             {"priority", r.priority}};
-  if (!f.camera.empty()) j["camera"] = f.camera;
-  if (f.look_from) j["look_from"] = {f.look_from->x, f.look_from->y, f.look_from->z};
-  if (f.look_at) j["look_at"] = {f.look_at->x, f.look_at->y, f.look_at->z};
-  j["fps"] = f.fps;
-  if (f.frame) j["frame"] = *f.frame;
-  if (f.time) j["time"] = *f.time;
-  if (r.frames) j["frames"] = r.frames->text();
+  for (const RenderOption& o : render_options()) {
+    json v = option_value(o, r);
+    // Unset (no camera, an absent optional): absent, as the request that had none.
+    if (v.is_null() || (o.type == OptionType::text && v.get<std::string>().empty())) continue;
+    j[o.name] = std::move(v);
+  }
   return j;
 }
 
