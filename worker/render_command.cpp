@@ -1,3 +1,5 @@
+// `envgrid-worker render` (render_command.h): its CLI, drawn from the table of render options
+// (common/farm/render_options.h), and the render of one frame or a range of frames.
 #include "worker/render_command.h"
 
 #include <unistd.h>
@@ -12,6 +14,7 @@
 #include "common/env/classic_env_sampler.h"
 #include "common/farm/frame.h"
 #include "common/farm/frame_params.h"
+#include "common/farm/render_options.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
 #include "common/render/renderer.h"
@@ -34,115 +37,132 @@ const CLI::Validator kFinite(
     "FINITE");
 }  // namespace
 
+FrameParams cli_frame_defaults() {
+  FrameParams f;
+  for (const RenderOption& row : render_options())
+    std::visit(
+        [&](auto member) {
+          using M = decltype(member);
+          if constexpr (std::is_same_v<M, int FrameParams::*>) {
+            if (!std::isnan(row.cli_default)) f.*member = int(row.cli_default);
+          } else if constexpr (std::is_same_v<M, double FrameParams::*>) {
+            if (row.cli_float) f.*member = double(float(f.*member));
+          } else if constexpr (std::is_same_v<M, uint64_t FrameParams::*>) {
+            if (row.derived_default) f.*member = 0;
+          }
+        },
+        row.field);
+  return f;
+}
+
+namespace {
+
+// The CLI's text of a text-given option at its default: "UxV" for a size pair; the vectors have none.
+std::string default_text(const RenderOption& row, const FrameParams& f) {
+  JobRequest r;
+  r.frame = f;
+  const auto v = option_value(row, r);
+  return v.is_string() ? v.get<std::string>() : "";
+}
+
+std::string given_text(const RenderOptions& o, const RenderOption& row) {
+  const auto it = o.text.find(row.name);
+  return it != o.text.end() ? it->second : default_text(row, o.frame);
+}
+
+bool cli_bounded(const RenderOption& row) {
+  const OptionBounds b = row.cli_bounds();
+  return std::isfinite(b.lo) && std::isfinite(b.hi);
+}
+
+// A field bound with the CLI's type: a bounded count read as signed (so "-1" is refused by its range), a
+// learning share read as a float; the default shown unless there is none (optional, derived or empty).
+template <class V>
+CLI::Option* add_field(CLI::App& cmd, const RenderOption& row, V& v) {
+  CLI::Option* opt = nullptr;
+  if constexpr (std::is_same_v<V, double>)
+    opt =
+        row.cli_float ? cmd.add_option<double, float>(row.flags, v, row.help) : cmd.add_option(row.flags, v, row.help);
+  else if constexpr (std::is_same_v<V, uint64_t>)
+    opt = cli_bounded(row) ? cmd.add_option<uint64_t, int64_t>(row.flags, v, row.help)
+                           : cmd.add_option(row.flags, v, row.help);
+  else opt = cmd.add_option(row.flags, v, row.help);
+  bool shown = !row.derived_default;
+  if constexpr (std::is_same_v<V, std::string>) shown = !v.empty();
+  else if constexpr (!std::is_arithmetic_v<V>) shown = false;  // an optional
+  if (!shown) return opt;
+  if constexpr (std::is_same_v<V, double>)
+    if (row.cli_float) return opt->default_str(CLI::detail::to_string(float(v)));  // as the float shows it
+  return opt->capture_default_str();
+}
+
+CLI::Option* bind_option(CLI::App& cmd, RenderOptions& o, const RenderOption& row) {
+  if (row.type == OptionType::frame_range) return cmd.add_option(row.flags, o.frames, row.help);
+  if (row.type == OptionType::size_pair || row.type == OptionType::vec3) {
+    std::string& t = o.text[row.name] = default_text(row, o.frame);
+    CLI::Option* opt = cmd.add_option(row.flags, t, row.help);
+    if (!t.empty()) opt->capture_default_str();
+    return opt;
+  }
+  return std::visit(
+      [&](auto member) -> CLI::Option* {
+        using M = decltype(member);
+        if constexpr (std::is_member_object_pointer_v<M> && !std::is_same_v<M, std::optional<Vec3> FrameParams::*>)
+          return add_field(cmd, row, o.frame.*member);
+        else throw std::logic_error(row.cli_name() + ": no field to bind");
+      },
+      row.field);
+}
+
+// The CLI's checks: its bounds (of the field's type, as CLI11 compares), allowed values, finiteness.
+void add_checks(CLI::Option* opt, const RenderOption& row) {
+  const OptionBounds b = row.cli_bounds();
+  const bool floating = row.type == OptionType::number;
+  if (cli_bounded(row)) {
+    if (floating) opt->check(CLI::Range(b.lo, b.hi));
+    else if (std::holds_alternative<uint64_t FrameParams::*>(row.field))
+      opt->check(CLI::Range(int64_t(b.lo), int64_t(b.hi)));
+    else opt->check(CLI::Range(int(b.lo), int(b.hi)));
+  }
+  if (row.type == OptionType::choice) opt->check(CLI::IsMember(row.values));
+  if (floating) opt->check(kFinite);
+}
+
+}  // namespace
+
 void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("scene", o.scene, "Scene file (.gltf or .glb)")->required();
   cmd.add_option("--env", o.env, "Equirectangular environment map (.hdr or .exr)")->required();
   cmd.add_option("-o,--output", o.output, "Output OpenEXR file")->required();
-  cmd.add_option("--width", o.width, "Image width in pixels")->capture_default_str()->check(CLI::Range(1, 65536));
-  cmd.add_option("--height", o.height, "Image height in pixels")->capture_default_str()->check(CLI::Range(1, 65536));
-  cmd.add_option("--spp", o.spp, "Samples per pixel")->capture_default_str()->check(CLI::Range(1, 1 << 24));
-  cmd.add_option("--max-depth", o.max_depth, "Maximum bounces, as Blender's max bounces (0 = direct light only)")
-      ->capture_default_str()
-      ->check(CLI::Range(0, 1024));
-  cmd.add_option("--seed", o.seed, "Random seed")->capture_default_str();
   cmd.add_option("--threads", o.threads, "Render threads (0 = all cores)")
       ->capture_default_str()
       ->check(CLI::Range(0, 1024));
-  cmd.add_option("--bucket", o.bucket, "Bucket size in pixels")->capture_default_str()->check(CLI::Range(1, 4096));
-  cmd.add_option("--camera", o.camera, "Scene camera by name or index (default: the first one)");
-  cmd.add_option("--look-from", o.look_from, "Camera position X,Y,Z (overrides the scene camera)");
-  cmd.add_option("--look-at", o.look_at, "Camera target X,Y,Z (with --look-from)");
-  cmd.add_option("--fov", o.fov, "Vertical field of view in degrees (with --look-from or auto framing)")
-      ->capture_default_str()
-      ->check(CLI::Range(0.01, 179.0))
-      ->check(kFinite);
-  cmd.add_option("--env-rotation", o.env_rotation, "Rotate the environment by DEG about +Y (right-handed)")
-      ->capture_default_str()
-      ->check(kFinite);
-  cmd.add_option("--env-intensity", o.env_intensity, "Environment radiance multiplier")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 1e30))
-      ->check(kFinite);
-  cmd.add_option("--sampler", o.sampler,
-                 "Environment sampler: classic (whole-map SAT) or adaptive (learned light grid)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"classic", "adaptive"}));
-  cmd.add_option("--tiles", o.tiles, "Environment tiles UxV: U across the azimuth (map columns), V in elevation (rows)")
-      ->capture_default_str();
-  cmd.add_option("--grid", o.grid, "Light grid cells XxY: X in azimuth around the camera, Y in polar angle")
-      ->capture_default_str();
-  cmd.add_option(
-         "--gi", o.gi,
-         "Secondary GI: brute (path tracing) or lightcache (the prepass's cache answers bounces after the first)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"brute", "lightcache"}));
-  cmd.add_option("--lc-sample-size", o.lc_sample_size,
-                 "Light-cache cell size as a fraction of the image width at the point's distance")
-      ->capture_default_str()
-      ->check(CLI::Range(1e-4, 1.0))
-      ->check(kFinite);
-  cmd.add_option("--lc-paths,--learn-paths", o.learn_paths,
-                 "Prepass camera paths: learning and light cache (default 5 % of width x height x spp, in "
-                 "[16384, 1e6])")
-      ->check(CLI::Range(int64_t(1), int64_t(1) << 40));
-  cmd.add_option("--learn-contribution", o.learn_contribution, "What a learning sample adds: radiance, cosine or bsdf")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"radiance", "cosine", "bsdf"}));
-  cmd.add_option("--learn-classic-fraction", o.learn_classic_fraction,
-                 "Share of learning samples from the classic sampler (the rest: cosine around the normal)")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0))
-      ->check(kFinite);
-  cmd.add_option("--learn-mix", o.learn_mix, "Defensive share of the classic tile distribution in every learned cell")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0))
-      ->check(kFinite);
+  for (const RenderOption& row : render_options()) {
+    CLI::Option* opt = bind_option(cmd, o, row);
+    add_checks(opt, row);
+    for (const std::string& other : row.excludes) opt->excludes(render_option(other).cli_name());
+  }
   cmd.add_option("--save-grid", o.save_grid, "Write the learned light-grid blob to FILE (its SHA-256 is printed)");
   cmd.add_option("--load-grid", o.load_grid,
                  "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
   cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str()->check(kFinite);
-  cmd.add_option("--frame", o.frame, "Render the scene's animation at frame N (time N / fps)")
-      ->check(CLI::Range(0, 10000000));
-  cmd.add_option("--time", o.time, "Render the scene's animation at SECONDS")->check(kFinite)->excludes("--frame");
-  cmd.add_option("--fps", o.fps, "Frames per second of --frame and --frames")
-      ->capture_default_str()
-      ->check(CLI::Range(1e-3, 1e4))
-      ->check(kFinite);
-  cmd.add_option("--frames", o.frames,
-                 "Render frames A-B[xSTEP], one EXR each ('#'s in --output: the padded frame number)")
-      ->excludes("--frame")
-      ->excludes("--time");
   cmd.add_flag("--half", o.half, "Write half-float EXR channels (default: float)");
   cmd.add_flag("-q,--quiet", o.quiet, "No progress bar");
 }
 
 FrameParams frame_params_from(const RenderOptions& o) {
-  FrameParams f;
-  f.camera = o.camera;
-  if (!o.look_from.empty()) f.look_from = parse_vec3(o.look_from, "--look-from");
-  if (!o.look_at.empty()) f.look_at = parse_vec3(o.look_at, "--look-at");
-  f.fov = o.fov;
-  f.width = o.width;
-  f.height = o.height;
-  f.spp = o.spp;
-  f.max_depth = o.max_depth;
-  f.seed = o.seed;
-  f.sampler = o.sampler;
-  std::tie(f.tiles_u, f.tiles_v) = parse_size_pair(o.tiles, "--tiles");
-  std::tie(f.grid_x, f.grid_y) = parse_size_pair(o.grid, "--grid");
-  f.learn_paths = o.learn_paths > 0 ? uint64_t(o.learn_paths) : default_learn_paths(o.width, o.height, o.spp);
-  f.learn_contribution = o.learn_contribution;
-  f.learn_classic_fraction = o.learn_classic_fraction;
-  f.learn_mix = o.learn_mix;
-  f.env_rotation = o.env_rotation;
-  f.env_intensity = o.env_intensity;
-  f.bucket = o.bucket;
-  f.gi = o.gi;
-  f.lc_sample_size = o.lc_sample_size;
-  f.frame = o.frame;
-  f.time = o.time;
-  f.fps = o.fps;
+  FrameParams f = o.frame;
+  for (const RenderOption& row : render_options()) {
+    if (const auto* pair = std::get_if<SizePairField>(&row.field)) {
+      std::tie(f.*pair->first, f.*pair->second) = parse_size_pair(given_text(o, row), row.cli_name());
+    } else if (const auto* v = std::get_if<std::optional<Vec3> FrameParams::*>(&row.field)) {
+      const std::string t = given_text(o, row);
+      if (!t.empty()) f.** v = parse_vec3(t, row.cli_name().c_str());
+    } else if (const auto* n = std::get_if<uint64_t FrameParams::*>(&row.field)) {
+      if (row.derived_default && f.**n == 0) f.** n = row.derived_default(f);
+    }
+  }
   return f;
 }
 
@@ -215,8 +235,8 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
     RenderJob job = frame.job();
     ProgressBar bar("render", mode);
     FrameStats stats;
-    Image image =
-        render_frame(job, o.bucket, o.threads, &stats, [&](size_t done, size_t total) { bar.update(done, total); });
+    Image image = render_frame(job, params.bucket, o.threads, &stats,
+                               [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
     write_exr(output, image, frame.metadata(stats.seconds), o.half);
     if (frame.lightcache())
