@@ -11,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include "common/farm/render_options.h"
 #include "common/farm/tile_result.h"
 #include "common/lightgrid/grid_blob.h"
 #include "common/lightgrid/learn_part_blob.h"
@@ -299,28 +300,7 @@ struct Server::Impl {
   }
 
   static std::string grid_key(const JobRequest& r) {
-    const FrameParams& f = r.frame;
-    json k = {{"scene", r.scene.files},
-              {"main", r.scene.main},
-              {"env", r.env},
-              {"camera", f.camera},
-              {"look_from", f.look_from ? json{f.look_from->x, f.look_from->y, f.look_from->z} : json(nullptr)},
-              {"look_at", f.look_at ? json{f.look_at->x, f.look_at->y, f.look_at->z} : json(nullptr)},
-              {"fov", f.fov},
-              {"width", f.width},
-              {"height", f.height},
-              {"max_depth", f.max_depth},
-              {"seed", f.seed},
-              {"rotation", f.env_rotation},
-              {"tiles", {f.tiles_u, f.tiles_v}},
-              {"grid", {f.grid_x, f.grid_y}},
-              {"learn", {f.learn_paths, f.learn_contribution, f.learn_classic_fraction, f.learn_mix}},
-              {"gi", f.gi},
-              {"lc_sample_size", f.lc_sample_size},
-              {"blob_format", kGridBlobVersion},
-              {"neighbour_weight", LearnSettings{}.neighbour_weight},
-              {"pool_full_below_hits", LearnSettings{}.pool_full_below_hits}};
-    std::string s = k.dump();
+    const std::string s = grid_key_inputs(r).dump();
     return sha256_hex(s.data(), s.size());
   }
 
