@@ -1,10 +1,11 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB ENVGRID_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
-# The dashboard feed is plain code of the server's, tested here too.
-add_executable(envgrid-unit-tests ${ENVGRID_UNIT_TESTS} ${CMAKE_SOURCE_DIR}/server/event_feed.cpp)
+# The dashboard feed is plain code of the server's, and the render command's CLI the worker's, tested here too.
+add_executable(envgrid-unit-tests ${ENVGRID_UNIT_TESTS} ${CMAKE_SOURCE_DIR}/server/event_feed.cpp
+  ${CMAKE_SOURCE_DIR}/worker/render_command.cpp)
 target_include_directories(envgrid-unit-tests PRIVATE ${CMAKE_SOURCE_DIR})
-target_link_libraries(envgrid-unit-tests PRIVATE envgrid_common GTest::gtest GTest::gtest_main)
+target_link_libraries(envgrid-unit-tests PRIVATE envgrid_common CLI11::CLI11 GTest::gtest GTest::gtest_main)
 target_compile_definitions(envgrid-unit-tests PRIVATE ENVGRID_WORKER_BIN="$<TARGET_FILE:envgrid-worker>"
   ENVGRID_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(envgrid-unit-tests envgrid-worker)
