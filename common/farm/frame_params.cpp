@@ -302,6 +302,10 @@ void read_option(const json& j, const RenderOption& o, JobRequest& r) {
       break;
     }
     case OptionType::size_pair: {
+      // Every pair's text is read before any is parsed, as the job JSON always has (a grid that is no
+      // string is named before a tiles text that is no pair).
+      for (const RenderOption& p : render_options())
+        if (p.type == OptionType::size_pair) text(j, p.name, "");
       const auto& pair = std::get<SizePairField>(o.field);
       const std::string t = text(j, key, option_value(o, r).get<std::string>());
       std::tie(f.*pair.first, f.*pair.second) =
