@@ -14,8 +14,8 @@ namespace {
 
 uint64_t derived_learn_paths(const FrameParams& f) { return default_learn_paths(f.width, f.height, f.spp); }
 
-// Built once: the table's rows, in the job JSON's reading order.
-std::vector<RenderOption> make_table() {
+// The camera and the image: what it sees, its size, its samples.
+std::vector<RenderOption> camera_and_image_rows() {
   using T = OptionType;
   using L = Learning;
   using F = FrameParams;
@@ -83,6 +83,15 @@ std::vector<RenderOption> make_table() {
        .learning = L::yes,
        .range = {0, kUnbounded},
        .cli_range = OptionBounds{}},
+  };
+}
+
+// The environment sampler, its tiles and grid, and how its learning runs.
+std::vector<RenderOption> sampler_and_learning_rows() {
+  using T = OptionType;
+  using L = Learning;
+  using F = FrameParams;
+  return {
       {.name = "sampler",
        .flags = "--sampler",
        .type = T::choice,
@@ -140,6 +149,15 @@ std::vector<RenderOption> make_table() {
        .range = {0, 1},
        .key = "learn",
        .cli_float = true},
+  };
+}
+
+// The map, the farm's buckets, secondary GI, and the animation time.
+std::vector<RenderOption> map_work_and_animation_rows() {
+  using T = OptionType;
+  using L = Learning;
+  using F = FrameParams;
+  return {
       {.name = "env_rotation",
        .flags = "--env-rotation",
        .type = T::number,
@@ -212,6 +230,14 @@ std::vector<RenderOption> make_table() {
        .excludes = {"frame", "time"},
        .conflict = "a range job takes its frames from 'frames'; leave out 'frame' and 'time'"},
   };
+}
+
+// Built once: the table's rows, in the job JSON's reading order.
+std::vector<RenderOption> make_table() {
+  std::vector<RenderOption> rows = camera_and_image_rows();
+  for (auto part : {sampler_and_learning_rows(), map_work_and_animation_rows()})
+    rows.insert(rows.end(), part.begin(), part.end());
+  return rows;
 }
 
 json vec3_json(const Vec3& v) { return json::array({v.x, v.y, v.z}); }

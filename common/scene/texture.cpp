@@ -33,28 +33,28 @@ int wrap(int i, int n, WrapMode mode) {
 }
 }  // namespace
 
-Texture Texture::from_8bit(int width, int height, int channels, const uint8_t* pixels, bool srgb, WrapMode wrap_s,
-                           WrapMode wrap_t, std::string name) {
+Texture Texture::sized(int width, int height, int channels, WrapMode wrap_s, WrapMode wrap_t, std::string name) {
   Texture t;
   t.width_ = width;
   t.height_ = height;
   t.channels_ = channels;
   t.wrap_s_ = wrap_s;
   t.wrap_t_ = wrap_t;
+  t.name_ = std::move(name);
+  return t;
+}
+
+Texture Texture::from_8bit(int width, int height, int channels, const uint8_t* pixels, bool srgb, WrapMode wrap_s,
+                           WrapMode wrap_t, std::string name) {
+  Texture t = sized(width, height, channels, wrap_s, wrap_t, std::move(name));
   t.bytes_.assign(pixels, pixels + size_t(width) * height * channels);
   t.decode_after_ = srgb;
-  t.name_ = std::move(name);
   return t;
 }
 
 Texture Texture::from_16bit(int width, int height, int channels, const uint16_t* pixels, bool srgb, WrapMode wrap_s,
                             WrapMode wrap_t, std::string name) {
-  Texture t;
-  t.width_ = width;
-  t.height_ = height;
-  t.channels_ = channels;
-  t.wrap_s_ = wrap_s;
-  t.wrap_t_ = wrap_t;
+  Texture t = sized(width, height, channels, wrap_s, wrap_t, std::move(name));
   size_t n = size_t(width) * height * channels;
   t.floats_.resize(n);
   for (size_t i = 0; i < n; ++i) {
@@ -62,7 +62,6 @@ Texture Texture::from_16bit(int width, int height, int channels, const uint16_t*
     bool colour = channels < 3 ? (i % channels) == 0 || channels == 1 : (i % channels) < 3;
     t.floats_[i] = (srgb && colour) ? srgb_to_linear(v) : v;
   }
-  t.name_ = std::move(name);
   return t;
 }
 

@@ -35,6 +35,8 @@ class Texture {
   const std::string& name() const { return name_; }
 
  private:
+  // Its size, wrap modes and name; no pixels yet.
+  static Texture sized(int width, int height, int channels, WrapMode wrap_s, WrapMode wrap_t, std::string name);
   Rgba texel(int x, int y) const;
   int width_ = 0, height_ = 0, channels_ = 0;
   WrapMode wrap_s_ = WrapMode::repeat, wrap_t_ = WrapMode::repeat;

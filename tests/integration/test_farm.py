@@ -549,6 +549,7 @@ class FarmTest(unittest.TestCase):
         self.assertTrue(shared <= after_a and len(after_a - shared) >= 3 and len(only_b) >= 3, (after_a, only_b))
         time.sleep(max(0.0, ended_a + period - 2 - time.time()))
         fresh = farm.http.upload(b"uploaded for a job not submitted yet")
+        fresh_at = time.time()
         while farm.http.json("GET", "/v1/jobs/" + job_a)[0] == 200:
             self.assertLess(time.time(), ended_a + period + 5, "job A outlived its retention")
             time.sleep(0.1)
@@ -558,8 +559,9 @@ class FarmTest(unittest.TestCase):
         while farm.http.json("GET", "/v1/jobs/" + job_b)[0] == 200:
             self.assertLess(time.time(), ended_a + 2 * period + 10, "job B outlived its retention")
             time.sleep(0.1)
-        # B is gone and nothing references the scene any more; the fresh upload is younger than the period.
-        eventually_stored({fresh})
+        # B is gone and nothing references the scene any more; the fresh upload stays while it is younger
+        # than the period (on a loaded machine B ends late enough for the same sweep to take it too).
+        eventually_stored({fresh} if time.time() < fresh_at + period - 1 else set())
         _, metrics = farm.http.call("GET", "/metrics")
         self.assertIn(b"envgrid_retention_jobs_deleted_total 2", metrics)
         self.assertEqual(farm.http.json("GET", "/v1/jobs")[1]["jobs"], [])
