@@ -106,8 +106,7 @@ std::optional<JobState> JobStore::job_state_locked(const std::string& job_id) {
 }
 
 bool JobStore::job_is_range_locked(const std::string& job_id) {
-  return json::parse(SqliteDb::as_text(db_.query("SELECT request FROM jobs WHERE id=?", {job_id})[0][0]))
-      .contains("frames");
+  return json::parse(SqliteDb::as_text(db_.scalar("SELECT request FROM jobs WHERE id=?", {job_id}))).contains("frames");
 }
 
 void JobStore::add_counter_locked(const std::string& name, int64_t n) {
@@ -202,7 +201,7 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
   // round) until the rounds before them are in and the stopping rule asks for more (complete()).
   job.may_stop = learning_may_stop_early(r.frame.learn_settings());
   db_.transaction([&] {
-    int64_t seq = SqliteDb::as_int(db_.query("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs")[0][0]);
+    int64_t seq = SqliteDb::as_int(db_.scalar("SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs"));
     db_.query(
         "INSERT INTO jobs(id, seq, state, request, priority, grid_key, cache_hit, created) VALUES(?,?,?,?,?,?,?,?)",
         {job.id, seq, std::string(to_text(JobState::queued)), to_json(r).dump(), int64_t(r.priority), grid_keys[0],
@@ -597,9 +596,9 @@ void JobStore::learning_rounds_in_locked(const std::string& job_id, int frame, c
 // Whether every learning part of the frame that was released is done (the held-back rounds aside).
 bool JobStore::learning_round_finished_locked(const std::string& job_id, int64_t frame) {
   return SqliteDb::as_int(
-             db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind=" + sql(TaskKind::learn_part) +
-                           " AND state NOT IN " + sql_set({TaskState::done, TaskState::blocked}),
-                       {job_id, frame})[0][0]) == 0;
+             db_.scalar("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind=" + sql(TaskKind::learn_part) +
+                            " AND state NOT IN " + sql_set({TaskState::done, TaskState::blocked}),
+                        {job_id, frame})) == 0;
 }
 
 JobStore::Completion JobStore::complete(const std::string& task_id, const std::string& worker_id,
@@ -662,15 +661,15 @@ void JobStore::learning_merged_locked(const TaskRow& task, const std::string& gr
   const std::string& job_id = task.job_id;
   // Learning's cost is the compute time of its parts and the merge (the parts ran side by side).
   const double learn_seconds =
-      seconds + SqliteDb::as_real(db_.query("SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND "
-                                            "frame=? AND kind=" +
-                                                sql(TaskKind::learn_part),
-                                            {job_id, task.frame})[0][0]);
+      seconds + SqliteDb::as_real(db_.scalar("SELECT COALESCE(SUM(seconds), 0) FROM tasks WHERE job_id=? AND "
+                                             "frame=? AND kind=" +
+                                                 sql(TaskKind::learn_part),
+                                             {job_id, task.frame}));
   db_.query("UPDATE frames SET grid_digest=? WHERE job_id=? AND learn_frame=?", {grid, job_id, task.frame});
   db_.query("UPDATE frames SET learn_seconds=? WHERE job_id=? AND frame=?", {learn_seconds, job_id, task.frame});
-  auto key = db_.query("SELECT grid_key FROM frames WHERE job_id=? AND frame=?", {job_id, task.frame});
+  const SqlValue key = db_.scalar("SELECT grid_key FROM frames WHERE job_id=? AND frame=?", {job_id, task.frame});
   db_.query("INSERT OR REPLACE INTO grid_cache(key, digest, learn_seconds) VALUES(?,?,?)",
-            {SqliteDb::as_text(key[0][0]), grid, learn_seconds});
+            {SqliteDb::as_text(key), grid, learn_seconds});
   transition::tiles_released(db_, job_id, task.frame);
   if (!task.request.contains("frames"))
     db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {grid, learn_seconds, job_id});
@@ -679,10 +678,11 @@ void JobStore::learning_merged_locked(const TaskRow& task, const std::string& gr
 // The frame assembles once its last tile is in; the job once no frame renders any more.
 JobStore::Completion JobStore::tile_done_locked(const TaskRow& task) {
   Completion c;
-  auto left = db_.query("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind=" + sql(TaskKind::tile) +
-                            " AND state!=" + sql(TaskState::done),
-                        {task.job_id, task.frame});
-  if (SqliteDb::as_int(left[0][0]) != 0) return c;
+  const SqlValue left =
+      db_.scalar("SELECT COUNT(*) FROM tasks WHERE job_id=? AND frame=? AND kind=" + sql(TaskKind::tile) +
+                     " AND state!=" + sql(TaskState::done),
+                 {task.job_id, task.frame});
+  if (SqliteDb::as_int(left) != 0) return c;
   transition::frame_to_assembling(db_, task.job_id, task.frame);
   c.job_ready_to_assemble = task.job_id;
   c.frame = int(task.frame);
@@ -700,9 +700,10 @@ StoreStatus JobStore::fail(const std::string& task_id, const std::string& worker
   if (task->state != TaskState::leased || task->lease_id != lease_id) return StoreStatus::conflict;
   db_.query("INSERT INTO task_failures(task_id, job_id, worker_id, message, at) VALUES(?,?,?,?,?)",
             {task_id, task->job_id, worker_id, message.substr(0, 4000), now_seconds()});
-  auto distinct = db_.query("SELECT COUNT(DISTINCT worker_id) FROM task_failures WHERE task_id=?", {task_id});
+  const SqlValue distinct =
+      db_.scalar("SELECT COUNT(DISTINCT worker_id) FROM task_failures WHERE task_id=?", {task_id});
   log_warn("task failed on a worker", {{"task", task_id}, {"worker", worker_id}, {"message", message}});
-  if (SqliteDb::as_int(distinct[0][0]) >= policy_.max_task_failures) {
+  if (SqliteDb::as_int(distinct) >= policy_.max_task_failures) {
     transition::task_failed(db_, task_id);
     // The task's frame fails (and the frames that wait for its grid); the job's other frames go on.
     fail_frame_locked(task->job_id, int(task->frame),
@@ -711,13 +712,12 @@ StoreStatus JobStore::fail(const std::string& task_id, const std::string& worker
   }
   transition::task_attempt_failed(db_, task_id);
   // No worker left that may take it: fail the job rather than leave it stuck.
-  auto eligible = db_.query(
+  const SqlValue eligible = db_.scalar(
       "SELECT COUNT(*) FROM workers w WHERE NOT EXISTS (SELECT 1 FROM task_failures f WHERE f.task_id=? AND "
       "f.worker_id=w.id) "
       "AND (SELECT COUNT(*) FROM task_failures f WHERE f.job_id=? AND f.worker_id=w.id) < ? AND w.last_seen > ?",
       {task_id, task->job_id, int64_t(policy_.max_worker_failures), now_seconds() - 600});
-  if (SqliteDb::as_int(eligible[0][0]) == 0)
-    fail_job_locked(task->job_id, "no worker left that may run task " + task_id);
+  if (SqliteDb::as_int(eligible) == 0) fail_job_locked(task->job_id, "no worker left that may run task " + task_id);
   return StoreStatus::ok;
 }
 
@@ -853,7 +853,7 @@ json JobStore::metrics() {
   for (const auto& r : db_.query("SELECT state, COUNT(*) FROM tasks GROUP BY state"))
     m["tasks"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
   m["workers"] =
-      SqliteDb::as_int(db_.query("SELECT COUNT(*) FROM workers WHERE last_seen > ?", {now_seconds() - 120})[0][0]);
+      SqliteDb::as_int(db_.scalar("SELECT COUNT(*) FROM workers WHERE last_seen > ?", {now_seconds() - 120}));
   for (const auto& r : db_.query("SELECT name, value FROM counters"))
     m["counters"][SqliteDb::as_text(r[0])] = SqliteDb::as_int(r[1]);
   return m;
@@ -880,7 +880,7 @@ StoreStatus JobStore::requeue_failed(const std::string& job_id, int64_t* applied
   const auto state = job_state_locked(job_id);
   if (!state) return StoreStatus::not_found;
   if (*state == JobState::canceled) return StoreStatus::conflict;
-  const json request = json::parse(SqliteDb::as_text(db_.query("SELECT request FROM jobs WHERE id=?", {job_id})[0][0]));
+  const json request = json::parse(SqliteDb::as_text(db_.scalar("SELECT request FROM jobs WHERE id=?", {job_id})));
   *applied = 0;
   db_.transaction([&] {
     const auto frames = db_.query(

@@ -27,6 +27,11 @@ class SqliteDb {
   void exec(const std::string& sql);
   // Runs one statement with bound parameters; returns all result rows.
   std::vector<SqlRow> query(const std::string& sql, const std::vector<SqlValue>& params = {});
+  // The first column of the first row, null when there is none: a count, a sum, one field.
+  SqlValue scalar(const std::string& sql, const std::vector<SqlValue>& params = {}) {
+    auto rows = query(sql, params);
+    return rows.empty() || rows[0].empty() ? SqlValue(nullptr) : rows[0][0];
+  }
   int64_t changes() const { return sqlite3_changes(db_); }
   // Runs `body` in one write transaction: committed when it returns, rolled back when it throws.
   template <class Body>
