@@ -1265,7 +1265,23 @@ components:
           minimum: 1
           maximum: 1048576
           default: 16
-          description: Samples per pixel.
+          description: Samples per pixel; with `noise_threshold`, the most a pixel takes.
+        noise_threshold:
+          type: number
+          minimum: 0.000001
+          maximum: 1
+          description: >-
+            Per-pixel adaptive sampling: a pixel stops once the estimated relative error of its mean (from
+            its even and odd samples) is below this at two checks in a row, checked every 8 samples from
+            `min_spp` on. Absent: every pixel takes `spp`.
+        min_spp:
+          type: integer
+          minimum: 0
+          maximum: 1048576
+          default: 0
+          description: >-
+            With `noise_threshold`: the samples a pixel takes before its first check (0: spp / 8, at
+            least 8). At most `spp`.
         max_depth:
           type: integer
           minimum: 0

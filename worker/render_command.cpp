@@ -163,6 +163,7 @@ FrameParams frame_params_from(const RenderOptions& o) {
       if (row.derived_default && f.**n == 0) f.** n = row.derived_default(f);
     }
   }
+  if (const std::string why = min_spp_refusal(f); !why.empty()) throw std::invalid_argument("--min-spp: " + why);
   return f;
 }
 

@@ -79,6 +79,8 @@ RenderJob LoadedFrame::job() const {
   j.width = params.width;
   j.height = params.height;
   j.spp = params.spp;
+  j.noise_threshold = float(params.noise_threshold.value_or(0));
+  j.min_spp = params.min_spp;
   j.seed = params.seed;
   j.path.max_depth = params.max_depth;
   return j;

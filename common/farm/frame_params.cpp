@@ -159,6 +159,12 @@ std::pair<int, int> parse_size_pair(const std::string& text, const std::string& 
   return {a, b};
 }
 
+std::string min_spp_refusal(const FrameParams& f) {
+  if (!f.noise_threshold || f.min_spp <= f.spp) return "";
+  return std::to_string(f.min_spp) + " samples before the first check is more than spp " + std::to_string(f.spp) +
+         ", the most a pixel takes";
+}
+
 namespace {
 
 [[noreturn]] void bad(const std::string& field, const std::string& why) {
@@ -363,6 +369,7 @@ JobRequest job_request_from_json(const json& j) {
     unprocessable("env_name", "must be a plain file name");
   for (const RenderOption& o : render_options()) read_option(j, o, r);
   refuse_conflicts(j);
+  if (const std::string why = min_spp_refusal(r.frame); !why.empty()) unprocessable("min_spp", why);
   r.priority = integer<int>(j, "priority", -100, 100, 0);
   return r;
 }

@@ -23,6 +23,9 @@ struct FrameParams {
   std::optional<Vec3> look_from, look_at;
   float fov = 50;
   int width = 640, height = 480, spp = 16, max_depth = 8;
+  // Per-pixel adaptive sampling (RenderJob::noise_threshold): unset renders spp everywhere.
+  std::optional<double> noise_threshold;
+  int min_spp = 0;
   uint64_t seed = 0;
   std::string sampler = "adaptive";  // classic | adaptive
   int tiles_u = 32, tiles_v = 16, grid_x = 100, grid_y = 50;
@@ -44,6 +47,9 @@ struct FrameParams {
   LearnSettings learn_settings() const;
   std::optional<double> animation_time() const;
 };
+
+// Empty, or why min_spp cannot be: above spp while a noise threshold is given (the caller names the field).
+std::string min_spp_refusal(const FrameParams& f);
 
 // Frames first..last every step (Deadline's "1-120x2"); a job over a range renders each as a frame.
 struct FrameRange {

@@ -1,6 +1,9 @@
 #include "common/render/renderer.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "common/lightgrid/light_grid.h"
@@ -32,26 +35,57 @@ Vec3 trace_pixel_sample(const RenderJob& job, const EnvLight& light, int x, int 
   return trace_path(*job.scene, *job.env, light, job.path, o, d, rng, rays, components);
 }
 
+void write_pixel(std::vector<float>& out, const PixelRect& r, int x, int y, const double sum[3], int n) {
+  const float inv = 1.0f / float(n);
+  float* px = &out[(size_t(y - r.y0) * r.width() + (x - r.x0)) * 4];
+  px[0] = float(sum[0]) * inv;
+  px[1] = float(sum[1]) * inv;
+  px[2] = float(sum[2]) * inv;
+  px[3] = 1.0f;
+}
+
+// A pixel's samples until its error estimate is under the threshold at two checks in a row, or spp;
+// returns how many it took, with their sum in `sum`.
+template <class EnvLight>
+int adaptive_pixel(const RenderJob& job, const EnvLight& light, int x, int y, double sum[3], RayCounters& rays) {
+  double half[2][3] = {{0, 0, 0}, {0, 0, 0}};
+  const int first = first_check_spp(job);
+  int s = 0, below = 0;
+  while (s < job.spp) {
+    const Vec3 l = trace_pixel_sample(job, light, x, y, s, rays);
+    double* h = half[s & 1];
+    h[0] += l.x;
+    h[1] += l.y;
+    h[2] += l.z;
+    ++s;
+    if (s < first || (s - first) % kAdaptiveCheckEvery != 0) continue;
+    below = pixel_error(half[0], half[1], s) < job.noise_threshold ? below + 1 : 0;
+    if (below == 2) break;
+  }
+  for (int c = 0; c < 3; ++c) sum[c] = half[0][c] + half[1][c];
+  return s;
+}
+
 template <class EnvLight>
 void render_bucket_with(const RenderJob& job, const EnvLight& light, const PixelRect& r, std::vector<float>& out,
                         BucketStats& stats) {
-  const float inv_spp = 1.0f / float(job.spp);
   for (int y = r.y0; y < r.y1; ++y)
     for (int x = r.x0; x < r.x1; ++x) {
       double sum[3] = {0, 0, 0};
-      for (int s = 0; s < job.spp; ++s) {
-        const Vec3 l = trace_pixel_sample(job, light, x, y, s, stats.rays);
-        sum[0] += l.x;
-        sum[1] += l.y;
-        sum[2] += l.z;
+      int n = job.spp;
+      if (job.noise_threshold > 0) {
+        n = adaptive_pixel(job, light, x, y, sum, stats.rays);
+      } else {
+        for (int s = 0; s < job.spp; ++s) {
+          const Vec3 l = trace_pixel_sample(job, light, x, y, s, stats.rays);
+          sum[0] += l.x;
+          sum[1] += l.y;
+          sum[2] += l.z;
+        }
       }
-      float* px = &out[(size_t(y - r.y0) * r.width() + (x - r.x0)) * 4];
-      px[0] = float(sum[0]) * inv_spp;
-      px[1] = float(sum[1]) * inv_spp;
-      px[2] = float(sum[2]) * inv_spp;
-      px[3] = 1.0f;
+      write_pixel(out, r, x, y, sum, n);
+      stats.samples += uint64_t(n);
     }
-  stats.samples += r.pixel_count() * size_t(job.spp);
 }
 template <class EnvLight>
 void render_components_row(const RenderJob& job, const EnvLight& light, int y,
@@ -73,6 +107,23 @@ void render_components_row(const RenderJob& job, const EnvLight& light, int y,
   }
 }
 }  // namespace
+
+int first_check_spp(const RenderJob& job) {
+  const int automatic = std::max(kAdaptiveCheckEvery, job.spp / 8);
+  return std::min(job.spp, job.min_spp > 0 ? job.min_spp : automatic);
+}
+
+float pixel_error(const double even[3], const double odd[3], int n) {
+  const int evens = (n + 1) / 2, odds = n / 2;  // samples 0, 2, 4, ... and 1, 3, 5, ...
+  if (odds == 0) return std::numeric_limits<float>::infinity();
+  double e2 = 0;
+  for (int c = 0; c < 3; ++c) {
+    const double mean = (even[c] + odd[c]) / double(n);
+    const double standard_error = 0.5 * std::abs(even[c] / evens - odd[c] / odds);
+    e2 += standard_error * standard_error / (mean * mean + 1e-2);
+  }
+  return float(std::sqrt(e2 / 3.0));
+}
 
 std::array<Image, PathComponents::kCount> render_frame_components(const RenderJob& job, int threads) {
   if (!job.scene || !job.env || !job.classic || (job.sampler == SamplerKind::adaptive && !job.adaptive))

@@ -27,10 +27,24 @@ struct RenderJob {
   const AdaptiveEnvSampler* adaptive = nullptr;  // used when sampler == adaptive
   SamplerKind sampler = SamplerKind::classic;
   int width = 640, height = 480;
-  int spp = 16;
+  int spp = 16;  // with noise_threshold > 0: the most samples a pixel takes
   uint64_t seed = 0;
   PathSettings path;
+  // Per-pixel adaptive sampling, off at 0: a pixel stops once its estimated relative error (pixel_error
+  // below) is under the threshold at two checks in a row, checked every kAdaptiveCheckEvery samples from
+  // min_spp on. The estimate reads the pixel's own samples only, so a pixel's value and sample count
+  // are the same for any tiling, thread count or farm split.
+  float noise_threshold = 0;
+  int min_spp = 0;  // 0: spp / 8, at least kAdaptiveCheckEvery (and at most spp)
 };
+
+constexpr int kAdaptiveCheckEvery = 8;
+// The samples a pixel takes before its first check.
+int first_check_spp(const RenderJob& job);
+// A pixel's estimated relative error from the sums of its even and of its odd samples (n of them in
+// all): per channel the mean's standard error is about |even mean - odd mean| / 2; squared,
+// divided by mean^2 + 1e-2 and averaged over RGB, as the bench's relMSE weighs a pixel; its root.
+float pixel_error(const double even[3], const double odd[3], int n);
 
 // Primary ray through a point of the image plane (pixel coordinates, y down).
 void camera_ray(const Camera& camera, int width, int height, float px, float py, Vec3& origin, Vec3& direction);

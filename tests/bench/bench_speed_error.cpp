@@ -143,6 +143,12 @@ int main(int argc, char** argv) {
                  "Second, independent half of the reference (its noise is then subtracted)");
   app.add_option("--ref-spp", ref_spp, "Samples per pixel of the rendered reference")->capture_default_str();
   app.add_option("--spp-list", spp_list, "Sample counts to measure, comma-separated")->capture_default_str();
+  float noise_threshold = 0;
+  int min_spp = 0;
+  app.add_option("--noise-threshold", noise_threshold,
+                 "Per-pixel adaptive sampling for every configuration (the sample counts are then maxima)")
+      ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--min-spp", min_spp, "With --noise-threshold: samples before a pixel's first check");
   int seeds = 1;
   app.add_option("--seeds", seeds,
                  "Seeds per measurement: relMSE and time are their means (the median is printed too); open scenes "
@@ -363,15 +369,19 @@ int main(int argc, char** argv) {
       for (Config& c : configs) {
         set_up(c);
         job.spp = spp;
+        job.noise_threshold = noise_threshold;
+        job.min_spp = min_spp;
         // Seeds 7, 8, ...: the mean over seeds estimates the MSE; the median shows how much of it a few
         // fireflies make.
         double seconds = 0, mse = 0, mse_exposed = 0, mean = 0, rays_per_sample = 0;
+        uint64_t last_samples = 0;
         std::vector<double> per_seed;
         Image img;
         for (int k = seeds - 1; k >= 0; --k) {  // seed 7 last: its image is the one kept
           job.seed = 7 + uint64_t(k);
           FrameStats st;
           img = render_frame(job, 32, threads, &st);
+          last_samples = st.samples;
           per_seed.push_back(rel_mse(img, reference));
           seconds += st.seconds / seeds;
           mse += per_seed.back() / seeds;
@@ -385,6 +395,9 @@ int main(int argc, char** argv) {
         pt.mean_ratio = mean;
         pt.rays_per_sample = rays_per_sample;
         c.points.push_back(pt);
+        if (noise_threshold > 0)
+          std::printf("%-20s noise threshold %g: %.1f samples per pixel on average\n", c.name.c_str(), noise_threshold,
+                      double(last_samples) / double(width * height));
         std::printf(
             "%-20s spp %4d  %8.3f s (+%.3f s prepass)  relMSE %.4g  exposed %.4g  mean/ref %.4f  rays/sample %.3f",
             c.name.c_str(), spp, seconds, c.prepass_seconds, pt.rel_mse, pt.rel_mse_exposed, pt.mean_ratio,

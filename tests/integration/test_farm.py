@@ -258,6 +258,12 @@ class FarmTest(unittest.TestCase):
         out3 = os.path.join(farm.root, "classic.exr")
         self.submit(farm, out3, ["--sampler", "classic"])
         self.assert_identical(out3, self.local_render(["--sampler", "classic"]))
+        # Per-pixel adaptive sampling: a pixel's samples depend on its own only, so the farm's tiles are
+        # the local render's pixels.
+        adaptive = ["--sampler", "classic", "--spp", "16", "--noise-threshold", "0.05", "--min-spp", "8"]
+        out4 = os.path.join(farm.root, "adaptive-pixels.exr")
+        self.submit(farm, out4, adaptive)
+        self.assert_identical(out4, self.local_render(adaptive))
         # The live preview: the frame's size, or a thumbnail of the width asked (height in proportion);
         # asked again, the same bytes; a width that is not a number of pixels is refused.
         def png_size(body):
