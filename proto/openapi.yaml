@@ -1271,17 +1271,18 @@ components:
           minimum: 0.000001
           maximum: 1
           description: >-
-            Per-pixel adaptive sampling: a pixel stops once the estimated relative error of its mean (from
-            its even and odd samples) is below this at two checks in a row, checked every 8 samples from
-            `min_spp` on. Absent: every pixel takes `spp`.
+            Per-pixel adaptive sampling: a pilot of `min_spp` samples per pixel (not part of its value)
+            estimates its relative variance, and the pixel takes the samples that bring its relative
+            standard error to about this, at most `spp`; the value stays unbiased. Absent: every pixel
+            takes `spp`.
         min_spp:
           type: integer
           minimum: 0
           maximum: 1048576
           default: 0
           description: >-
-            With `noise_threshold`: the samples a pixel takes before its first check (0: spp / 8, at
-            least 8). At most `spp`.
+            With `noise_threshold`: each pixel's pilot, and the fewest samples its value takes (0: spp / 8,
+            at least 8). At most `spp`.
         max_depth:
           type: integer
           minimum: 0

@@ -44,26 +44,34 @@ void write_pixel(std::vector<float>& out, const PixelRect& r, int x, int y, cons
   px[3] = 1.0f;
 }
 
-// A pixel's samples until its error estimate is under the threshold at two checks in a row, or spp;
-// returns how many it took, with their sum in `sum`.
+// Two stages, so that the estimate is unbiased: a pilot of first_check_spp samples (sample indices from
+// spp on, which the estimate never uses) sizes the pixel's sample count from its relative variance;
+// the pixel's value is then the mean of that many samples 0, 1, 2, ..., which the decision never saw.
+// (Stopping once a pixel's own samples look converged darkened a sunlit interior by 1-4 %: the
+// pixels that stop early are those whose rare bright paths have not come yet.) Returns the samples
+// taken, pilot included, with the estimate's sum in `sum` and its count in `n`.
 template <class EnvLight>
-int adaptive_pixel(const RenderJob& job, const EnvLight& light, int x, int y, double sum[3], RayCounters& rays) {
-  double half[2][3] = {{0, 0, 0}, {0, 0, 0}};
-  const int first = first_check_spp(job);
-  int s = 0, below = 0;
-  while (s < job.spp) {
-    const Vec3 l = trace_pixel_sample(job, light, x, y, s, rays);
-    double* h = half[s & 1];
-    h[0] += l.x;
-    h[1] += l.y;
-    h[2] += l.z;
-    ++s;
-    if (s < first || (s - first) % kAdaptiveCheckEvery != 0) continue;
-    below = pixel_error(half[0], half[1], s) < job.noise_threshold ? below + 1 : 0;
-    if (below == 2) break;
+int adaptive_pixel(const RenderJob& job, const EnvLight& light, int x, int y, double sum[3], int& n,
+                   RayCounters& rays) {
+  const int pilot = first_check_spp(job);
+  double pilot_sum[3] = {0, 0, 0}, pilot_squares[3] = {0, 0, 0};
+  for (int s = 0; s < pilot; ++s) {
+    const Vec3 l = trace_pixel_sample(job, light, x, y, job.spp + s, rays);
+    const double v[3] = {l.x, l.y, l.z};
+    for (int c = 0; c < 3; ++c) {
+      pilot_sum[c] += v[c];
+      pilot_squares[c] += v[c] * v[c];
+    }
   }
-  for (int c = 0; c < 3; ++c) sum[c] = half[0][c] + half[1][c];
-  return s;
+  n = samples_for_threshold(pixel_relative_variance(pilot_sum, pilot_squares, pilot), job.noise_threshold, pilot,
+                            job.spp);
+  for (int s = 0; s < n; ++s) {
+    const Vec3 l = trace_pixel_sample(job, light, x, y, s, rays);
+    sum[0] += l.x;
+    sum[1] += l.y;
+    sum[2] += l.z;
+  }
+  return pilot + n;
 }
 
 template <class EnvLight>
@@ -72,9 +80,9 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
   for (int y = r.y0; y < r.y1; ++y)
     for (int x = r.x0; x < r.x1; ++x) {
       double sum[3] = {0, 0, 0};
-      int n = job.spp;
+      int n = job.spp, taken = job.spp;
       if (job.noise_threshold > 0) {
-        n = adaptive_pixel(job, light, x, y, sum, stats.rays);
+        taken = adaptive_pixel(job, light, x, y, sum, n, stats.rays);
       } else {
         for (int s = 0; s < job.spp; ++s) {
           const Vec3 l = trace_pixel_sample(job, light, x, y, s, stats.rays);
@@ -84,7 +92,7 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
         }
       }
       write_pixel(out, r, x, y, sum, n);
-      stats.samples += uint64_t(n);
+      stats.samples += uint64_t(taken);
     }
 }
 template <class EnvLight>
@@ -113,16 +121,21 @@ int first_check_spp(const RenderJob& job) {
   return std::min(job.spp, job.min_spp > 0 ? job.min_spp : automatic);
 }
 
-float pixel_error(const double even[3], const double odd[3], int n) {
-  const int evens = (n + 1) / 2, odds = n / 2;  // samples 0, 2, 4, ... and 1, 3, 5, ...
-  if (odds == 0) return std::numeric_limits<float>::infinity();
-  double e2 = 0;
+double pixel_relative_variance(const double sum[3], const double squares[3], int n) {
+  if (n < 2) return std::numeric_limits<double>::infinity();
+  double v = 0;
   for (int c = 0; c < 3; ++c) {
-    const double mean = (even[c] + odd[c]) / double(n);
-    const double standard_error = 0.5 * std::abs(even[c] / evens - odd[c] / odds);
-    e2 += standard_error * standard_error / (mean * mean + 1e-2);
+    const double mean = sum[c] / n;
+    const double variance = std::max(0.0, (squares[c] - n * mean * mean) / (n - 1));
+    v += variance / (mean * mean + 1e-2);
   }
-  return float(std::sqrt(e2 / 3.0));
+  return v / 3.0;
+}
+
+int samples_for_threshold(double relative_variance, double threshold, int least, int most) {
+  const double wanted = relative_variance / (threshold * threshold);
+  if (!(wanted < double(most))) return most;  // also infinity and NaN
+  return std::clamp(int(std::ceil(wanted)), least, most);
 }
 
 std::array<Image, PathComponents::kCount> render_frame_components(const RenderJob& job, int threads) {

@@ -27,24 +27,25 @@ struct RenderJob {
   const AdaptiveEnvSampler* adaptive = nullptr;  // used when sampler == adaptive
   SamplerKind sampler = SamplerKind::classic;
   int width = 640, height = 480;
-  int spp = 16;  // with noise_threshold > 0: the most samples a pixel takes
+  int spp = 16;  // with noise_threshold > 0: the most samples a pixel's value takes
   uint64_t seed = 0;
   PathSettings path;
-  // Per-pixel adaptive sampling, off at 0: a pixel stops once its estimated relative error (pixel_error
-  // below) is under the threshold at two checks in a row, checked every kAdaptiveCheckEvery samples from
-  // min_spp on. The estimate reads the pixel's own samples only, so a pixel's value and sample count
-  // are the same for any tiling, thread count or farm split.
+  // Per-pixel adaptive sampling, off at 0: a pilot of min_spp samples per pixel sizes its sample count
+  // so that its relative standard error comes to about the threshold (at most spp); the value is the
+  // mean of samples the pilot did not include, so it stays unbiased. Everything reads the pixel's own
+  // samples only: its value and sample count are the same for any tiling, thread count or farm split.
   float noise_threshold = 0;
-  int min_spp = 0;  // 0: spp / 8, at least kAdaptiveCheckEvery (and at most spp)
+  int min_spp = 0;  // the pilot, and the fewest samples a value takes; 0: spp / 8, at least 8
 };
 
-constexpr int kAdaptiveCheckEvery = 8;
-// The samples a pixel takes before its first check.
+constexpr int kAdaptiveCheckEvery = 8;  // the automatic pilot is at least this
+// The pilot's samples.
 int first_check_spp(const RenderJob& job);
-// A pixel's estimated relative error from the sums of its even and of its odd samples (n of them in
-// all): per channel the mean's standard error is about |even mean - odd mean| / 2; squared,
-// divided by mean^2 + 1e-2 and averaged over RGB, as the bench's relMSE weighs a pixel; its root.
-float pixel_error(const double even[3], const double odd[3], int n);
+// A pixel's relative variance per sample from the sums of n samples and of their squares: per channel
+// the sample variance over mean^2 + 1e-2 (as the bench's relMSE weighs a pixel), averaged over RGB.
+double pixel_relative_variance(const double sum[3], const double squares[3], int n);
+// The samples that bring a relative variance per sample to threshold^2 for the mean, in [least, most].
+int samples_for_threshold(double relative_variance, double threshold, int least, int most);
 
 // Primary ray through a point of the image plane (pixel coordinates, y down).
 void camera_ray(const Camera& camera, int width, int height, float px, float py, Vec3& origin, Vec3& direction);

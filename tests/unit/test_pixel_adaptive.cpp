@@ -1,9 +1,10 @@
-// Per-pixel adaptive sampling (RenderJob::noise_threshold): a pixel stops where its error estimate says
-// and not elsewhere, the estimate has the normalisation of the bench's relMSE, the image mean is that of
+// Per-pixel adaptive sampling (RenderJob::noise_threshold): a pixel takes the samples its pilot asks and
+// no others, the pilot's estimate has the normalisation of the bench's relMSE, the image mean is that of
 // uniform sampling, the pixels are the same for any threads or tiling, and bad settings are refused.
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <limits>
 #include <random>
 
 #include "common/farm/frame_params.h"
@@ -41,51 +42,60 @@ double image_mean(const Image& img) {
 
 }  // namespace
 
-TEST(PixelAdaptiveSampling, AFlatPixelStopsAtItsSecondCheckANoisyOneGoesOn) {
+TEST(PixelAdaptiveSampling, AFlatPixelTakesItsPilotsWorthANoisyOneMore) {
   auto scene = sphere_scene("adaptive_flat");
   auto env = constant_map(Vec3(1));
   ClassicEnvSampler classic(env);
   RenderJob job = frame_job(*scene, scene->cameras[0], env, classic, 32, 32, 256, 2, 1);
   job.noise_threshold = 0.01f;
   job.min_spp = 16;
-  // A corner sees the constant map: every sample is 1, the estimate 0 at the checks after 16 and 24.
-  EXPECT_EQ(samples_of_pixel(job, 0, 0), 16u + kAdaptiveCheckEvery);
+  // A corner sees the constant map: the pilot's variance is 0, so the value takes the fewest, 16.
+  EXPECT_EQ(samples_of_pixel(job, 0, 0), 16u + 16u);
   // The sphere's centre is noisy (a diffuse bounce into the map): it takes more, up to spp.
   const uint64_t centre = samples_of_pixel(job, 16, 16);
-  EXPECT_GT(centre, 16u + kAdaptiveCheckEvery);
-  EXPECT_LE(centre, 256u);
+  EXPECT_GT(centre, 16u + 16u);
+  EXPECT_LE(centre, 16u + 256u);
   job.noise_threshold = 1e-6f;
-  EXPECT_EQ(samples_of_pixel(job, 16, 16), 256u);
-  // Off: every pixel takes spp.
+  EXPECT_EQ(samples_of_pixel(job, 16, 16), 16u + 256u);
+  // Off: every pixel takes spp, and no pilot.
   job.noise_threshold = 0;
   EXPECT_EQ(samples_of_pixel(job, 0, 0), 256u);
-  // min_spp 0 picks spp / 8 (here 32), never below one check's worth.
+  // min_spp 0 picks spp / 8 (here 32), never below kAdaptiveCheckEvery, never above spp.
   job.noise_threshold = 0.01f;
   job.min_spp = 0;
   EXPECT_EQ(first_check_spp(job), 32);
-  EXPECT_EQ(samples_of_pixel(job, 0, 0), 32u + kAdaptiveCheckEvery);
+  EXPECT_EQ(samples_of_pixel(job, 0, 0), 32u + 32u);
   job.spp = 20;
   EXPECT_EQ(first_check_spp(job), kAdaptiveCheckEvery);
+  job.min_spp = 64;
+  EXPECT_EQ(first_check_spp(job), 20);
 }
 
-TEST(PixelAdaptiveSampling, TheErrorEstimateIsTheRelativeStandardErrorOfTheMean) {
-  // Samples of known spread: E[estimate^2] must be the mean's variance / (mean^2 + 1e-2). A halved or
+TEST(PixelAdaptiveSampling, ThePilotsRelativeVarianceAndTheSampleCountItAsks) {
+  // Samples of known spread: E[estimate] must be the per-sample variance / (mean^2 + 1e-2). A halved or
   // doubled variance (a wrong normalisation) is off by a factor of 2 and fails the 5 % band.
   std::mt19937_64 gen(7);
   std::normal_distribution<double> sample(1.0, 0.5);
-  const int n = 16, trials = 40000;
-  double sum_e2 = 0;
+  const int n = 16, trials = 20000;
+  double total = 0;
   for (int t = 0; t < trials; ++t) {
-    double even[3] = {0, 0, 0}, odd[3] = {0, 0, 0};
+    double sum[3] = {0, 0, 0}, squares[3] = {0, 0, 0};
     for (int s = 0; s < n; ++s)
-      for (int c = 0; c < 3; ++c) (s % 2 ? odd : even)[c] += sample(gen);
-    const double e = pixel_error(even, odd, n);
-    sum_e2 += e * e;
+      for (int c = 0; c < 3; ++c) {
+        const double v = sample(gen);
+        sum[c] += v;
+        squares[c] += v * v;
+      }
+    total += pixel_relative_variance(sum, squares, n);
   }
-  const double expected = 0.25 / n / (1.0 + 1e-2);
-  EXPECT_NEAR(sum_e2 / trials / expected, 1.0, 0.05);
-  double even[3] = {1, 1, 1}, odd[3] = {0, 0, 0};
-  EXPECT_TRUE(std::isinf(pixel_error(even, odd, 1)));  // one sample: no estimate
+  EXPECT_NEAR(total / trials / (0.25 / (1.0 + 1e-2)), 1.0, 0.05);
+  double one[3] = {1, 1, 1};
+  EXPECT_TRUE(std::isinf(pixel_relative_variance(one, one, 1)));  // one sample: no estimate
+  // A relative variance of 0.25 per sample reaches a relative error of 0.05 at 100 samples.
+  EXPECT_EQ(samples_for_threshold(0.25, 0.05, 8, 512), 100);
+  EXPECT_EQ(samples_for_threshold(0.0, 0.05, 8, 512), 8);
+  EXPECT_EQ(samples_for_threshold(1e9, 0.05, 8, 512), 512);
+  EXPECT_EQ(samples_for_threshold(std::numeric_limits<double>::infinity(), 0.05, 8, 512), 512);
 }
 
 TEST(PixelAdaptiveSampling, TheImageMeanIsUniformSamplings) {
