@@ -43,6 +43,7 @@ ImageMetadata frame_metadata(const json& job, const json& frame_json, const JobR
   add("tileCount", std::to_string(frame_json["tiles_total"].get<int64_t>()));
   add("workers", workers);
   for (const auto& [key, value] : animation_metadata(r.frame_params(frame))) meta.push_back({key, value});
+  for (const auto& [key, value] : adaptive_sampling_metadata(r.frame)) meta.push_back({key, value});
   const json& grid = frame_json["grid"];
   if (!grid["digest"].is_null()) meta.push_back({"gridDigest", grid["digest"].get<std::string>()});
   // What the scene uses that the render left out, as the local render's EXR says it (the workers

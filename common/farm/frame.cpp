@@ -100,6 +100,7 @@ ImageMetadata LoadedFrame::metadata(double render_seconds) const {
                      {"gi", params.gi}};
   if (!scene->ignored.empty()) m.push_back({"ignored", ignored_summary(scene->ignored)});
   for (const auto& [key, value] : animation_metadata(params)) m.push_back({key, value});
+  for (const auto& [key, value] : adaptive_sampling_metadata(params)) m.push_back({key, value});
   if (lightcache()) {
     m.push_back({"lcSampleSize", std::to_string(params.lc_sample_size)});
     m.push_back({"lcCells", std::to_string(light.cache ? light.cache->entries().size() : 0)});

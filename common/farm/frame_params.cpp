@@ -159,6 +159,11 @@ std::pair<int, int> parse_size_pair(const std::string& text, const std::string& 
   return {a, b};
 }
 
+std::vector<std::pair<std::string, std::string>> adaptive_sampling_metadata(const FrameParams& params) {
+  if (!params.noise_threshold) return {};
+  return {{"noiseThreshold", std::to_string(*params.noise_threshold)}, {"minSpp", std::to_string(params.min_spp)}};
+}
+
 std::string min_spp_refusal(const FrameParams& f) {
   if (!f.noise_threshold || f.min_spp <= f.spp) return "";
   return std::to_string(f.min_spp) + " samples before the first check is more than spp " + std::to_string(f.spp) +

@@ -67,6 +67,9 @@ std::string frame_output_path(const std::string& pattern, int frame);
 // The EXR metadata of a frame's animation time ("frame", "fps", "time"), empty for a still: the local
 // render and the farm's assembly write the same.
 std::vector<std::pair<std::string, std::string>> animation_metadata(const FrameParams& params);
+// The EXR metadata of per-pixel adaptive sampling ("noiseThreshold", "minSpp": spp is then the most a
+// pixel takes), empty without a threshold; the local render and the farm's assembly write the same.
+std::vector<std::pair<std::string, std::string>> adaptive_sampling_metadata(const FrameParams& params);
 
 struct SceneBundle {
   std::string main;                          // file name of the .gltf/.glb inside the bundle

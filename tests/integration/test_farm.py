@@ -264,6 +264,10 @@ class FarmTest(unittest.TestCase):
         out4 = os.path.join(farm.root, "adaptive-pixels.exr")
         self.submit(farm, out4, adaptive)
         self.assert_identical(out4, self.local_render(adaptive))
+        # Both EXRs say how they were sampled (spp is then the most a pixel took).
+        for exr in (out4, self.local_render(adaptive)):
+            self.assertEqual(float(exr_string_attribute(exr, "envgrid:noiseThreshold")), 0.05)
+            self.assertEqual(exr_string_attribute(exr, "envgrid:minSpp"), "8")
         # The live preview: the frame's size, or a thumbnail of the width asked (height in proportion);
         # asked again, the same bytes; a width that is not a number of pixels is refused.
         def png_size(body):
