@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "common/env/classic_env_sampler.h"
@@ -39,6 +40,12 @@ inline std::filesystem::path temp_dir(const std::string& name) {
   auto d = test_process_dir() / name;
   std::filesystem::create_directories(d);
   return d;
+}
+
+// The smallest valid job request: a one-file bundle and a map (digests that need not exist).
+inline nlohmann::json minimal_job_json() {
+  return {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}},
+          {"env", std::string(64, 'b')}};
 }
 
 inline EnvironmentMap constant_map(Vec3 value, int w = 8, int h = 4) {

@@ -3,15 +3,13 @@
 
 #include "common/farm/frame_params.h"
 #include "common/farm/tile_result.h"
+#include "tests/unit/fixtures.h"
 
 using namespace envgrid;
 using json = nlohmann::json;
 
 namespace {
-json minimal() {
-  return {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}},
-          {"env", std::string(64, 'b')}};
-}
+json minimal() { return envgrid::test::minimal_job_json(); }
 std::string error_of(const json& j) {
   try {
     job_request_from_json(j);

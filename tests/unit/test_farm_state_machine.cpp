@@ -5,6 +5,7 @@
 
 #include "server/farm_transitions.h"
 #include "server/job_store.h"
+#include "tests/unit/fixtures.h"
 
 using namespace envgrid;
 using json = nlohmann::json;
@@ -156,12 +157,8 @@ namespace {
 
 // A job of a few tiles with no prepass (classic sampler, brute GI): its tiles are queued at once.
 JobRequest small_job(int tiles_across) {
-  json j = {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}},
-            {"env", std::string(64, 'b')},
-            {"sampler", "classic"},
-            {"width", 16 * tiles_across},
-            {"height", 16},
-            {"bucket", 16}};
+  json j = envgrid::test::minimal_job_json();
+  j.update({{"sampler", "classic"}, {"width", 16 * tiles_across}, {"height", 16}, {"bucket", 16}});
   return job_request_from_json(j);
 }
 

@@ -141,8 +141,7 @@ TEST(PixelAdaptiveSampling, BitIdenticalForThreadCountsAndBucketSizes) {
 }
 
 TEST(PixelAdaptiveSampling, BadSettingsAreRefusedByName) {
-  const json base = {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}},
-                     {"env", std::string(64, 'b')}};
+  const json base = minimal_job_json();
   auto error_of = [&](const json& extra) {
     json j = base;
     j.update(extra);

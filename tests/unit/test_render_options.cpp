@@ -24,10 +24,7 @@ using json = nlohmann::json;
 
 namespace {
 
-json minimal() {
-  return {{"scene", {{"main", "a.gltf"}, {"files", {{"a.gltf", std::string(64, 'a')}}}}},
-          {"env", std::string(64, 'b')}};
-}
+json minimal() { return envgrid::test::minimal_job_json(); }
 
 // A valid value of the option other than the one `from` has: 3/8 of the way through its bounds (exact
 // in a float for [0, 1]), another allowed value, or a value of its form.
