@@ -58,4 +58,7 @@ std::string sql_set(std::initializer_list<State> states) {
   return out.append(")");
 }
 
+// The job states that take work, as job_takes_work says, in SQL: one list for the store and its transitions.
+inline const std::string kSqlJobsTakingWork = sql_set({JobState::queued, JobState::learning, JobState::rendering});
+
 }  // namespace envgrid

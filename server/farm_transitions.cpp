@@ -5,7 +5,6 @@ namespace envgrid::transition {
 namespace {
 const std::string kJobNotEnded =
     sql_set({JobState::queued, JobState::learning, JobState::rendering, JobState::assembling});
-const std::string kJobTakesWork = sql_set({JobState::queued, JobState::learning, JobState::rendering});
 const std::string kFrameUnfinished = sql_set({FrameState::active, FrameState::assembling});
 const std::string kTaskOpen = sql_set({TaskState::blocked, TaskState::queued, TaskState::leased});
 const std::string kTaskEnded = sql_set({TaskState::failed, TaskState::canceled});
@@ -18,11 +17,12 @@ int64_t run(SqliteDb& db, const std::string& statement, const std::vector<SqlVal
 
 int64_t job_progressed(SqliteDb& db, const std::string& job, JobState next) {
   if (!job_takes_work(next)) throw std::logic_error("job_progressed: to a state that takes no work");
-  return run(db, "UPDATE jobs SET state=? WHERE id=? AND state IN " + kJobTakesWork, {to_text(next), job});
+  return run(db, "UPDATE jobs SET state=? WHERE id=? AND state IN " + kSqlJobsTakingWork, {to_text(next), job});
 }
 
 int64_t job_to_assembling(SqliteDb& db, const std::string& job) {
-  return run(db, "UPDATE jobs SET state=" + sql(JobState::assembling) + " WHERE id=? AND state IN " + kJobTakesWork,
+  return run(db,
+             "UPDATE jobs SET state=" + sql(JobState::assembling) + " WHERE id=? AND state IN " + kSqlJobsTakingWork,
              {job});
 }
 

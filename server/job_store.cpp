@@ -20,7 +20,6 @@ using json = nlohmann::json;
 
 namespace {
 const std::string kDone = sql(TaskState::done);
-const std::string kJobTakesWork = sql_set({JobState::queued, JobState::learning, JobState::rendering});
 
 SqlValue text_or_null(const std::string& s) { return s.empty() ? SqlValue(nullptr) : SqlValue(s); }
 }  // namespace
@@ -491,7 +490,7 @@ std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   const std::string columns =
       "SELECT t.id, t.kind, t.job_id, t.x0, t.y0, t.x1, t.y1, j.request, fr.grid_digest, t.lease_id, t.frame "
       "FROM tasks t JOIN jobs j ON j.id = t.job_id JOIN frames fr ON fr.job_id = t.job_id AND fr.frame = t.frame ";
-  const std::string job_takes_work = " j.state IN " + kJobTakesWork;
+  const std::string job_takes_work = " j.state IN " + kSqlJobsTakingWork;
   auto rows = db_.query(columns + "WHERE t.state=" + sql(TaskState::leased) + " AND t.worker_id=? AND" +
                             job_takes_work + " AND fr.state=" + sql(FrameState::active) + " LIMIT 1",
                         {worker_id});
