@@ -83,7 +83,9 @@ void FrameAssembler::assemble(const std::string& job_id, int frame) {
     fs::path tmp = fs::path(state_dir_) / "tmp";
     fs::create_directories(tmp);
     std::string path = (tmp / (job_id + "-" + std::to_string(frame) + ".exr")).string();
-    write_exr(path, img, frame_metadata(*j, *f, r, frame, assets_));
+    ImageMetadata meta = frame_metadata(*j, *f, r, frame, assets_);
+    meta.push_back(estimated_rel_mse_entry(img));
+    write_exr(path, img, meta);
     auto bytes = read_file_bytes(path);
     std::string digest = sha256_hex(bytes.data(), bytes.size());
     assets_.put_bytes(digest, bytes.data(), bytes.size());

@@ -23,10 +23,12 @@ void drop_least_recently_used(Map& cache) {
 Image assemble_tiles(const AssetStore& assets, const std::vector<TileRecord>& tiles, int width, int height,
                      uint64_t max_asset_bytes) {
   Image img(width, height);
+  img.add_noise_channels();
   for (const auto& t : tiles) {
     TileResult tr = parse_tile(assets.read(t.result, max_asset_bytes), t.result);
-    img.paste(tr.rect, tr.rgba);
+    img.paste(tr.rect, tr.rgba, &tr.noise);
   }
+  error_channel(img);
   return img;
 }
 

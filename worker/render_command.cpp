@@ -239,7 +239,9 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
     Image image = render_frame(job, params.bucket, o.threads, &stats,
                                [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
-    write_exr(output, image, frame.metadata(stats.seconds), o.half);
+    ImageMetadata meta = frame.metadata(stats.seconds);
+    meta.push_back(estimated_rel_mse_entry(image));
+    write_exr(output, image, meta, o.half);
     if (frame.lightcache())
       log_info(
           "light cache lookups",
@@ -248,8 +250,10 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
            {"per_sample", std::to_string(double(stats.cache_hits) / double(std::max<uint64_t>(1, stats.samples)))}});
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
-    std::printf("render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays) -> %s\n", stats.seconds, sps,
-                rps, (unsigned long long)stats.samples, (unsigned long long)stats.rays, output.c_str());
+    std::printf(
+        "render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays), estimated relMSE %s -> %s\n",
+        stats.seconds, sps, rps, (unsigned long long)stats.samples, (unsigned long long)stats.rays,
+        estimated_rel_mse_entry(image).second.c_str(), output.c_str());
     return 0;
   } catch (const std::exception& e) {
     log_error(e.what());
@@ -293,13 +297,27 @@ int run_image_diff(const std::string& a, const std::string& b) {
       std::printf("differ: sizes %dx%d and %dx%d\n", ia.width, ia.height, ib.width, ib.height);
       return 1;
     }
-    size_t differing = 0;
-    for (size_t i = 0; i < ia.rgba.size(); ++i) differing += std::memcmp(&ia.rgba[i], &ib.rgba[i], sizeof(float)) != 0;
-    if (differing) {
+    auto count_differing = [](const std::vector<float>& x, const std::vector<float>& y) {
+      size_t n = 0;
+      for (size_t i = 0; i < x.size(); ++i) n += std::memcmp(&x[i], &y[i], sizeof(float)) != 0;
+      return n;
+    };
+    if (const size_t differing = count_differing(ia.rgba, ib.rgba)) {
       std::printf("differ: %zu of %zu values\n", differing, ia.rgba.size());
       return 1;
     }
-    std::printf("identical: %dx%d\n", ia.width, ia.height);
+    // The noise channels too, where either image has them: an image without them differs from one with.
+    if (ia.noise.empty() != ib.noise.empty()) {
+      std::printf("differ: only %s has noise channels\n", ia.noise.empty() ? b.c_str() : a.c_str());
+      return 1;
+    }
+    const size_t differing_noise =
+        count_differing(ia.noise.samples, ib.noise.samples) + count_differing(ia.noise.error, ib.noise.error);
+    if (differing_noise) {
+      std::printf("differ: %zu of %zu noise-channel values\n", differing_noise, 2 * ia.noise.samples.size());
+      return 1;
+    }
+    std::printf("identical: %dx%d%s\n", ia.width, ia.height, ia.noise.empty() ? "" : ", noise channels included");
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

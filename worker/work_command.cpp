@@ -243,7 +243,7 @@ class Worker {
         t.frame_height = r.frame.height;
         t.spp = r.frame.spp;
         t.seed = r.frame.seed;
-        t.rgba = render_rect_parallel(frame.job(), rect, threads_, &st, report);
+        t.rgba = render_rect_parallel(frame.job(), rect, threads_, &st, report, &t.noise);
         samples = int64_t(st.samples);
         result = serialize_tile(t);
       }

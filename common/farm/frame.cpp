@@ -31,6 +31,7 @@ LoadedFrame LoadedFrame::load(const std::string& scene_path, const std::string& 
   }
   req.fov_degrees = p.fov;
   f.camera = choose_camera(*f.scene, req);
+  f.frame_luminance = frame_mean_luminance(f.job_without_prepass(), 0);
   return f;
 }
 
@@ -65,17 +66,12 @@ void LoadedFrame::use_blob(std::vector<uint8_t> blob, const std::string& name) {
   light = AdaptiveLight::from_blob(std::move(blob), expected_provenance(), *env, camera, name);
 }
 
-RenderJob LoadedFrame::job() const {
+RenderJob LoadedFrame::job_without_prepass() const {
   RenderJob j;
   j.scene = scene.get();
   j.camera = camera;
   j.env = env.get();
   j.classic = classic.get();
-  j.sampler = adaptive() ? SamplerKind::adaptive : SamplerKind::classic;
-  j.adaptive = light.sampler.get();
-  if (adaptive() && !j.adaptive) throw std::logic_error("adaptive frame without a light grid");
-  j.path.cache = light.cache.get();
-  if (lightcache() && !j.path.cache) throw std::logic_error("gi = lightcache frame without a light cache");
   j.width = params.width;
   j.height = params.height;
   j.spp = params.spp;
@@ -83,6 +79,17 @@ RenderJob LoadedFrame::job() const {
   j.min_spp = params.min_spp;
   j.seed = params.seed;
   j.path.max_depth = params.max_depth;
+  j.frame_luminance = frame_luminance;
+  return j;
+}
+
+RenderJob LoadedFrame::job() const {
+  RenderJob j = job_without_prepass();
+  j.sampler = adaptive() ? SamplerKind::adaptive : SamplerKind::classic;
+  j.adaptive = light.sampler.get();
+  if (adaptive() && !j.adaptive) throw std::logic_error("adaptive frame without a light grid");
+  j.path.cache = light.cache.get();
+  if (lightcache() && !j.path.cache) throw std::logic_error("gi = lightcache frame without a light cache");
   return j;
 }
 

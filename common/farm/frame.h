@@ -23,6 +23,7 @@ struct LoadedFrame {
   Camera camera;
   AdaptiveLight light;  // empty until learn() or use_blob()
   SceneLoadStats load_stats;
+  float frame_luminance = 0;  // frame_mean_luminance, measured by load(): see RenderJob
 
   static LoadedFrame load(const std::string& scene_path, const std::string& env_path, const FrameParams& params,
                           const SceneLoadOptions& options = {});
@@ -40,6 +41,8 @@ struct LoadedFrame {
   // Refuses (std::runtime_error) a blob that does not match this frame.
   void use_blob(std::vector<uint8_t> blob, const std::string& name);
   RenderJob job() const;  // needs learn() or use_blob() first when needs_prepass()
+  // The job with the classic sampler and brute-force GI, whatever the frame asks: for what load() measures.
+  RenderJob job_without_prepass() const;
   // Metadata for the EXR (spp, seed, sampler, digests, grid...).
   ImageMetadata metadata(double render_seconds) const;
 };

@@ -13,6 +13,7 @@ struct TileResult {
   int frame_width = 0, frame_height = 0, spp = 0;
   uint64_t seed = 0;
   std::vector<float> rgba;  // rect.width() * rect.height() * 4
+  NoiseChannels noise;      // its sample counts and variances (no error channel)
 };
 
 constexpr size_t kTileHeaderBytes = 64;

@@ -4,26 +4,108 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
 namespace envgrid {
 
-void Image::paste(const PixelRect& b, const std::vector<float>& pixels) {
+void Image::paste(const PixelRect& b, const std::vector<float>& pixels, const NoiseChannels* bucket_noise) {
   for (int y = b.y0; y < b.y1; ++y)
     std::memcpy(pixel(b.x0, y), &pixels[size_t(y - b.y0) * b.width() * 4], size_t(b.width()) * 4 * sizeof(float));
+  if (!bucket_noise || bucket_noise->empty()) return;
+  // Never allocated here: buckets are pasted from many threads at once.
+  if (noise.samples.size() != size_t(width) * height || noise.variance.size() != size_t(width) * height * 3)
+    throw std::logic_error("Image::paste: noise channels given, but the image has none (add_noise_channels)");
+  for (int y = b.y0; y < b.y1; ++y) {
+    const size_t from = size_t(y - b.y0) * b.width(), to = size_t(y) * width + b.x0;
+    std::memcpy(&noise.samples[to], &bucket_noise->samples[from], size_t(b.width()) * sizeof(float));
+    std::memcpy(&noise.variance[to * 3], &bucket_noise->variance[from * 3], size_t(b.width()) * 3 * sizeof(float));
+  }
 }
+
+void error_channel(Image& image) {
+  if (image.noise.variance.empty()) return;
+  const size_t pixels = size_t(image.width) * image.height;
+  double mean_luminance = 0;
+  for (size_t i = 0; i < pixels; ++i) {
+    const float* p = &image.rgba[i * 4];
+    mean_luminance += 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+  }
+  mean_luminance /= double(std::max<size_t>(1, pixels));
+  const double f = 0.1 / 0.18 * mean_luminance, floor = std::max(f * f, 1e-12);
+  image.noise.error.assign(pixels, 0.0f);
+  for (int y = 0; y < image.height; ++y)
+    for (int x = 0; x < image.width; ++x) {
+      double around[3] = {0, 0, 0};
+      int count = 0;
+      for (int ny = std::max(0, y - 1); ny <= std::min(image.height - 1, y + 1); ++ny)
+        for (int nx = std::max(0, x - 1); nx <= std::min(image.width - 1, x + 1); ++nx) {
+          if (nx == x && ny == y && image.width * image.height > 1) continue;
+          for (int c = 0; c < 3; ++c) around[c] += image.pixel(nx, ny)[c];
+          ++count;
+        }
+      const size_t i = size_t(y) * image.width + x;
+      double e = 0;
+      for (int c = 0; c < 3; ++c) {
+        const double d = around[c] / count;
+        e += image.noise.variance[i * 3 + size_t(c)] / (d * d + floor);
+      }
+      image.noise.error[i] = float(e / 3);
+    }
+}
+
+void Image::add_noise_channels() {
+  noise.samples.assign(size_t(width) * height, 0.0f);
+  noise.variance.assign(size_t(width) * height * 3, 0.0f);
+  noise.error.clear();
+}
+
+double estimated_rel_mse(const Image& image) {
+  if (image.noise.error.empty()) return 0;
+  double sum = 0;
+  for (float e : image.noise.error) sum += e;
+  return sum / double(image.noise.error.size());
+}
+
+std::pair<std::string, std::string> estimated_rel_mse_entry(const Image& image) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.4g", estimated_rel_mse(image));
+  return {"estimatedRelMSE", text};
+}
+
+namespace {
+const char* const kNoiseChannelNames[2] = {"noise.samples", "noise.error"};
+}  // namespace
 
 void write_exr(const std::string& path, const Image& image, const ImageMetadata& metadata, bool half) {
   auto out = OIIO::ImageOutput::create(path);
   if (!out) throw std::runtime_error(path + ": cannot create an EXR writer (" + OIIO::geterror() + ")");
-  OIIO::ImageSpec spec(image.width, image.height, 4, half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
+  const bool with_noise = !image.noise.error.empty();
+  const OIIO::TypeDesc colour = half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT;
+  OIIO::ImageSpec spec(image.width, image.height, with_noise ? 6 : 4, colour);
   spec.channelnames = {"R", "G", "B", "A"};
+  if (with_noise) {  // float even in a half image: sample counts above 2048 would round
+    spec.channelnames.insert(spec.channelnames.end(), std::begin(kNoiseChannelNames), std::end(kNoiseChannelNames));
+    spec.channelformats = {colour, colour, colour, colour, OIIO::TypeDesc::FLOAT, OIIO::TypeDesc::FLOAT};
+  }
   spec.alpha_channel = 3;
   spec.attribute("compression", "zip");
   for (const auto& [k, v] : metadata) spec.attribute("envgrid:" + k, v);
   if (!out->open(path, spec)) throw std::runtime_error(path + ": cannot open for writing (" + out->geterror() + ")");
-  if (!out->write_image(OIIO::TypeDesc::FLOAT, image.rgba.data()))
+  std::vector<float> interleaved;
+  const float* data = image.rgba.data();
+  if (with_noise) {
+    const size_t pixels = size_t(image.width) * image.height;
+    interleaved.resize(pixels * 6);
+    for (size_t i = 0; i < pixels; ++i) {
+      std::memcpy(&interleaved[i * 6], &image.rgba[i * 4], 4 * sizeof(float));
+      interleaved[i * 6 + 4] = image.noise.samples[i];
+      interleaved[i * 6 + 5] = image.noise.error[i];
+    }
+    data = interleaved.data();
+  }
+  if (!out->write_image(OIIO::TypeDesc::FLOAT, data))
     throw std::runtime_error(path + ": write failed (" + out->geterror() + ")");
   if (!out->close()) throw std::runtime_error(path + ": close failed (" + out->geterror() + ")");
 }
@@ -40,6 +122,19 @@ Image read_image(const std::string& path, ImageMetadata* metadata) {
     for (int c = 0; c < 4; ++c)
       img.rgba[i * 4 + c] =
           c < spec.nchannels ? buf[i * spec.nchannels + c] : (c == 3 ? 1.0f : buf[i * spec.nchannels]);
+  int noise_channel[2] = {-1, -1};
+  for (int c = 0; c < spec.nchannels; ++c)
+    for (int k = 0; k < 2; ++k)
+      if (spec.channelnames[size_t(c)] == kNoiseChannelNames[k]) noise_channel[k] = c;
+  if (noise_channel[0] >= 0 && noise_channel[1] >= 0) {  // the variances are not written
+    const size_t pixels = size_t(spec.width) * spec.height;
+    img.noise.samples.resize(pixels);
+    img.noise.error.resize(pixels);
+    for (size_t i = 0; i < pixels; ++i) {
+      img.noise.samples[i] = buf[i * spec.nchannels + noise_channel[0]];
+      img.noise.error[i] = buf[i * spec.nchannels + noise_channel[1]];
+    }
+  }
   if (metadata)
     for (const auto& p : spec.extra_attribs) metadata->push_back({p.name().string(), p.get_string()});
   return img;

@@ -13,22 +13,49 @@ struct PixelRect {
   size_t pixel_count() const { return size_t(width()) * size_t(height()); }
 };
 
+// What a rendered image carries beside its colour, per pixel, row-major: the samples its value took,
+// the variance of that value per RGB channel (its samples' variance over their count), and from them
+// (error_channel) its estimated relative error, the pixel's expected term of the image's relMSE.
+struct NoiseChannels {
+  std::vector<float> samples;   // one per pixel
+  std::vector<float> variance;  // three per pixel
+  std::vector<float> error;     // one per pixel, once error_channel has run
+  bool empty() const { return samples.empty(); }
+};
+
 struct Image {
   int width = 0, height = 0;
   std::vector<float> rgba;  // width * height * 4
+  NoiseChannels noise;      // width * height each, or empty (an image read without them, a preview)
   Image() = default;
   Image(int w, int h) : width(w), height(h), rgba(size_t(w) * h * 4, 0.0f) {}
   float* pixel(int x, int y) { return &rgba[(size_t(y) * width + x) * 4]; }
   const float* pixel(int x, int y) const { return &rgba[(size_t(y) * width + x) * 4]; }
-  // Copies a bucket's pixels (bucket.width() x bucket.height() x 4) into place.
-  void paste(const PixelRect& bucket, const std::vector<float>& pixels);
+  // Zeroed sample counts and variances, for buckets to be pasted into.
+  void add_noise_channels();
+  // Copies a bucket's pixels (bucket.width() x bucket.height() x 4) into place, and its sample
+  // counts and variances when given (after add_noise_channels). Buckets that do not overlap may be
+  // pasted from several threads at once.
+  void paste(const PixelRect& bucket, const std::vector<float>& pixels, const NoiseChannels* bucket_noise = nullptr);
 };
+
+// Fills the error channel from the variances: per pixel the mean over RGB of variance / (D^2 + floor),
+// D the mean of the up-to-8 neighbours' values (not the pixel's own: a rare bright sample would raise
+// the denominator of the variance it makes), floor (0.1 / 0.18 L)^2 with L the image's mean luminance:
+// the bench's relMSE once the image is exposed to a mean of 0.18. No-op without variances.
+void error_channel(Image& image);
+// The image's estimated relMSE: the mean of its error channel (0 without one) ...
+double estimated_rel_mse(const Image& image);
+// ... and as the EXR's "estimatedRelMSE" attribute, 4 significant digits.
+std::pair<std::string, std::string> estimated_rel_mse_entry(const Image& image);
 
 using ImageMetadata = std::vector<std::pair<std::string, std::string>>;
 
-// OpenEXR RGBA, float or half, with string attributes (prefixed "envgrid:"). Throws on failure.
+// OpenEXR RGBA, float or half, with string attributes (prefixed "envgrid:"), and the noise channels
+// as float "noise.samples" and "noise.error" when the image has them. Throws on failure.
 void write_exr(const std::string& path, const Image& image, const ImageMetadata& metadata, bool half = false);
-// Reads any RGBA/RGB image as float (tests, benchmarks, references). Metadata attributes are returned.
+// Reads any RGBA/RGB image as float (tests, benchmarks, references), with its noise channels when it
+// has both. Metadata attributes are returned.
 Image read_image(const std::string& path, ImageMetadata* metadata = nullptr);
 // sRGB 8-bit preview with exposure in stops (value * 2^exposure, then clamp and encode); zlib level
 // 0-9 (a live preview, sent once and replaced, takes 1: its encoding was half its cost at 6).

@@ -35,64 +35,90 @@ Vec3 trace_pixel_sample(const RenderJob& job, const EnvLight& light, int x, int 
   return trace_path(*job.scene, *job.env, light, job.path, o, d, rng, rays, components);
 }
 
-void write_pixel(std::vector<float>& out, const PixelRect& r, int x, int y, const double sum[3], int n) {
+// A pixel's value (the mean of its n samples) into `out`, and its sample count and error estimate into
+// `noise`, all at the pixel's place in bucket r.
+void write_pixel(std::vector<float>& out, NoiseChannels& noise, const PixelRect& r, int x, int y,
+                 const PixelMoments& m) {
+  const size_t at = size_t(y - r.y0) * r.width() + (x - r.x0);
+  const int n = m.samples();
   const float inv = 1.0f / float(n);
-  float* px = &out[(size_t(y - r.y0) * r.width() + (x - r.x0)) * 4];
-  px[0] = float(sum[0]) * inv;
-  px[1] = float(sum[1]) * inv;
-  px[2] = float(sum[2]) * inv;
+  float* px = &out[at * 4];
+  for (int c = 0; c < 3; ++c) px[c] = float(m.sum[0][c] + m.sum[1][c]) * inv;
   px[3] = 1.0f;
+  noise.samples[at] = float(n);
+  for (int c = 0; c < 3; ++c) noise.variance[at * 3 + size_t(c)] = float(m.variance_of_mean(c));
 }
 
-// Two stages, so that the estimate is unbiased: a pilot of first_check_spp samples (sample indices from
-// spp on, which the estimate never uses) sizes the pixel's sample count from its relative variance;
-// the pixel's value is then the mean of that many samples 0, 1, 2, ..., which the decision never saw.
-// (Stopping once a pixel's own samples look converged darkened a sunlit interior by 1-4 %: the
-// pixels that stop early are those whose rare bright paths have not come yet.) Returns the samples
-// taken, pilot included, with the estimate's sum in `sum` and its count in `n`.
-template <class EnvLight>
-int adaptive_pixel(const RenderJob& job, const EnvLight& light, int x, int y, double sum[3], int& n,
-                   RayCounters& rays) {
-  const int pilot = first_check_spp(job);
-  double pilot_sum[3] = {0, 0, 0}, pilot_squares[3] = {0, 0, 0};
-  for (int s = 0; s < pilot; ++s) {
-    const Vec3 l = trace_pixel_sample(job, light, x, y, job.spp + s, rays);
-    const double v[3] = {l.x, l.y, l.z};
-    for (int c = 0; c < 3; ++c) {
-      pilot_sum[c] += v[c];
-      pilot_squares[c] += v[c] * v[c];
+// The relative variance per sample of the region around pixel (x, y), from its up-to-8 neighbours'
+// pilots (its own left out): per channel their mean per-sample variance over (their mean value^2 +
+// floor), averaged over RGB, as error_channel weighs a pixel. Pooling the neighbours keeps one pilot's
+// luck from deciding a count. Infinity where the pixel has no neighbour or a pilot of one sample.
+double neighbour_relative_variance(const std::vector<PixelMoments>& pilots, const PixelRect& around, double floor,
+                                   int x, int y) {
+  double variance[3] = {0, 0, 0}, value[3] = {0, 0, 0};
+  int count = 0;
+  for (int ny = std::max(around.y0, y - 1); ny <= std::min(around.y1 - 1, y + 1); ++ny)
+    for (int nx = std::max(around.x0, x - 1); nx <= std::min(around.x1 - 1, x + 1); ++nx) {
+      if (nx == x && ny == y) continue;
+      const PixelMoments& m = pilots[size_t(ny - around.y0) * around.width() + (nx - around.x0)];
+      const int n = m.samples();
+      for (int c = 0; c < 3; ++c) {
+        variance[c] += m.variance_of_mean(c) * n;
+        value[c] += (m.sum[0][c] + m.sum[1][c]) / n;
+      }
+      ++count;
     }
+  if (count == 0) return std::numeric_limits<double>::infinity();
+  double v = 0;
+  for (int c = 0; c < 3; ++c) {
+    const double mean = value[c] / count;
+    v += variance[c] / count / (mean * mean + floor);
   }
-  n = samples_for_threshold(pixel_relative_variance(pilot_sum, pilot_squares, pilot), job.noise_threshold, pilot,
-                            job.spp);
-  for (int s = 0; s < n; ++s) {
-    const Vec3 l = trace_pixel_sample(job, light, x, y, s, rays);
-    sum[0] += l.x;
-    sum[1] += l.y;
-    sum[2] += l.z;
-  }
-  return pilot + n;
+  return v / 3;  // infinity or NaN from a one-sample pilot: samples_for_threshold then gives the most
+}
+
+// Per-pixel adaptive sampling. Every pixel of the bucket and of the ring of pixels around it traces
+// its pilot, samples 0 .. pilot-1; a pixel's sample count is then sized from its neighbours' pilots,
+// never its own, and its value is the mean of samples 0 .. count-1, pilot included. Its samples are
+// independent of its count, so its value is unbiased. (Stopping once a pixel's own samples look
+// converged darkened a sunlit interior by 1-4 %: the pixels that stop early are those whose rare
+// bright paths have not come yet; a separate pilot per pixel was unbiased but cost its samples.) The
+// ring's pilots are traced again by the neighbouring bucket: the same numbers, so any tiling agrees.
+template <class EnvLight>
+void render_bucket_adaptive(const RenderJob& job, const EnvLight& light, const PixelRect& r, std::vector<float>& out,
+                            NoiseChannels& noise, BucketStats& stats) {
+  const int pilot = first_check_spp(job);
+  const double floor = relative_variance_floor(job.frame_luminance);
+  const PixelRect around{std::max(0, r.x0 - 1), std::max(0, r.y0 - 1), std::min(job.width, r.x1 + 1),
+                         std::min(job.height, r.y1 + 1)};
+  std::vector<PixelMoments> pilots(around.pixel_count());
+  for (int y = around.y0; y < around.y1; ++y)
+    for (int x = around.x0; x < around.x1; ++x) {
+      PixelMoments& m = pilots[size_t(y - around.y0) * around.width() + (x - around.x0)];
+      for (int s = 0; s < pilot; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays), s);
+    }
+  stats.samples += uint64_t(around.pixel_count()) * uint64_t(pilot);
+  for (int y = r.y0; y < r.y1; ++y)
+    for (int x = r.x0; x < r.x1; ++x) {
+      const double v = neighbour_relative_variance(pilots, around, floor, x, y);
+      const int n = samples_for_threshold(v, job.noise_threshold, pilot, job.spp);
+      PixelMoments m = pilots[size_t(y - around.y0) * around.width() + (x - around.x0)];
+      for (int s = pilot; s < n; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays), s);
+      write_pixel(out, noise, r, x, y, m);
+      stats.samples += uint64_t(n - pilot);
+    }
 }
 
 template <class EnvLight>
 void render_bucket_with(const RenderJob& job, const EnvLight& light, const PixelRect& r, std::vector<float>& out,
-                        BucketStats& stats) {
+                        NoiseChannels& noise, BucketStats& stats) {
+  if (job.noise_threshold > 0) return render_bucket_adaptive(job, light, r, out, noise, stats);
   for (int y = r.y0; y < r.y1; ++y)
     for (int x = r.x0; x < r.x1; ++x) {
-      double sum[3] = {0, 0, 0};
-      int n = job.spp, taken = job.spp;
-      if (job.noise_threshold > 0) {
-        taken = adaptive_pixel(job, light, x, y, sum, n, stats.rays);
-      } else {
-        for (int s = 0; s < job.spp; ++s) {
-          const Vec3 l = trace_pixel_sample(job, light, x, y, s, stats.rays);
-          sum[0] += l.x;
-          sum[1] += l.y;
-          sum[2] += l.z;
-        }
-      }
-      write_pixel(out, r, x, y, sum, n);
-      stats.samples += uint64_t(taken);
+      PixelMoments m;
+      for (int s = 0; s < job.spp; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays), s);
+      write_pixel(out, noise, r, x, y, m);
+      stats.samples += uint64_t(job.spp);
     }
 }
 template <class EnvLight>
@@ -121,19 +147,67 @@ int first_check_spp(const RenderJob& job) {
   return std::min(job.spp, job.min_spp > 0 ? job.min_spp : automatic);
 }
 
-double pixel_relative_variance(const double sum[3], const double squares[3], int n) {
-  if (n < 2) return std::numeric_limits<double>::infinity();
-  double v = 0;
+float frame_mean_luminance(const RenderJob& job, int threads) {
+  if (!job.scene || !job.env || !job.classic)
+    throw std::invalid_argument("frame_mean_luminance: job is missing scene or environment");
+  constexpr int kProbePixels = 4096, kProbeSamples = 2;
+  const int stride = std::max(1, int(std::ceil(std::sqrt(double(job.width) * job.height / kProbePixels))));
+  const int columns = (job.width + stride - 1) / stride, rows = (job.height + stride - 1) / stride;
+  RenderJob brute = job;
+  brute.path.cache = nullptr;
+  std::vector<double> row_sum(size_t(rows), 0.0);
+  parallel_for(size_t(rows), resolve_threads(threads), [&](size_t row, int) {
+    RayCounters rays;
+    const int y = std::min(job.height - 1, int(row) * stride + stride / 2);
+    for (int column = 0; column < columns; ++column) {
+      const int x = std::min(job.width - 1, column * stride + stride / 2);
+      for (int s = 0; s < kProbeSamples; ++s)
+        row_sum[row] += luminance(trace_pixel_sample(brute, *job.classic, x, y, job.spp + s, rays));
+    }
+  });
+  double total = 0;
+  for (double r : row_sum) total += r;  // in row order: the same sum for any thread count
+  return float(total / (double(rows) * columns * kProbeSamples));
+}
+
+double relative_variance_floor(float frame_luminance) {
+  const double f = 0.1 / 0.18 * double(frame_luminance);
+  return std::max(f * f, 1e-12);  // a black frame: any variance is then noise worth samples
+}
+
+void PixelMoments::add(const Vec3& l, int sample_index) {
+  const int h = sample_index & 1;
+  const double v[3] = {l.x, l.y, l.z};
   for (int c = 0; c < 3; ++c) {
-    const double mean = sum[c] / n;
-    const double variance = std::max(0.0, (squares[c] - n * mean * mean) / (n - 1));
-    v += variance / (mean * mean + 1e-2);
+    sum[h][c] += v[c];
+    squares[h][c] += v[c] * v[c];
   }
-  return v / 3.0;
+  ++count[h];
+}
+
+double PixelMoments::variance_of_mean(int c) const {
+  const int n = samples();
+  if (n < 2) return std::numeric_limits<double>::infinity();
+  const double mean = (sum[0][c] + sum[1][c]) / n;
+  return std::max(0.0, (squares[0][c] + squares[1][c] - n * mean * mean) / (n - 1)) / n;
+}
+
+double PixelMoments::relative_variance(double floor) const {
+  if (count[0] < 2 || count[1] < 2) return std::numeric_limits<double>::infinity();
+  double total = 0;
+  for (int h = 0; h < 2; ++h) {
+    const int n = count[h], other = 1 - h;
+    for (int c = 0; c < 3; ++c) {
+      const double mean = sum[h][c] / n, other_mean = sum[other][c] / count[other];
+      const double variance = std::max(0.0, (squares[h][c] - n * mean * mean) / (n - 1));
+      total += variance / (other_mean * other_mean + floor);
+    }
+  }
+  return total / 6.0;
 }
 
 int samples_for_threshold(double relative_variance, double threshold, int least, int most) {
-  const double wanted = relative_variance / (threshold * threshold);
+  const double wanted = std::sqrt(relative_variance) / (threshold * threshold);
   if (!(wanted < double(most))) return most;  // also infinity and NaN
   return std::clamp(int(std::ceil(wanted)), least, most);
 }
@@ -151,7 +225,8 @@ std::array<Image, PathComponents::kCount> render_frame_components(const RenderJo
   return out;
 }
 
-std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats) {
+std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats,
+                                 NoiseChannels* noise) {
   if (!job.scene || !job.env || !job.classic)
     throw std::invalid_argument("render_bucket: job is missing scene or environment");
   if (rect.x0 < 0 || rect.y0 < 0 || rect.x1 > job.width || rect.y1 > job.height || rect.x0 >= rect.x1 ||
@@ -159,33 +234,41 @@ std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, Bu
     throw std::invalid_argument("render_bucket: rectangle outside the frame");
   if (job.spp <= 0) throw std::invalid_argument("render_bucket: spp must be positive");
   std::vector<float> out(rect.pixel_count() * 4);
+  NoiseChannels local_noise;
+  local_noise.samples.resize(rect.pixel_count());
+  local_noise.variance.resize(rect.pixel_count() * 3);
   BucketStats local;
   if (job.sampler == SamplerKind::classic) {
-    render_bucket_with(job, *job.classic, rect, out, local);
+    render_bucket_with(job, *job.classic, rect, out, local_noise, local);
   } else {
     if (!job.adaptive) throw std::invalid_argument("render_bucket: the adaptive sampler needs a learned light grid");
-    render_bucket_with(job, *job.adaptive, rect, out, local);
+    render_bucket_with(job, *job.adaptive, rect, out, local_noise, local);
   }
   if (stats) stats->add(local);
+  if (noise) *noise = std::move(local_noise);
   return out;
 }
 
 std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads, BucketStats* stats,
-                                        const std::function<void(size_t, size_t)>& progress) {
+                                        const std::function<void(size_t, size_t)>& progress, NoiseChannels* noise) {
   threads = resolve_threads(threads);
   auto parts = split_into_buckets(rect.width(), rect.height(), 16);
   Image local(rect.width(), rect.height());
+  local.add_noise_channels();
   std::atomic<size_t> finished{0};
   std::vector<BucketStats> per_thread(static_cast<size_t>(threads));
   parallel_for(parts.size(), threads, [&](size_t i, int thread) {
     PixelRect p = parts[i];
     PixelRect abs{rect.x0 + p.x0, rect.y0 + p.y0, rect.x0 + p.x1, rect.y0 + p.y1};
-    local.paste(p, render_bucket(job, abs, &per_thread[size_t(thread)]));  // parts do not overlap
+    NoiseChannels part_noise;
+    const std::vector<float> pixels = render_bucket(job, abs, &per_thread[size_t(thread)], &part_noise);
+    local.paste(p, pixels, &part_noise);  // parts do not overlap
     size_t f = finished.fetch_add(1) + 1;
     if (progress) progress(f, parts.size());
   });
   if (stats)
     for (const auto& s : per_thread) stats->add(s);
+  if (noise) *noise = std::move(local.noise);
   return std::move(local.rgba);
 }
 
@@ -198,16 +281,22 @@ std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size
   return out;
 }
 
-Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStats* stats, const ProgressFn& progress) {
+Image render_frame(const RenderJob& given, int bucket_size, int threads, FrameStats* stats,
+                   const ProgressFn& progress) {
   auto start = std::chrono::steady_clock::now();
+  RenderJob job = given;
+  if (job.frame_luminance <= 0) job.frame_luminance = frame_mean_luminance(job, threads);
   const auto buckets = split_into_buckets(job.width, job.height, bucket_size);
   threads = resolve_threads(threads);
   Image image(job.width, job.height);
+  image.add_noise_channels();
   std::vector<BucketStats> per_thread(static_cast<size_t>(threads));
   parallel_for(
       buckets.size(), threads,
       [&](size_t i, int thread) {
-        image.paste(buckets[i], render_bucket(job, buckets[i], &per_thread[size_t(thread)]));  // no overlap
+        NoiseChannels noise;
+        const std::vector<float> pixels = render_bucket(job, buckets[i], &per_thread[size_t(thread)], &noise);
+        image.paste(buckets[i], pixels, &noise);  // buckets do not overlap
       },
       progress);
   BucketStats total;
@@ -220,6 +309,7 @@ Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStat
     stats->cache_queries = total.rays.cache_queries;
     stats->cache_hits = total.rays.cache_hits;
   }
+  error_channel(image);
   if (total.rays.invalid_samples > 0)
     log_warn("dropped non-finite path samples", {{"count", std::to_string(total.rays.invalid_samples)}});
   return image;

@@ -30,21 +30,45 @@ struct RenderJob {
   int spp = 16;  // with noise_threshold > 0: the most samples a pixel's value takes
   uint64_t seed = 0;
   PathSettings path;
-  // Per-pixel adaptive sampling, off at 0: a pilot of min_spp samples per pixel sizes its sample count
-  // so that its relative standard error comes to about the threshold (at most spp); the value is the
-  // mean of samples the pilot did not include, so it stays unbiased. Everything reads the pixel's own
-  // samples only: its value and sample count are the same for any tiling, thread count or farm split.
+  // Per-pixel adaptive sampling, off at 0: every pixel traces a pilot of min_spp samples; a pixel's
+  // sample count (at most spp) is sized from its neighbours' pilots so that the image's relMSE is the
+  // least for its samples (see samples_for_threshold). Its value is the mean of all its samples, pilot
+  // included: its own samples never decide its count, so it stays unbiased. Deterministic: the ring
+  // of pilots around a bucket is traced again by the next, the same numbers.
   float noise_threshold = 0;
   int min_spp = 0;  // the pilot, and the fewest samples a value takes; 0: spp / 8, at least 8
+  // The frame's mean luminance (frame_mean_luminance), which scales the floor of a pixel's relative
+  // variance, so that a threshold and the error channel mean the same at any exposure.
+  float frame_luminance = 0;
 };
 
 constexpr int kAdaptiveCheckEvery = 8;  // the automatic pilot is at least this
 // The pilot's samples.
 int first_check_spp(const RenderJob& job);
-// A pixel's relative variance per sample from the sums of n samples and of their squares: per channel
-// the sample variance over mean^2 + 1e-2 (as the bench's relMSE weighs a pixel), averaged over RGB.
-double pixel_relative_variance(const double sum[3], const double squares[3], int n);
-// The samples that bring a relative variance per sample to threshold^2 for the mean, in [least, most].
+// The frame's mean luminance from 2 samples each at up to 4096 pixels on a regular grid, brute force
+// with the classic sampler, at sample indices from spp on (which no pixel value uses): the same number
+// for any thread count, so every farm worker computes the same.
+float frame_mean_luminance(const RenderJob& job, int threads);
+// The floor under a pixel's squared mean in its relative variance: (0.1 / 0.18 frame_luminance)^2, the
+// bench's relMSE of an image exposed to a mean luminance of 0.18, where the floor is 0.1^2.
+double relative_variance_floor(float frame_luminance);
+// A pixel's samples as sums, the even and the odd sample indices apart (the two half-estimates).
+struct PixelMoments {
+  double sum[2][3] = {}, squares[2][3] = {};
+  int count[2] = {0, 0};
+  void add(const Vec3& radiance, int sample_index);
+  int samples() const { return count[0] + count[1]; }
+  // Channel c's sample variance over the sample count: the variance of the pixel's value.
+  double variance_of_mean(int c) const;
+  // The relative variance per sample: per channel each half's sample variance over the other half's
+  // mean^2 + floor, the halves and RGB averaged. Crossing the halves keeps a rare bright sample from
+  // raising the denominator of the variance it makes (over its own mean a firefly's relative variance
+  // would stay below 1, however much error it adds). Infinity below 2 samples in a half.
+  double relative_variance(double floor) const;
+};
+// A pixel's samples for a relative variance v per sample: sqrt(v) / threshold^2 in [least, most]. For
+// a budget of samples, counts proportional to sqrt(v) give the image the least relMSE (sum of v / n);
+// a pixel with v = 1 comes to a relative standard error of `threshold`, a noisier one to more.
 int samples_for_threshold(double relative_variance, double threshold, int least, int most);
 
 // Primary ray through a point of the image plane (pixel coordinates, y down).
@@ -64,15 +88,18 @@ struct BucketStats {
   }
 };
 
-// Renders bucket `rect` of the frame: returns rect.width() x rect.height() RGBA floats (A = 1).
-std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats = nullptr);
+// Renders bucket `rect` of the frame: returns rect.width() x rect.height() RGBA floats (A = 1), and
+// its noise channels (sample counts, error estimates) into `noise` when given.
+std::vector<float> render_bucket(const RenderJob& job, const PixelRect& rect, BucketStats* stats = nullptr,
+                                 NoiseChannels* noise = nullptr);
 
 // One rectangle rendered by `threads` threads (over 16 x 16 sub-rectangles): the same pixels as
 // render_bucket, faster. A farm worker renders its tile this way.
 // progress(done, total) counts finished sub-rectangles; it is called from the render threads.
 std::vector<float> render_rect_parallel(const RenderJob& job, const PixelRect& rect, int threads,
                                         BucketStats* stats = nullptr,
-                                        const std::function<void(size_t, size_t)>& progress = {});
+                                        const std::function<void(size_t, size_t)>& progress = {},
+                                        NoiseChannels* noise = nullptr);
 
 // Splits a frame into bucket_size x bucket_size rectangles, row by row.
 std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size);
@@ -83,6 +110,7 @@ struct FrameStats {
   uint64_t cache_queries = 0, cache_hits = 0;
 };
 
+// The image carries its noise channels, error included. A job without frame_luminance has it measured here first.
 // progress(done_buckets, total_buckets) is called from the calling thread, at most ~10 times a second.
 using ProgressFn = std::function<void(size_t, size_t)>;
 Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStats* stats = nullptr,

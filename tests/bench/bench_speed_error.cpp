@@ -40,6 +40,25 @@ struct Reference {
   bool split() const { return !half_a.rgba.empty(); }
 };
 
+// What per-pixel sample counts could gain on this image at most: with v a pixel's relative variance per
+// sample (its error channel times its samples), counts proportional to sqrt(v) reach the error of
+// uniform sampling with mean(sqrt v)^2 / mean(v) of its samples. From the image's own noisy estimates,
+// so it leans high.
+std::string allocation_headroom(const Image& img) {
+  double v = 0, root = 0;
+  const size_t n = img.noise.error.size();
+  for (size_t i = 0; i < n; ++i) {
+    const double per_sample = double(img.noise.error[i]) * img.noise.samples[i];
+    if (!std::isfinite(per_sample)) return "allocation headroom unknown (a pixel has one sample)";
+    v += per_sample;
+    root += std::sqrt(per_sample);
+  }
+  if (n == 0 || v <= 0) return "allocation headroom unknown (no error channel)";
+  char text[96];
+  std::snprintf(text, sizeof text, "per-pixel allocation headroom %.3gx", v / n / ((root / n) * (root / n)));
+  return text;
+}
+
 // A reference from two independent halves: their mean, and they themselves for the noise.
 Reference from_halves(Image a, Image b) {
   Reference r;
@@ -373,19 +392,24 @@ int main(int argc, char** argv) {
         job.min_spp = min_spp;
         // Seeds 7, 8, ...: the mean over seeds estimates the MSE; the median shows how much of it a few
         // fireflies make.
-        double seconds = 0, mse = 0, mse_exposed = 0, mean = 0, rays_per_sample = 0;
+        double seconds = 0, mse = 0, mse_exposed = 0, mean = 0, rays_per_sample = 0, estimated = 0;
         uint64_t last_samples = 0;
         std::vector<double> per_seed;
         Image img;
         for (int k = seeds - 1; k >= 0; --k) {  // seed 7 last: its image is the one kept
           job.seed = 7 + uint64_t(k);
+          const auto probe_start = std::chrono::steady_clock::now();
+          if (noise_threshold > 0) job.frame_luminance = frame_mean_luminance(job, threads);
+          const double probe_seconds =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - probe_start).count();
           FrameStats st;
           img = render_frame(job, 32, threads, &st);
           last_samples = st.samples;
           per_seed.push_back(rel_mse(img, reference));
-          seconds += st.seconds / seeds;
+          seconds += (st.seconds + probe_seconds) / seeds;
           mse += per_seed.back() / seeds;
           mse_exposed += rel_mse(img, reference, exposure) / seeds;
+          estimated += estimated_rel_mse(img) / seeds;
           mean += mean_ratio(img) / seeds;
           rays_per_sample += double(st.rays) / double(std::max<uint64_t>(1, st.samples)) / seeds;
         }
@@ -404,6 +428,8 @@ int main(int argc, char** argv) {
             pt.rays_per_sample);
         if (seeds > 1) std::printf("  (mean of %d seeds; median %.4g)", seeds, median);
         std::printf("\n");
+        std::printf("%-20s spp %4d  estimated relMSE %.4g: %.3f of the exposed score; %s\n", c.name.c_str(), spp,
+                    estimated, estimated / pt.rel_mse_exposed, allocation_headroom(img).c_str());
         if (spp == spps.back()) {
           write_exr((fs::path(out_dir) / (label + "_" + c.name + ".exr")).string(), img, {});
           const std::vector<double> pe = pixel_rel_mse(img, error_reference(reference));

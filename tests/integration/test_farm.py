@@ -268,6 +268,10 @@ class FarmTest(unittest.TestCase):
         for exr in (out4, self.local_render(adaptive)):
             self.assertEqual(float(exr_string_attribute(exr, "envgrid:noiseThreshold")), 0.05)
             self.assertEqual(exr_string_attribute(exr, "envgrid:minSpp"), "8")
+        # ... and what error they estimate, alike: image-diff above compared their noise channels.
+        estimates = [exr_string_attribute(exr, "envgrid:estimatedRelMSE") for exr in (out4, self.local_render(adaptive))]
+        self.assertEqual(estimates[0], estimates[1])
+        self.assertGreater(float(estimates[0]), 0)
         # The live preview: the frame's size, or a thumbnail of the width asked (height in proportion);
         # asked again, the same bytes; a width that is not a number of pixels is refused.
         def png_size(body):

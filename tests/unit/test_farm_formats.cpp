@@ -1,6 +1,9 @@
 // Wire formats of the farm: job requests (validation names the field), bundle paths, tile results.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+
 #include "common/farm/frame_params.h"
 #include "common/farm/tile_result.h"
 #include "tests/unit/fixtures.h"
@@ -80,10 +83,15 @@ TEST(TileResult, RoundTripAndRefusals) {
   t.spp = 7;
   t.seed = 99;
   for (int i = 0; i < 4 * 3 * 4; ++i) t.rgba.push_back(float(i) * 0.5f);
+  for (int i = 0; i < 4 * 3; ++i) t.noise.samples.push_back(float(1 + i % 7));
+  for (int i = 0; i < 4 * 3 * 3; ++i) t.noise.variance.push_back(float(i) * 0.25f);
+  t.noise.variance[5] = std::numeric_limits<float>::infinity();  // a pixel of one sample
   auto bytes = serialize_tile(t);
-  EXPECT_EQ(bytes.size(), kTileHeaderBytes + 48 * 4);
+  EXPECT_EQ(bytes.size(), kTileHeaderBytes + 12 * 8 * 4);
   TileResult back = parse_tile(bytes);
   EXPECT_EQ(back.rgba, t.rgba);
+  EXPECT_EQ(back.noise.samples, t.noise.samples);
+  EXPECT_EQ(back.noise.variance, t.noise.variance);
   EXPECT_EQ(back.seed, 99u);
   auto truncated = bytes;
   truncated.pop_back();
@@ -91,8 +99,25 @@ TEST(TileResult, RoundTripAndRefusals) {
   auto outside = t;
   outside.rect.x1 = 65;
   outside.rgba.resize(size_t(outside.rect.width() * 3 * 4));
+  outside.noise.samples.resize(size_t(outside.rect.width() * 3), 1.0f);
+  outside.noise.variance.resize(size_t(outside.rect.width() * 3 * 3));
   EXPECT_THROW(parse_tile(serialize_tile(outside)), std::runtime_error);
   auto magic = bytes;
   magic[0] = 'X';
   EXPECT_THROW(parse_tile(magic), std::runtime_error);
+  // A sample count above spp, or a variance that is not a number, names the pixel.
+  for (const auto& [field, value] : {std::pair{0, 8.0f}, std::pair{1, std::nanf("")}}) {
+    TileResult bad = t;
+    (field == 0 ? bad.noise.samples[3] : bad.noise.variance[9]) = value;
+    try {
+      parse_tile(serialize_tile(bad));
+      ADD_FAILURE() << "accepted a bad noise channel";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("pixel 3"), std::string::npos) << e.what();
+    }
+  }
+  // Pixels and channels that do not match the rectangle are a caller's bug, refused before writing.
+  TileResult short_noise = t;
+  short_noise.noise.variance.pop_back();
+  EXPECT_THROW(serialize_tile(short_noise), std::invalid_argument);
 }

@@ -1,8 +1,10 @@
-// Per-pixel adaptive sampling (RenderJob::noise_threshold): a pixel takes the samples its pilot asks and
-// no others, the pilot's estimate has the normalisation of the bench's relMSE, the image mean is that of
-// uniform sampling, the pixels are the same for any threads or tiling, and bad settings are refused.
+// Per-pixel adaptive sampling (RenderJob::noise_threshold): a pixel takes the samples its neighbours'
+// pilots ask and no others, the pilot's estimate has the normalisation of the bench's relMSE, the image
+// mean is that of uniform sampling, the pixels and their sample counts are the same for any threads or
+// tiling, and bad settings are refused.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <limits>
 #include <random>
@@ -28,11 +30,7 @@ std::unique_ptr<Scene> sphere_scene(const std::string& dir) {
   return load_gltf_scene(path);
 }
 
-uint64_t samples_of_pixel(const RenderJob& job, int x, int y) {
-  BucketStats stats;
-  render_bucket(job, {x, y, x + 1, y + 1}, &stats);
-  return stats.samples;
-}
+float samples_at(const Image& img, int x, int y) { return img.noise.samples[size_t(y) * img.width + x]; }
 
 double image_mean(const Image& img) {
   double sum = 0;
@@ -42,29 +40,33 @@ double image_mean(const Image& img) {
 
 }  // namespace
 
-TEST(PixelAdaptiveSampling, AFlatPixelTakesItsPilotsWorthANoisyOneMore) {
+TEST(PixelAdaptiveSampling, AFlatPixelTakesItsPilotANoisyOneMore) {
   auto scene = sphere_scene("adaptive_flat");
   auto env = constant_map(Vec3(1));
   ClassicEnvSampler classic(env);
   RenderJob job = frame_job(*scene, scene->cameras[0], env, classic, 32, 32, 256, 2, 1);
   job.noise_threshold = 0.01f;
   job.min_spp = 16;
-  // A corner sees the constant map: the pilot's variance is 0, so the value takes the fewest, 16.
-  EXPECT_EQ(samples_of_pixel(job, 0, 0), 16u + 16u);
+  Image img = checked_render_frame(job, 16, 2);
+  // A corner and its neighbours see the constant map: their pilots' variance is 0, so the corner
+  // takes its pilot and no more.
+  EXPECT_EQ(samples_at(img, 0, 0), 16.0f);
   // The sphere's centre is noisy (a diffuse bounce into the map): it takes more, up to spp.
-  const uint64_t centre = samples_of_pixel(job, 16, 16);
-  EXPECT_GT(centre, 16u + 16u);
-  EXPECT_LE(centre, 16u + 256u);
+  EXPECT_GT(samples_at(img, 16, 16), 16.0f);
+  EXPECT_LE(samples_at(img, 16, 16), 256.0f);
   job.noise_threshold = 1e-6f;
-  EXPECT_EQ(samples_of_pixel(job, 16, 16), 16u + 256u);
-  // Off: every pixel takes spp, and no pilot.
+  img = checked_render_frame(job, 16, 2);
+  EXPECT_EQ(samples_at(img, 16, 16), 256.0f);
+  EXPECT_EQ(samples_at(img, 0, 0), 16.0f);  // a variance of 0 needs no samples at any threshold
+  // Off: every pixel takes spp.
   job.noise_threshold = 0;
-  EXPECT_EQ(samples_of_pixel(job, 0, 0), 256u);
+  img = checked_render_frame(job, 16, 2);
+  for (float n : img.noise.samples) ASSERT_EQ(n, 256.0f);
   // min_spp 0 picks spp / 8 (here 32), never below kAdaptiveCheckEvery, never above spp.
   job.noise_threshold = 0.01f;
   job.min_spp = 0;
   EXPECT_EQ(first_check_spp(job), 32);
-  EXPECT_EQ(samples_of_pixel(job, 0, 0), 32u + 32u);
+  EXPECT_EQ(samples_at(checked_render_frame(job, 16, 2), 0, 0), 32.0f);
   job.spp = 20;
   EXPECT_EQ(first_check_spp(job), kAdaptiveCheckEvery);
   job.min_spp = 64;
@@ -72,27 +74,27 @@ TEST(PixelAdaptiveSampling, AFlatPixelTakesItsPilotsWorthANoisyOneMore) {
 }
 
 TEST(PixelAdaptiveSampling, ThePilotsRelativeVarianceAndTheSampleCountItAsks) {
-  // Samples of known spread: E[estimate] must be the per-sample variance / (mean^2 + 1e-2). A halved or
-  // doubled variance (a wrong normalisation) is off by a factor of 2 and fails the 5 % band.
+  // Samples of known spread: E[estimate] must be the per-sample variance / (mean^2 + floor), to within
+  // the small excess of dividing by a noisy half's mean. A halved or doubled variance (a wrong
+  // normalisation) is off by a factor of 2 and fails the 5 % band.
   std::mt19937_64 gen(7);
   std::normal_distribution<double> sample(1.0, 0.5);
-  const int n = 16, trials = 20000;
+  const int n = 64, trials = 20000;
   double total = 0;
   for (int t = 0; t < trials; ++t) {
-    double sum[3] = {0, 0, 0}, squares[3] = {0, 0, 0};
-    for (int s = 0; s < n; ++s)
-      for (int c = 0; c < 3; ++c) {
-        const double v = sample(gen);
-        sum[c] += v;
-        squares[c] += v * v;
-      }
-    total += pixel_relative_variance(sum, squares, n);
+    PixelMoments m;
+    for (int s = 0; s < n; ++s) m.add(Vec3(float(sample(gen)), float(sample(gen)), float(sample(gen))), s);
+    total += m.relative_variance(1e-2);
   }
   EXPECT_NEAR(total / trials / (0.25 / (1.0 + 1e-2)), 1.0, 0.05);
-  double one[3] = {1, 1, 1};
-  EXPECT_TRUE(std::isinf(pixel_relative_variance(one, one, 1)));  // one sample: no estimate
-  // A relative variance of 0.25 per sample reaches a relative error of 0.05 at 100 samples.
-  EXPECT_EQ(samples_for_threshold(0.25, 0.05, 8, 512), 100);
+  PixelMoments three;
+  for (int s = 0; s < 3; ++s) three.add(Vec3(float(s)), s);
+  EXPECT_TRUE(std::isinf(three.relative_variance(1e-2)));   // one odd sample: no estimate
+  EXPECT_NEAR(three.variance_of_mean(0), 1.0 / 3.0, 1e-9);  // samples 0, 1, 2: variance 1, over 3
+  // Counts grow as the square root of the relative variance: 0.25 at a threshold of 0.05 asks
+  // 0.5 / 0.0025 = 200, four times the variance twice the samples.
+  EXPECT_EQ(samples_for_threshold(0.25, 0.05, 8, 512), 200);
+  EXPECT_EQ(samples_for_threshold(1.0, 0.05, 8, 512), 400);
   EXPECT_EQ(samples_for_threshold(0.0, 0.05, 8, 512), 8);
   EXPECT_EQ(samples_for_threshold(1e9, 0.05, 8, 512), 512);
   EXPECT_EQ(samples_for_threshold(std::numeric_limits<double>::infinity(), 0.05, 8, 512), 512);
@@ -138,6 +140,13 @@ TEST(PixelAdaptiveSampling, BitIdenticalForThreadCountsAndBucketSizes) {
   ASSERT_EQ(a.rgba.size(), c.rgba.size());
   EXPECT_EQ(0, std::memcmp(a.rgba.data(), b.rgba.data(), a.rgba.size() * sizeof(float))) << "1 vs 2 threads";
   EXPECT_EQ(0, std::memcmp(a.rgba.data(), c.rgba.data(), a.rgba.size() * sizeof(float))) << "bucket 16 vs 7";
+  for (const Image* other : {&b, &c}) {
+    EXPECT_EQ(a.noise.samples, other->noise.samples);
+    EXPECT_EQ(a.noise.error, other->noise.error);
+  }
+  // The counts did vary, or this would test uniform sampling.
+  EXPECT_NE(*std::min_element(a.noise.samples.begin(), a.noise.samples.end()),
+            *std::max_element(a.noise.samples.begin(), a.noise.samples.end()));
 }
 
 TEST(PixelAdaptiveSampling, BadSettingsAreRefusedByName) {

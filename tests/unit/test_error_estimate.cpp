@@ -1,0 +1,118 @@
+// Every image carries its error: the error channel's mean (the EXR's estimatedRelMSE) against the true
+// relMSE of the image, measured against a converged reference with its own noise subtracted, exposed to
+// a mean luminance of 0.18 as the estimate assumes. Two scenes: the demo room (a sun through a window,
+// rare bright paths) and an open sphere under the same sky.
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "common/image/image_error.h"
+#include "common/scene/demo_scene.h"
+#include "tests/unit/fixtures.h"
+
+using namespace envgrid;
+using namespace envgrid::test;
+
+namespace {
+
+double mean_luminance(const Image& img) {
+  double sum = 0;
+  for (size_t i = 0; i < img.rgba.size(); i += 4) sum += luminance({img.rgba[i], img.rgba[i + 1], img.rgba[i + 2]});
+  return sum / double(img.rgba.size() / 4);
+}
+
+// The estimate's mean over seeds, over the true relMSE's mean over the same renders.
+double estimate_over_truth(const Scene& scene, const EnvironmentMap& env, int spp, bool adaptive) {
+  ClassicEnvSampler classic(env);
+  const int w = 32, h = 24, depth = 3;
+  RenderJob job = frame_job(scene, scene.cameras[0], env, classic, w, h, 1024, depth, 1001);
+  const Image half_a = checked_render_frame(job, 16, 2);
+  job.seed = 1002;
+  const Image half_b = checked_render_frame(job, 16, 2);
+  Image reference(w, h);
+  for (size_t i = 0; i < reference.rgba.size(); ++i) reference.rgba[i] = 0.5f * (half_a.rgba[i] + half_b.rgba[i]);
+  const ErrorReference ref{&reference, &half_a, &half_b};
+  const double exposure = 0.18 / mean_luminance(reference);
+  job.spp = spp;
+  if (adaptive) {
+    job.spp = 4 * spp;
+    job.noise_threshold = 0.15f;
+    job.min_spp = spp / 4;
+  }
+  double estimated = 0, truth = 0;
+  for (uint64_t seed = 1; seed <= 6; ++seed) {
+    job.seed = seed;
+    const Image img = checked_render_frame(job, 16, 2);
+    estimated += estimated_rel_mse(img);
+    for (double e : pixel_rel_mse(img, ref, exposure)) truth += e / double(w * h);
+  }
+  EXPECT_GT(truth, 0);
+  return estimated / truth;
+}
+
+}  // namespace
+
+// Within the 25 % band of the issue: an estimate off by a factor of 2 (a halved variance, a variance
+// of the samples instead of their mean divided by n = 2 ... ) lands far outside it.
+TEST(ErrorEstimate, WithinAQuarterOfTheTrueRelMseInARoomAndOnASphere) {
+  const auto dir = temp_dir("error_estimate");
+  const auto room = load_gltf_scene(write_demo_scene(dir.string()));
+  const auto sky = EnvironmentMap::load((dir / "sky.exr").string());
+  const double room_ratio = estimate_over_truth(*room, sky, 32, false);
+  EXPECT_GT(room_ratio, 0.75);
+  EXPECT_LT(room_ratio, 1.25);
+
+  GltfWriter gw;
+  const int m = gw.add_material({.name = "white", .base_color = Vec3(0.8f), .metallic = 0, .roughness = 1});
+  gw.add_node({.name = "sphere", .mesh = gw.add_mesh(make_sphere({0, 0, 0}, 1.0f, 24, 48), m, "sphere")});
+  gw.add_camera_node(gw.add_camera(0.7f), {0, 0, 4}, {0, 0, 0});
+  const std::string path = (dir / "sphere.gltf").string();
+  gw.write(path);
+  const auto sphere = load_gltf_scene(path);
+  const double sphere_ratio = estimate_over_truth(*sphere, sky, 32, false);
+  EXPECT_GT(sphere_ratio, 0.75);
+  EXPECT_LT(sphere_ratio, 1.25);
+  RecordProperty("room", std::to_string(room_ratio));
+  RecordProperty("sphere", std::to_string(sphere_ratio));
+}
+
+// With per-pixel adaptive sampling the counts differ between pixels: each pixel's variance is over its
+// own count, so the estimate holds there too.
+TEST(ErrorEstimate, WithinAQuarterWithANoiseThreshold) {
+  const auto dir = temp_dir("error_estimate_adaptive");
+  const auto room = load_gltf_scene(write_demo_scene(dir.string()));
+  const auto sky = EnvironmentMap::load((dir / "sky.exr").string());
+  const double ratio = estimate_over_truth(*room, sky, 32, true);
+  EXPECT_GT(ratio, 0.75);
+  EXPECT_LT(ratio, 1.25);
+}
+
+// The EXR carries the channels and the header, and reads back bit for bit.
+TEST(ErrorEstimate, TheExrCarriesSampleCountsAndErrors) {
+  const auto dir = temp_dir("error_exr");
+  const auto room = load_gltf_scene(write_demo_scene(dir.string()));
+  const auto sky = EnvironmentMap::load((dir / "sky.exr").string());
+  ClassicEnvSampler classic(sky);
+  RenderJob job = frame_job(*room, room->cameras[0], sky, classic, 24, 16, 64, 3, 3);
+  job.noise_threshold = 0.2f;
+  job.min_spp = 8;
+  const Image img = checked_render_frame(job, 16, 2);
+  ASSERT_EQ(img.noise.samples.size(), 24u * 16u);
+  ASSERT_EQ(img.noise.error.size(), 24u * 16u);
+  for (const bool half : {false, true}) {
+    const std::string path = (dir / (half ? "half.exr" : "float.exr")).string();
+    write_exr(path, img, {estimated_rel_mse_entry(img)}, half);
+    ImageMetadata meta;
+    const Image back = read_image(path, &meta);
+    EXPECT_EQ(back.noise.samples, img.noise.samples) << path;  // float even in a half EXR
+    EXPECT_EQ(back.noise.error, img.noise.error) << path;
+    if (!half) EXPECT_EQ(0, std::memcmp(back.rgba.data(), img.rgba.data(), img.rgba.size() * sizeof(float)));
+    bool found = false;
+    for (const auto& [key, value] : meta)
+      if (key == "envgrid:estimatedRelMSE") {
+        found = true;
+        EXPECT_NEAR(std::stod(value), estimated_rel_mse(img), 1e-3 * estimated_rel_mse(img));
+      }
+    EXPECT_TRUE(found);
+  }
+}
