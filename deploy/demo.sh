@@ -2,6 +2,8 @@
 # The main job on a fresh machine: install what is missing, build, write the demo scene (a room lit
 # through a window by an analytic sun and sky), start the job server with two local worker processes,
 # submit the frame over HTTP, wait (progress bar), download demo.exr and write demo.png, stop the server.
+# The frame renders to a noise level (NOISE, the most samples SPP) with the light cache (GI); the submit
+# prints the estimated relMSE, and demo-samples.png shows where the samples went.
 # KEEP_SERVING=1 keeps the server and its dashboard up afterwards, until Ctrl-C; PORT fixes its port.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,9 +20,11 @@ for _ in $(seq 100); do $bin/envgrid-server healthcheck --url http://127.0.0.1:$
   >/dev/null 2>&1 && break; sleep 0.1; done
 echo "demo: dashboard at http://127.0.0.1:$port/ (log in with the token in $(pwd)/$state/admin.token)"
 $bin/envgrid-server submit --server http://127.0.0.1:$port --token-file "$state/admin.token" \
-  demo/room.gltf --env demo/sky.exr -o demo.exr --preview demo.png \
-  --width ${WIDTH:-640} --height ${HEIGHT:-480} --spp ${SPP:-64} --max-depth 8 "$@"
-echo "demo: wrote $(pwd)/demo.exr and $(pwd)/demo.png (server log: $state.log)"
+  demo/room.gltf --env demo/sky.exr -o demo.exr --preview demo.png --samples-preview demo-samples.png \
+  --width ${WIDTH:-640} --height ${HEIGHT:-480} --gi ${GI:-lightcache} --spp ${SPP:-256} \
+  --noise-threshold ${NOISE:-0.08} --min-spp 16 --max-depth 8 "$@"
+echo "demo: wrote $(pwd)/demo.exr, $(pwd)/demo.png and the samples per pixel, $(pwd)/demo-samples.png" \
+  "(server log: $state.log)"
 if [ "${KEEP_SERVING:-0}" = 1 ]; then
   echo "demo: the server keeps serving the dashboard at http://127.0.0.1:$port/ (Ctrl-C stops it)"
   wait $server

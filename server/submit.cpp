@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <set>
 
 #include "common/farm/frame_params.h"
@@ -122,6 +123,13 @@ std::optional<json> submit_job(const HttpClient& http, const SubmitOptions& o, J
   return job;
 }
 
+// The PNGs asked for beside a downloaded EXR (a range's frame numbered as its EXR).
+void write_previews(const SubmitOptions& o, const Image& image, std::optional<int> frame) {
+  auto path = [&](const std::string& p) { return frame ? frame_output_path(p, *frame) : p; };
+  if (!o.render.preview.empty()) write_preview_png(path(o.render.preview), image, o.render.preview_exposure);
+  if (!o.render.samples_preview.empty()) write_samples_png(path(o.render.samples_preview), image);
+}
+
 // A range job's frames, downloaded as they complete (OUT.####.exr).
 struct FrameDownloads {
   const HttpClient& http;
@@ -139,8 +147,7 @@ struct FrameDownloads {
                                  std::to_string(img.status) + ")");
       const std::string out = frame_output_path(o.render.output, int(n));
       write_file_bytes(out, std::vector<uint8_t>(img.body.begin(), img.body.end()));
-      if (!o.render.preview.empty())
-        write_preview_png(frame_output_path(o.render.preview, int(n)), read_image(out), o.render.preview_exposure);
+      if (!o.render.preview.empty() || !o.render.samples_preview.empty()) write_previews(o, read_image(out), int(n));
       downloaded.insert(n);
       log_info("frame downloaded", {{"job", id}, {"frame", std::to_string(n)}, {"output", out}});
     }
@@ -208,13 +215,14 @@ void finish_job(const HttpClient& http, const SubmitOptions& o, const JobRequest
   if (img.status != 200)
     throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
   write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
-  if (!o.render.preview.empty())
-    write_preview_png(o.render.preview, read_image(o.render.output), o.render.preview_exposure);
-  std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s -> %s\n", id.c_str(),
-              (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
+  const Image image = read_image(o.render.output);
+  write_previews(o, image, std::nullopt);
+  std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s, estimated relMSE %s -> %s\n",
+              id.c_str(), (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
               learn_seconds_text(job).c_str(),
               job["grid"]["digest"].is_null() ? "-" : job["grid"]["digest"].get<std::string>().substr(0, 12).c_str(),
-              job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", o.render.output.c_str());
+              job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", estimated_rel_mse_entry(image).second.c_str(),
+              o.render.output.c_str());
 }
 
 }  // namespace

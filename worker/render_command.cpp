@@ -146,6 +146,8 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("--load-grid", o.load_grid,
                  "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
+  cmd.add_option("--samples-preview", o.samples_preview,
+                 "Also write a PNG of the samples each pixel took (white: the most of the image)");
   cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str()->check(kFinite);
   cmd.add_flag("--half", o.half, "Write half-float EXR channels (default: float)");
   cmd.add_flag("-q,--quiet", o.quiet, "No progress bar");
@@ -249,6 +251,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
            {"answered", std::to_string(stats.cache_hits)},
            {"per_sample", std::to_string(double(stats.cache_hits) / double(std::max<uint64_t>(1, stats.samples)))}});
     if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
+    if (!o.samples_preview.empty()) write_samples_png(o.samples_preview, image);
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
     std::printf(
         "render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays), estimated relMSE %s -> %s\n",

@@ -14,6 +14,7 @@ FrameParams cli_frame_defaults();
 
 struct RenderOptions {
   std::string scene, env, output, preview;
+  std::string samples_preview;  // a PNG of the EXR's noise.samples channel
   int threads = 0;
   float preview_exposure = 0;
   std::string save_grid, load_grid;

@@ -158,6 +158,20 @@ void write_preview_png(const std::string& path, const Image& image, float exposu
     throw std::runtime_error(path + ": PNG write failed (" + out->geterror() + ")");
 }
 
+void write_samples_png(const std::string& path, const Image& image) {
+  if (image.noise.samples.empty())
+    throw std::runtime_error(path + ": the image has no noise.samples channel to show (an EXR from before them?)");
+  const float most = std::max(1.0f, *std::max_element(image.noise.samples.begin(), image.noise.samples.end()));
+  std::vector<unsigned char> px(image.noise.samples.size());
+  for (size_t i = 0; i < px.size(); ++i)
+    px[i] = (unsigned char)std::lround(std::clamp(image.noise.samples[i] / most, 0.0f, 1.0f) * 255.0f);
+  auto out = OIIO::ImageOutput::create(path);
+  if (!out) throw std::runtime_error(path + ": cannot create a PNG writer (" + OIIO::geterror() + ")");
+  OIIO::ImageSpec spec(image.width, image.height, 1, OIIO::TypeDesc::UINT8);
+  if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, px.data()) || !out->close())
+    throw std::runtime_error(path + ": PNG write failed (" + out->geterror() + ")");
+}
+
 namespace {
 // The source pixels [i0, i1] that output pixel `o` covers at `scale` source pixels per output pixel,
 // with the first and last one's covered fractions.

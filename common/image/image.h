@@ -61,6 +61,9 @@ Image read_image(const std::string& path, ImageMetadata* metadata = nullptr);
 // 0-9 (a live preview, sent once and replaced, takes 1: its encoding was half its cost at 6).
 void write_preview_png(const std::string& path, const Image& image, float exposure_stops = 0.0f,
                        int compression_level = 6);
+// The noise.samples channel as an 8-bit grey PNG, linear in the count: white is the image's most, black
+// none. Throws naming the file when the image has no such channel.
+void write_samples_png(const std::string& path, const Image& image);
 // The image made `width` pixels wide (the height in proportion, at least 1), each pixel the area-weighted
 // mean of the pixels it covers (a box filter; the image's mean is kept). A width at or above the image's
 // returns a copy.

@@ -4,6 +4,7 @@
 // rare bright paths) and an open sphere under the same sky.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 
 #include "common/image/image_error.h"
@@ -114,5 +115,23 @@ TEST(ErrorEstimate, TheExrCarriesSampleCountsAndErrors) {
         EXPECT_NEAR(std::stod(value), estimated_rel_mse(img), 1e-3 * estimated_rel_mse(img));
       }
     EXPECT_TRUE(found);
+  }
+  // The sample counts as a grey PNG: the most-sampled pixel white, the least darker; an image without
+  // counts is refused naming the file.
+  const std::string png = (dir / "samples.png").string();
+  write_samples_png(png, img);
+  const Image grey = read_image(png);
+  ASSERT_EQ(grey.width, 24);
+  const size_t most = size_t(std::max_element(img.noise.samples.begin(), img.noise.samples.end()) -
+                             img.noise.samples.begin()),
+               least = size_t(std::min_element(img.noise.samples.begin(), img.noise.samples.end()) -
+                              img.noise.samples.begin());
+  EXPECT_FLOAT_EQ(grey.rgba[most * 4], 1.0f);
+  EXPECT_LT(grey.rgba[least * 4], 1.0f);
+  try {
+    write_samples_png(png, Image(4, 4));
+    ADD_FAILURE() << "wrote the counts of an image without them";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("samples.png"), std::string::npos) << e.what();
   }
 }
