@@ -1462,6 +1462,11 @@ components:
           description: finished_at as Unix seconds (sub-second), for per-frame wall times.
         image_digest:
           $ref: "#/components/schemas/NullableDigest"
+        estimated_rel_mse:
+          type: number
+          nullable: true
+          minimum: 0
+          description: The assembled EXR's estimatedRelMSE (the mean of its noise.error channel, docs/noise_threshold.md); null until the frame is assembled, or when a pixel had one sample and its error is unknown.
         error:
           type: string
 
@@ -1562,6 +1567,11 @@ components:
           type: array
           items:
             $ref: "#/components/schemas/JobFrame"
+        estimated_rel_mse:
+          type: number
+          nullable: true
+          minimum: 0
+          description: The mean of the assembled frames' estimated_rel_mse (a still's own); null before the first frame is assembled.
         frames_total:
           type: integer
           minimum: 1

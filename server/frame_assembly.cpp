@@ -90,7 +90,7 @@ void FrameAssembler::assemble(const std::string& job_id, int frame) {
     std::string digest = sha256_hex(bytes.data(), bytes.size());
     assets_.put_bytes(digest, bytes.data(), bytes.size());
     fs::remove(path);
-    jobs_.set_assembled(job_id, frame, digest);
+    jobs_.set_assembled(job_id, frame, digest, estimated_rel_mse(img));
   } catch (const std::exception& e) {
     jobs_.set_frame_failed(job_id, frame, std::string("assembly failed: ") + e.what());
   }

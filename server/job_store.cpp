@@ -151,6 +151,7 @@ void create_farm_schema(SqliteDb& db) {
     CREATE INDEX IF NOT EXISTS tasks_by_job_kind ON tasks(job_id, kind, state);
     CREATE INDEX IF NOT EXISTS task_failures_by_task ON task_failures(task_id, worker_id);
   )");
+  if (!has_column("frames", "estimated_rel_mse")) db.exec("ALTER TABLE frames ADD COLUMN estimated_rel_mse REAL");
   // A state folder from before frames: each job is one frame, numbered 0.
   db.exec(R"(
     INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, image_digest,
@@ -369,10 +370,12 @@ void JobStore::job_frames_json_locked(const std::string& id, bool with_frames, j
     frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2]), SqliteDb::as_real(t[3])};
   json frames = json::array();
   int64_t frames_total = 0, frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
-  double learn_total = 0;
-  for (const auto& f : db_.query("SELECT frame, state, learn_frame, grid_digest, cache_hit, learn_seconds, "
-                                 "image_digest, error, finished FROM frames WHERE job_id=? ORDER BY ord",
-                                 {id})) {
+  double learn_total = 0, estimate_sum = 0;
+  int64_t estimates = 0;
+  for (const auto& f :
+       db_.query("SELECT frame, state, learn_frame, grid_digest, cache_hit, learn_seconds, "
+                 "image_digest, error, finished, estimated_rel_mse FROM frames WHERE job_id=? ORDER BY ord",
+                 {id})) {
     const int64_t number = SqliteDb::as_int(f[0]);
     const FrameState state = frame_state_from_text(SqliteDb::as_text(f[1]));
     const SqlValue &learn_frame = f[2], &learn_seconds = f[5], &finished = f[8];
@@ -384,6 +387,10 @@ void JobStore::job_frames_json_locked(const std::string& id, bool with_frames, j
     grids_cached += cache_hit;
     grids_reused += !cache_hit && !SqliteDb::is_null(learn_frame) && !learned_here;
     if (learned_here && !SqliteDb::is_null(learn_seconds)) learn_total += SqliteDb::as_real(learn_seconds);
+    if (!SqliteDb::is_null(f[9])) {
+      estimate_sum += SqliteDb::as_real(f[9]);
+      ++estimates;
+    }
     ++frames_total;
     if (!with_frames) continue;
     const FrameTiles& tiles = frame_tiles[number];
@@ -400,11 +407,13 @@ void JobStore::job_frames_json_locked(const std::string& id, bool with_frames, j
           {"cache_hit", cache_hit},
           {"learned_by_frame", SqliteDb::is_null(learn_frame) ? json(nullptr) : json(SqliteDb::as_int(learn_frame))}}},
         {"learn_seconds", learned_here ? real_or_json_null(learn_seconds) : json(nullptr)},
-        {"image_digest", text_or_json_null(f[6])}};
+        {"image_digest", text_or_json_null(f[6])},
+        {"estimated_rel_mse", real_or_json_null(f[9])}};
     if (!SqliteDb::is_null(f[7])) jf["error"] = SqliteDb::as_text(f[7]);
     frames.push_back(jf);
   }
   if (with_frames) j["frames"] = frames;
+  j["estimated_rel_mse"] = estimates > 0 ? json(estimate_sum / double(estimates)) : json(nullptr);
   j["frames_total"] = frames_total;
   j["frames_done"] = frames_done;
   j["frames_failed"] = frames_failed;
@@ -775,10 +784,17 @@ std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id, int 
   return out;
 }
 
-void JobStore::set_assembled(const std::string& job_id, int frame, const std::string& image_digest) {
+void JobStore::set_assembled(const std::string& job_id, int frame, const std::string& image_digest,
+                             double estimated_rel_mse) {
   std::lock_guard<std::mutex> lock(mutex_);
-  transition::frame_completed(db_, job_id, frame, image_digest, now_seconds());
-  log_info("frame assembled", {{"job", job_id}, {"frame", std::to_string(frame)}, {"image", image_digest}});
+  if (transition::frame_completed(db_, job_id, frame, image_digest, now_seconds()) > 0)
+    db_.query(
+        "UPDATE frames SET estimated_rel_mse=? WHERE job_id=? AND frame=?",
+        {std::isfinite(estimated_rel_mse) ? SqlValue(estimated_rel_mse) : SqlValue(nullptr), job_id, int64_t(frame)});
+  log_info("frame assembled", {{"job", job_id},
+                               {"frame", std::to_string(frame)},
+                               {"image", image_digest},
+                               {"estimated_rel_mse", std::to_string(estimated_rel_mse)}});
   if (!job_is_range_locked(job_id)) db_.query("UPDATE jobs SET image_digest=? WHERE id=?", {image_digest, job_id});
   finish_job_if_done_locked(job_id);
 }

@@ -100,7 +100,8 @@ class JobStore {
   }
 
   std::vector<TileRecord> finished_tiles(const std::string& job_id, int frame);
-  void set_assembled(const std::string& job_id, int frame, const std::string& image_digest);
+  // The frame's EXR is stored: completed, with the EXR's estimatedRelMSE (not finite: kept as null).
+  void set_assembled(const std::string& job_id, int frame, const std::string& image_digest, double estimated_rel_mse);
   void set_frame_failed(const std::string& job_id, int frame, const std::string& message);
   // Frames left in `assembling` by a crash, to assemble again at start-up: (job, frame).
   std::vector<std::pair<std::string, int>> frames_to_assemble();

@@ -374,7 +374,8 @@ async function pickFrame(job) {
           shownFrame = now.frame;
         }
         const select = $("frame-select");
-        const options = frames.map((f) => [String(f.frame), `${f.frame}: ${f.state}, ${f.tiles_done}/${f.tiles_total} tiles`]);
+        const options = frames.map((f) => [String(f.frame), `${f.frame}: ${f.state}, ${f.tiles_done}/${f.tiles_total} tiles` +
+          (f.estimated_rel_mse === null ? "" : `, relMSE ${f.estimated_rel_mse.toPrecision(3)}`)]);
         if (select.options.length !== options.length || options.some(([v, t], k) => select.options[k].value !== v || select.options[k].text !== t))
           select.replaceChildren(...options.map(([v, t]) => new Option(t, v)));
         select.value = String(shownFrame);
@@ -393,7 +394,9 @@ let tasksInFlight = false;
 async function renderJob() {
   let job = state.jobs.find((j) => j.id === selectedJob);
   if (!job) return;
-  $("job-title").textContent = `${job.id}: ${job.state}${job.paused ? " (paused)" : ""}, ${job.tiles_done}/${job.tiles_total} tiles`;
+  const estimate = job.estimated_rel_mse === null || job.estimated_rel_mse === undefined ? ""
+    : `, estimated relMSE ${job.estimated_rel_mse.toPrecision(3)}`;
+  $("job-title").textContent = `${job.id}: ${job.state}${job.paused ? " (paused)" : ""}, ${job.tiles_done}/${job.tiles_total} tiles${estimate}`;
   const actions = $("job-actions");
   actions.dataset.paused = job.paused ? "yes" : "no";
   actions.dataset.state = job.state;

@@ -262,8 +262,13 @@ class FarmTest(unittest.TestCase):
         # the local render's pixels.
         adaptive = ["--sampler", "classic", "--spp", "16", "--noise-threshold", "0.05", "--min-spp", "8"]
         out4 = os.path.join(farm.root, "adaptive-pixels.exr")
-        self.submit(farm, out4, adaptive)
+        job4, _ = self.submit(farm, out4, adaptive)
         self.assert_identical(out4, self.local_render(adaptive))
+        # The job says the error its EXR estimates.
+        _, status4 = farm.http.json("GET", "/v1/jobs/" + job4)
+        estimate = status4["frames"][0]["estimated_rel_mse"]
+        header = float(exr_string_attribute(out4, "envgrid:estimatedRelMSE"))
+        self.assertAlmostEqual(estimate, header, delta=1e-3 * header)  # the header has 4 digits
         # Both EXRs say how they were sampled (spp is then the most a pixel took).
         for exr in (out4, self.local_render(adaptive)):
             self.assertEqual(float(exr_string_attribute(exr, "envgrid:noiseThreshold")), 0.05)

@@ -201,8 +201,10 @@ TEST(JobStoreStates, AJobRunsFromQueuedToCompleted) {
   EXPECT_FALSE(s.store->lease(w));
   EXPECT_EQ(s.job_state(job), "assembling");
   EXPECT_EQ(s.store->frames_to_assemble().size(), 1u);
-  s.store->set_assembled(job, 0, std::string(64, 'e'));
+  s.store->set_assembled(job, 0, std::string(64, 'e'), 0.25);
   EXPECT_EQ(s.job_state(job), "completed");
+  EXPECT_EQ((*s.store->job_json(job))["frames"][0]["estimated_rel_mse"], 0.25);  // what the EXR says
+  EXPECT_EQ((*s.store->job_json(job))["estimated_rel_mse"], 0.25);
   // An ended job refuses what only a running one allows, and may be deleted.
   EXPECT_EQ(s.store->cancel_job(job), StoreStatus::conflict);
   EXPECT_EQ(s.store->set_paused(job, true), StoreStatus::conflict);
@@ -284,7 +286,7 @@ TEST(JobStoreStates, FailuresOnThreeWorkersFailTheJobAndRequeueRevivesIt) {
   ASSERT_TRUE(t);
   EXPECT_EQ(s.store->complete(t->task_id, workers[0], t->lease_id, kResult, 1, 1, no_objection).status,
             StoreStatus::ok);
-  s.store->set_assembled(job, 0, std::string(64, 'e'));
+  s.store->set_assembled(job, 0, std::string(64, 'e'), 0.25);
   EXPECT_EQ(s.job_state(job), "completed");
 }
 
