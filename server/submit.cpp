@@ -229,6 +229,10 @@ void finish_job(const HttpClient& http, const SubmitOptions& o, const JobRequest
 
 int run_submit(const SubmitOptions& o) {
   try {
+    if (o.render.time_limit > 0)
+      throw std::invalid_argument(
+          "--time-limit is for a local render (envgrid-worker render): a farm job's time is "
+          "its workers', give it --spp or --noise-threshold");
     HttpClient http(o.server, read_token_file(o.token_file), o.ca_file);
     JobRequest req;
     const auto submitted = submit_job(http, o, req);

@@ -146,6 +146,9 @@ void add_render_options(CLI::App& cmd, RenderOptions& o) {
   cmd.add_option("--load-grid", o.load_grid,
                  "Use the light-grid blob in FILE instead of learning (refused if it does not match)");
   cmd.add_option("--preview", o.preview, "Also write an sRGB PNG preview");
+  cmd.add_option("--time-limit", o.time_limit,
+                 "Seconds the render may take, loading and the prepass included: spp is lowered to fit")
+      ->check(CLI::PositiveNumber);
   cmd.add_option("--samples-preview", o.samples_preview,
                  "Also write a PNG of the samples each pixel took (white: the most of the image)");
   cmd.add_option("--exposure", o.preview_exposure, "Preview exposure in stops")->capture_default_str()->check(kFinite);
@@ -177,6 +180,27 @@ struct ReusableGrid {
   std::vector<uint8_t> blob;
   std::string provenance;
 };
+
+// With a time limit, the spp that fits the time left since `start` at the frame's measured rate
+// (frame.params.spp lowered, never raised); throws naming --time-limit when not one sample per pixel fits.
+void fit_spp_to_time_limit(double limit, std::chrono::steady_clock::time_point start, LoadedFrame& frame, int threads) {
+  const double rate = measure_samples_per_second(frame.job(), threads);
+  const double spent = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double pixels = double(frame.params.width) * frame.params.height;
+  // 10 % kept back: the rate is measured on a few thousand samples, and the EXR still has to be written.
+  const double fits = 0.9 * (limit - spent) * rate / pixels;
+  if (!(fits >= 1))
+    throw std::invalid_argument("--time-limit " + std::to_string(limit) + " s: loading and the prepass took " +
+                                std::to_string(spent) + " s, and one sample per pixel needs about " +
+                                std::to_string(pixels / rate / 0.9) + " s more");
+  const int spp = int(std::min<double>(frame.params.spp, std::floor(fits)));
+  log_info("time limit", {{"limit_seconds", std::to_string(limit)},
+                          {"spent_seconds", std::to_string(spent)},
+                          {"samples_per_second", std::to_string(rate)},
+                          {"spp_asked", std::to_string(frame.params.spp)},
+                          {"spp", std::to_string(spp)}});
+  frame.params.spp = spp;
+}
 
 int render_one(const RenderOptions& o, const FrameParams& params, const std::string& output, ReusableGrid* reuse) {
   try {
@@ -235,6 +259,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
         if (reuse) *reuse = {frame.light.blob, provenance};
       }
     }
+    if (o.time_limit > 0) fit_spp_to_time_limit(o.time_limit, t0, frame, o.threads);
     RenderJob job = frame.job();
     ProgressBar bar("render", mode);
     FrameStats stats;
@@ -242,6 +267,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
                                [&](size_t done, size_t total) { bar.update(done, total); });
     bar.finish();
     ImageMetadata meta = frame.metadata(stats.seconds);
+    if (o.time_limit > 0) meta.push_back({"timeLimit", std::to_string(o.time_limit)});
     meta.push_back(estimated_rel_mse_entry(image));
     write_exr(output, image, meta, o.half);
     if (frame.lightcache())

@@ -17,6 +17,9 @@ struct RenderOptions {
   std::string samples_preview;  // a PNG of the EXR's noise.samples channel
   int threads = 0;
   float preview_exposure = 0;
+  // A local render's time limit in seconds, loading and the prepass included: spp is lowered to what
+  // fits (0: none). A farm job's time is its workers', so `submit` refuses it.
+  double time_limit = 0;
   std::string save_grid, load_grid;
   bool half = false, quiet = false;
   // The options of the table (common/farm/render_options.h): bound by add_render_options to their fields, or

@@ -147,14 +147,15 @@ int first_check_spp(const RenderJob& job) {
   return std::min(job.spp, job.min_spp > 0 ? job.min_spp : automatic);
 }
 
-float frame_mean_luminance(const RenderJob& job, int threads) {
-  if (!job.scene || !job.env || !job.classic)
-    throw std::invalid_argument("frame_mean_luminance: job is missing scene or environment");
+namespace {
+// Traces kProbeSamples samples (indices from spp on, which no pixel value uses) at up to kProbePixels
+// pixels on a regular grid with `light`; returns the number traced, their luminances summed in row
+// order (the same sum for any thread count) into `luminance_sum`.
+template <class EnvLight>
+size_t trace_probe(const RenderJob& job, const EnvLight& light, int threads, double& luminance_sum) {
   constexpr int kProbePixels = 4096, kProbeSamples = 2;
   const int stride = std::max(1, int(std::ceil(std::sqrt(double(job.width) * job.height / kProbePixels))));
   const int columns = (job.width + stride - 1) / stride, rows = (job.height + stride - 1) / stride;
-  RenderJob brute = job;
-  brute.path.cache = nullptr;
   std::vector<double> row_sum(size_t(rows), 0.0);
   parallel_for(size_t(rows), resolve_threads(threads), [&](size_t row, int) {
     RayCounters rays;
@@ -162,12 +163,34 @@ float frame_mean_luminance(const RenderJob& job, int threads) {
     for (int column = 0; column < columns; ++column) {
       const int x = std::min(job.width - 1, column * stride + stride / 2);
       for (int s = 0; s < kProbeSamples; ++s)
-        row_sum[row] += luminance(trace_pixel_sample(brute, *job.classic, x, y, job.spp + s, rays));
+        row_sum[row] += luminance(trace_pixel_sample(job, light, x, y, job.spp + s, rays));
     }
   });
-  double total = 0;
-  for (double r : row_sum) total += r;  // in row order: the same sum for any thread count
-  return float(total / (double(rows) * columns * kProbeSamples));
+  luminance_sum = 0;
+  for (double r : row_sum) luminance_sum += r;
+  return size_t(rows) * size_t(columns) * kProbeSamples;
+}
+}  // namespace
+
+float frame_mean_luminance(const RenderJob& job, int threads) {
+  if (!job.scene || !job.env || !job.classic)
+    throw std::invalid_argument("frame_mean_luminance: job is missing scene or environment");
+  RenderJob brute = job;
+  brute.path.cache = nullptr;
+  double sum = 0;
+  const size_t traced = trace_probe(brute, *job.classic, threads, sum);
+  return float(sum / double(traced));
+}
+
+double measure_samples_per_second(const RenderJob& job, int threads) {
+  if (!job.scene || !job.env || !job.classic || (job.sampler == SamplerKind::adaptive && !job.adaptive))
+    throw std::invalid_argument("measure_samples_per_second: job is missing scene, environment or light grid");
+  const auto start = std::chrono::steady_clock::now();
+  double sum = 0;
+  const size_t traced = job.sampler == SamplerKind::classic ? trace_probe(job, *job.classic, threads, sum)
+                                                            : trace_probe(job, *job.adaptive, threads, sum);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return double(traced) / std::max(seconds, 1e-6);
 }
 
 double relative_variance_floor(float frame_luminance) {

@@ -49,6 +49,9 @@ int first_check_spp(const RenderJob& job);
 // with the classic sampler, at sample indices from spp on (which no pixel value uses): the same number
 // for any thread count, so every farm worker computes the same.
 float frame_mean_luminance(const RenderJob& job, int threads);
+// The job's samples per second on this machine, from the same grid of pixels, with the job's own
+// sampler and light cache: what a time limit sizes spp by.
+double measure_samples_per_second(const RenderJob& job, int threads);
 // The floor under a pixel's squared mean in its relative variance: (0.1 / 0.18 frame_luminance)^2, the
 // bench's relMSE of an image exposed to a mean luminance of 0.18, where the floor is 0.1^2.
 double relative_variance_floor(float frame_luminance);

@@ -219,6 +219,27 @@ class FarmTest(unittest.TestCase):
         self.addCleanup(farm.stop)
         return farm
 
+    def test_time_limit_fits_spp_or_refuses_by_name(self):
+        worker = os.path.join(BIN, "envgrid-worker")
+        base = [self.scene, "--env", self.env, "-q", "--width", "32", "--height", "24", "--max-depth", "3"]
+        # A limit that loading alone exceeds is refused, naming the option and what took the time.
+        out = os.path.join(self.tmp, "too-short.exr")
+        r = run(worker, "render", *base, "-o", out, "--spp", "16", "--time-limit", "0.001", check=False)
+        self.assertEqual(r.returncode, 1, r.stdout)
+        self.assertIn("--time-limit", r.stdout)
+        self.assertIn("loading and the prepass took", r.stdout)
+        self.assertFalse(os.path.exists(out))
+        # A generous one keeps the spp asked, and the EXR says it had a limit.
+        out = os.path.join(self.tmp, "generous.exr")
+        run(worker, "render", *base, "-o", out, "--spp", "4", "--time-limit", "600")
+        self.assertEqual(exr_string_attribute(out, "envgrid:spp"), "4")
+        self.assertEqual(float(exr_string_attribute(out, "envgrid:timeLimit")), 600)
+        # A farm job's time is its workers': submit refuses the option before reaching any server.
+        r = run(os.path.join(BIN, "envgrid-server"), "submit", "--server", "http://127.0.0.1:9", "--token-file",
+                self.scene, *base, "-o", out, "--time-limit", "60", check=False)
+        self.assertNotEqual(r.returncode, 0, r.stdout)
+        self.assertIn("--time-limit is for a local render", r.stdout)
+
     def test_two_workers_bit_identical_to_local_render(self):
         farm = self.new_farm("two")
         # A fresh server (no job, no task, no counter yet) answers /metrics with zeros, not an error.
