@@ -58,11 +58,13 @@ lp[104:136] = hashlib.sha256(bytes(prov)).digest()
 lp[136:168] = hashlib.sha256(part_payload).digest()
 put("learn_part", "valid.part", bytes(lp) + part_payload)
 
-# Tile result (proto/tile_result.md): a 2x1 rectangle of a 4x4 frame.
+# Tile result (proto/tile_result.md, format 2): a 2x1 rectangle of a 4x4 frame at 16 spp; its colour,
+# its sample counts, its variances.
 t = bytearray(64)
 t[0:8] = b"ENVGTILE"
-struct.pack_into("<II4i4IQ", t, 8, 1, 64, 1, 2, 3, 3, 4, 4, 16, 4, 5)
-put("tile_result", "valid.tile", bytes(t) + struct.pack("<8f", *[0.5] * 8))
+struct.pack_into("<II4i4IQ", t, 8, 2, 64, 1, 2, 3, 3, 4, 4, 16, 8, 5)
+put("tile_result", "valid.tile",
+    bytes(t) + struct.pack("<8f", *[0.5] * 8) + struct.pack("<2f", 16, 9) + struct.pack("<6f", *[0.01] * 6))
 
 # Job request (proto/openapi.yaml, JobRequest).
 job = {"scene": {"main": "room.gltf", "files": {"room.gltf": "a" * 64, "room.bin": "b" * 64}}, "env": "c" * 64,

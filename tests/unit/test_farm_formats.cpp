@@ -6,6 +6,7 @@
 
 #include "common/farm/frame_params.h"
 #include "common/farm/tile_result.h"
+#include "common/lightgrid/grid_blob.h"
 #include "tests/unit/fixtures.h"
 
 using namespace envgrid;
@@ -120,4 +121,13 @@ TEST(TileResult, RoundTripAndRefusals) {
   TileResult short_noise = t;
   short_noise.noise.variance.pop_back();
   EXPECT_THROW(serialize_tile(short_noise), std::invalid_argument);
+}
+
+// The fuzzer's seed (tests/fuzz/make_seeds.py) is a valid tile of the current format, or the fuzzer
+// would only explore the refusal of a wrong version.
+TEST(TileResult, TheFuzzSeedIsValid) {
+  const auto bytes = read_file_bytes(std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/tile_result/valid.tile");
+  const TileResult t = parse_tile(bytes, "valid.tile");
+  EXPECT_EQ(t.noise.samples, (std::vector<float>{16, 9}));
+  EXPECT_EQ(t.spp, 16);
 }
