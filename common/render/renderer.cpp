@@ -43,7 +43,7 @@ void write_pixel(std::vector<float>& out, NoiseChannels& noise, const PixelRect&
   const int n = m.samples();
   const float inv = 1.0f / float(n);
   float* px = &out[at * 4];
-  for (int c = 0; c < 3; ++c) px[c] = float(m.sum[0][c] + m.sum[1][c]) * inv;
+  for (int c = 0; c < 3; ++c) px[c] = float(m.sum[c]) * inv;
   px[3] = 1.0f;
   noise.samples[at] = float(n);
   for (int c = 0; c < 3; ++c) noise.variance[at * 3 + size_t(c)] = float(m.variance_of_mean(c));
@@ -64,7 +64,7 @@ double neighbour_relative_variance(const std::vector<PixelMoments>& pilots, cons
       const int n = m.samples();
       for (int c = 0; c < 3; ++c) {
         variance[c] += m.variance_of_mean(c) * n;
-        value[c] += (m.sum[0][c] + m.sum[1][c]) / n;
+        value[c] += m.mean(c);
       }
       ++count;
     }
@@ -95,7 +95,7 @@ void render_bucket_adaptive(const RenderJob& job, const EnvLight& light, const P
   for (int y = around.y0; y < around.y1; ++y)
     for (int x = around.x0; x < around.x1; ++x) {
       PixelMoments& m = pilots[size_t(y - around.y0) * around.width() + (x - around.x0)];
-      for (int s = 0; s < pilot; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays), s);
+      for (int s = 0; s < pilot; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays));
     }
   stats.samples += uint64_t(around.pixel_count()) * uint64_t(pilot);
   for (int y = r.y0; y < r.y1; ++y)
@@ -103,7 +103,7 @@ void render_bucket_adaptive(const RenderJob& job, const EnvLight& light, const P
       const double v = neighbour_relative_variance(pilots, around, floor, x, y);
       const int n = samples_for_threshold(v, job.noise_threshold, pilot, job.spp);
       PixelMoments m = pilots[size_t(y - around.y0) * around.width() + (x - around.x0)];
-      for (int s = pilot; s < n; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays), s);
+      for (int s = pilot; s < n; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays));
       write_pixel(out, noise, r, x, y, m);
       stats.samples += uint64_t(n - pilot);
     }
@@ -116,7 +116,7 @@ void render_bucket_with(const RenderJob& job, const EnvLight& light, const Pixel
   for (int y = r.y0; y < r.y1; ++y)
     for (int x = r.x0; x < r.x1; ++x) {
       PixelMoments m;
-      for (int s = 0; s < job.spp; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays), s);
+      for (int s = 0; s < job.spp; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays));
       write_pixel(out, noise, r, x, y, m);
       stats.samples += uint64_t(job.spp);
     }
@@ -198,35 +198,19 @@ double relative_variance_floor(float frame_luminance) {
   return std::max(f * f, 1e-12);  // a black frame: any variance is then noise worth samples
 }
 
-void PixelMoments::add(const Vec3& l, int sample_index) {
-  const int h = sample_index & 1;
+void PixelMoments::add(const Vec3& l) {
   const double v[3] = {l.x, l.y, l.z};
   for (int c = 0; c < 3; ++c) {
-    sum[h][c] += v[c];
-    squares[h][c] += v[c] * v[c];
+    sum[c] += v[c];
+    squares[c] += v[c] * v[c];
   }
-  ++count[h];
+  ++count;
 }
 
 double PixelMoments::variance_of_mean(int c) const {
-  const int n = samples();
-  if (n < 2) return std::numeric_limits<double>::infinity();
-  const double mean = (sum[0][c] + sum[1][c]) / n;
-  return std::max(0.0, (squares[0][c] + squares[1][c] - n * mean * mean) / (n - 1)) / n;
-}
-
-double PixelMoments::relative_variance(double floor) const {
-  if (count[0] < 2 || count[1] < 2) return std::numeric_limits<double>::infinity();
-  double total = 0;
-  for (int h = 0; h < 2; ++h) {
-    const int n = count[h], other = 1 - h;
-    for (int c = 0; c < 3; ++c) {
-      const double mean = sum[h][c] / n, other_mean = sum[other][c] / count[other];
-      const double variance = std::max(0.0, (squares[h][c] - n * mean * mean) / (n - 1));
-      total += variance / (other_mean * other_mean + floor);
-    }
-  }
-  return total / 6.0;
+  if (count < 2) return std::numeric_limits<double>::infinity();
+  const double m = mean(c);
+  return std::max(0.0, (squares[c] - count * m * m) / (count - 1)) / count;
 }
 
 int samples_for_threshold(double relative_variance, double threshold, int least, int most) {

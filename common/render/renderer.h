@@ -55,19 +55,16 @@ double measure_samples_per_second(const RenderJob& job, int threads);
 // The floor under a pixel's squared mean in its relative variance: (0.1 / 0.18 frame_luminance)^2, the
 // bench's relMSE of an image exposed to a mean luminance of 0.18, where the floor is 0.1^2.
 double relative_variance_floor(float frame_luminance);
-// A pixel's samples as sums, the even and the odd sample indices apart (the two half-estimates).
+// A pixel's samples as sums: its value and the variance of that value.
 struct PixelMoments {
-  double sum[2][3] = {}, squares[2][3] = {};
-  int count[2] = {0, 0};
-  void add(const Vec3& radiance, int sample_index);
-  int samples() const { return count[0] + count[1]; }
-  // Channel c's sample variance over the sample count: the variance of the pixel's value.
+  double sum[3] = {0, 0, 0}, squares[3] = {0, 0, 0};
+  int count = 0;
+  void add(const Vec3& radiance);
+  int samples() const { return count; }
+  double mean(int c) const { return sum[c] / count; }
+  // Channel c's sample variance over the sample count: the variance of the pixel's value. Infinity
+  // below 2 samples.
   double variance_of_mean(int c) const;
-  // The relative variance per sample: per channel each half's sample variance over the other half's
-  // mean^2 + floor, the halves and RGB averaged. Crossing the halves keeps a rare bright sample from
-  // raising the denominator of the variance it makes (over its own mean a firefly's relative variance
-  // would stay below 1, however much error it adds). Infinity below 2 samples in a half.
-  double relative_variance(double floor) const;
 };
 // A pixel's samples for a relative variance v per sample: sqrt(v) / threshold^2 in [least, most]. For
 // a budget of samples, counts proportional to sqrt(v) give the image the least relMSE (sum of v / n);

@@ -73,24 +73,25 @@ TEST(PixelAdaptiveSampling, AFlatPixelTakesItsPilotANoisyOneMore) {
   EXPECT_EQ(first_check_spp(job), 20);
 }
 
-TEST(PixelAdaptiveSampling, ThePilotsRelativeVarianceAndTheSampleCountItAsks) {
-  // Samples of known spread: E[estimate] must be the per-sample variance / (mean^2 + floor), to within
-  // the small excess of dividing by a noisy half's mean. A halved or doubled variance (a wrong
-  // normalisation) is off by a factor of 2 and fails the 5 % band.
+TEST(PixelAdaptiveSampling, APixelsVarianceAndTheSampleCountItAsks) {
+  // Samples of known spread: E[variance_of_mean] must be the per-sample variance over the count. A
+  // halved or doubled variance (a wrong normalisation) is off by a factor of 2 and fails the 5 % band.
   std::mt19937_64 gen(7);
   std::normal_distribution<double> sample(1.0, 0.5);
-  const int n = 64, trials = 20000;
+  const int n = 16, trials = 20000;
   double total = 0;
   for (int t = 0; t < trials; ++t) {
     PixelMoments m;
-    for (int s = 0; s < n; ++s) m.add(Vec3(float(sample(gen)), float(sample(gen)), float(sample(gen))), s);
-    total += m.relative_variance(1e-2);
+    for (int s = 0; s < n; ++s) m.add(Vec3(float(sample(gen)), float(sample(gen)), float(sample(gen))));
+    total += m.variance_of_mean(0) + m.variance_of_mean(1) + m.variance_of_mean(2);
   }
-  EXPECT_NEAR(total / trials / (0.25 / (1.0 + 1e-2)), 1.0, 0.05);
+  EXPECT_NEAR(total / (3.0 * trials) / (0.25 / n), 1.0, 0.05);
   PixelMoments three;
-  for (int s = 0; s < 3; ++s) three.add(Vec3(float(s)), s);
-  EXPECT_TRUE(std::isinf(three.relative_variance(1e-2)));   // one odd sample: no estimate
+  for (int s = 0; s < 3; ++s) three.add(Vec3(float(s)));
   EXPECT_NEAR(three.variance_of_mean(0), 1.0 / 3.0, 1e-9);  // samples 0, 1, 2: variance 1, over 3
+  PixelMoments one;
+  one.add(Vec3(1));
+  EXPECT_TRUE(std::isinf(one.variance_of_mean(0)));  // one sample: no estimate
   // Counts grow as the square root of the relative variance: 0.25 at a threshold of 0.05 asks
   // 0.5 / 0.0025 = 200, four times the variance twice the samples.
   EXPECT_EQ(samples_for_threshold(0.25, 0.05, 8, 512), 200);
