@@ -78,8 +78,8 @@ void FrameAssembler::assemble(const std::string& job_id, int frame) {
     const json* f = frame_entry(*j, frame);
     if (!f || (*f)["state"].get<std::string>() != to_text(FrameState::assembling)) return;
     JobRequest r = job_request_from_json((*j)["request"]);
-    Image img =
-        assemble_tiles(assets_, jobs_.finished_tiles(job_id, frame), r.frame.width, r.frame.height, max_asset_bytes_);
+    Image img = assemble_tiles(assets_, jobs_.finished_tiles(job_id, frame), r.frame.width, r.frame.height,
+                               max_asset_bytes_, true);
     fs::path tmp = fs::path(state_dir_) / "tmp";
     fs::create_directories(tmp);
     std::string path = (tmp / (job_id + "-" + std::to_string(frame) + ".exr")).string();

@@ -21,14 +21,14 @@ void drop_least_recently_used(Map& cache) {
 }  // namespace
 
 Image assemble_tiles(const AssetStore& assets, const std::vector<TileRecord>& tiles, int width, int height,
-                     uint64_t max_asset_bytes) {
+                     uint64_t max_asset_bytes, bool with_noise) {
   Image img(width, height);
-  img.add_noise_channels();
+  if (with_noise) img.add_noise_channels();
   for (const auto& t : tiles) {
     TileResult tr = parse_tile(assets.read(t.result, max_asset_bytes), t.result);
-    img.paste(tr.rect, tr.rgba, &tr.noise);
+    img.paste(tr.rect, tr.rgba, with_noise ? &tr.noise : nullptr);
   }
-  error_channel(img);
+  error_channel(img);  // nothing without noise channels
   return img;
 }
 

@@ -51,8 +51,9 @@ class PreviewCache {
   uint64_t clock_ = 0;
 };
 
-// The frame's finished tiles pasted into one image.
+// The frame's finished tiles pasted into one image; with_noise: their sample counts and variances too,
+// and the error channel from them (the final EXR's; a preview has no use for them).
 Image assemble_tiles(const AssetStore& assets, const std::vector<TileRecord>& tiles, int width, int height,
-                     uint64_t max_asset_bytes);
+                     uint64_t max_asset_bytes, bool with_noise = false);
 
 }  // namespace envgrid

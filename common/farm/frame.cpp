@@ -31,7 +31,7 @@ LoadedFrame LoadedFrame::load(const std::string& scene_path, const std::string& 
   }
   req.fov_degrees = p.fov;
   f.camera = choose_camera(*f.scene, req);
-  f.frame_luminance = frame_mean_luminance(f.job_without_prepass(), 0);
+  if (p.noise_threshold) f.frame_luminance = frame_mean_luminance(f.job_without_prepass(), 0);
   return f;
 }
 

@@ -23,7 +23,7 @@ struct LoadedFrame {
   Camera camera;
   AdaptiveLight light;  // empty until learn() or use_blob()
   SceneLoadStats load_stats;
-  float frame_luminance = 0;  // frame_mean_luminance, measured by load(): see RenderJob
+  float frame_luminance = 0;  // with a noise threshold: frame_mean_luminance, measured by load()
 
   static LoadedFrame load(const std::string& scene_path, const std::string& env_path, const FrameParams& params,
                           const SceneLoadOptions& options = {});

@@ -8,6 +8,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "common/math/vec.h"
+
 namespace envgrid {
 
 void Image::paste(const PixelRect& b, const std::vector<float>& pixels, const NoiseChannels* bucket_noise) {
@@ -24,16 +26,20 @@ void Image::paste(const PixelRect& b, const std::vector<float>& pixels, const No
   }
 }
 
+double relative_variance_floor(double mean_luminance) {
+  const double f = 0.1 / 0.18 * mean_luminance;
+  return std::max(f * f, 1e-12);  // a black frame: any variance is then noise worth samples
+}
+
 void error_channel(Image& image) {
   if (image.noise.variance.empty()) return;
   const size_t pixels = size_t(image.width) * image.height;
   double mean_luminance = 0;
   for (size_t i = 0; i < pixels; ++i) {
     const float* p = &image.rgba[i * 4];
-    mean_luminance += 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+    mean_luminance += luminance({p[0], p[1], p[2]});
   }
-  mean_luminance /= double(std::max<size_t>(1, pixels));
-  const double f = 0.1 / 0.18 * mean_luminance, floor = std::max(f * f, 1e-12);
+  const double floor = relative_variance_floor(mean_luminance / double(std::max<size_t>(1, pixels)));
   image.noise.error.assign(pixels, 0.0f);
   for (int y = 0; y < image.height; ++y)
     for (int x = 0; x < image.width; ++x) {

@@ -44,6 +44,9 @@ struct Image {
 // the denominator of the variance it makes), floor (0.1 / 0.18 L)^2 with L the image's mean luminance:
 // the bench's relMSE once the image is exposed to a mean of 0.18. No-op without variances.
 void error_channel(Image& image);
+// That floor for an image of mean luminance L: (0.1 / 0.18 L)^2, the bench's relMSE of an image exposed
+// to a mean of 0.18, where the floor is 0.1^2. The noise threshold weighs its pilots by the same.
+double relative_variance_floor(double mean_luminance);
 // The image's estimated relMSE: the mean of its error channel (0 without one) ...
 double estimated_rel_mse(const Image& image);
 // ... and as the EXR's "estimatedRelMSE" attribute, 4 significant digits.

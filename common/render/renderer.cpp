@@ -193,11 +193,6 @@ double measure_samples_per_second(const RenderJob& job, int threads) {
   return double(traced) / std::max(seconds, 1e-6);
 }
 
-double relative_variance_floor(float frame_luminance) {
-  const double f = 0.1 / 0.18 * double(frame_luminance);
-  return std::max(f * f, 1e-12);  // a black frame: any variance is then noise worth samples
-}
-
 void PixelMoments::add(const Vec3& l) {
   const double v[3] = {l.x, l.y, l.z};
   for (int c = 0; c < 3; ++c) {
@@ -292,7 +287,7 @@ Image render_frame(const RenderJob& given, int bucket_size, int threads, FrameSt
                    const ProgressFn& progress) {
   auto start = std::chrono::steady_clock::now();
   RenderJob job = given;
-  if (job.frame_luminance <= 0) job.frame_luminance = frame_mean_luminance(job, threads);
+  if (job.noise_threshold > 0 && job.frame_luminance <= 0) job.frame_luminance = frame_mean_luminance(job, threads);
   const auto buckets = split_into_buckets(job.width, job.height, bucket_size);
   threads = resolve_threads(threads);
   Image image(job.width, job.height);

@@ -37,8 +37,9 @@ struct RenderJob {
   // of pilots around a bucket is traced again by the next, the same numbers.
   float noise_threshold = 0;
   int min_spp = 0;  // the pilot, and the fewest samples a value takes; 0: spp / 8, at least 8
-  // The frame's mean luminance (frame_mean_luminance), which scales the floor of a pixel's relative
-  // variance, so that a threshold and the error channel mean the same at any exposure.
+  // With noise_threshold: the frame's mean luminance (frame_mean_luminance), which scales the floor of
+  // a pilot's relative variance, so that a threshold means the same at any exposure. (The error channel
+  // takes its floor from the finished image's own mean.)
   float frame_luminance = 0;
 };
 
@@ -52,9 +53,6 @@ float frame_mean_luminance(const RenderJob& job, int threads);
 // The job's samples per second on this machine, from the same grid of pixels, with the job's own
 // sampler and light cache: what a time limit sizes spp by.
 double measure_samples_per_second(const RenderJob& job, int threads);
-// The floor under a pixel's squared mean in its relative variance: (0.1 / 0.18 frame_luminance)^2, the
-// bench's relMSE of an image exposed to a mean luminance of 0.18, where the floor is 0.1^2.
-double relative_variance_floor(float frame_luminance);
 // A pixel's samples as sums: its value and the variance of that value.
 struct PixelMoments {
   double sum[3] = {0, 0, 0}, squares[3] = {0, 0, 0};
@@ -110,7 +108,8 @@ struct FrameStats {
   uint64_t cache_queries = 0, cache_hits = 0;
 };
 
-// The image carries its noise channels, error included. A job without frame_luminance has it measured here first.
+// The image carries its noise channels, error included. A noise-threshold job without frame_luminance
+// has it measured here first.
 // progress(done_buckets, total_buckets) is called from the calling thread, at most ~10 times a second.
 using ProgressFn = std::function<void(size_t, size_t)>;
 Image render_frame(const RenderJob& job, int bucket_size, int threads, FrameStats* stats = nullptr,

@@ -51,15 +51,24 @@ double estimate_over_truth(const Scene& scene, const EnvironmentMap& env, int sp
   return estimated / truth;
 }
 
+// The demo room and its sky, written under a test folder.
+struct DemoRoom {
+  std::filesystem::path dir;
+  std::unique_ptr<Scene> scene;
+  EnvironmentMap sky;
+  explicit DemoRoom(const std::string& name)
+      : dir(temp_dir(name)),
+        scene(load_gltf_scene(write_demo_scene(dir.string()))),
+        sky(EnvironmentMap::load((dir / "sky.exr").string())) {}
+};
+
 }  // namespace
 
 // Within the 25 % band of the issue: an estimate off by a factor of 2 (a halved variance, a variance
 // of the samples instead of their mean divided by n = 2 ... ) lands far outside it.
 TEST(ErrorEstimate, WithinAQuarterOfTheTrueRelMseInARoomAndOnASphere) {
-  const auto dir = temp_dir("error_estimate");
-  const auto room = load_gltf_scene(write_demo_scene(dir.string()));
-  const auto sky = EnvironmentMap::load((dir / "sky.exr").string());
-  const double room_ratio = estimate_over_truth(*room, sky, 32, false);
+  const DemoRoom room("error_estimate");
+  const double room_ratio = estimate_over_truth(*room.scene, room.sky, 32, false);
   EXPECT_GT(room_ratio, 0.75);
   EXPECT_LT(room_ratio, 1.25);
 
@@ -67,10 +76,10 @@ TEST(ErrorEstimate, WithinAQuarterOfTheTrueRelMseInARoomAndOnASphere) {
   const int m = gw.add_material({.name = "white", .base_color = Vec3(0.8f), .metallic = 0, .roughness = 1});
   gw.add_node({.name = "sphere", .mesh = gw.add_mesh(make_sphere({0, 0, 0}, 1.0f, 24, 48), m, "sphere")});
   gw.add_camera_node(gw.add_camera(0.7f), {0, 0, 4}, {0, 0, 0});
-  const std::string path = (dir / "sphere.gltf").string();
+  const std::string path = (room.dir / "sphere.gltf").string();
   gw.write(path);
   const auto sphere = load_gltf_scene(path);
-  const double sphere_ratio = estimate_over_truth(*sphere, sky, 32, false);
+  const double sphere_ratio = estimate_over_truth(*sphere, room.sky, 32, false);
   EXPECT_GT(sphere_ratio, 0.75);
   EXPECT_LT(sphere_ratio, 1.25);
   RecordProperty("room", std::to_string(room_ratio));
@@ -80,21 +89,18 @@ TEST(ErrorEstimate, WithinAQuarterOfTheTrueRelMseInARoomAndOnASphere) {
 // With per-pixel adaptive sampling the counts differ between pixels: each pixel's variance is over its
 // own count, so the estimate holds there too.
 TEST(ErrorEstimate, WithinAQuarterWithANoiseThreshold) {
-  const auto dir = temp_dir("error_estimate_adaptive");
-  const auto room = load_gltf_scene(write_demo_scene(dir.string()));
-  const auto sky = EnvironmentMap::load((dir / "sky.exr").string());
-  const double ratio = estimate_over_truth(*room, sky, 32, true);
+  const DemoRoom room("error_estimate_adaptive");
+  const double ratio = estimate_over_truth(*room.scene, room.sky, 32, true);
   EXPECT_GT(ratio, 0.75);
   EXPECT_LT(ratio, 1.25);
 }
 
 // The EXR carries the channels and the header, and reads back bit for bit.
 TEST(ErrorEstimate, TheExrCarriesSampleCountsAndErrors) {
-  const auto dir = temp_dir("error_exr");
-  const auto room = load_gltf_scene(write_demo_scene(dir.string()));
-  const auto sky = EnvironmentMap::load((dir / "sky.exr").string());
-  ClassicEnvSampler classic(sky);
-  RenderJob job = frame_job(*room, room->cameras[0], sky, classic, 24, 16, 64, 3, 3);
+  const DemoRoom room("error_exr");
+  const auto& dir = room.dir;
+  ClassicEnvSampler classic(room.sky);
+  RenderJob job = frame_job(*room.scene, room.scene->cameras[0], room.sky, classic, 24, 16, 64, 3, 3);
   job.noise_threshold = 0.2f;
   job.min_spp = 8;
   const Image img = checked_render_frame(job, 16, 2);
