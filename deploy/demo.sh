@@ -21,7 +21,7 @@ for _ in $(seq 100); do $bin/envgrid-server healthcheck --url http://127.0.0.1:$
 echo "demo: dashboard at http://127.0.0.1:$port/ (log in with the token in $(pwd)/$state/admin.token)"
 $bin/envgrid-server submit --server http://127.0.0.1:$port --token-file "$state/admin.token" \
   demo/room.gltf --env demo/sky.exr -o demo.exr --preview demo.png --samples-preview demo-samples.png \
-  --width ${WIDTH:-640} --height ${HEIGHT:-480} --gi ${GI:-lightcache} --spp ${SPP:-256} \
+  --width ${WIDTH:-640} --height ${HEIGHT:-480} --gi ${GI:-auto} --spp ${SPP:-256} \
   --noise-threshold ${NOISE:-0.08} --min-spp 16 --max-depth 8 "$@"
 echo "demo: wrote $(pwd)/demo.exr, $(pwd)/demo.png and the samples per pixel, $(pwd)/demo-samples.png" \
   "(server log: $state.log)"

@@ -1314,12 +1314,12 @@ components:
           format: int64
           minimum: 1
           maximum: 10000000000
-          description: Prepass camera paths, the budget (the CLI's --lc-paths or --learn-paths), feeding the light grid and, with gi = lightcache, the light cache. Absent = 5 % of width x height x spp, clamped to [16384, 1000000]. Learned in 8 rounds; with gi = brute learning stops after a round that changed the cells' distributions by less than 0.05.
+          description: Prepass camera paths, the budget (the CLI's --lc-paths or --learn-paths), feeding the light grid and, with gi = lightcache or auto, the light cache. Absent = 5 % of width x height x spp, clamped to [16384, 1000000]. Learned in 8 rounds; with gi = brute learning stops after a round that changed the cells' distributions by less than 0.05.
         gi:
           type: string
-          enum: [brute, lightcache]
-          default: brute
-          description: Secondary GI. brute traces every bounce; lightcache answers the bounces after the first from the prepass's light cache (shipped inside the light-grid blob).
+          enum: [brute, lightcache, auto]
+          default: auto
+          description: Secondary GI. brute traces every bounce; lightcache answers the bounces after the first from the prepass's light cache (shipped inside the light-grid blob); auto runs the light-cache prepass and keeps the cache only where it is expected to answer at least 0.4 of the render's samples (enclosed scenes; open ones stay brute), recording the choice and why in the blob, the log and the EXR (envgrid:giChosen, envgrid:giReason).
         lc_sample_size:
           type: number
           minimum: 0.0001

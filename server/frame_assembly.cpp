@@ -21,6 +21,14 @@ const json* frame_entry(const json& job, int frame) {
 
 namespace {
 
+// With gi = auto, what the frame's prepass chose and why, as its blob records it.
+void add_gi_choice(ImageMetadata& meta, const AssetStore& assets, const std::string& grid_digest) {
+  GridProvenance p;
+  parse_grid_blob(assets.read(grid_digest), &p, "grid " + grid_digest);
+  meta.push_back({"giChosen", gi_name(p.gi)});
+  meta.push_back({"giReason", p.gi_choice.reason});
+}
+
 // What the EXR says of its render: the local render's keys, and the farm's (job, tiles, workers, grid).
 ImageMetadata frame_metadata(const json& job, const json& frame_json, const JobRequest& r, int frame,
                              const AssetStore& assets) {
@@ -62,6 +70,7 @@ ImageMetadata frame_metadata(const json& job, const json& frame_json, const JobR
     meta.push_back({"learnSeconds", std::to_string(job["learn_seconds"].get<double>())});
   if (r.frames && grid["learned_by_frame"].is_number() && grid["learned_by_frame"].get<int64_t>() != frame)
     meta.push_back({"gridFromFrame", std::to_string(grid["learned_by_frame"].get<int64_t>())});
+  if (r.frame.gi == "auto" && !grid["digest"].is_null()) add_gi_choice(meta, assets, grid["digest"].get<std::string>());
   return meta;
 }
 

@@ -193,7 +193,7 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
   job.id = "job-" + random_hex(8);
   job.request = &r;
   // The prepass (learning, and the light cache) runs for the adaptive sampler or gi = lightcache.
-  job.prepass = r.frame.sampler == "adaptive" || r.frame.gi == "lightcache";
+  job.prepass = r.frame.sampler == "adaptive" || r.frame.gi != "brute";
   job.buckets = split_into_buckets(r.frame.width, r.frame.height, r.frame.bucket);
   job.paths = std::max<uint64_t>(1, r.frame.learn_paths);
   job.ranges = learning_part_ranges(job.paths, policy_.learn_parts);

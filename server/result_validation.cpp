@@ -45,8 +45,9 @@ std::string check_grid(const std::vector<uint8_t>& bytes, const JobRequest& r, c
   parse_grid_blob(bytes, &p, "result " + digest);
   if (p.grid.x != r.frame.grid_x || p.grid.y != r.frame.grid_y || p.tiles_u != r.frame.tiles_u ||
       p.tiles_v != r.frame.tiles_v || p.image_width != r.frame.width || p.image_height != r.frame.height ||
-      p.learn_max_depth != r.frame.max_depth || gi_name(p.gi) != r.frame.gi)
-    return "light-grid blob " + digest + " was learned for other parameters (grid, tiles, image size or max depth)";
+      p.learn_max_depth != r.frame.max_depth || p.gi_auto != (r.frame.gi == "auto") ||
+      (!p.gi_auto && gi_name(p.gi) != r.frame.gi))
+    return "light-grid blob " + digest + " was learned for other parameters (grid, tiles, image size, max depth or gi)";
   return "";
 }
 

@@ -243,6 +243,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
              {"shadow_rays", std::to_string(st.shadow_rays)},
              {"saturated", std::to_string(st.saturated)},
              {"grid_bytes", std::to_string(frame.light.grid->memory_bytes())}});
+        frame.log_gi_choice();
         if (frame.light.cache) {
           const LightCache& c = *frame.light.cache;
           log_info("light cache", {{"cells", std::to_string(c.entries().size())},

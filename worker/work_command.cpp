@@ -222,10 +222,12 @@ class Worker {
           names.push_back("learning part " + digest);
         }
         frame.merge_learn_parts(parts, names);
+        frame.log_gi_choice();
         result = frame.light.blob;
         samples = 0;
       } else if (kind == "learn") {
         frame.learn(threads_, report);
+        frame.log_gi_choice();
         result = frame.light.blob;
         samples = int64_t(frame.params.learn_paths);
       } else {

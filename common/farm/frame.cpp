@@ -4,6 +4,7 @@
 
 #include "common/lightgrid/learn_part_blob.h"
 #include "common/render/camera_choice.h"
+#include "common/util/log.h"
 #include "common/util/sha256.h"
 
 namespace envgrid {
@@ -89,8 +90,13 @@ RenderJob LoadedFrame::job() const {
   j.adaptive = light.sampler.get();
   if (adaptive() && !j.adaptive) throw std::logic_error("adaptive frame without a light grid");
   j.path.cache = light.cache.get();
-  if (lightcache() && !j.path.cache) throw std::logic_error("gi = lightcache frame without a light cache");
+  if (params.gi == "lightcache" && !j.path.cache) throw std::logic_error("gi = lightcache frame without a light cache");
   return j;
+}
+
+void LoadedFrame::log_gi_choice() const {
+  if (params.gi != "auto" || !light.provenance.gi_auto) return;
+  log_info("gi auto", {{"chosen", gi_name(light.provenance.gi)}, {"reason", light.provenance.gi_choice.reason}});
 }
 
 ImageMetadata LoadedFrame::metadata(double render_seconds) const {
@@ -105,6 +111,10 @@ ImageMetadata LoadedFrame::metadata(double render_seconds) const {
                      {"envRotation", std::to_string(params.env_rotation)},
                      {"envIntensity", std::to_string(params.env_intensity)},
                      {"gi", params.gi}};
+  if (params.gi == "auto" && light.provenance.gi_auto) {
+    m.push_back({"giChosen", gi_name(light.provenance.gi)});
+    m.push_back({"giReason", light.provenance.gi_choice.reason});
+  }
   if (!scene->ignored.empty()) m.push_back({"ignored", ignored_summary(scene->ignored)});
   for (const auto& [key, value] : animation_metadata(params)) m.push_back({key, value});
   for (const auto& [key, value] : adaptive_sampling_metadata(params)) m.push_back({key, value});

@@ -28,9 +28,10 @@ struct LoadedFrame {
   static LoadedFrame load(const std::string& scene_path, const std::string& env_path, const FrameParams& params,
                           const SceneLoadOptions& options = {});
   bool adaptive() const { return params.sampler == "adaptive"; }
-  bool lightcache() const { return params.gi == "lightcache"; }
-  // The prepass (learning, and the light cache with gi = lightcache) runs for either.
-  bool needs_prepass() const { return adaptive() || lightcache(); }
+  // Whether the render reads a light cache: gi = lightcache, or gi = auto where the prepass kept it.
+  bool lightcache() const { return params.gi == "lightcache" || (params.gi == "auto" && light.cache); }
+  // The prepass (learning, and the light cache with gi = lightcache or auto) runs for either.
+  bool needs_prepass() const { return adaptive() || params.gi != "brute"; }
   GridProvenance expected_provenance() const;
   void learn(int threads, const std::function<void(size_t, size_t)>& progress = {});
   // The farm's split learning: one part of the paths, serialised (proto/learn_part.md) ...
@@ -41,6 +42,7 @@ struct LoadedFrame {
   // Refuses (std::runtime_error) a blob that does not match this frame.
   void use_blob(std::vector<uint8_t> blob, const std::string& name);
   RenderJob job() const;  // needs learn() or use_blob() first when needs_prepass()
+  void log_gi_choice() const;  // with gi = auto, after the prepass: what it chose and why
   // The job with the classic sampler and brute-force GI, whatever the frame asks: for what load() measures.
   RenderJob job_without_prepass() const;
   // Metadata for the EXR (spp, seed, sampler, digests, grid...).

@@ -26,7 +26,8 @@ LearnSettings FrameParams::learn_settings() const {
   ls.grid = {grid_x, grid_y};
   ls.tiles_u = tiles_u;
   ls.tiles_v = tiles_v;
-  ls.gi = parse_gi(gi);
+  ls.gi_auto = gi == "auto";
+  ls.gi = ls.gi_auto ? GiMode::lightcache : parse_gi(gi);
   ls.cache.sample_size = float(lc_sample_size);
   return ls;
 }

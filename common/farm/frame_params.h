@@ -34,9 +34,10 @@ struct FrameParams {
   double learn_classic_fraction = 0.5, learn_mix = 0.2;
   float env_rotation = 0, env_intensity = 1;
   int bucket = 64;
-  // Secondary GI: brute (path tracing everywhere) or lightcache (the prepass's cache answers the bounces
-  // after the first, docs/method/lightcache.md); learn_paths is then the prepass size of both.
-  std::string gi = "brute";
+  // Secondary GI: brute (path tracing everywhere), lightcache (the prepass's cache answers the bounces
+  // after the first, docs/method/lightcache.md) or auto (the light-cache prepass, whose cache is kept
+  // only where it pays: common/lightcache/gi_choice.h); learn_paths is then the prepass size of all.
+  std::string gi = "auto";
   double lc_sample_size = 0.02;
   // Animation (common/scene/animation.h): a frame number (time = frame / fps) or a time in seconds;
   // neither: the scene's rest pose. A frame range is the job's (JobRequest::frames).

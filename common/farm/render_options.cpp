@@ -199,9 +199,10 @@ std::vector<RenderOption> map_work_and_animation_rows() {
        .flags = "--gi",
        .type = T::choice,
        .field = &F::gi,
-       .help = "Secondary GI: brute (path tracing) or lightcache (the prepass's cache answers bounces after the first)",
+       .help = "Secondary GI: brute (path tracing), lightcache (the prepass's cache answers bounces after the "
+               "first) or auto (the prepass keeps its cache where it is expected to answer most first bounces)",
        .learning = L::yes,
-       .values = {"brute", "lightcache"}},
+       .values = {"brute", "lightcache", "auto"}},
       {.name = "lc_sample_size",
        .flags = "--lc-sample-size",
        .type = T::number,
@@ -276,7 +277,7 @@ json key_value(const RenderOption& o, const JobRequest& r) {
 
 bool in_grid_key(const RenderOption& o, const JobRequest& r) {
   if (o.learning == Learning::yes) return true;
-  if (o.learning != Learning::lightcache || r.frame.gi != "lightcache") return false;
+  if (o.learning != Learning::lightcache || r.frame.gi == "brute") return false;
   // Not at the default: the keys of the jobs before it entered the key stay as they were.
   return option_value(o, r) != option_value(o, JobRequest{});
 }

@@ -57,6 +57,7 @@ void LightCacheSums::add(const LightCacheSums& o) {
   entries = std::move(merged);
   records += o.records;
   saturated += o.saturated;
+  first_bounce.add(o.first_bounce);
 }
 
 void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows][3]) {
@@ -96,11 +97,13 @@ void CacheRecordMap::drain_into(LightCacheSums& sums) {
             [](const CacheEntry& a, const CacheEntry& b) { return a.key < b.key; });
   mine.records = records;
   mine.saturated = saturated;
+  mine.first_bounce = first_bounce;
   sums.add(mine);
   slots_.clear();
   slots_.shrink_to_fit();
   used_ = 0;
   records = saturated = 0;
+  first_bounce = {};
 }
 
 LightCache::LightCache(LightCacheSums sums, CacheGeometry geometry, CacheFixedPoint fixed, LightCacheSettings settings)
@@ -146,10 +149,10 @@ bool LightCache::lookup(const Scene& scene, Vec3 p, Vec3 n, float size, int wind
 namespace {
 
 constexpr char kCacheMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'S', '1'};
-constexpr char kSumsMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'P', '1'};
+constexpr char kSumsMagic[8] = {'E', 'N', 'V', 'G', 'L', 'C', 'P', '2'};
 constexpr size_t kEntryBytes = 16 + kCacheWindows * 24 + 8;              // key, sums, count: 96
 constexpr size_t kCacheHeaderBytes = 8 + 8 + 8 + 5 * 4 + 5 * 4 + 3 * 8;  // 88
-constexpr size_t kSumsHeaderBytes = 8 + 3 * 8;
+constexpr size_t kSumsHeaderBytes = 8 + 5 * 8;
 
 void put_entries(std::vector<uint8_t>& b, size_t off, const std::vector<CacheEntry>& entries) {
   for (const CacheEntry& e : entries) {
@@ -262,6 +265,8 @@ void append_sums_section(std::vector<uint8_t>& out, const LightCacheSums& sums) 
   put_field<uint64_t>(b, 8, sums.records);
   put_field<uint64_t>(b, 16, sums.saturated);
   put_field<uint64_t>(b, 24, uint64_t(sums.entries.size()));
+  put_field<uint64_t>(b, 32, sums.first_bounce.hits);
+  put_field<uint64_t>(b, 40, sums.first_bounce.readable);
   put_entries(b, kSumsHeaderBytes, sums.entries);
   out.insert(out.end(), b.begin(), b.end());
 }
@@ -275,6 +280,11 @@ LightCacheSums parse_sums_section(const uint8_t* data, size_t size, const std::s
   s.records = get_field<uint64_t>(b, 8);
   s.saturated = get_field<uint64_t>(b, 16);
   const uint64_t count = get_field<uint64_t>(b, 24);
+  s.first_bounce.hits = get_field<uint64_t>(b, 32);
+  s.first_bounce.readable = get_field<uint64_t>(b, 40);
+  if (s.first_bounce.readable > s.first_bounce.hits)
+    throw std::runtime_error(name + ": light-cache sums count " + std::to_string(s.first_bounce.readable) +
+                             " readable first bounces of " + std::to_string(s.first_bounce.hits));
   if (count > (size - kSumsHeaderBytes) / kEntryBytes || kSumsHeaderBytes + count * kEntryBytes != size)
     throw std::runtime_error(name + ": light-cache sums of " + std::to_string(size) + " bytes do not hold their " +
                              std::to_string(count) + " entries (truncated or padded)");

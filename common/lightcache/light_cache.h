@@ -55,10 +55,22 @@ struct CacheFixedPoint {
   double decode(double fixed) const { return fixed / kScale * unit; }
 };
 
+// What the prepass's paths say of where a render path would read the cache, for `--gi auto`
+// (gi_choice.h): paths whose first bounce hit the scene, and paths that reached a vertex where a render
+// path would read the cache (bounces 1-3, after a rough bounce, on a cacheable surface, far enough).
+struct FirstBounceCounts {
+  uint64_t hits = 0, readable = 0;
+  void add(const FirstBounceCounts& o) {
+    hits += o.hits;
+    readable += o.readable;
+  }
+};
+
 // Sums of the records of some prepass paths, sorted by key: parts merge exactly, in any order.
 struct LightCacheSums {
   std::vector<CacheEntry> entries;
   uint64_t records = 0, saturated = 0;
+  FirstBounceCounts first_bounce;
   void add(const LightCacheSums& other);
 };
 
@@ -70,6 +82,7 @@ class CacheRecordMap {
   void add(const CacheKey& key, const uint64_t value[kCacheWindows][3]);
   void drain_into(LightCacheSums& sums);  // merges (integer adds) and clears
   uint64_t records = 0, saturated = 0;
+  FirstBounceCounts first_bounce;  // of this thread's paths
 
  private:
   void grow();

@@ -29,11 +29,19 @@ GridProvenance make_provenance(const LearnSettings& ls, const EnvironmentMap& en
   p.pool_full_below_hits = ls.pool_full_below_hits;
   p.env_rotation_degrees = env.rotation_degrees();
   p.gi = ls.gi;
+  p.gi_auto = ls.gi_auto;
   p.lc_sample_size = ls.gi == GiMode::lightcache ? ls.cache.sample_size : 0.0f;
   p.scene_digest = scene_digest;
   p.env_digest = env_digest;
   p.camera_digest = camera_digest(camera, width, height);
   return p;
+}
+
+// --gi auto: the prepass traced as gi = lightcache's; its sums decide whether the frame keeps the cache.
+void choose_gi_for_frame(const LearnPartial& all, const LearnSettings& ls, GridProvenance& p) {
+  p.gi_choice = choose_gi(all.cache, all.path_end, ls.cache);
+  p.gi = p.gi_choice.mode;
+  if (p.gi == GiMode::brute) p.lc_sample_size = 0;
 }
 
 AdaptiveLight AdaptiveLight::learn(const Scene& scene, const Camera& camera, int width, int height,
@@ -73,7 +81,8 @@ AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettin
   else make_sampler();
   try {
     a.provenance = provenance;
-    if (ls.gi == GiMode::lightcache)
+    if (ls.gi_auto) choose_gi_for_frame(rounds.all(), ls, a.provenance);
+    if (a.provenance.gi == GiMode::lightcache)
       a.cache = std::make_unique<LightCache>(finish_light_cache(rounds.all(), scene, camera, width, height, env, ls));
     a.blob = serialize_grid_blob(*a.grid, a.provenance, a.cache.get());
     a.blob_digest = sha256_hex(a.blob.data(), a.blob.size());

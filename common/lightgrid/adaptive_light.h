@@ -15,6 +15,9 @@ namespace envgrid {
 GridProvenance make_provenance(const LearnSettings& settings, const EnvironmentMap& env, int width, int height,
                                const std::string& scene_digest, const std::string& env_digest, const Camera& camera);
 
+// --gi auto: sets p.gi (and its sample size) to what the prepass's sums choose, and p.gi_choice.
+void choose_gi_for_frame(const LearnPartial& all, const LearnSettings& settings, GridProvenance& p);
+
 struct AdaptiveLight {
   std::unique_ptr<EnvTiles> tiles;
   std::unique_ptr<ClassicEnvSampler> classic;  // what the grid's classic cells sample

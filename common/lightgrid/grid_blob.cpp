@@ -43,8 +43,12 @@ enum : size_t {
   kOffNeighbourWeight = 232,
   kOffPoolHits = 240,
   kOffGi = 248,
-  kOffCacheSampleSize = 252
+  kOffCacheSampleSize = 252,
+  kOffAutoFirstBounceHits = 256,
+  kOffAutoAnsweredRecords = 264,
+  kOffAutoAnswersPerSample = 272
 };
+constexpr uint32_t kGiAutoBit = 0x100;  // in the gi field: the frame asked gi = auto
 
 }  // namespace
 
@@ -81,7 +85,7 @@ void write_provenance(std::vector<uint8_t>& b, const GridProvenance& p) {
   put_field<double>(b, kOffNeighbourWeight, p.neighbour_weight);
   put_field<double>(b, kOffPoolHits, p.pool_full_below_hits);
   put_field<double>(b, kOffRotation, p.env_rotation_degrees);
-  put_field<uint32_t>(b, kOffGi, uint32_t(p.gi));
+  put_field<uint32_t>(b, kOffGi, uint32_t(p.gi) | (p.gi_auto ? kGiAutoBit : 0));
   put_field<float>(b, kOffCacheSampleSize, p.lc_sample_size);
   put_digest_field(b, kOffSceneDigest, p.scene_digest);
   put_digest_field(b, kOffEnvDigest, p.env_digest);
@@ -107,6 +111,12 @@ std::vector<uint8_t> serialize_grid_blob(const LightGrid& grid, const GridProven
   const size_t payload = cells + rows.size() * 4 + section.size();
   std::vector<uint8_t> b(kGridBlobHeaderBytes + payload, 0);
   write_provenance(b, p);
+  if (p.gi_auto) {
+    if (p.gi_choice.mode != p.gi) throw std::invalid_argument("light-grid blob: gi differs from the auto choice");
+    put_field<double>(b, kOffAutoFirstBounceHits, p.gi_choice.first_bounce_hits);
+    put_field<double>(b, kOffAutoAnsweredRecords, p.gi_choice.answered_records);
+    put_field<double>(b, kOffAutoAnswersPerSample, p.gi_choice.answers_per_sample);
+  }
   put_field<uint32_t>(b, kOffGridX, uint32_t(grid.grid().x));
   put_field<uint32_t>(b, kOffGridY, uint32_t(grid.grid().y));
   put_field<uint64_t>(b, kOffPayloadBytes, uint64_t(payload));
@@ -140,8 +150,8 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
       p.tiles_u > 4096 || p.tiles_v > 4096)
     fail("grid or tile counts out of range");
   const uint64_t cells = uint64_t(p.grid.cells()), tiles = uint64_t(p.tiles_u) * uint64_t(p.tiles_v);
-  const uint32_t gi = get_field<uint32_t>(b, kOffGi);
-  if (gi > 1) fail("unknown gi mode " + std::to_string(gi));
+  const uint32_t gi_field = get_field<uint32_t>(b, kOffGi), gi = gi_field & ~kGiAutoBit;
+  if (gi > 1) fail("unknown gi mode " + std::to_string(gi_field));
   const uint64_t payload = get_field<uint64_t>(b, kOffPayloadBytes);
   if (b.size() != kGridBlobHeaderBytes + payload)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes, expected " +
@@ -174,6 +184,15 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   p.env_rotation_degrees = get_field<double>(b, kOffRotation);
   p.gi = GiMode(gi);
   p.lc_sample_size = get_field<float>(b, kOffCacheSampleSize);
+  p.gi_auto = (gi_field & kGiAutoBit) != 0;
+  if (p.gi_auto) {
+    p.gi_choice = gi_choice_from(get_field<double>(b, kOffAutoFirstBounceHits),
+                                 get_field<double>(b, kOffAutoAnsweredRecords),
+                                 get_field<double>(b, kOffAutoAnswersPerSample));
+    if (p.gi_choice.mode != p.gi)
+      fail(std::string("gi ") + gi_name(p.gi) + " is not what its recorded auto choice gives (" + p.gi_choice.reason +
+           ")");
+  }
   p.scene_digest = get_digest_field(b, kOffSceneDigest);
   p.env_digest = get_digest_field(b, kOffEnvDigest);
   p.camera_digest = get_digest_field(b, kOffCameraDigest);
@@ -220,8 +239,11 @@ void check_provenance(const GridProvenance& b, const GridProvenance& e, const st
     differ("image size", num(b.image_width) + "x" + num(b.image_height),
            num(e.image_width) + "x" + num(e.image_height));
   if (b.learn_max_depth != e.learn_max_depth) differ("max depth", num(b.learn_max_depth), num(e.learn_max_depth));
-  if (b.gi != e.gi) differ("gi", gi_name(b.gi), gi_name(e.gi));
-  if (b.lc_sample_size != e.lc_sample_size)
+  // A frame with gi = auto takes either choice, made for it (the blob says auto).
+  if (b.gi_auto != e.gi_auto)
+    differ("gi", b.gi_auto ? "auto" : gi_name(b.gi), e.gi_auto ? "auto" : gi_name(e.gi));
+  if (!e.gi_auto && b.gi != e.gi) differ("gi", gi_name(b.gi), gi_name(e.gi));
+  if (b.gi == GiMode::lightcache && b.lc_sample_size != e.lc_sample_size)
     differ("light-cache sample size", num(b.lc_sample_size), num(e.lc_sample_size));
   if (b.learn_paths != e.learn_paths) differ("prepass paths", num(b.learn_paths), num(e.learn_paths));
 }

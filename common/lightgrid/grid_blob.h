@@ -5,13 +5,14 @@
 #include <string>
 #include <vector>
 
+#include "common/lightcache/gi_choice.h"
 #include "common/lightgrid/learning.h"
 #include "common/lightgrid/light_grid.h"
 
 namespace envgrid {
 
-constexpr uint32_t kGridBlobVersion = 6;
-constexpr size_t kGridBlobHeaderBytes = 256;
+constexpr uint32_t kGridBlobVersion = 7;
+constexpr size_t kGridBlobHeaderBytes = 288;
 
 // What a grid was learned for. Two provenances match when every field is equal.
 struct GridProvenance {
@@ -27,6 +28,8 @@ struct GridProvenance {
   double env_rotation_degrees = 0;
   GiMode gi = GiMode::brute;                            // lightcache: the blob also carries the frame's light cache
   float lc_sample_size = 0;                             // the cache's sample size (0 with gi = brute)
+  bool gi_auto = false;                                 // the frame asked --gi auto: the prepass chose gi
+  GiChoice gi_choice;  // with gi_auto, what the prepass chose and why: an outcome, not compared, not digested
   std::string scene_digest, env_digest, camera_digest;  // 64 hex characters each
 };
 

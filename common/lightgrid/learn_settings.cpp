@@ -37,6 +37,8 @@ void check_learn_settings(const LearnSettings& s, int tile_count) {
   if (s.gi == GiMode::lightcache && !(s.cache.sample_size > 0 && s.cache.sample_size <= 1))
     throw std::invalid_argument("light-cache sample size (--lc-sample-size) must be in (0, 1], got " +
                                 std::to_string(s.cache.sample_size));
+  if (s.gi_auto && s.gi != GiMode::lightcache)
+    throw std::invalid_argument("gi auto: the prepass must trace as gi = lightcache's");
   if (!(s.stop_change >= 0 && s.stop_change <= 1))
     throw std::invalid_argument("learning stop change (--learn-stop) must be in [0, 1], got " +
                                 std::to_string(s.stop_change));

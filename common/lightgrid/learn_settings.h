@@ -43,6 +43,9 @@ struct LearnSettings {
   // With the light cache, the same paths also record the cache (the prepass): learning and the cache
   // share every vertex and every environment sample and shadow ray (docs/method/lightcache.md).
   GiMode gi = GiMode::brute;
+  // --gi auto: the prepass runs as gi = lightcache's, then keeps its cache only where it pays
+  // (gi_choice.h); the blob records the choice.
+  bool gi_auto = false;
   LightCacheSettings cache;
 };
 

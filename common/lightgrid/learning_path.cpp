@@ -88,6 +88,7 @@ class LearningPath {
   LearnVertex arrive(const RayHit& hit, int bounce);
   LightDraw draw_light();
   void open_record(const LearnVertex& lv);
+  void count_cache_read(const LearnVertex& lv);
   bool draw_direction(const PathVertex& v, const LightDraw& draw, EnvDirection& e) const;
   void sample_environment(const LearnVertex& lv, const LightDraw& draw);
   void light_records_by_lamp(const LearnVertex& lv, uint64_t lamp_bits);
@@ -114,6 +115,9 @@ class LearningPath {
   // does not learn) and the sample's learn_weight.
   int previous_cell_ = -1;
   double previous_weight_ = 0;
+  // For count_cache_read: the bounce that found this vertex was rough (the render's previous_rough),
+  // and the path was already counted as one the cache would answer.
+  bool previous_rough_ = false, cache_read_counted_ = false;
 };
 
 LearningPath::LearningPath(const LearnFrame& f, uint64_t path_index, const LearnPathOutput& out)
@@ -144,6 +148,7 @@ void LearningPath::trace() {
     const LearnVertex lv = arrive(hit, bounce);
     if (bounce > last_scatter_) break;
     const LightDraw draw = draw_light();
+    if (caching_) count_cache_read(lv);
     open_record(lv);
     if (lv.v.bsdf.has_non_delta()) sample_environment(lv, draw);
     const uint64_t lamp_bits = draw_lamp_bits(in_.scene, rng_);
@@ -204,6 +209,20 @@ LightDraw LearningPath::draw_light() {
   draw.u1 = rng_.next_float();
   draw.u2 = rng_.next_float();
   return draw;
+}
+
+// For `--gi auto`: whether the path's first bounce hit the scene, and whether a render path would stop
+// here on the cache: the render's condition (path_tracer.h answered_by_cache) but for the cell's records.
+void LearningPath::count_cache_read(const LearnVertex& lv) {
+  FirstBounceCounts& counts = out_.cache->map->first_bounce;
+  if (lv.bounce == 1) ++counts.hits;
+  if (cache_read_counted_ || lv.bounce < 1 || lv.bounce > kCacheWindows || !previous_rough_ ||
+      !is_cacheable(lv.v.sp.bsdf, s_.cache))
+    return;
+  const float size = out_.cache->geometry->cell_size(lv.v.sp.position);
+  if (!(length(lv.v.sp.position - origin_) >= s_.cache.retrace * 1.7320508f * size)) return;
+  ++counts.readable;
+  cache_read_counted_ = true;
 }
 
 // With the cache, a record opens at each of the path's first cacheable vertices.
@@ -309,6 +328,7 @@ bool LearningPath::scatter(const LearnVertex& lv) {
     records_.scatter(lv.bounce, bs.weight, bs.delta ? 0.0f : arriving_cosine(bs.wi, sp) / bs.pdf);
   if (!is_finite(throughput_) || is_black(throughput_)) return false;
   previous_delta_ = bs.delta;
+  previous_rough_ = !bs.delta && sp.bsdf.roughness >= s_.cache.roughness;
   previous_bsdf_pdf_ = bs.pdf;
   previous_normal_ = sp.shading_normal;
   previous_cell_ = lv.learning && !bs.delta ? lv.cell : -1;

@@ -13,9 +13,9 @@ def put(target, name, data):
 
 # Light-grid blob (proto/lightgrid_blob.md): 1x1 cells, 2x1 tiles.
 payload = b"\x01" + struct.pack("<2I", 3, 7)  # the cell's mode (learned), then its CDF row
-h = bytearray(256)
+h = bytearray(288)
 h[0:8] = b"ENVGRIDB"
-struct.pack_into("<3I", h, 8, 6, 256, 1)  # format version 6
+struct.pack_into("<3I", h, 8, 7, 288, 1)  # format version 7
 struct.pack_into("<9I", h, 20, 1, 2, 1, 4, 2, 8, 8, 0, 0)
 struct.pack_into("<Q", h, 48, 100)
 struct.pack_into("<II", h, 56, 1, 2)
@@ -43,6 +43,13 @@ struct.pack_into("<If", hc, 248, 1, 0.02)
 struct.pack_into("<Q", hc, 192, len(lc_payload))
 hc[200:232] = hashlib.sha256(lc_payload).digest()
 put("grid_blob", "lightcache.blob", bytes(hc) + lc_payload)
+
+# The same frame asked with gi = auto, whose prepass kept the cache: the gi field's auto bit and the
+# choice's three measures (0.76 expected answers per sample >= 0.4: lightcache).
+ha = bytearray(hc)
+struct.pack_into("<I", ha, 248, 0x101)
+struct.pack_into("<3d", ha, 256, 0.9, 0.85, 0.76)
+put("grid_blob", "auto.blob", bytes(ha) + lc_payload)
 
 # Learning part (proto/learn_part.md) of the frame that blob was learned for: paths [0, 13) of 100. Its
 # provenance digest is that of the blob header with the payload fields zeroed; the fuzz target expects it.

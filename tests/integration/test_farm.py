@@ -123,8 +123,10 @@ def run(*args, check=True):
 
 class FarmTest(unittest.TestCase):
     # Small frames; RENDER are the options shared by the farm job and the local reference render.
+    # gi = brute: what these tests were written for (a classic job has no prepass, learning may stop
+    # early); the default, gi = auto, has its own test (test_lightcache_job_bit_identical_to_local_render).
     RENDER = {"--width": "64", "--height": "48", "--spp": "8", "--max-depth": "3", "--learn-paths": "80000",
-              "--bucket": "16", "--seed": "5"}
+              "--bucket": "16", "--seed": "5", "--gi": "brute"}
 
     def render_args(self, extra):
         opts = dict(self.RENDER)
@@ -343,6 +345,15 @@ class FarmTest(unittest.TestCase):
         r = run(os.path.join(BIN, "envgrid-worker"), "image-diff", os.path.join(farm.root, "lc-adaptive.exr"),
                 self.local_render(), check=False)
         self.assertNotEqual(r.returncode, 0, r.stdout)
+        # gi = auto: the merged prepass keeps the cache in this closed room, as the local render does,
+        # and both EXRs say what was chosen and why.
+        extra = ["--gi", "auto"]
+        out = os.path.join(farm.root, "auto.exr")
+        self.submit(farm, out, extra)
+        self.assert_identical(out, self.local_render(extra))
+        for path in (out, self.local_render(extra)):
+            self.assertEqual(exr_string_attribute(path, "envgrid:giChosen"), "lightcache")
+            self.assertIn("expected cache answers per sample", exr_string_attribute(path, "envgrid:giReason"))
 
     def test_frame_range_bit_identical_to_local_frames(self):
         # An animated range on two workers: every frame equals `render --frame N` bit for bit; frames 0-4
@@ -427,7 +438,7 @@ class FarmTest(unittest.TestCase):
         env = h.upload(open(self.env, "rb").read())
         # One tile per frame, no prepass: tasks f0, f1, f2 in lease order.
         request = {"scene": {"main": "room.gltf", "files": files}, "env": env, "env_name": "sky.exr", "width": 16,
-                   "height": 16, "bucket": 16, "spp": 2, "sampler": "classic", "frames": "0-2"}
+                   "height": 16, "bucket": 16, "spp": 2, "sampler": "classic", "gi": "brute", "frames": "0-2"}
         status, job = h.json("POST", "/v1/jobs", request)
         self.assertEqual(status, 201, job)
         fakes = []

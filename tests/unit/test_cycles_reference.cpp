@@ -20,8 +20,9 @@ struct Case {
   const char* reference = nullptr;  // the Cycles case's scene name when it differs from `scene`
 };
 
-void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
-                               double relative_floor = 0.005, int spp = 128) {
+// Returns the GI the render used (what gi = auto chose).
+GiMode expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
+                                 double relative_floor = 0.005, int spp = 128) {
   fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
   std::string name = std::string(c.reference ? c.reference : c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
   Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
@@ -70,6 +71,7 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const 
                                   << ": ours " << mo[r] << " cycles " << mr[r];
     }
   }
+  return f.lightcache() ? GiMode::lightcache : GiMode::brute;
 }
 
 }  // namespace
@@ -77,6 +79,14 @@ void expect_agrees_with_cycles(const Case& c, const std::string& sampler, const 
 TEST(CyclesReference, LambertRoomDirectLight) { expect_agrees_with_cycles({"room", "sky", 0}, "classic"); }
 TEST(CyclesReference, LambertRoomThreeBouncesAdaptive) { expect_agrees_with_cycles({"room", "sky", 3}, "adaptive"); }
 TEST(CyclesReference, OpenSphereThreeBouncesClassic) { expect_agrees_with_cycles({"open", "sky", 3}, "classic"); }
+// --gi auto: the closed room keeps the light cache, the sphere on its open ground stays brute force, and
+// both agree with Cycles.
+TEST(CyclesReference, GiAutoKeepsTheCacheInTheRoom) {
+  EXPECT_EQ(expect_agrees_with_cycles({"room", "sky", 3}, "adaptive", "auto"), GiMode::lightcache);
+}
+TEST(CyclesReference, GiAutoStaysBruteForceOnTheOpenScene) {
+  EXPECT_EQ(expect_agrees_with_cycles({"open", "sky", 3}, "adaptive", "auto"), GiMode::brute);
+}
 TEST(CyclesReference, LambertRoomSoftSkyAdaptive) { expect_agrees_with_cycles({"room", "soft", 3}, "adaptive"); }
 // The light cache against Cycles (brute force there): its bias must stay within the same bound.
 TEST(CyclesReference, LambertRoomThreeBouncesLightCache) {

@@ -113,7 +113,9 @@ TEST(ErrorEstimate, TheExrCarriesSampleCountsAndErrors) {
     const Image back = read_image(path, &meta);
     EXPECT_EQ(back.noise.samples, img.noise.samples) << path;  // float even in a half EXR
     EXPECT_EQ(back.noise.error, img.noise.error) << path;
-    if (!half) EXPECT_EQ(0, std::memcmp(back.rgba.data(), img.rgba.data(), img.rgba.size() * sizeof(float)));
+    if (!half) {
+      EXPECT_EQ(0, std::memcmp(back.rgba.data(), img.rgba.data(), img.rgba.size() * sizeof(float)));
+    }
     bool found = false;
     for (const auto& [key, value] : meta)
       if (key == "envgrid:estimatedRelMSE") {

@@ -47,7 +47,7 @@ TEST(JobRequest, ValidationNamesTheField) {
   EXPECT_NE(error_of(with("tiles", "0x16")).find("tiles"), std::string::npos);
   EXPECT_NE(error_of(with("look_at", json::array({1, 2}))).find("look_at"), std::string::npos);
   EXPECT_NE(error_of(with("env", "nothex")).find("env"), std::string::npos);
-  EXPECT_NE(error_of(with("gi", "photons")).find("gi: must be one of brute, lightcache, got 'photons'"),
+  EXPECT_NE(error_of(with("gi", "photons")).find("gi: must be one of auto, brute, lightcache, got 'photons'"),
             std::string::npos);
   EXPECT_NE(error_of(with("lc_sample_size", 0)).find("lc_sample_size"), std::string::npos);
   EXPECT_NE(error_of(with("lc_sample_size", -0.5)).find("lc_sample_size"), std::string::npos);

@@ -158,7 +158,7 @@ namespace {
 // A job of a few tiles with no prepass (classic sampler, brute GI): its tiles are queued at once.
 JobRequest small_job(int tiles_across) {
   json j = envgrid::test::minimal_job_json();
-  j.update({{"sampler", "classic"}, {"width", 16 * tiles_across}, {"height", 16}, {"bucket", 16}});
+  j.update({{"sampler", "classic"}, {"gi", "brute"}, {"width", 16 * tiles_across}, {"height", 16}, {"bucket", 16}});
   return job_request_from_json(j);
 }
 

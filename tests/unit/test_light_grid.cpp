@@ -421,6 +421,17 @@ TEST(GridBlob, LightCacheFuzzSeedIsAValidBlob) {
   EXPECT_EQ(cache.entries()[1].count, 6u);
 }
 
+// And the seed of a frame asked with gi = auto: the auto bit and the recorded choice read back.
+TEST(GridBlob, GiAutoFuzzSeedIsAValidBlob) {
+  const std::string seed = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/grid_blob/auto.blob";
+  GridProvenance p;
+  parse_grid_blob(read_file_bytes(seed), &p, seed);
+  EXPECT_TRUE(p.gi_auto);
+  EXPECT_EQ(p.gi, GiMode::lightcache);
+  EXPECT_EQ(p.gi_choice.answers_per_sample, 0.76);
+  EXPECT_NE(p.gi_choice.reason.find("0.76 expected cache answers per sample"), std::string::npos) << p.gi_choice.reason;
+}
+
 // Likewise the learning-part seed: a valid part of the frame the blob seed was learned for.
 TEST(Learning, FuzzSeedIsAValidPartOfTheBlobSeedsFrame) {
   const std::string dir = std::string(ENVGRID_SOURCE_DIR) + "/tests/fuzz/corpus/";
@@ -519,6 +530,22 @@ TEST(GridBlob, CorruptedTruncatedOrMismatchedBlobIsRefused) {
   refused(learned.blob, other_map, "environment map");
   // The untouched blob is accepted.
   EXPECT_NO_THROW(AdaptiveLight::from_blob(learned.blob, expected, *f.env, cam, "test.blob"));
+  // A brute-force blob is refused by a frame that asked gi = auto, and an auto one by a brute frame.
+  auto asked_auto = expected;
+  asked_auto.gi_auto = true;
+  refused(learned.blob, asked_auto, "gi brute, this render has auto");
+  auto ls_auto = ls;
+  ls_auto.gi = GiMode::lightcache;
+  ls_auto.gi_auto = true;
+  auto chosen = AdaptiveLight::learn(*f.scene, cam, 16, 12, *f.env, *f.classic, f.env_digest, ls_auto, 2);
+  const GridProvenance expected_auto = make_provenance(ls_auto, *f.env, 16, 12, f.scene->digest, f.env_digest, cam);
+  EXPECT_NO_THROW(AdaptiveLight::from_blob(chosen.blob, expected_auto, *f.env, cam, "test.blob"));
+  refused(chosen.blob, expected, "gi auto, this render has brute");
+  // A gi that the recorded measures do not give is refused (expected answers per sample at 272).
+  auto lying = chosen.blob;
+  const double answers = chosen.provenance.gi == GiMode::lightcache ? 0.01 : 0.99;
+  std::memcpy(lying.data() + 272, &answers, 8);
+  refused(lying, expected_auto, "is not what its recorded auto choice gives");
 }
 
 TEST(Learning, NeighbourPoolingAddsNeighboursToLearnedCellsOnly) {

@@ -209,8 +209,9 @@ TEST(RenderOptions, GridKeyChangesWithEachLearningInputAndNothingElse) {
   }
 }
 
-// The key's value for jobs from before the table (computed by the grid_key of commit c7f8096): the farm's
-// grid cache still answers them.
+// The key's value for jobs from before the table (computed by the grid_key of commit c7f8096, with the
+// blob format since raised to 7: a cached blob of an older format cannot be read, so its key must not
+// match): the farm's grid cache still answers them.
 TEST(RenderOptions, GridKeyIsTheKeyOfBeforeTheTable) {
   auto key = [](const json& j) {
     const std::string s = grid_key_inputs(parse(j)).dump();
@@ -241,10 +242,11 @@ TEST(RenderOptions, GridKeyIsTheKeyOfBeforeTheTable) {
                          {"fps", 30},
                          {"frame", 3}};
   for (const auto& [k, v] : settings.items()) full[k] = v;
-  EXPECT_EQ(key(minimal()), "2e1a7251bfa0fdd295996cf07af06988349eb4509a10033d757cd9c6e0999225");
-  EXPECT_EQ(key(full), "035d09b33ae9fd5a5b812edd1ff9e0e5b26e5f8e24bfffa7f736dfb4c23e8177");
+  // (gi brute: the default before gi auto)
+  EXPECT_EQ(key(with(minimal(), "gi", "brute")), "7f8e60ffafdec5578db32ff1fcbe027ca1e6fac53877b257189792ba5adc141a");
+  EXPECT_EQ(key(full), "0696db83a0431cb18122f78b08168cfa8015e179ccc529e21c0c5fac19abf8b0");
   EXPECT_EQ(key(with(with(full, "gi", "brute"), "env_intensity", 2)),
-            "3c86553afb14c38e3dbe31311d3af8f73983af64bbda300bea619c1a5c14c93a");
+            "375c11e905712702781e44dd4228c3bbe93752e1b50f599a25b74db173257cf0");
   // The light cache's radiance scales with the map's intensity: in the key, with gi = lightcache.
   EXPECT_NE(key(with(full, "env_intensity", 2)), key(full));
 }
