@@ -41,7 +41,7 @@ struct LoadedFrame {
   void merge_learn_parts(const std::vector<std::vector<uint8_t>>& parts, const std::vector<std::string>& names);
   // Refuses (std::runtime_error) a blob that does not match this frame.
   void use_blob(std::vector<uint8_t> blob, const std::string& name);
-  RenderJob job() const;  // needs learn() or use_blob() first when needs_prepass()
+  RenderJob job() const;       // needs learn() or use_blob() first when needs_prepass()
   void log_gi_choice() const;  // with gi = auto, after the prepass: what it chose and why
   // The job with the classic sampler and brute-force GI, whatever the frame asks: for what load() measures.
   RenderJob job_without_prepass() const;

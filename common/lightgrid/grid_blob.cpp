@@ -186,9 +186,9 @@ LightGrid parse_grid_blob(const std::vector<uint8_t>& b, GridProvenance* out, co
   p.lc_sample_size = get_field<float>(b, kOffCacheSampleSize);
   p.gi_auto = (gi_field & kGiAutoBit) != 0;
   if (p.gi_auto) {
-    p.gi_choice = gi_choice_from(get_field<double>(b, kOffAutoFirstBounceHits),
-                                 get_field<double>(b, kOffAutoAnsweredRecords),
-                                 get_field<double>(b, kOffAutoAnswersPerSample));
+    p.gi_choice =
+        gi_choice_from(get_field<double>(b, kOffAutoFirstBounceHits), get_field<double>(b, kOffAutoAnsweredRecords),
+                       get_field<double>(b, kOffAutoAnswersPerSample));
     if (p.gi_choice.mode != p.gi)
       fail(std::string("gi ") + gi_name(p.gi) + " is not what its recorded auto choice gives (" + p.gi_choice.reason +
            ")");
@@ -240,8 +240,7 @@ void check_provenance(const GridProvenance& b, const GridProvenance& e, const st
            num(e.image_width) + "x" + num(e.image_height));
   if (b.learn_max_depth != e.learn_max_depth) differ("max depth", num(b.learn_max_depth), num(e.learn_max_depth));
   // A frame with gi = auto takes either choice, made for it (the blob says auto).
-  if (b.gi_auto != e.gi_auto)
-    differ("gi", b.gi_auto ? "auto" : gi_name(b.gi), e.gi_auto ? "auto" : gi_name(e.gi));
+  if (b.gi_auto != e.gi_auto) differ("gi", b.gi_auto ? "auto" : gi_name(b.gi), e.gi_auto ? "auto" : gi_name(e.gi));
   if (!e.gi_auto && b.gi != e.gi) differ("gi", gi_name(b.gi), gi_name(e.gi));
   if (b.gi == GiMode::lightcache && b.lc_sample_size != e.lc_sample_size)
     differ("light-cache sample size", num(b.lc_sample_size), num(e.lc_sample_size));

@@ -26,10 +26,10 @@ struct GridProvenance {
   uint64_t learn_seed = 0;
   double classic_fraction = 0, defensive_mix = 0, neighbour_weight = 0, pool_full_below_hits = 0;
   double env_rotation_degrees = 0;
-  GiMode gi = GiMode::brute;                            // lightcache: the blob also carries the frame's light cache
-  float lc_sample_size = 0;                             // the cache's sample size (0 with gi = brute)
-  bool gi_auto = false;                                 // the frame asked --gi auto: the prepass chose gi
-  GiChoice gi_choice;  // with gi_auto, what the prepass chose and why: an outcome, not compared, not digested
+  GiMode gi = GiMode::brute;  // lightcache: the blob also carries the frame's light cache
+  float lc_sample_size = 0;   // the cache's sample size (0 with gi = brute)
+  bool gi_auto = false;       // the frame asked --gi auto: the prepass chose gi
+  GiChoice gi_choice;         // with gi_auto, what the prepass chose and why: an outcome, not compared, not digested
   std::string scene_digest, env_digest, camera_digest;  // 64 hex characters each
 };
 
