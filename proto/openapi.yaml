@@ -1432,6 +1432,31 @@ components:
         tiles_total:
           type: integer
           minimum: 0
+        pixels_total:
+          type: integer
+          minimum: 0
+        pixels_converged:
+          type: integer
+          minimum: 0
+          description: Pixels of the frame's finished tiles. Every pixel's sample count is set from its neighbours' pilots (docs/noise_threshold.md), so a pixel has converged, taken every sample it will, once its tile is in.
+        estimate_series:
+          type: array
+          description: The frame's estimate as its tiles came in (at most 48 points, evenly by tile, and the last), for a plot beside the preview. Each tile's error is estimated on the tile alone (its own neighbours and mean luminance); the assembled EXR's estimated_rel_mse, computed across tiles, is the final value. Empty when a finished tile has no recorded error.
+          items:
+            type: object
+            required: [seconds, pixels_converged, estimated_rel_mse]
+            properties:
+              seconds:
+                type: number
+                minimum: 0
+                description: Since the job started.
+              pixels_converged:
+                type: integer
+                minimum: 0
+              estimated_rel_mse:
+                type: number
+                minimum: 0
+                description: Of the frame as it stands, a pixel not rendered yet counting 1 (the relative error of the black it shows), so it falls from 1 to the frame's estimate.
         grid:
           type: object
           required: [digest, cache_hit, learned_by_frame]
@@ -1524,6 +1549,13 @@ components:
         tiles_done:
           type: integer
           minimum: 0
+        pixels_total:
+          type: integer
+          minimum: 0
+        pixels_converged:
+          type: integer
+          minimum: 0
+          description: Pixels of finished tiles, over all frames (progress in converged pixels, as the frames' pixels_converged).
         learn_parts_total:
           type: integer
           minimum: 0

@@ -11,7 +11,8 @@ add_custom_command(OUTPUT ${dashboard_cpp}
   COMMENT "Embedding the dashboard" VERBATIM)
 
 # The farm's store (jobs, frames, tasks, workers in SQLite): a library of its own, for its unit tests.
-add_library(envgrid_farm_store STATIC sqlite_db.cpp farm_states.cpp farm_transitions.cpp job_store.cpp)
+add_library(envgrid_farm_store STATIC sqlite_db.cpp farm_states.cpp farm_transitions.cpp job_store.cpp
+  estimate_series.cpp)
 target_include_directories(envgrid_farm_store PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(envgrid_farm_store PUBLIC envgrid_common SQLite::SQLite3)
 

@@ -117,12 +117,12 @@ int64_t leases_expired(SqliteDb& db, double now) {
 }
 
 int64_t task_done(SqliteDb& db, const std::string& task, const std::string& result, const std::string& worker,
-                  double seconds, int64_t samples) {
+                  double seconds, int64_t samples, double now) {
   return run(db,
              "UPDATE tasks SET state=" + sql(TaskState::done) +
-                 ", result=?, worker_id=?, seconds=?, samples=?, progress=1 WHERE id=? AND state NOT IN " +
+                 ", result=?, worker_id=?, seconds=?, samples=?, progress=1, finished=? WHERE id=? AND state NOT IN " +
                  sql_set({TaskState::done, TaskState::canceled}),
-             {result, worker, seconds, samples, task});
+             {result, worker, seconds, samples, now, task});
 }
 
 int64_t task_attempt_failed(SqliteDb& db, const std::string& task) {

@@ -39,9 +39,10 @@ int64_t frame_requeued(SqliteDb& db, const std::string& job, int64_t frame);  //
 int64_t task_leased(SqliteDb& db, const std::string& task, const std::string& lease, const std::string& worker,
                     double expires);
 int64_t leases_expired(SqliteDb& db, double now);  // leased -> queued, every lease past its time
-// any but done | canceled -> done: a late result of an expired lease is still the task's result.
+// any but done | canceled -> done: a late result of an expired lease is still the task's result; `now`
+// is its finish time (the frame's estimate series).
 int64_t task_done(SqliteDb& db, const std::string& task, const std::string& result, const std::string& worker,
-                  double seconds, int64_t samples);
+                  double seconds, int64_t samples, double now);
 int64_t task_attempt_failed(SqliteDb& db, const std::string& task);  // leased -> queued, for another worker
 int64_t task_failed(SqliteDb& db, const std::string& task);          // leased -> failed, for good
 // blocked | queued | leased -> canceled: every task of the job, or of its failed frames.

@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -152,6 +153,10 @@ void create_farm_schema(SqliteDb& db) {
     CREATE INDEX IF NOT EXISTS task_failures_by_task ON task_failures(task_id, worker_id);
   )");
   if (!has_column("frames", "estimated_rel_mse")) db.exec("ALTER TABLE frames ADD COLUMN estimated_rel_mse REAL");
+  // A tile's finish time and its summed per-pixel error estimate: the estimate series of its frame.
+  if (!has_column("tasks", "finished")) db.exec("ALTER TABLE tasks ADD COLUMN finished REAL");
+  if (!has_column("tasks", "luminance_sum")) db.exec("ALTER TABLE tasks ADD COLUMN luminance_sum REAL");
+  if (!has_column("tasks", "error_sums")) db.exec("ALTER TABLE tasks ADD COLUMN error_sums TEXT");
   // A state folder from before frames: each job is one frame, numbered 0.
   db.exec(R"(
     INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, image_digest,
@@ -328,14 +333,20 @@ std::optional<json> JobStore::job_json(const std::string& id, bool with_frames) 
 
 // The job's tiles and learning parts: counts, rate and the time left (finished 0: still running).
 void JobStore::job_progress_json_locked(const std::string& id, double started, double finished, json& j) {
-  auto tiles = db_.query("SELECT COUNT(*), SUM(state=" + kDone + "), COALESCE(SUM(CASE WHEN state=" + kDone +
-                             " THEN samples END), 0), SUM(state=" + sql(TaskState::leased) + "), SUM(state=" +
-                             sql(TaskState::failed) + ") FROM tasks WHERE job_id=? AND kind=" + sql(TaskKind::tile),
-                         {id});
+  auto tiles = db_.query(
+      "SELECT COUNT(*), SUM(state=" + kDone + "), COALESCE(SUM(CASE WHEN state=" + kDone +
+          " THEN samples END), 0), SUM(state=" + sql(TaskState::leased) + "), SUM(state=" + sql(TaskState::failed) +
+          "), COALESCE(SUM((x1 - x0) * (y1 - y0)), 0), COALESCE(SUM(CASE " + "WHEN state=" + kDone +
+          " THEN (x1 - x0) * (y1 - y0) END), 0) FROM tasks WHERE job_id=? " + "AND kind=" + sql(TaskKind::tile),
+      {id});
   int64_t total = SqliteDb::as_int(tiles[0][0]), done = SqliteDb::as_int(tiles[0][1]);
   double samples = SqliteDb::as_real(tiles[0][2]);
   j["tiles_total"] = total;
   j["tiles_done"] = done;
+  // Progress in pixels: a pixel has converged once its tile is in (its count was set from its
+  // neighbours' pilots, and it took them all).
+  j["pixels_total"] = SqliteDb::as_int(tiles[0][5]);
+  j["pixels_converged"] = SqliteDb::as_int(tiles[0][6]);
   // The dashboard's stacked bar: done / running / failed, the rest waiting (queued, or blocked on learning).
   j["tiles_running"] = SqliteDb::as_int(tiles[0][3]);
   j["tiles_failed"] = SqliteDb::as_int(tiles[0][4]);
@@ -355,19 +366,76 @@ void JobStore::job_progress_json_locked(const std::string& id, double started, d
       (done > 0 && done < total && wall > 0) ? json(wall * double(total - done) / double(done)) : json(nullptr);
 }
 
+// Per frame, its estimate as tiles finished: after each (at most kSeriesPoints, evenly by tile, and the
+// last), the seconds since the job started, the pixels converged (every pixel of a finished tile has
+// taken its samples) and the estimated relMSE of the frame as it stands, a pixel not rendered yet
+// counting 1 (the relative error of the black it shows); a tile without a recorded error ends the series.
+std::map<int64_t, json> JobStore::estimate_series_locked(const std::string& id) {
+  constexpr size_t kSeriesPoints = 48;
+  const double started = SqliteDb::as_real(db_.scalar("SELECT COALESCE(started, 0) FROM jobs WHERE id=?", {id}));
+  std::map<int64_t, int64_t> pixels;
+  for (const auto& t : db_.query("SELECT frame, SUM((x1 - x0) * (y1 - y0)) FROM tasks WHERE job_id=? AND kind=" +
+                                     sql(TaskKind::tile) + " GROUP BY frame",
+                                 {id}))
+    pixels[SqliteDb::as_int(t[0])] = SqliteDb::as_int(t[1]);
+  struct Finished {
+    double at, pixels, luminance;
+    std::vector<double> error_sums;
+  };
+  std::map<int64_t, std::vector<Finished>> tiles;
+  std::map<int64_t, bool> broken;
+  for (const auto& t :
+       db_.query("SELECT frame, finished, (x1 - x0) * (y1 - y0), luminance_sum, error_sums FROM tasks WHERE job_id=? "
+                 "AND kind=" +
+                     sql(TaskKind::tile) + " AND state=" + kDone + " ORDER BY frame, finished, ord",
+                 {id})) {
+    const int64_t frame = SqliteDb::as_int(t[0]);
+    if (broken[frame] || SqliteDb::is_null(t[1]) || SqliteDb::is_null(t[3]) || SqliteDb::is_null(t[4])) {
+      broken[frame] = true;
+      continue;
+    }
+    tiles[frame].push_back({SqliteDb::as_real(t[1]), double(SqliteDb::as_int(t[2])), SqliteDb::as_real(t[3]),
+                            json::parse(SqliteDb::as_text(t[4])).get<std::vector<double>>()});
+  }
+  std::map<int64_t, json> out;
+  for (const auto& [frame, p] : tiles) {
+    const double n = double(std::max<int64_t>(1, pixels[frame]));
+    json s = json::array();
+    const size_t step = (p.size() + kSeriesPoints - 1) / kSeriesPoints;
+    double done = 0, luminance = 0;
+    for (size_t k = 0; k < p.size(); ++k) {
+      done += p[k].pixels;
+      luminance += p[k].luminance;
+      if (k % step != 0 && k + 1 != p.size()) continue;
+      // Every finished tile scored at the frame's mean luminance so far.
+      double error = 0;
+      for (size_t i = 0; i <= k; ++i) error += tile_error_at(p[i].error_sums, luminance / done);
+      s.push_back({{"seconds", started > 0 ? std::max(0.0, p[k].at - started) : 0.0},
+                   {"pixels_converged", int64_t(done)},
+                   {"estimated_rel_mse", (error + (n - done)) / n}});
+    }
+    out[frame] = std::move(s);
+  }
+  return out;
+}
+
 // Frames: each one's state, tiles, grid (learned by itself, reused from an earlier frame of the range
 // with equal learning inputs, or a cache hit) and image; and their counts.
 void JobStore::job_frames_json_locked(const std::string& id, bool with_frames, json& j) {
   struct FrameTiles {
-    int64_t done = 0, total = 0;
+    int64_t done = 0, total = 0, pixels = 0, pixels_done = 0;
     double seconds = 0;
   };
   std::map<int64_t, FrameTiles> frame_tiles;
-  for (const auto& t : db_.query(
-           "SELECT frame, SUM(state=" + kDone + "), COUNT(*), COALESCE(SUM(CASE WHEN state=" + kDone +
-               " THEN seconds END), 0) FROM tasks WHERE job_id=? AND kind=" + sql(TaskKind::tile) + " GROUP BY frame",
-           {id}))
-    frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2]), SqliteDb::as_real(t[3])};
+  for (const auto& t :
+       db_.query("SELECT frame, SUM(state=" + kDone + "), COUNT(*), COALESCE(SUM(CASE WHEN state=" + kDone +
+                     " THEN seconds END), 0), SUM((x1 - x0) * (y1 - y0)), COALESCE(SUM(CASE WHEN state=" + kDone +
+                     " THEN (x1 - x0) * (y1 - y0) END), 0) FROM tasks WHERE job_id=? AND kind=" + sql(TaskKind::tile) +
+                     " GROUP BY frame",
+                 {id}))
+    frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2]), SqliteDb::as_int(t[4]),
+                                           SqliteDb::as_int(t[5]), SqliteDb::as_real(t[3])};
+  const std::map<int64_t, json> series = estimate_series_locked(id);
   json frames = json::array();
   int64_t frames_total = 0, frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
   double learn_total = 0, estimate_sum = 0;
@@ -399,6 +467,9 @@ void JobStore::job_frames_json_locked(const std::string& id, bool with_frames, j
         {"state", to_text(state)},
         {"tiles_done", tiles.done},
         {"tiles_total", tiles.total},
+        {"pixels_total", tiles.pixels},
+        {"pixels_converged", tiles.pixels_done},
+        {"estimate_series", series.count(number) ? series.at(number) : json::array()},
         {"render_seconds", tiles.seconds},
         {"finished_at", time_or_json_null(finished)},
         {"finished_seconds", real_or_json_null(finished)},
@@ -626,7 +697,7 @@ JobStore::Completion JobStore::complete(const std::string& task_id, const std::s
   std::lock_guard<std::mutex> lock(mutex_);
   Completion c;
   db_.transaction([&] {
-    if (transition::task_done(db_, task_id, result, worker_id, seconds, samples) == 0) {
+    if (transition::task_done(db_, task_id, result, worker_id, seconds, samples, now_seconds()) == 0) {
       // Finished or canceled while its result was checked.
       const auto now = task_row_locked(task_id);
       c = now->state == TaskState::done && now->result == result ? Completion{StoreStatus::ok, "already done"}
@@ -637,7 +708,10 @@ JobStore::Completion JobStore::complete(const std::string& task_id, const std::s
     }
     if (task->kind == TaskKind::learn_part) learn_part_done_locked(*task);
     else if (task->kind == TaskKind::learn) learning_merged_locked(*task, result, seconds);
-    else c = tile_done_locked(*task);
+    else {
+      c = tile_done_locked(*task);
+      c.tile = true;
+    }
   });
   refresh_job_state_locked(task->job_id);
   return c;
@@ -782,6 +856,15 @@ std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id, int 
                     int(SqliteDb::as_int(r[3]))},
                    SqliteDb::as_text(r[4])});
   return out;
+}
+
+void JobStore::record_tile_errors(const std::string& task_id, const TileErrors& errors) {
+  bool finite = std::isfinite(errors.luminance_sum);
+  for (double e : errors.error_sums) finite = finite && std::isfinite(e);
+  if (!finite) return;  // no estimate: the frame's series ends before this tile
+  std::lock_guard<std::mutex> lock(mutex_);
+  db_.query("UPDATE tasks SET luminance_sum=?, error_sums=? WHERE id=?",
+            {errors.luminance_sum, json(errors.error_sums).dump(), task_id});
 }
 
 void JobStore::set_assembled(const std::string& job_id, int frame, const std::string& image_digest,

@@ -18,6 +18,7 @@
 
 #include "common/farm/frame_params.h"
 #include "common/image/image.h"
+#include "server/estimate_series.h"
 #include "server/farm_states.h"
 #include "server/sqlite_db.h"
 
@@ -84,6 +85,7 @@ class JobStore {
     std::string message;
     std::string job_ready_to_assemble;  // set when this completion finished the last tile of a frame ...
     int frame = 0;                      // ... this one
+    bool tile = false;                  // a tile was taken (its error goes to record_tile_error)
   };
   // validate(kind, job request json, rect, path range, result digest) returns an empty string or the reason to refuse.
   using ResultCheck = std::function<std::string(TaskKind, const nlohmann::json&, const PixelRect&, const PathRange&,
@@ -100,6 +102,8 @@ class JobStore {
   }
 
   std::vector<TileRecord> finished_tiles(const std::string& job_id, int frame);
+  // A finished tile's luminance and error sums (tile_errors), for its frame's estimate series.
+  void record_tile_errors(const std::string& task_id, const TileErrors& errors);
   // The frame's EXR is stored: completed, with the EXR's estimatedRelMSE (not finite: kept as null).
   void set_assembled(const std::string& job_id, int frame, const std::string& image_digest, double estimated_rel_mse);
   void set_frame_failed(const std::string& job_id, int frame, const std::string& message);
@@ -176,6 +180,7 @@ class JobStore {
   int64_t learning_requeued_locked(const std::string& job_id, int64_t frame, bool may_stop,
                                    const nlohmann::json& request);
   void job_progress_json_locked(const std::string& id, double started, double finished, nlohmann::json& j);
+  std::map<int64_t, nlohmann::json> estimate_series_locked(const std::string& id);
   void job_frames_json_locked(const std::string& id, bool with_frames, nlohmann::json& j);
   int expire_leases_locked();
   void refresh_job_state_locked(const std::string& job_id);

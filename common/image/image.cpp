@@ -31,15 +31,21 @@ double relative_variance_floor(double mean_luminance) {
   return std::max(f * f, 1e-12);  // a black frame: any variance is then noise worth samples
 }
 
-void error_channel(Image& image) {
-  if (image.noise.variance.empty()) return;
+double mean_luminance(const Image& image) {
   const size_t pixels = size_t(image.width) * image.height;
-  double mean_luminance = 0;
+  double sum = 0;
   for (size_t i = 0; i < pixels; ++i) {
     const float* p = &image.rgba[i * 4];
-    mean_luminance += luminance({p[0], p[1], p[2]});
+    sum += luminance({p[0], p[1], p[2]});
   }
-  const double floor = relative_variance_floor(mean_luminance / double(std::max<size_t>(1, pixels)));
+  return sum / double(std::max<size_t>(1, pixels));
+}
+
+void error_channel(Image& image) { error_channel(image, relative_variance_floor(mean_luminance(image))); }
+
+void error_channel(Image& image, double floor) {
+  if (image.noise.variance.empty()) return;
+  const size_t pixels = size_t(image.width) * image.height;
   image.noise.error.assign(pixels, 0.0f);
   for (int y = 0; y < image.height; ++y)
     for (int x = 0; x < image.width; ++x) {

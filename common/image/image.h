@@ -44,6 +44,9 @@ struct Image {
 // the denominator of the variance it makes), floor (0.1 / 0.18 L)^2 with L the image's mean luminance:
 // the bench's relMSE once the image is exposed to a mean of 0.18. No-op without variances.
 void error_channel(Image& image);
+// ... with a given floor (a part of an image scored in the whole image's units: a farm tile).
+void error_channel(Image& image, double floor);
+double mean_luminance(const Image& image);
 // That floor for an image of mean luminance L: (0.1 / 0.18 L)^2, the bench's relMSE of an image exposed
 // to a mean of 0.18, where the floor is 0.1^2. The noise threshold weighs its pilots by the same.
 double relative_variance_floor(double mean_luminance);

@@ -2,6 +2,7 @@
 // task, and report on it (heartbeat, complete, fail).
 #include "common/util/utf8.h"
 #include "server/api/handlers.h"
+#include "server/estimate_series.h"
 #include "server/result_validation.h"
 
 namespace envgrid::api {
@@ -111,6 +112,9 @@ void complete_task(ApiContext& api, const Request& req, Response& res) {
             [&api](TaskKind k, const json& r, const PixelRect& rect, const PathRange& paths, const std::string& d) {
               return validate_result(api.assets, api.cfg.max_asset_bytes, k, r, rect, paths, d);
             });
+        if (c.status == StoreStatus::ok && c.tile)
+          if (auto e = tile_errors(api.assets.read(result, api.cfg.max_asset_bytes)))
+            api.jobs.record_tile_errors(task, *e);
         if (!c.job_ready_to_assemble.empty()) api.assembler.assemble(c.job_ready_to_assemble, c.frame);
         if (c.status == StoreStatus::ok) return reply_json(res, 200, json::object());
         reply_error(res, http_status(c.status), c.message);

@@ -396,7 +396,8 @@ async function renderJob() {
   if (!job) return;
   const estimate = job.estimated_rel_mse === null || job.estimated_rel_mse === undefined ? ""
     : `, estimated relMSE ${job.estimated_rel_mse.toPrecision(3)}`;
-  $("job-title").textContent = `${job.id}: ${job.state}${job.paused ? " (paused)" : ""}, ${job.tiles_done}/${job.tiles_total} tiles${estimate}`;
+  const pixels = job.pixels_total ? `${job.pixels_converged}/${job.pixels_total} pixels converged, ` : "";
+  $("job-title").textContent = `${job.id}: ${job.state}${job.paused ? " (paused)" : ""}, ${pixels}${job.tiles_done}/${job.tiles_total} tiles${estimate}`;
   const actions = $("job-actions");
   actions.dataset.paused = job.paused ? "yes" : "no";
   actions.dataset.state = job.state;
@@ -427,6 +428,7 @@ async function renderJob() {
       $("preview-caption").textContent = (shownFrame === null ? "" : `frame ${shownFrame}: `) +
         `preview after ${job.tiles_done} of ${job.tiles_total} tiles`;
     }
+    drawEstimate(job);
   }
   if (tasksInFlight) return;
   tasksInFlight = true;
@@ -435,6 +437,51 @@ async function renderJob() {
     if (r.status === 200) drawTiles(job, r.data.tasks);
   } finally {
     tasksInFlight = false;
+  }
+}
+
+// The shown frame's estimate series (GET /v1/jobs/{id}: estimate_series), relMSE on a log scale
+// against seconds since the job started: it falls from 1 (nothing rendered) to the frame's estimate.
+let seriesInFlight = false;
+async function drawEstimate(job) {
+  if (seriesInFlight) return;
+  seriesInFlight = true;
+  try {
+    const r = await api("GET", `/v1/jobs/${job.id}`);
+    if (r.status !== 200 || selectedJob !== job.id) return;
+    const frames = r.data.frames || [];
+    const frame = frames.find((f) => f.frame === (shownFrame === null ? 0 : shownFrame)) || frames[0];
+    const plot = $("estimate-plot");
+    const points = frame ? frame.estimate_series : [];
+    plot.dataset.points = String(points.length);
+    if (!points.length) {
+      plot.replaceChildren();
+      $("estimate-caption").textContent = "";
+      return;
+    }
+    const w = 320, h = 120, pad = 24;
+    const tMax = Math.max(1e-3, points[points.length - 1].seconds);
+    const lo = Math.log10(Math.max(1e-6, Math.min(...points.map((p) => p.estimated_rel_mse))));
+    const hi = Math.max(lo + 1, 0);
+    const xy = points.map((p) => [pad + (w - 2 * pad) * p.seconds / tMax,
+      h - pad - (h - 2 * pad) * (Math.log10(Math.max(1e-6, p.estimated_rel_mse)) - lo) / (hi - lo)]);
+    const ns = "http://www.w3.org/2000/svg";
+    const line = document.createElementNS(ns, "polyline");
+    line.setAttribute("points", xy.map(([x, y]) => `${x.toFixed(1)},${y.toFixed(1)}`).join(" "));
+    const label = (x, y, text) => {
+      const t = document.createElementNS(ns, "text");
+      t.setAttribute("x", x);
+      t.setAttribute("y", y);
+      t.textContent = text;
+      return t;
+    };
+    plot.replaceChildren(line, label(2, pad - 8, `relMSE 1e${hi.toFixed(0)}`), label(2, h - 4, `1e${lo.toFixed(1)}`),
+      label(w - pad - 30, h - 4, `${tMax.toFixed(1)} s`));
+    const last = points[points.length - 1];
+    $("estimate-caption").textContent = `estimated relMSE ${last.estimated_rel_mse.toPrecision(3)} with ` +
+      `${frame.pixels_converged} of ${frame.pixels_total} pixels converged`;
+  } finally {
+    seriesInFlight = false;
   }
 }
 

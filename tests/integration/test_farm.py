@@ -256,6 +256,19 @@ class FarmTest(unittest.TestCase):
         status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
         self.assertEqual(job["state"], "completed")
         self.assertEqual(job["tiles_done"], job["tiles_total"])
+        # Progress in converged pixels, and the estimate as the tiles came in: one point per tile (12),
+        # falling from near 1 (one tile of 12 in) to the end, where every pixel has converged and the
+        # estimate is within 2x of the assembled frame's (each tile was scored alone).
+        self.assertEqual((job["pixels_converged"], job["pixels_total"]), (64 * 48, 64 * 48))
+        frame = job["frames"][0]
+        self.assertEqual((frame["pixels_converged"], frame["pixels_total"]), (64 * 48, 64 * 48))
+        series = frame["estimate_series"]
+        self.assertEqual(len(series), job["tiles_total"], series)
+        self.assertEqual(series[-1]["pixels_converged"], 64 * 48)
+        self.assertGreater(series[0]["estimated_rel_mse"], 0.9 * (1 - 1 / len(series)), series)
+        final = frame["estimated_rel_mse"]
+        self.assertTrue(final / 2 < series[-1]["estimated_rel_mse"] < 2 * final, (series[-1], final))
+        self.assertTrue(all(a["seconds"] <= b["seconds"] for a, b in zip(series, series[1:])), series)
         # Learning stopped early (the local render's rounds): the farm learned only those rounds' parts,
         # one per round with the server's 8 parts, and dropped the rest unleased.
         rounds = int(exr_string_attribute(self.local_render(), "envgrid:learnRounds"))

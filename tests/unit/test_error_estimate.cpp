@@ -16,12 +16,6 @@ using namespace envgrid::test;
 
 namespace {
 
-double mean_luminance(const Image& img) {
-  double sum = 0;
-  for (size_t i = 0; i < img.rgba.size(); i += 4) sum += luminance({img.rgba[i], img.rgba[i + 1], img.rgba[i + 2]});
-  return sum / double(img.rgba.size() / 4);
-}
-
 // The estimate's mean over seeds, over the true relMSE's mean over the same renders.
 double estimate_over_truth(const Scene& scene, const EnvironmentMap& env, int spp, bool adaptive) {
   ClassicEnvSampler classic(env);

@@ -129,7 +129,7 @@ TEST(FarmTransitions, TasksMoveOnlyFromTheirStates) {
       "leases_expired");
   expect_moves_only_from<S>(
       "tasks", w, S::canceled, {S::blocked, S::queued, S::leased, S::failed}, S::done,
-      [](SqliteDb& db) { return transition::task_done(db, "t", "r", "w", 1, 1); }, "task_done");
+      [](SqliteDb& db) { return transition::task_done(db, "t", "r", "w", 1, 1, 1); }, "task_done");
   expect_moves_only_from<S>(
       "tasks", w, S::canceled, {S::leased}, S::queued,
       [](SqliteDb& db) { return transition::task_attempt_failed(db, "t"); }, "task_attempt_failed");
