@@ -2,8 +2,9 @@
 # The main job on a fresh machine: install what is missing, build, write the demo scene (a room lit
 # through a window by an analytic sun and sky), start the job server with two local worker processes,
 # submit the frame over HTTP, wait (progress bar), download demo.exr and write demo.png, stop the server.
-# The frame renders to a noise level (NOISE, the most samples SPP) with the light cache (GI); the submit
-# prints the estimated relMSE, and demo-samples.png shows where the samples went.
+# The frame renders to a noise level (NOISE, the most samples SPP) with GI auto (it keeps the light cache
+# in this closed room; GI overrides); the submit prints the estimated relMSE, and demo-samples.png shows
+# where the samples went.
 # KEEP_SERVING=1 keeps the server and its dashboard up afterwards, until Ctrl-C; PORT fixes its port.
 set -euo pipefail
 cd "$(dirname "$0")/.."
