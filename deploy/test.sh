@@ -9,7 +9,7 @@ if [ "${1:-}" = "--sanitize" ]; then
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
   # The unit tests (the farm integration tests run real processes, and the deployment checks need the
   # binaries this build does not make: both stay in the main run).
-  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\.|^Deploy\\."
+  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\.|^Deploy\\.|^CyclesReferenceShared\\."
 else
   deploy/build.sh
   # The API contract test's schemathesis and the manifests' kubernetes-validate, in build/test-tools.

@@ -3,6 +3,7 @@
 // reference must agree within their combined noise, estimated from seed pairs on both sides.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 
 #include "common/farm/frame.h"
@@ -20,23 +21,28 @@ struct Case {
   const char* reference = nullptr;  // the Cycles case's scene name when it differs from `scene`
 };
 
+// A scene, its map and the two Cycles renders (seeds 1 and 2) it is compared with.
+struct Paths {
+  std::string scene, env, name;  // name: the Cycles case, for messages
+  fs::path cycles_seed1, cycles_seed2;
+  int depth;
+};
+
 // Returns the GI the render used (what gi = auto chose).
-GiMode expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
-                                 double relative_floor = 0.005, int spp = 128) {
-  fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
-  std::string name = std::string(c.reference ? c.reference : c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
-  Image a = read_image((ref / "cycles" / (name + "_seed1.exr")).string());
-  Image b = read_image((ref / "cycles" / (name + "_seed2.exr")).string());
+GiMode expect_agrees_with_cycles(const Paths& c, const std::string& sampler, const std::string& gi,
+                                 double relative_floor, int spp, uint64_t learn_paths = 100000) {
+  const std::string& name = c.name;
+  Image a = read_image(c.cycles_seed1.string());
+  Image b = read_image(c.cycles_seed2.string());
   FrameParams p;
   p.width = a.width;
   p.height = a.height;
   p.spp = spp;
   p.max_depth = c.depth;
   p.sampler = sampler;
-  p.learn_paths = 100000;
+  p.learn_paths = learn_paths;
   p.gi = gi;
-  LoadedFrame f = LoadedFrame::load((ref / "scenes" / (std::string(c.scene) + ".gltf")).string(),
-                                    (ref / "scenes" / (std::string(c.env) + ".exr")).string(), p);
+  LoadedFrame f = LoadedFrame::load(c.scene, c.env, p);
   if (f.needs_prepass()) f.learn(2);
   Image o[2];
   for (int k = 0; k < 2; ++k) {
@@ -72,6 +78,17 @@ GiMode expect_agrees_with_cycles(const Case& c, const std::string& sampler, cons
     }
   }
   return f.lightcache() ? GiMode::lightcache : GiMode::brute;
+}
+
+GiMode expect_agrees_with_cycles(const Case& c, const std::string& sampler, const std::string& gi = "brute",
+                                 double relative_floor = 0.005, int spp = 128) {
+  fs::path ref = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference";
+  std::string name = std::string(c.reference ? c.reference : c.scene) + "_" + c.env + "_d" + std::to_string(c.depth);
+  return expect_agrees_with_cycles(
+      {(ref / "scenes" / (std::string(c.scene) + ".gltf")).string(),
+       (ref / "scenes" / (std::string(c.env) + ".exr")).string(), name, ref / "cycles" / (name + "_seed1.exr"),
+       ref / "cycles" / (name + "_seed2.exr"), c.depth},
+      sampler, gi, relative_floor, spp);
 }
 
 }  // namespace
@@ -133,4 +150,30 @@ TEST(CyclesReference, BlenderExportedRoomTwoBounces) {
 // KHR_texture_transform), against the same Cycles renders.
 TEST(CyclesReference, BlenderExportedQuantizedRoomTwoBounces) {
   expect_agrees_with_cycles({"blender_room_quantized", "black", 2, "blender_room"}, "classic");
+}
+
+// A shared interior (../shared/scenes, not committed: skipped when absent): grey_white_room made Lambert by
+// tests/reference/make_lambert_copy.py, noon_grass_1k, 120 x 68, depth 8, against Cycles' 2 x 1024 spp
+// (the committed references; command in tests/reference/README.md), with each GI mode: the light cache
+// agrees region by region as brute force does (docs/lightcache.md, "gi auto"), and auto keeps it.
+TEST(CyclesReferenceShared, GreyWhiteRoomAgreesWithEitherGi) {
+  const fs::path shared = fs::path(ENVGRID_SOURCE_DIR) / ".." / "shared" / "scenes";
+  const fs::path scene = shared / "grey_white_room" / "grey_white_room.gltf";
+  const fs::path map = shared / "envmaps" / "noon_grass_1k.hdr";
+  if (!fs::exists(scene) || !fs::exists(map)) GTEST_SKIP() << "no shared scenes at " << shared;
+  const fs::path dir = test::temp_dir("shared_gwr_lambert");
+  const std::string command = "python3 '" + std::string(ENVGRID_SOURCE_DIR) +
+                              "/tests/reference/make_lambert_copy.py' '" + scene.string() + "' '" + dir.string() +
+                              "' > /dev/null";
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  const fs::path cycles = fs::path(ENVGRID_SOURCE_DIR) / "tests" / "reference" / "cycles";
+  const Paths c{(dir / "grey_white_room_lambert.gltf").string(),
+                map.string(),
+                "shared_grey_white_room_noon_d8",
+                cycles / "shared_grey_white_room_noon_d8_seed1.exr",
+                cycles / "shared_grey_white_room_noon_d8_seed2.exr",
+                8};
+  EXPECT_EQ(expect_agrees_with_cycles(c, "classic", "brute", 0.005, 256), GiMode::brute);
+  EXPECT_EQ(expect_agrees_with_cycles(c, "classic", "lightcache", 0.005, 256, 400000), GiMode::lightcache);
+  EXPECT_EQ(expect_agrees_with_cycles(c, "adaptive", "auto", 0.005, 256, 400000), GiMode::lightcache);
 }
