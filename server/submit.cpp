@@ -215,14 +215,19 @@ void finish_job(const HttpClient& http, const SubmitOptions& o, const JobRequest
   if (img.status != 200)
     throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
   write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
-  const Image image = read_image(o.render.output);
+  ImageMetadata meta;
+  const Image image = read_image(o.render.output, &meta);
   write_previews(o, image, std::nullopt);
-  std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s, estimated relMSE %s -> %s\n",
+  // With gi = auto, what the prepass chose (the EXR's envgrid:giChosen).
+  std::string gi;
+  for (const auto& [key, value] : meta)
+    if (key == "envgrid:giChosen") gi = ", gi " + value + " (auto)";
+  std::printf("job %s completed: %lld tiles, %.3g samples/s, learning %s s, grid %s%s%s, estimated relMSE %s -> %s\n",
               id.c_str(), (long long)job["tiles_total"].get<int64_t>(), job["samples_per_second"].get<double>(),
               learn_seconds_text(job).c_str(),
               job["grid"]["digest"].is_null() ? "-" : job["grid"]["digest"].get<std::string>().substr(0, 12).c_str(),
-              job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", estimated_rel_mse_entry(image).second.c_str(),
-              o.render.output.c_str());
+              job["grid"]["cache_hit"].get<bool>() ? " (cache hit)" : "", gi.c_str(),
+              estimated_rel_mse_entry(image).second.c_str(), o.render.output.c_str());
 }
 
 }  // namespace

@@ -362,7 +362,8 @@ class FarmTest(unittest.TestCase):
         # and both EXRs say what was chosen and why.
         extra = ["--gi", "auto"]
         out = os.path.join(farm.root, "auto.exr")
-        self.submit(farm, out, extra)
+        _, text = self.submit(farm, out, extra)
+        self.assertIn("gi lightcache (auto)", text)
         self.assert_identical(out, self.local_render(extra))
         for path in (out, self.local_render(extra)):
             self.assertEqual(exr_string_attribute(path, "envgrid:giChosen"), "lightcache")
