@@ -10,8 +10,8 @@ GiChoice choose_gi(const LightCacheSums& sums, uint64_t paths, const LightCacheS
     if (e.count >= settings.min_samples) answered += e.count;
   const double n = double(paths > 0 ? paths : 1);
   const double answered_records = sums.records > 0 ? double(answered) / double(sums.records) : 0.0;
-  return gi_choice_from(double(sums.first_bounce.hits) / n, answered_records,
-                        double(sums.first_bounce.readable) / n * answered_records);
+  return gi_choice_from(double(sums.read_counts.first_bounce_hits) / n, answered_records,
+                        double(sums.read_counts.reads) / n * answered_records);
 }
 
 GiChoice gi_choice_from(double first_bounce_hits, double answered_records, double answers_per_sample) {

@@ -57,7 +57,7 @@ void LightCacheSums::add(const LightCacheSums& o) {
   entries = std::move(merged);
   records += o.records;
   saturated += o.saturated;
-  first_bounce.add(o.first_bounce);
+  read_counts.add(o.read_counts);
 }
 
 void CacheRecordMap::add(const CacheKey& key, const uint64_t value[kCacheWindows][3]) {
@@ -97,13 +97,13 @@ void CacheRecordMap::drain_into(LightCacheSums& sums) {
             [](const CacheEntry& a, const CacheEntry& b) { return a.key < b.key; });
   mine.records = records;
   mine.saturated = saturated;
-  mine.first_bounce = first_bounce;
+  mine.read_counts = read_counts;
   sums.add(mine);
   slots_.clear();
   slots_.shrink_to_fit();
   used_ = 0;
   records = saturated = 0;
-  first_bounce = {};
+  read_counts = {};
 }
 
 LightCache::LightCache(LightCacheSums sums, CacheGeometry geometry, CacheFixedPoint fixed, LightCacheSettings settings)
@@ -265,8 +265,8 @@ void append_sums_section(std::vector<uint8_t>& out, const LightCacheSums& sums) 
   put_field<uint64_t>(b, 8, sums.records);
   put_field<uint64_t>(b, 16, sums.saturated);
   put_field<uint64_t>(b, 24, uint64_t(sums.entries.size()));
-  put_field<uint64_t>(b, 32, sums.first_bounce.hits);
-  put_field<uint64_t>(b, 40, sums.first_bounce.readable);
+  put_field<uint64_t>(b, 32, sums.read_counts.first_bounce_hits);
+  put_field<uint64_t>(b, 40, sums.read_counts.reads);
   put_entries(b, kSumsHeaderBytes, sums.entries);
   out.insert(out.end(), b.begin(), b.end());
 }
@@ -280,11 +280,12 @@ LightCacheSums parse_sums_section(const uint8_t* data, size_t size, const std::s
   s.records = get_field<uint64_t>(b, 8);
   s.saturated = get_field<uint64_t>(b, 16);
   const uint64_t count = get_field<uint64_t>(b, 24);
-  s.first_bounce.hits = get_field<uint64_t>(b, 32);
-  s.first_bounce.readable = get_field<uint64_t>(b, 40);
-  if (s.first_bounce.readable > s.first_bounce.hits)
-    throw std::runtime_error(name + ": light-cache sums count " + std::to_string(s.first_bounce.readable) +
-                             " readable first bounces of " + std::to_string(s.first_bounce.hits));
+  s.read_counts.first_bounce_hits = get_field<uint64_t>(b, 32);
+  s.read_counts.reads = get_field<uint64_t>(b, 40);
+  if (s.read_counts.reads > s.read_counts.first_bounce_hits)
+    throw std::runtime_error(name + ": light-cache sums count " + std::to_string(s.read_counts.reads) +
+                             " cache reads, more than its " + std::to_string(s.read_counts.first_bounce_hits) +
+                             " paths whose first bounce hit the scene");
   if (count > (size - kSumsHeaderBytes) / kEntryBytes || kSumsHeaderBytes + count * kEntryBytes != size)
     throw std::runtime_error(name + ": light-cache sums of " + std::to_string(size) + " bytes do not hold their " +
                              std::to_string(count) + " entries (truncated or padded)");

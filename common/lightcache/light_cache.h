@@ -31,6 +31,15 @@ struct LightCacheSettings {
 inline bool is_cacheable(const BsdfParams& p, const LightCacheSettings& s) {
   return p.transmission <= 0.0f && p.roughness >= s.roughness;
 }
+// A bounce after which the next vertex may read the cache: a rough, non-delta scattering.
+inline bool bounce_is_rough(const BsdfParams& p, bool delta, const LightCacheSettings& s) {
+  return !delta && p.roughness >= s.roughness;
+}
+// A segment long enough to leave its end's cell (cell_size there): shorter ones (corners, contact
+// shadows) are traced for real, not read.
+inline bool beyond_retrace(float segment_length, float cell_size, const LightCacheSettings& s) {
+  return segment_length >= s.retrace * 1.7320508f * cell_size;
+}
 
 // Sums for three depth windows: a path that reads the cache at its bounce j (1..3) gets what a brute-force
 // path from there would still have counted within the render's max depth (window j - 1 holds max_depth
@@ -57,12 +66,13 @@ struct CacheFixedPoint {
 
 // What the prepass's paths say of where a render path would read the cache, for `--gi auto`
 // (gi_choice.h): paths whose first bounce hit the scene, and paths that reached a vertex where a render
-// path would read the cache (bounces 1-3, after a rough bounce, on a cacheable surface, far enough).
-struct FirstBounceCounts {
-  uint64_t hits = 0, readable = 0;
-  void add(const FirstBounceCounts& o) {
-    hits += o.hits;
-    readable += o.readable;
+// path would read the cache (bounces 1-3 after a rough bounce, a cacheable surface, beyond the retrace
+// distance; such a path is counted once).
+struct CacheReadCounts {
+  uint64_t first_bounce_hits = 0, reads = 0;
+  void add(const CacheReadCounts& o) {
+    first_bounce_hits += o.first_bounce_hits;
+    reads += o.reads;
   }
 };
 
@@ -70,7 +80,7 @@ struct FirstBounceCounts {
 struct LightCacheSums {
   std::vector<CacheEntry> entries;
   uint64_t records = 0, saturated = 0;
-  FirstBounceCounts first_bounce;
+  CacheReadCounts read_counts;
   void add(const LightCacheSums& other);
 };
 
@@ -82,7 +92,7 @@ class CacheRecordMap {
   void add(const CacheKey& key, const uint64_t value[kCacheWindows][3]);
   void drain_into(LightCacheSums& sums);  // merges (integer adds) and clears
   uint64_t records = 0, saturated = 0;
-  FirstBounceCounts first_bounce;  // of this thread's paths
+  CacheReadCounts read_counts;  // of this thread's paths
 
  private:
   void grow();

@@ -214,14 +214,14 @@ LightDraw LearningPath::draw_light() {
 // For `--gi auto`: whether the path's first bounce hit the scene, and whether a render path would stop
 // here on the cache: the render's condition (path_tracer.h answered_by_cache) but for the cell's records.
 void LearningPath::count_cache_read(const LearnVertex& lv) {
-  FirstBounceCounts& counts = out_.cache->map->first_bounce;
-  if (lv.bounce == 1) ++counts.hits;
+  CacheReadCounts& counts = out_.cache->map->read_counts;
+  if (lv.bounce == 1) ++counts.first_bounce_hits;
   if (cache_read_counted_ || lv.bounce < 1 || lv.bounce > kCacheWindows || !previous_rough_ ||
       !is_cacheable(lv.v.sp.bsdf, s_.cache))
     return;
   const float size = out_.cache->geometry->cell_size(lv.v.sp.position);
-  if (!(length(lv.v.sp.position - origin_) >= s_.cache.retrace * 1.7320508f * size)) return;
-  ++counts.readable;
+  if (!beyond_retrace(length(lv.v.sp.position - origin_), size, s_.cache)) return;
+  ++counts.reads;
   cache_read_counted_ = true;
 }
 
@@ -328,7 +328,7 @@ bool LearningPath::scatter(const LearnVertex& lv) {
     records_.scatter(lv.bounce, bs.weight, bs.delta ? 0.0f : arriving_cosine(bs.wi, sp) / bs.pdf);
   if (!is_finite(throughput_) || is_black(throughput_)) return false;
   previous_delta_ = bs.delta;
-  previous_rough_ = !bs.delta && sp.bsdf.roughness >= s_.cache.roughness;
+  previous_rough_ = bounce_is_rough(sp.bsdf, bs.delta, s_.cache);
   previous_bsdf_pdf_ = bs.pdf;
   previous_normal_ = sp.shading_normal;
   previous_cell_ = lv.learning && !bs.delta ? lv.cell : -1;

@@ -145,7 +145,7 @@ template <class Add>
 bool answered_by_cache(const Scene& scene, const LightCache& cache, const PathVertex& v, int bounces,
                        Vec3 previous_position, Vec3 throughput, PixelRng& rng, RayCounters& counters, const Add& add) {
   const float size = cache.geometry().cell_size(v.sp.position);
-  if (!(length(v.sp.position - previous_position) >= cache.settings().retrace * 1.7320508f * size)) return false;
+  if (!beyond_retrace(length(v.sp.position - previous_position), size, cache.settings())) return false;
   float ju = rng.next_float(), jv = rng.next_float();
   Vec3 irradiance;
   ++counters.cache_queries;
@@ -245,7 +245,7 @@ Vec3 trace_path(const Scene& scene, const EnvironmentMap& env, const EnvLight& l
     previous_delta = bs.delta;
     previous_bsdf_pdf = bs.pdf;
     previous_context = context;
-    previous_rough = !bs.delta && sp.bsdf.roughness >= (settings.cache ? settings.cache->settings().roughness : 0.0f);
+    previous_rough = settings.cache ? bounce_is_rough(sp.bsdf, bs.delta, settings.cache->settings()) : !bs.delta;
     previous_position = sp.position;
     ++bounces;
     float survive;

@@ -24,7 +24,7 @@ TEST(GiChoice, ExpectedAnswersAreReadsTimesAnsweredRecords) {
   LightCacheSums sums;
   sums.entries = {entry_with(4, 0), entry_with(5, 1), entry_with(11, 2)};  // 16 of 20 records answer
   sums.records = 20;
-  sums.first_bounce = {90, 80};
+  sums.read_counts = {90, 80};
   const GiChoice kept = choose_gi(sums, 100, s);
   EXPECT_DOUBLE_EQ(kept.first_bounce_hits, 0.9);
   EXPECT_DOUBLE_EQ(kept.answered_records, 0.8);
@@ -32,7 +32,7 @@ TEST(GiChoice, ExpectedAnswersAreReadsTimesAnsweredRecords) {
   EXPECT_EQ(kept.mode, GiMode::lightcache);
   EXPECT_NE(kept.reason.find("light cache: 0.64 expected cache answers per sample (>= 0.40"), std::string::npos)
       << kept.reason;
-  sums.first_bounce = {90, 49};  // 0.49 x 0.8 = 0.392 < 0.4
+  sums.read_counts = {90, 49};  // 0.49 x 0.8 = 0.392 < 0.4
   const GiChoice dropped = choose_gi(sums, 100, s);
   EXPECT_EQ(dropped.mode, GiMode::brute);
   EXPECT_NE(dropped.reason.find("brute force: 0.39"), std::string::npos) << dropped.reason;
