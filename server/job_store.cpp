@@ -336,8 +336,8 @@ void JobStore::job_progress_json_locked(const std::string& id, double started, d
   auto tiles = db_.query(
       "SELECT COUNT(*), SUM(state=" + kDone + "), COALESCE(SUM(CASE WHEN state=" + kDone +
           " THEN samples END), 0), SUM(state=" + sql(TaskState::leased) + "), SUM(state=" + sql(TaskState::failed) +
-          "), COALESCE(SUM((x1 - x0) * (y1 - y0)), 0), COALESCE(SUM(CASE " + "WHEN state=" + kDone +
-          " THEN (x1 - x0) * (y1 - y0) END), 0) FROM tasks WHERE job_id=? " + "AND kind=" + sql(TaskKind::tile),
+          "), COALESCE(SUM((x1 - x0) * (y1 - y0)), 0), COALESCE(SUM(CASE WHEN state=" + kDone +
+          " THEN (x1 - x0) * (y1 - y0) END), 0) FROM tasks WHERE job_id=? AND kind=" + sql(TaskKind::tile),
       {id});
   int64_t total = SqliteDb::as_int(tiles[0][0]), done = SqliteDb::as_int(tiles[0][1]);
   double samples = SqliteDb::as_real(tiles[0][2]);
@@ -370,14 +370,11 @@ void JobStore::job_progress_json_locked(const std::string& id, double started, d
 // last), the seconds since the job started, the pixels converged (every pixel of a finished tile has
 // taken its samples) and the estimated relMSE of the frame as it stands, a pixel not rendered yet
 // counting 1 (the relative error of the black it shows); a tile without a recorded error ends the series.
-std::map<int64_t, json> JobStore::estimate_series_locked(const std::string& id) {
+// `pixels`: each frame's pixel count.
+std::map<int64_t, json> JobStore::estimate_series_locked(const std::string& id,
+                                                         const std::map<int64_t, int64_t>& pixels) {
   constexpr size_t kSeriesPoints = 48;
   const double started = SqliteDb::as_real(db_.scalar("SELECT COALESCE(started, 0) FROM jobs WHERE id=?", {id}));
-  std::map<int64_t, int64_t> pixels;
-  for (const auto& t : db_.query("SELECT frame, SUM((x1 - x0) * (y1 - y0)) FROM tasks WHERE job_id=? AND kind=" +
-                                     sql(TaskKind::tile) + " GROUP BY frame",
-                                 {id}))
-    pixels[SqliteDb::as_int(t[0])] = SqliteDb::as_int(t[1]);
   struct Finished {
     double at, pixels, luminance;
     std::vector<double> error_sums;
@@ -399,7 +396,8 @@ std::map<int64_t, json> JobStore::estimate_series_locked(const std::string& id) 
   }
   std::map<int64_t, json> out;
   for (const auto& [frame, p] : tiles) {
-    const double n = double(std::max<int64_t>(1, pixels[frame]));
+    const auto total = pixels.find(frame);
+    const double n = double(std::max<int64_t>(1, total == pixels.end() ? 0 : total->second));
     json s = json::array();
     const size_t step = (p.size() + kSeriesPoints - 1) / kSeriesPoints;
     double done = 0, luminance = 0;
@@ -435,7 +433,13 @@ void JobStore::job_frames_json_locked(const std::string& id, bool with_frames, j
                  {id}))
     frame_tiles[SqliteDb::as_int(t[0])] = {SqliteDb::as_int(t[1]), SqliteDb::as_int(t[2]), SqliteDb::as_int(t[4]),
                                            SqliteDb::as_int(t[5]), SqliteDb::as_real(t[3])};
-  const std::map<int64_t, json> series = estimate_series_locked(id);
+  // The series parses every finished tile's error sums: only for the job's own page, not its list row.
+  std::map<int64_t, json> series;
+  if (with_frames) {
+    std::map<int64_t, int64_t> pixels;
+    for (const auto& [frame, tiles] : frame_tiles) pixels[frame] = tiles.pixels;
+    series = estimate_series_locked(id, pixels);
+  }
   json frames = json::array();
   int64_t frames_total = 0, frames_done = 0, frames_failed = 0, grids_learned = 0, grids_reused = 0, grids_cached = 0;
   double learn_total = 0, estimate_sum = 0;

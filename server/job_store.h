@@ -180,7 +180,8 @@ class JobStore {
   int64_t learning_requeued_locked(const std::string& job_id, int64_t frame, bool may_stop,
                                    const nlohmann::json& request);
   void job_progress_json_locked(const std::string& id, double started, double finished, nlohmann::json& j);
-  std::map<int64_t, nlohmann::json> estimate_series_locked(const std::string& id);
+  std::map<int64_t, nlohmann::json> estimate_series_locked(const std::string& id,
+                                                           const std::map<int64_t, int64_t>& pixels);
   void job_frames_json_locked(const std::string& id, bool with_frames, nlohmann::json& j);
   int expire_leases_locked();
   void refresh_job_state_locked(const std::string& job_id);
