@@ -8,9 +8,9 @@ if [ "${1:-}" = "--sanitize" ]; then
   BUILD_DIR=build-asan BUILD_TYPE=RelWithDebInfo TARGETS=envgrid-unit-tests deploy/build.sh -DENVGRID_SANITIZE=ON
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
   # The unit tests (the farm integration tests run real processes, the deployment checks need the
-  # binaries this build does not make, and the shared-interior Cycles test takes 33 s at -O2: all stay
-  # in the main run).
-  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\.|^Deploy\\.|^CyclesReferenceShared\\."
+  # binaries this build does not make, the shared-interior Cycles test takes 33 s at -O2 and the
+  # sampler's region tests 8 s each, their references rendered: all stay in the main run).
+  ctest --test-dir build-asan --output-on-failure -j "$jobs" -E "^Farm\\.|^HardMapsLarge\\.|^Deploy\\.|^CyclesReferenceShared\\.|^SamplerRegions\\."
 else
   deploy/build.sh
   # The API contract test's schemathesis and the manifests' kubernetes-validate, in build/test-tools.

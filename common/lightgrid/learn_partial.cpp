@@ -33,9 +33,11 @@ void LearnPartial::add(const LearnPartial& o) {
 namespace {
 
 // One sample's cap: it depends on the whole run's paths, not this part's, so that parts add up
-// without overflow. Two samples a vertex at most: its light sample and its BSDF sample's escape.
+// without overflow. A vertex adds its light samples and its BSDF sample's escape at most.
 uint64_t learn_sample_cap(const LearnSettings& s) {
-  const double max_samples = std::max(1.0, 2.0 * double(s.paths) * double(s.max_depth + 1));
+  double per_path = 0;
+  for (int bounce = 0; bounce <= s.max_depth; ++bounce) per_path += learn_light_samples(s, bounce) + 1;
+  const double max_samples = std::max(1.0, double(s.paths) * per_path);
   return uint64_t(std::min(18446744073709551615.0 / max_samples, 9.0e18));
 }
 

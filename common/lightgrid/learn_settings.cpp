@@ -32,6 +32,10 @@ void check_learn_settings(const LearnSettings& s, int tile_count) {
   if (!(s.classic_fraction >= 0 && s.classic_fraction <= 1))
     throw std::invalid_argument("learning classic fraction (--learn-classic-fraction) must be in [0, 1], got " +
                                 std::to_string(s.classic_fraction));
+  if (s.grid_vertex_light_samples < 1 || s.grid_vertex_light_samples > 64)
+    throw std::invalid_argument(
+        "learning light samples at grid vertices (--learn-light-samples) must be in [1, 64], got " +
+        std::to_string(s.grid_vertex_light_samples));
   if (!(s.neighbour_weight >= 0 && s.neighbour_weight <= 1))
     throw std::invalid_argument("neighbour weight must be in [0, 1], got " + std::to_string(s.neighbour_weight));
   if (s.gi == GiMode::lightcache && !(s.cache.sample_size > 0 && s.cache.sample_size <= 1))

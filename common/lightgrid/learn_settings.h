@@ -23,7 +23,11 @@ struct LearnSettings {
   int russian_roulette_from = kRussianRouletteFrom;
   uint64_t seed = 0;
   LearnContribution contribution = LearnContribution::bsdf;
-  float classic_fraction = 0.5f;      // share of learning samples drawn by the classic sampler; the rest by cosine
+  float classic_fraction = 0.5f;  // share of learning samples drawn by the classic sampler; the rest by cosine
+  // Environment samples (shadow rays only) per learning vertex at the bounces that sample the grid
+  // (0..AdaptiveEnvSampler::kGridLastVertex); deeper vertices draw one. Issue 22's "learn enough": a
+  // camera-hit sample costs a shadow ray instead of a whole path (measured, docs/adaptive_sampling.md).
+  int grid_vertex_light_samples = 4;
   double defensive_mix = 0.2;         // share of the classic tile distribution mixed into every learned cell (measured,
                                       // docs/adaptive_sampling.md)
   double neighbour_weight = 0.25;     // each of a learned cell's 8 neighbours adds this share of its values (measured,
@@ -74,9 +78,15 @@ inline uint64_t learn_round_begin(uint64_t paths, int round) {
 // kept falling with paths after the grid had settled: LightCache.ErrorFallsWithSampleSizeAndPrepass).
 bool learning_may_stop_early(const LearnSettings& settings);
 
+// Environment samples a learning vertex at `bounce` draws (LearnSettings::grid_vertex_light_samples).
+inline int learn_light_samples(const LearnSettings& s, int bounce) {
+  return bounce <= AdaptiveEnvSampler::kGridLastVertex ? s.grid_vertex_light_samples : 1;
+}
+
 // Fixed point: contributions are measured in units of the map's luminance integral E = sum(lum dOmega),
-// times 2^28. One sample saturates at cap = (2^64 - 1) / (paths * (max_depth + 1)) so that no cell
-// accumulator can overflow whatever the map; saturated samples are counted in LearnStats::saturated.
+// times 2^28. One sample saturates at cap = (2^64 - 1) / (the most samples a run can add: paths x the
+// light samples and the escape of each of its vertices) so that no cell accumulator can overflow
+// whatever the map; saturated samples are counted in LearnStats::saturated.
 constexpr double kLearnFixedPointScale = 268435456.0;  // 2^28
 
 }  // namespace envgrid

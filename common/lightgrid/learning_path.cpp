@@ -91,6 +91,8 @@ class LearningPath {
   void count_cache_read(const LearnVertex& lv);
   bool draw_direction(const PathVertex& v, const LightDraw& draw, EnvDirection& e) const;
   void sample_environment(const LearnVertex& lv, const LightDraw& draw);
+  static LightDraw extra_light_draw(const LightDraw& first, int k);
+  void light_sample(const LearnVertex& lv, const LightDraw& draw, int count, bool feeds_records);
   void light_records_by_lamp(const LearnVertex& lv, uint64_t lamp_bits);
   bool scatter(const LearnVertex& lv);
   bool roulette(int bounce);
@@ -115,6 +117,7 @@ class LearningPath {
   // does not learn) and the sample's learn_weight.
   int previous_cell_ = -1;
   double previous_weight_ = 0;
+  int previous_light_samples_ = 1;  // the light samples the previous vertex drew (the escape's balance weight)
   // For count_cache_read: the bounce that found this vertex was rough (the render's previous_rough),
   // and the path was already counted as one the cache would answer.
   bool previous_rough_ = false, cache_read_counted_ = false;
@@ -181,7 +184,8 @@ void LearningPath::learn_escape() {
   const float bsdf_pdf = previous_bsdf_pdf_;
   if (in_.tiles.sum(tile) > 0 && le > 0 && bsdf_pdf > 0)
     out_.acc.add(size_t(previous_cell_), size_t(previous_cell_) * in_.tiles.count() + tile,
-                 le * previous_weight_ * (bsdf_pdf / (bsdf_pdf + p_mix)) * f_.inv_energy * kLearnFixedPointScale);
+                 le * previous_weight_ * (bsdf_pdf / (bsdf_pdf + double(previous_light_samples_) * p_mix)) *
+                     f_.inv_energy * kLearnFixedPointScale);
 }
 
 // The path's vertex at a hit: shaded (its emission found by the records), its BSDF and cell.
@@ -258,11 +262,33 @@ bool LearningPath::draw_direction(const PathVertex& v, const LightDraw& draw, En
   return true;
 }
 
-// The vertex's environment sample: what the grid learns (balance-weighted against the BSDF sample's
-// escape) and what the cache's records receive (power-weighted, as the render's NEE).
+// The vertex's environment samples: what the grid learns (balance-weighted against the BSDF sample's
+// escape, over all of them) and what the cache's records receive (the first only, power-weighted, as
+// the render's NEE).
 void LearningPath::sample_environment(const LearnVertex& lv, const LightDraw& draw) {
-  const PathVertex& v = lv.v;
   if (lv.learning) ++out_.counters.vertices;
+  const int n = lv.learning ? learn_light_samples(s_, lv.bounce) : 1;
+  light_sample(lv, draw, n, true);
+  for (int k = 1; k < n; ++k) light_sample(lv, extra_light_draw(draw, k), n, false);
+}
+
+// The k-th extra environment sample's numbers: a counter-based function of the vertex's first draw, so
+// the path's own stream (and with it the cache's records) is the same whatever the count.
+LightDraw LearningPath::extra_light_draw(const LightDraw& first, int k) {
+  LightDraw d;
+  const uint64_t key = mix64(first.bits ^ (uint64_t(k) * 0xd1b54a32d192ed03ULL));
+  d.bits = mix64(key + 0x9e3779b97f4a7c15ULL);
+  const auto unit = [](uint64_t bits) { return float(bits >> 40) * 0x1.0p-24f; };
+  d.pick = unit(mix64(key + 2 * 0x9e3779b97f4a7c15ULL));
+  d.u1 = unit(mix64(key + 3 * 0x9e3779b97f4a7c15ULL));
+  d.u2 = unit(mix64(key + 4 * 0x9e3779b97f4a7c15ULL));
+  return d;
+}
+
+// One of a vertex's `count` environment samples. With the balance heuristic over count light samples
+// and one BSDF sample, each sample adds f cos L / (count p_mix + p_bsdf).
+void LearningPath::light_sample(const LearnVertex& lv, const LightDraw& draw, int count, bool feeds_records) {
+  const PathVertex& v = lv.v;
   EnvDirection e;
   if (!draw_direction(v, draw, e)) return;
   // A tile without sampling weight in the map can never be drawn, and the grid keeps it at 0 (its
@@ -272,7 +298,7 @@ void LearningPath::sample_environment(const LearnVertex& lv, const LightDraw& dr
   const float cos_s = dot(e.d, v.sp.shading_normal);
   double g = 0;
   Vec3 f(0);
-  const bool want_cache = records_.count() > 0;
+  const bool want_cache = feeds_records && records_.count() > 0;
   if (lv.learning || want_cache) f = v.bsdf.eval(v.wo, e.d);
   if (lv.learning) g = learn_weight(s_.contribution, 1.0f, arriving_cosine(e.d, v.sp), luminance(f));
   const bool cache_light = want_cache && !is_black(f);
@@ -286,10 +312,9 @@ void LearningPath::sample_environment(const LearnVertex& lv, const LightDraw& dr
   const double le = luminance(in_.env.texel(e.tx, e.ty));               // learning's weights: intensity-free
   if (!(le > 0 && p_mix > 0)) return;
   if (g > 0) {
-    // Balance heuristic against the BSDF sample, which learns from its escapes too.
-    const double p_bsdf = v.bsdf.pdf(v.wo, e.d), w = p_mix / (p_mix + p_bsdf);
+    const double p_light = double(count) * p_mix, p_bsdf = v.bsdf.pdf(v.wo, e.d), w = p_light / (p_light + p_bsdf);
     out_.acc.add(size_t(lv.cell), size_t(lv.cell) * in_.tiles.count() + tile,
-                 le * g * w / p_mix * f_.inv_energy * kLearnFixedPointScale);
+                 le * g * w / p_light * f_.inv_energy * kLearnFixedPointScale);
   }
   if (cache_light) {
     const float w = power_heuristic(float(p_mix), v.bsdf.pdf(v.wo, e.d));
@@ -332,6 +357,7 @@ bool LearningPath::scatter(const LearnVertex& lv) {
   previous_bsdf_pdf_ = bs.pdf;
   previous_normal_ = sp.shading_normal;
   previous_cell_ = lv.learning && !bs.delta ? lv.cell : -1;
+  previous_light_samples_ = lv.learning ? learn_light_samples(s_, lv.bounce) : 1;
   if (previous_cell_ >= 0)  // bs.weight is f cos / p_bsdf
     previous_weight_ = learn_weight(s_.contribution, bs.pdf, arriving_cosine(bs.wi, sp), luminance(bs.weight));
   if (!roulette(lv.bounce)) return false;

@@ -21,7 +21,9 @@
 #include "common/image/image_error.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
+#include "common/render/path_tracer.h"
 #include "common/render/renderer.h"
+#include "common/sampling/rng.h"
 #include "common/scene/gltf_loader.h"
 #include "common/util/sha256.h"
 
@@ -141,6 +143,73 @@ void print_cells_in_view(const Scene& scene, const Camera& camera, int width, in
       name, lit.size(), unlearned, at(0.5), at(0.1), at(0.9));
 }
 
+// The light the grid under-weights at the camera hits (issue 22's diagnosis): at each pixel centre's
+// hit, classic light samples whose shadow rays reach the sky estimate the second moment of that light
+// under classic sampling, sum (L cos / p_c)^2, and under the grid's, the same terms times p_c / p_a
+// (importance sampling's identity: E_c[g^2 / (p_a p_c)] = E_a[(g / p_a)^2]). Their ratio is what the grid
+// buys the camera hit's light sample (MIS with the BSDF aside: < 1 is a gain); the share of the
+// classic second moment in directions the cell gives only the defensive share (p_a <= mix p_c: tiles
+// it learned nothing of, found mostly by BSDF sampling) is the light it has not learned; and the cells
+// whose ratio is above 1 are where it loses.
+void print_unlearned_light(const Scene& scene, const Camera& camera, int width, int height,
+                           const ClassicEnvSampler& classic, const AdaptiveEnvSampler& grid, double mix,
+                           const char* name) {
+  constexpr int kSamples = 16;
+  std::map<int, std::array<double, 2>> per_cell;  // cell -> classic, grid second moments
+  double classic_total = 0, grid_total = 0, unlearned = 0;
+  uint64_t reaching = 0, reaching_unlearned = 0, classic_hits = 0, hits_total = 0;
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      Vec3 o, d;
+      camera_ray(camera, width, height, float(x) + 0.5f, float(y) + 0.5f, o, d);
+      RayHit hit;
+      if (!scene.intersect(o, d, std::numeric_limits<float>::infinity(), hit)) continue;
+      const ShadingPoint sp = shade(scene, scene.surface(hit, d), d);
+      ++hits_total;
+      const AdaptiveEnvSampler::Context c = grid.context(sp.position);
+      if (c.cell < 0) {
+        ++classic_hits;
+        continue;
+      }
+      const Vec3 above = offset_ray_origin(sp.position, sp.geometric_normal, scene.ray_offset_near_zero);
+      PixelRng rng(0xd1a9, uint32_t(x), uint32_t(y), 0);
+      for (int k = 0; k < kSamples; ++k) {
+        EnvSample es;
+        const uint64_t bits = rng.next_u64();
+        const float u1 = rng.next_float(), u2 = rng.next_float();
+        if (!classic.sample_direction(bits, u1, u2, es) || !(es.pdf > 0)) continue;
+        const float cosine = dot(es.direction, sp.shading_normal);
+        if (!(cosine > 0) || !(dot(es.direction, sp.geometric_normal) > 0)) continue;
+        if (scene.occluded(above, es.direction, std::numeric_limits<float>::infinity())) continue;
+        const double g = luminance(es.radiance()) * cosine / es.pdf, m2 = g * g / kSamples;
+        const double pa = grid.pdf_direction(c, es.direction);
+        ++reaching;
+        classic_total += m2;
+        auto& cell = per_cell[c.cell];
+        cell[0] += m2;
+        if (pa > 0) {
+          grid_total += m2 * es.pdf / pa;
+          cell[1] += m2 * es.pdf / pa;
+        }
+        if (!(pa > mix * es.pdf * 1.001)) {
+          ++reaching_unlearned;
+          unlearned += m2;
+        }
+      }
+    }
+  int worse = 0;
+  for (const auto& [cell, m] : per_cell) worse += m[1] > m[0];
+  std::printf(
+      "LIGHT %s: camera hits in view %llu (%llu in classic cells), %d classic light samples each; of those "
+      "that reach the sky (%llu), %.1f %% (%.1f %% of classic's second moment) are in tiles their cell gives "
+      "only the defensive share; the grid's second moment against classic's %.3f; cells worse than classic %d "
+      "of %zu\n",
+      name, (unsigned long long)hits_total, (unsigned long long)classic_hits, kSamples, (unsigned long long)reaching,
+      reaching ? 100.0 * double(reaching_unlearned) / double(reaching) : 0.0,
+      classic_total > 0 ? 100.0 * unlearned / classic_total : 0.0, classic_total > 0 ? grid_total / classic_total : 0.0,
+      worse, per_cell.size());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -188,6 +257,9 @@ int main(int argc, char** argv) {
   app.add_option("--learn-contribution", contribution)->capture_default_str();
   app.add_option("--learn-classic-fraction", ls.classic_fraction)->capture_default_str();
   app.add_option("--learn-mix", ls.defensive_mix)->capture_default_str();
+  app.add_option("--learn-light-samples", ls.grid_vertex_light_samples,
+                 "Environment samples per learning vertex at the bounces that sample the grid")
+      ->capture_default_str();
   app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")
       ->capture_default_str();
   app.add_option("--learn-pool-hits", ls.pool_full_below_hits,
@@ -344,6 +416,7 @@ int main(int argc, char** argv) {
           job.camera, width, height, threads);
       light.stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - prepass_start).count();
       print_cells_in_view(*scene, job.camera, width, height, light.sampler->cells(), rounds.all().hits, gi_name(c.gi));
+      print_unlearned_light(*scene, job.camera, width, height, classic, *light.sampler, s.defensive_mix, gi_name(c.gi));
       std::printf(
           "prepass %s: %llu paths budget, %d of %d rounds, in %.3f s, %d/%d grid cells learned (median %llu lit "
           "samples), %d of them sampling classic, grid %.2f MB + texel tables %.2f MB, blob %.2f MB",
