@@ -12,6 +12,7 @@
 #include "common/farm/frame_params.h"
 #include "common/farm/http_client.h"
 #include "common/image/image.h"
+#include "common/image/output_path.h"
 #include "common/lightgrid/grid_blob.h"
 #include "common/util/log.h"
 #include "common/util/progress.h"
@@ -123,11 +124,26 @@ std::optional<json> submit_job(const HttpClient& http, const SubmitOptions& o, J
   return job;
 }
 
+// A downloaded image written where it was asked for; when it cannot be, kept beside (write_or_keep), and
+// the message says it is on the server too.
+void write_downloaded(const HttpClient& http, const std::string& resource, const std::string& out,
+                      const std::string& body) {
+  try {
+    write_or_keep(out,
+                  [&](const std::string& p) { write_file_bytes(p, std::vector<uint8_t>(body.begin(), body.end())); });
+  } catch (const std::exception& e) {
+    throw std::runtime_error(std::string(e.what()) + "; the server keeps it at " + http.base_url() + resource +
+                             " until its retention removes the job");
+  }
+}
+
 // The PNGs asked for beside a downloaded EXR (a range's frame numbered as its EXR).
 void write_previews(const SubmitOptions& o, const Image& image, std::optional<int> frame) {
-  auto path = [&](const std::string& p) { return frame ? frame_output_path(p, *frame) : p; };
-  if (!o.render.preview.empty()) write_preview_png(path(o.render.preview), image, o.render.preview_exposure);
-  if (!o.render.samples_preview.empty()) write_samples_png(path(o.render.samples_preview), image);
+  const FrameOutputs out = frame_outputs(o.render, frame);
+  if (!out.preview.empty())
+    write_or_keep(out.preview, [&](const std::string& p) { write_preview_png(p, image, o.render.preview_exposure); });
+  if (!out.samples_preview.empty())
+    write_or_keep(out.samples_preview, [&](const std::string& p) { write_samples_png(p, image); });
 }
 
 // A range job's frames, downloaded as they complete (OUT.####.exr).
@@ -146,7 +162,7 @@ struct FrameDownloads {
         throw std::runtime_error("job " + id + ": frame " + std::to_string(n) + " download failed (" +
                                  std::to_string(img.status) + ")");
       const std::string out = frame_output_path(o.render.output, int(n));
-      write_file_bytes(out, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+      write_downloaded(http, "/v1/jobs/" + id + "/frames/" + std::to_string(n) + "/image.exr", out, img.body);
       if (!o.render.preview.empty() || !o.render.samples_preview.empty()) write_previews(o, read_image(out), int(n));
       downloaded.insert(n);
       log_info("frame downloaded", {{"job", id}, {"frame", std::to_string(n)}, {"output", out}});
@@ -214,7 +230,7 @@ void finish_job(const HttpClient& http, const SubmitOptions& o, const JobRequest
   auto img = http.with_retries([&] { return http.get("/v1/jobs/" + id + "/image.exr"); });
   if (img.status != 200)
     throw std::runtime_error("job " + id + ": image download failed (" + std::to_string(img.status) + ")");
-  write_file_bytes(o.render.output, std::vector<uint8_t>(img.body.begin(), img.body.end()));
+  write_downloaded(http, "/v1/jobs/" + id + "/image.exr", o.render.output, img.body);
   ImageMetadata meta;
   const Image image = read_image(o.render.output, &meta);
   write_previews(o, image, std::nullopt);
@@ -238,6 +254,11 @@ int run_submit(const SubmitOptions& o) {
       throw std::invalid_argument(
           "--time-limit is for a local render (envgrid-worker render): a farm job's time is "
           "its workers', give it --spp or --noise-threshold");
+    // The files the job will come back to, checked before anything is uploaded.
+    if (!o.no_wait)
+      check_render_outputs(
+          o.render, frame_params_from(o.render),
+          o.render.frames.empty() ? std::nullopt : std::optional(parse_frame_range(o.render.frames, "--frames")));
     HttpClient http(o.server, read_token_file(o.token_file), o.ca_file);
     JobRequest req;
     const auto submitted = submit_job(http, o, req);

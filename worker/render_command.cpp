@@ -9,12 +9,14 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <sstream>
 
 #include "common/env/classic_env_sampler.h"
 #include "common/farm/frame.h"
 #include "common/farm/frame_params.h"
 #include "common/farm/render_options.h"
+#include "common/image/output_path.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
 #include "common/render/renderer.h"
@@ -202,7 +204,8 @@ void fit_spp_to_time_limit(double limit, std::chrono::steady_clock::time_point s
   frame.params.spp = spp;
 }
 
-int render_one(const RenderOptions& o, const FrameParams& params, const std::string& output, ReusableGrid* reuse) {
+int render_one(const RenderOptions& o, const FrameParams& params, const FrameOutputs& out, ReusableGrid* reuse) {
+  const std::string& output = out.exr;
   try {
     auto t0 = std::chrono::steady_clock::now();
     LoadedFrame frame = LoadedFrame::load(o.scene, o.env, params);
@@ -270,15 +273,17 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
     ImageMetadata meta = frame.metadata(stats.seconds);
     if (o.time_limit > 0) meta.push_back({"timeLimit", std::to_string(o.time_limit)});
     meta.push_back(estimated_rel_mse_entry(image));
-    write_exr(output, image, meta, o.half);
+    write_or_keep(output, [&](const std::string& path) { write_exr(path, image, meta, o.half); });
     if (frame.lightcache())
       log_info(
           "light cache lookups",
           {{"queries", std::to_string(stats.cache_queries)},
            {"answered", std::to_string(stats.cache_hits)},
            {"per_sample", std::to_string(double(stats.cache_hits) / double(std::max<uint64_t>(1, stats.samples)))}});
-    if (!o.preview.empty()) write_preview_png(o.preview, image, o.preview_exposure);
-    if (!o.samples_preview.empty()) write_samples_png(o.samples_preview, image);
+    if (!out.preview.empty())
+      write_or_keep(out.preview, [&](const std::string& path) { write_preview_png(path, image, o.preview_exposure); });
+    if (!out.samples_preview.empty())
+      write_or_keep(out.samples_preview, [&](const std::string& path) { write_samples_png(path, image); });
     double sps = stats.samples / std::max(1e-9, stats.seconds), rps = stats.rays / std::max(1e-9, stats.seconds);
     std::printf(
         "render time %.3f s, %.3g samples/s, %.3g rays/s (%llu samples, %llu rays), estimated relMSE %s -> %s\n",
@@ -294,17 +299,52 @@ int render_one(const RenderOptions& o, const FrameParams& params, const std::str
 
 }  // namespace
 
+FrameOutputs frame_outputs(const RenderOptions& o, std::optional<int> frame) {
+  auto numbered = [&](const std::string& p) { return frame && !p.empty() ? frame_output_path(p, *frame) : p; };
+  return {numbered(o.output), numbered(o.preview), numbered(o.samples_preview)};
+}
+
+void check_render_outputs(const RenderOptions& o, const FrameParams& params, const std::optional<FrameRange>& range) {
+  // Per folder: the bytes its files need, and the first of them (prepare_output_path checks the folder
+  // once; every other file only for being a folder).
+  std::map<std::string, std::pair<std::string, uint64_t>> folders;  // folder -> its first file, bytes
+  auto add = [&](const std::string& path, uint64_t bytes) {
+    if (path.empty()) return;
+    if (std::filesystem::is_directory(path))
+      throw std::runtime_error("output " + path + ": is a folder, not a file name");
+    auto& f = folders[std::filesystem::path(path).parent_path().string()];
+    if (f.first.empty()) f.first = path;
+    f.second += bytes;
+  };
+  const uint64_t exr = exr_size_bound(params.width, params.height), png = exr / 2;
+  const std::vector<int> frames = range ? range->frames() : std::vector<int>{};
+  for (size_t i = 0; i < std::max<size_t>(1, frames.size()); ++i) {
+    const FrameOutputs out = frame_outputs(o, range ? std::optional<int>(frames[i]) : std::nullopt);
+    if (i == 0) {  // a range's names differ only in their numbers
+      check_output_extension(out.exr, ".exr");
+      if (!out.preview.empty()) check_output_extension(out.preview, ".png", "preview");
+      if (!out.samples_preview.empty()) check_output_extension(out.samples_preview, ".png", "samples preview");
+    }
+    add(out.exr, exr);
+    add(out.preview, png);
+    add(out.samples_preview, png);
+  }
+  add(o.save_grid, 0);
+  for (const auto& [folder, f] : folders) prepare_output_path(f.first, f.second);
+}
+
 int run_render(const RenderOptions& o) {
   FrameParams params;
   std::optional<FrameRange> range;
   try {
     params = frame_params_from(o);
     if (!o.frames.empty()) range = parse_frame_range(o.frames, "--frames");
+    check_render_outputs(o, params, range);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;
   }
-  if (!range) return render_one(o, params, o.output, nullptr);
+  if (!range) return render_one(o, params, frame_outputs(o, std::nullopt), nullptr);
   if (!o.save_grid.empty()) {
     std::fprintf(stderr, "error: --save-grid takes one frame; leave out --frames or --save-grid\n");
     return 1;
@@ -313,8 +353,9 @@ int run_render(const RenderOptions& o) {
   for (int f : range->frames()) {
     FrameParams p = params;
     p.frame = f;
-    const std::string out = frame_output_path(o.output, f);
-    log_info("frame", {{"frame", std::to_string(f)}, {"time", std::to_string(*p.animation_time())}, {"output", out}});
+    const FrameOutputs out = frame_outputs(o, f);
+    log_info("frame",
+             {{"frame", std::to_string(f)}, {"time", std::to_string(*p.animation_time())}, {"output", out.exr}});
     if (int rc = render_one(o, p, out, &reuse); rc != 0) return rc;
   }
   return 0;

@@ -2,6 +2,7 @@
 #pragma once
 #include <CLI/CLI.hpp>
 #include <map>
+#include <optional>
 #include <string>
 
 #include "common/farm/frame_params.h"
@@ -38,5 +39,14 @@ int run_make_demo(const std::string& dir);
 int run_image_diff(const std::string& a, const std::string& b);
 // The frame the options describe (shared with `envgrid-server submit`, so both mean the same render).
 FrameParams frame_params_from(const RenderOptions& o);
+
+// The files a render writes for one frame (a range's frame numbered as its EXR; empty: not asked for).
+struct FrameOutputs {
+  std::string exr, preview, samples_preview;
+};
+FrameOutputs frame_outputs(const RenderOptions& o, std::optional<int> frame);
+// Checks, before any work, every file the render (or a range's frames) will write: each folder created
+// when missing, writable, with room for the images (common/image/output_path.h); throws naming the path.
+void check_render_outputs(const RenderOptions& o, const FrameParams& params, const std::optional<FrameRange>& range);
 
 }  // namespace envgrid

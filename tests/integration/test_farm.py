@@ -242,6 +242,47 @@ class FarmTest(unittest.TestCase):
         self.assertNotEqual(r.returncode, 0, r.stdout)
         self.assertIn("--time-limit is for a local render", r.stdout)
 
+    def test_output_paths_checked_before_any_work(self):
+        # Issue 25: a missing output folder is created, and one that cannot be written is refused by name
+        # before anything is loaded, learned, rendered or uploaded; a range checks every frame's file.
+        worker, server = os.path.join(BIN, "envgrid-worker"), os.path.join(BIN, "envgrid-server")
+        base = [self.scene, "--env", self.env, "-q", "--width", "32", "--height", "24", "--spp", "2"]
+        made = os.path.join(self.tmp, "made", "deep", "a.exr")
+        run(worker, "render", *base, "-o", made, "--preview", os.path.join(self.tmp, "made", "png", "a.png"))
+        self.assertTrue(os.path.getsize(made) > 0 and os.path.exists(os.path.join(self.tmp, "made", "png", "a.png")))
+        # A folder no one can create (not even root: /proc takes no new entries), a file standing where a
+        # folder must be, and a folder given as the file: each refused in under a second, naming the path.
+        blocker = os.path.join(self.tmp, "blocker")
+        open(blocker, "w").close()
+        # (A range's frame 2 as a folder: the third.)
+        os.makedirs(os.path.join(self.tmp, "folder", "a.0002.exr"), exist_ok=True)
+        folder = os.path.join(self.tmp, "folder")
+        for bad, pattern, words in (
+                ("/proc/envgrid-out/a.exr", "/proc/envgrid-out/a.####.exr", "cannot create folder /proc/envgrid-out"),
+                (os.path.join(blocker, "a.exr"), os.path.join(blocker, "a.####.exr"), blocker + " is not a folder"),
+                (os.path.join(folder, "a.0002.exr"), os.path.join(folder, "a.####.exr"), "is a folder, not a file name")):
+            for cmd in ([worker, "render", *base, "-o", bad],
+                        [worker, "render", *base, "-o", pattern, "--frames", "1-3"],
+                        [server, "submit", "--server", "http://127.0.0.1:9", "--token-file", self.scene, *base,
+                         "-o", bad]):
+                start = time.monotonic()
+                r = run(*cmd, check=False)
+                self.assertEqual(r.returncode, 1, r.stdout)
+                self.assertIn(words, r.stdout)
+                self.assertNotIn("learned light grid", r.stdout)
+                self.assertLess(time.monotonic() - start, 5, r.stdout)
+        # A name the writer cannot take (no .exr): refused before the work, not after it.
+        r = run(worker, "render", *base, "-o", os.path.join(self.tmp, "shot.0001"), check=False)
+        self.assertEqual(r.returncode, 1, r.stdout)
+        self.assertIn("not a .exr file name", r.stdout)
+        self.assertNotIn("learned light grid", r.stdout)
+        # A preview that cannot be written stops the render before it starts as well.
+        r = run(worker, "render", *base, "-o", os.path.join(self.tmp, "ok.exr"), "--preview",
+                os.path.join(blocker, "p.png"), check=False)
+        self.assertEqual(r.returncode, 1, r.stdout)
+        self.assertIn(os.path.join(blocker, "p.png"), r.stdout)
+        self.assertFalse(os.path.exists(os.path.join(self.tmp, "ok.exr")))
+
     def test_two_workers_bit_identical_to_local_render(self):
         farm = self.new_farm("two")
         # A fresh server (no job, no task, no counter yet) answers /metrics with zeros, not an error.
@@ -377,7 +418,8 @@ class FarmTest(unittest.TestCase):
         farm.start_worker("a")
         farm.start_worker("b")
         scene = self.animated_scene()
-        out = os.path.join(farm.root, "shot.####.exr")
+        # Into folders that do not exist yet: submit creates them before it submits (issue 25).
+        out = os.path.join(farm.root, "renders", "shot", "shot.####.exr")
         job_id, text = self.submit(farm, out, ["--frames", "0-5", "--fps", "4"], scene=scene)
         self.assertIn("5 grids to learn, 1 reused between frames", text)
         status, job = farm.http.json("GET", "/v1/jobs/" + job_id)
@@ -388,24 +430,24 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(by_frame[5]["grid"]["digest"], by_frame[4]["grid"]["digest"])
         self.assertEqual(len({f["grid"]["digest"] for f in job["frames"]}), 5)
         for n in range(6):
-            path = os.path.join(farm.root, "shot.%04d.exr" % n)
+            path = os.path.join(farm.root, "renders", "shot", "shot.%04d.exr" % n)
             self.assert_identical(path, self.local_frame(scene, n))
             self.assertEqual(exr_string_attribute(path, "envgrid:frame"), str(n))
             self.assertEqual(float(exr_string_attribute(path, "envgrid:time")), n / 4.0)
         # The local range (`render --frames`, which reuses frame 4's grid for frame 5 too) gives the same bits.
-        local = os.path.join(farm.root, "local.##.exr")
+        local = os.path.join(farm.root, "local", "local.##.exr")
         r = run(os.path.join(BIN, "envgrid-worker"), "render", scene, "--env", self.env, "-o", local, "-q",
                 "--frames", "0-5", "--fps", "4", *self.render_args([]))
         self.assertEqual(r.stdout.count("-> "), 6, r.stdout)
         for n in range(6):
-            self.assert_identical(os.path.join(farm.root, "local.%02d.exr" % n), self.local_frame(scene, n))
+            self.assert_identical(os.path.join(farm.root, "local", "local.%02d.exr" % n), self.local_frame(scene, n))
         # Frame 5's learning ran nowhere: one merge per learned frame.
         logs = "".join(open(log).read() for _, log in farm.workers)
         merges = set(re.findall(r"task=(%s-f\d+-learn) " % re.escape(job_id), logs))
         self.assertEqual(merges, {"%s-f%d-learn" % (job_id, n) for n in range(5)})
         # One frame's image through the API; the job-level image of a range names the frames endpoint.
         status, body = farm.http.call("GET", "/v1/jobs/%s/frames/3/image.exr" % job_id)
-        self.assertEqual((status, body), (200, open(os.path.join(farm.root, "shot.0003.exr"), "rb").read()))
+        self.assertEqual((status, body), (200, open(os.path.join(farm.root, "renders", "shot", "shot.0003.exr"), "rb").read()))
         status, body = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
         self.assertEqual(status, 409)
         self.assertIn(b"/frames/{n}/image.exr", body)

@@ -97,15 +97,16 @@ Ratio worst_block_ratio(const WorstBlocks& w) {
 std::string describe(const WorstBlocks& w) {
   std::string out;
   for (size_t s = 0; s < w.classic.size(); ++s)
-    out += " seed " + std::to_string(s + 1) + ": " + std::to_string(w.adaptive[s]) + " / " + std::to_string(w.classic[s]);
+    out +=
+        " seed " + std::to_string(s + 1) + ": " + std::to_string(w.adaptive[s]) + " / " + std::to_string(w.classic[s]);
   return out;
 }
 
 void expect_no_region_lost(const std::string& name, WindowRoom room, int depth) {
   WindowRoomFixture f(name, room);
   const LearnSettings ls = f.settings(depth);
-  const auto light = AdaptiveLight::learn(*f.scene, f.scene->cameras[0], kW, kH, *f.env, *f.classic,
-                                          std::string(64, '0'), ls, 2);
+  const auto light =
+      AdaptiveLight::learn(*f.scene, f.scene->cameras[0], kW, kH, *f.env, *f.classic, std::string(64, '0'), ls, 2);
   const WorstBlocks good = worst_blocks_over_seeds(f, light, depth);
   const Ratio r = worst_block_ratio(good);
   EXPECT_LT(r.lower(), 1.0) << name << " depth " << depth << ": adaptive's worst block " << r.value
@@ -122,8 +123,8 @@ void expect_no_region_lost(const std::string& name, WindowRoom room, int depth) 
   starved.neighbour_weight = 0;
   starved.classic_below_gain = 0;
   starved.stop_change = 0;
-  const auto bad_light = AdaptiveLight::learn(*f.scene, f.scene->cameras[0], kW, kH, *f.env, *f.classic,
-                                              std::string(64, '0'), starved, 2);
+  const auto bad_light =
+      AdaptiveLight::learn(*f.scene, f.scene->cameras[0], kW, kH, *f.env, *f.classic, std::string(64, '0'), starved, 2);
   const WorstBlocks bad = worst_blocks_over_seeds(f, bad_light, depth);
   const Ratio b = worst_block_ratio(bad);
   EXPECT_GT(b.lower(), 1.0) << name << " depth " << depth << ": the bound cannot see a starved grid (" << b.value
@@ -174,8 +175,8 @@ TEST(Learning, SeveralLightSamplesAtGridVerticesEstimateTheSameLight) {
   const uint64_t hits_one = learn(1, one), hits_four = learn(4, four);
   const auto m1 = mean_of(one), m4 = mean_of(four);
   const double se = std::sqrt(m1.standard_error * m1.standard_error + m4.standard_error * m4.standard_error);
-  EXPECT_LT(std::abs(m4.mean - m1.mean), 4.5 * se) << "learned light with 4 samples " << m4.mean << ", with 1 "
-                                                   << m1.mean << " (standard error " << se << ")";
+  EXPECT_LT(std::abs(m4.mean - m1.mean), 4.5 * se)
+      << "learned light with 4 samples " << m4.mean << ", with 1 " << m1.mean << " (standard error " << se << ")";
   // Power: the comparison resolves a few percent (a weight that ignored the count would be off 2-4x).
   EXPECT_LT(se, 0.03 * m1.mean);
   EXPECT_GT(double(hits_four), 1.5 * double(hits_one)) << "the extra samples add lit samples";
