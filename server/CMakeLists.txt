@@ -20,7 +20,7 @@ target_link_libraries(envgrid_farm_store PUBLIC envgrid_common SQLite::SQLite3)
 # what the handlers use (storage health, previews, frame assembly, job admission, result checks).
 set(api_sources http_api.cpp api/api_context.cpp api/route_table.cpp api/health.cpp api/dashboard.cpp
   api/assets.cpp api/jobs.cpp api/workers.cpp storage_health.cpp preview_cache.cpp frame_assembly.cpp
-  job_admission.cpp result_validation.cpp)
+  job_admission.cpp result_validation.cpp state_dir_lock.cpp)
 add_executable(envgrid-server main.cpp asset_store.cpp ${api_sources} event_feed.cpp submit.cpp admin_command.cpp
   ${dashboard_cpp} healthcheck.cpp ${CMAKE_SOURCE_DIR}/worker/render_command.cpp)
 target_include_directories(envgrid-server PRIVATE ${CMAKE_SOURCE_DIR})

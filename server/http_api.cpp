@@ -173,7 +173,7 @@ ServerConfig with_tokens(ServerConfig config) {
 }
 }  // namespace
 
-Server::Server(ServerConfig config) : config_(with_tokens(std::move(config))) {
+Server::Server(ServerConfig config) : state_lock_(config.state_dir), config_(with_tokens(std::move(config))) {
   impl_ = std::make_unique<Impl>(config_);
   // Learning's stopping rule after each round, on the parts' integer sums: the merge applies the same
   // rule, so the farm learns only the rounds the one-pass learner would (and gets its bytes).

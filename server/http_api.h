@@ -7,6 +7,7 @@
 
 #include "server/asset_store.h"
 #include "server/job_store.h"
+#include "server/state_dir_lock.h"
 
 namespace envgrid {
 
@@ -44,6 +45,7 @@ class Server {
 
  private:
   struct Impl;
+  StateDirLock state_lock_;  // first: held before the database opens, released after it closes
   std::unique_ptr<Impl> impl_;
   ServerConfig config_;
 };

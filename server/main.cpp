@@ -1,10 +1,13 @@
 // envgrid-server: `serve` runs the job server (optionally with local workers); `submit` sends a job;
 // `healthcheck` probes a server's /readyz; `jobs`, `job`, `workers`, `worker` list and act on them.
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <thread>
@@ -17,9 +20,36 @@
 #include "server/submit.h"
 
 namespace {
-envgrid::Server* g_server = nullptr;
-void on_signal(int) {
-  if (g_server) g_server->stop();
+// Set by SIGINT / SIGTERM (all a handler may safely do); stop_when_signalled acts on it.
+std::atomic<bool> g_stop_requested{false};
+void on_signal(int) { g_stop_requested.store(true); }
+
+// Whether the process has exited (reaped here), without waiting.
+bool has_exited(pid_t pid) { return waitpid(pid, nullptr, WNOHANG) == pid; }
+
+// A stop that ends (issue 25): once signalled, the local workers are sent SIGTERM first and given
+// drain_seconds to finish and upload the tasks they hold, while the server still listens for them; a
+// worker still running then is killed (its lease expires and another worker renders the task again).
+// Only then does the server stop. Before, the server stopped listening first and waited for workers
+// that could no longer reach it.
+void stop_when_signalled(envgrid::Server& server, std::vector<pid_t>& workers, double drain_seconds) {
+  while (!g_stop_requested.load()) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  envgrid::log_info("stopping", {{"local_workers", std::to_string(workers.size())},
+                                 {"drain_seconds", std::to_string(drain_seconds)}});
+  for (pid_t p : workers) kill(p, SIGTERM);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(drain_seconds);
+  std::vector<pid_t> running = workers;
+  while (!running.empty() && std::chrono::steady_clock::now() < deadline) {
+    std::erase_if(running, has_exited);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  for (pid_t p : running) {
+    envgrid::log_warn("local worker did not finish in time, killed", {{"pid", std::to_string(p)}});
+    kill(p, SIGKILL);
+    waitpid(p, nullptr, 0);
+  }
+  workers.clear();
+  server.stop();
 }
 
 // Starts `count` envgrid-worker processes (from the folder of this binary) against the server.
@@ -32,6 +62,10 @@ std::vector<pid_t> start_local_workers(int count, const std::string& url, const 
     std::string name = "local-" + std::to_string(i), th = std::to_string(threads);
     pid_t pid = fork();
     if (pid == 0) {
+      // A local worker ends with its server, however the server ends (a SIGKILL included): without this
+      // it retried against a dead address for hours (issue 25). SIGTERM lets it finish its task first.
+      prctl(PR_SET_PDEATHSIG, SIGTERM);
+      if (getppid() == 1) _exit(0);  // the server died before the line above took effect
       execl(self.c_str(), self.c_str(), "work", "--server", url.c_str(), "--token-file", token.c_str(), "--cache-dir",
             cache.c_str(), "--name", name.c_str(), "--threads", th.c_str(), (char*)nullptr);
       std::perror("exec envgrid-worker");
@@ -49,6 +83,7 @@ struct ServeOptions {
   envgrid::ServerConfig cfg;
   std::string listen = "127.0.0.1:8420";
   int local_workers = 0, worker_threads = 0;
+  double drain_seconds = 60;
 };
 
 void add_serve_options(CLI::App& serve, ServeOptions& o) {
@@ -57,6 +92,11 @@ void add_serve_options(CLI::App& serve, ServeOptions& o) {
   serve.add_option("--state-dir", cfg.state_dir, "Database, assets and tokens")->capture_default_str();
   serve.add_option("--local-workers", o.local_workers, "Start N worker processes on this machine")
       ->capture_default_str();
+  serve
+      .add_option("--drain-seconds", o.drain_seconds,
+                  "On SIGTERM/SIGINT, how long local workers get to finish their tasks before the server stops")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 86400.0));
   serve.add_option("--worker-threads", o.worker_threads, "Threads per local worker (0 = cores / N)")
       ->capture_default_str();
   serve.add_option("--lease-seconds", cfg.lease.lease_seconds, "Task lease duration")
@@ -126,7 +166,6 @@ int run_serve(const ServeOptions& o) {
       std::fprintf(stderr, "error: cannot listen on %s\n", o.listen.c_str());
       return 2;
     }
-    g_server = &server;
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
     std::string url = "http://" + cfg.listen_host + ":" + std::to_string(port);
@@ -139,9 +178,12 @@ int run_serve(const ServeOptions& o) {
                                          : std::max(1, int(std::thread::hardware_concurrency()) / o.local_workers);
       workers = start_local_workers(o.local_workers, url, cfg.state_dir, threads);
     }
+    std::thread stopper([&] { stop_when_signalled(server, workers, o.drain_seconds); });
     server.serve_bound();
-    for (pid_t p : workers) kill(p, SIGTERM);
-    for (pid_t p : workers) waitpid(p, nullptr, 0);
+    // serve_bound returns once the stopper stopped the server (or when serving failed: then stop the
+    // stopper the same way, which also ends the local workers).
+    g_stop_requested.store(true);
+    stopper.join();
     envgrid::log_info("stopped");
     return 0;
   } catch (const std::exception& e) {

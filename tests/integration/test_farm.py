@@ -114,6 +114,27 @@ def exr_string_attribute(path, name):
     return data[at + 4:at + 4 + size].decode()
 
 
+def proc_status(pid):
+    """A process's /proc status fields, or None when it is gone."""
+    try:
+        with open("/proc/%s/status" % pid) as f:
+            return {k: v.strip() for k, v in (line.split(":", 1) for line in f if ":" in line)}
+    except OSError:
+        return None
+
+
+def alive(pid):
+    """Running, not gone and not a zombie (a container's init may never reap an orphan)."""
+    status = proc_status(pid)
+    return status is not None and not status.get("State", "").startswith("Z")
+
+
+def children_of(pid):
+    """The live processes whose parent is pid."""
+    return [int(e) for e in os.listdir("/proc")
+            if e.isdigit() and alive(e) and (proc_status(e) or {}).get("PPid") == str(pid)]
+
+
 def run(*args, check=True):
     r = subprocess.run(list(args), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if check and r.returncode != 0:
@@ -282,6 +303,32 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(r.returncode, 1, r.stdout)
         self.assertIn(os.path.join(blocker, "p.png"), r.stdout)
         self.assertFalse(os.path.exists(os.path.join(self.tmp, "ok.exr")))
+
+    def test_second_server_on_a_state_folder_is_refused(self):
+        # Issue 25: a farm manager owns its state folder. A second server on it exits non-zero within 2 s,
+        # naming the owner's pid, and the first keeps serving; once the first is gone (even by SIGKILL,
+        # its local workers included) the folder can be served again.
+        farm = self.new_farm("owner", server_args=["--local-workers", "1"])
+        start = time.monotonic()
+        r = subprocess.run([os.path.join(BIN, "envgrid-server"), "serve", "--listen", "127.0.0.1:%d" % free_port(),
+                            "--state-dir", farm.state], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           timeout=10)
+        self.assertLess(time.monotonic() - start, 2, r.stdout)
+        self.assertNotEqual(r.returncode, 0, r.stdout)
+        self.assertIn("in use by another envgrid-server (pid %d" % farm.server.pid, r.stdout)
+        status, _ = farm.http.call("GET", "/healthz")
+        self.assertEqual(status, 200)
+        local_workers = children_of(farm.server.pid)
+        self.assertEqual(len(local_workers), 1, local_workers)
+        farm.server.kill()
+        farm.server.wait(timeout=10)
+        end = time.monotonic() + 10
+        while time.monotonic() < end and any(alive(p) for p in local_workers):
+            time.sleep(0.1)
+        self.assertFalse(any(alive(p) for p in local_workers), "the local worker outlived its SIGKILLed server")
+        farm.start_server()
+        status, _ = farm.http.call("GET", "/healthz")
+        self.assertEqual(status, 200)
 
     def test_two_workers_bit_identical_to_local_render(self):
         farm = self.new_farm("two")
@@ -742,6 +789,38 @@ class FarmTest(unittest.TestCase):
                 return m.group(1)
             time.sleep(0.05)
         self.fail("no tile started in %d s; log:\n%s" % (timeout, log[-3000:]))
+
+    def test_server_sigterm_mid_job_drains_then_resumes(self):
+        # Issue 25: SIGTERM to a serving server with a local worker mid-tile: the worker finishes and
+        # uploads its tile while the server still listens, then both exit (0) within the drain deadline;
+        # restarted, the server finishes the job and the image equals the local render bit for bit.
+        farm = self.new_farm("stop", server_args=["--local-workers", "1", "--worker-threads", "1",
+                                                  "--drain-seconds", "60"])
+        heavy = ["--spp", "96"]
+        out = os.path.join(farm.root, "stopped.exr")
+        job_id, _ = self.submit(farm, out, heavy, wait=False)
+        server_log = farm.logs[-1]
+        tile = self.wait_for_tile_start(server_log)
+        local_workers = children_of(farm.server.pid)
+        start = time.monotonic()
+        farm.server.send_signal(signal.SIGTERM)
+        self.assertEqual(farm.server.wait(timeout=70), 0, open(server_log).read()[-3000:])
+        self.assertLess(time.monotonic() - start, 65)
+        self.assertFalse(any(alive(p) for p in local_workers), "a local worker outlived its server")
+        log = open(server_log).read()
+        self.assertRegex(log, r"msg=\"task done\" task=%s status=200" % re.escape(tile))
+        self.assertNotIn("did not finish in time", log)
+        farm.server_args = []
+        farm.start_server()
+        farm.start_worker("after")
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 0, metrics)
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 200)
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(heavy))
 
     def test_drain_and_sigterm_lose_no_work(self):
         # A worker drained through the API, and one sent SIGTERM, each finish the tile they hold, upload
