@@ -65,6 +65,9 @@ std::map<std::string, std::string> bundle_files(const std::string& scene, std::s
 // Submitting gives up after this long without an answer (or with 5xx answers): it has no finished work to
 // keep, and a submission that hangs helps nobody. A 507 (the server's storage is full) ends it at once.
 constexpr double kSubmitRetrySeconds = 120;
+// A server that has never answered is a mistyped URL or a server not started, not a restart to ride
+// out: submit gives up on it within seconds (issue 25: it retried for minutes).
+constexpr double kFirstContactSeconds = 6;
 
 void upload(const HttpClient& http, const std::string& local, std::string& digest_out) {
   auto bytes = read_file_bytes(local);
@@ -122,6 +125,15 @@ std::optional<json> submit_job(const HttpClient& http, const SubmitOptions& o, J
                 job["grid"]["cache_hit"].get<bool>() ? "hit" : "miss");
   std::fflush(stdout);
   return job;
+}
+
+// The first contact: throws naming the URL and curl's reason when nothing answers within
+// kFirstContactSeconds (any HTTP status is an answer; retries after it are for a server that restarts).
+void check_server_answers(const HttpClient& http) {
+  const HttpResponse r = http.with_retries([&] { return http.get("/healthz"); }, kFirstContactSeconds, nullptr, false);
+  if (r.status == 0)
+    throw std::runtime_error("no server answers at " + http.base_url() + " (" + r.error +
+                             "): check --server, or start the server");
 }
 
 // A downloaded image written where it was asked for; when it cannot be, kept beside (write_or_keep), and
@@ -260,6 +272,7 @@ int run_submit(const SubmitOptions& o) {
           o.render, frame_params_from(o.render),
           o.render.frames.empty() ? std::nullopt : std::optional(parse_frame_range(o.render.frames, "--frames")));
     HttpClient http(o.server, read_token_file(o.token_file), o.ca_file);
+    check_server_answers(http);
     JobRequest req;
     const auto submitted = submit_job(http, o, req);
     if (!submitted) return 3;

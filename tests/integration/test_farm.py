@@ -297,6 +297,13 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(r.returncode, 1, r.stdout)
         self.assertIn("not a .exr file name", r.stdout)
         self.assertNotIn("learned light grid", r.stdout)
+        # A server that never answered (a typo in --server): submit gives up within seconds, naming the URL.
+        start = time.monotonic()
+        r = run(server, "submit", "--server", "http://127.0.0.1:%d" % free_port(), "--token-file", self.scene, *base,
+                "-o", os.path.join(self.tmp, "never.exr"), check=False)
+        self.assertLess(time.monotonic() - start, 15, r.stdout)
+        self.assertEqual(r.returncode, 1, r.stdout)
+        self.assertRegex(r.stdout, r"no server answers at http://127\.0\.0\.1:\d+ \(")
         # A preview that cannot be written stops the render before it starts as well.
         r = run(worker, "render", *base, "-o", os.path.join(self.tmp, "ok.exr"), "--preview",
                 os.path.join(blocker, "p.png"), check=False)
