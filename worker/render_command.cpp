@@ -22,6 +22,7 @@
 #include "common/render/renderer.h"
 #include "common/scene/demo_scene.h"
 #include "common/scene/gltf_loader.h"
+#include "common/util/interrupt.h"
 #include "common/util/log.h"
 #include "common/util/progress.h"
 #include "common/util/sha256.h"
@@ -204,6 +205,24 @@ void fit_spp_to_time_limit(double limit, std::chrono::steady_clock::time_point s
   frame.params.spp = spp;
 }
 
+constexpr int kInterruptedExit = 130;  // 128 + SIGINT, as a shell reports a Ctrl-C
+
+// An interrupted render's buckets so far, as OUT.partial.exr (never under the asked-for name, so a
+// partial frame is not taken for a finished one), its EXR saying how much it holds.
+int write_partial(const std::string& output, const Image& image, ImageMetadata meta, const FrameStats& stats,
+                  bool half) {
+  std::filesystem::path partial(output);
+  partial.replace_extension(".partial.exr");
+  const std::string done = std::to_string(stats.buckets_done) + " of " + std::to_string(stats.buckets_total);
+  meta.push_back({"partial", done + " buckets"});
+  write_or_keep(partial.string(), [&](const std::string& p) { write_exr(p, image, meta, half); });
+  log_warn("interrupted", {{"buckets_done", std::to_string(stats.buckets_done)},
+                           {"buckets_total", std::to_string(stats.buckets_total)},
+                           {"partial", partial.string()}});
+  std::fprintf(stderr, "interrupted: %s buckets rendered, partial image -> %s\n", done.c_str(), partial.c_str());
+  return kInterruptedExit;
+}
+
 int render_one(const RenderOptions& o, const FrameParams& params, const FrameOutputs& out, ReusableGrid* reuse) {
   const std::string& output = out.exr;
   try {
@@ -273,6 +292,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const FrameOut
     ImageMetadata meta = frame.metadata(stats.seconds);
     if (o.time_limit > 0) meta.push_back({"timeLimit", std::to_string(o.time_limit)});
     meta.push_back(estimated_rel_mse_entry(image));
+    if (stats.buckets_done < stats.buckets_total) return write_partial(output, image, meta, stats, o.half);
     write_or_keep(output, [&](const std::string& path) { write_exr(path, image, meta, o.half); });
     if (frame.lightcache())
       log_info(
@@ -290,6 +310,10 @@ int render_one(const RenderOptions& o, const FrameParams& params, const FrameOut
         stats.seconds, sps, rps, (unsigned long long)stats.samples, (unsigned long long)stats.rays,
         estimated_rel_mse_entry(image).second.c_str(), output.c_str());
     return 0;
+  } catch (const Interrupted&) {
+    log_warn("interrupted before rendering; nothing written", {{"output", output}});
+    std::fprintf(stderr, "interrupted before rendering: nothing written\n");
+    return kInterruptedExit;
   } catch (const std::exception& e) {
     log_error(e.what());
     std::fprintf(stderr, "error: %s\n", e.what());
@@ -344,6 +368,7 @@ int run_render(const RenderOptions& o) {
     std::fprintf(stderr, "error: %s\n", e.what());
     return 1;
   }
+  install_interrupt_handlers();
   if (!range) return render_one(o, params, frame_outputs(o, std::nullopt), nullptr);
   if (!o.save_grid.empty()) {
     std::fprintf(stderr, "error: --save-grid takes one frame; leave out --frames or --save-grid\n");

@@ -8,6 +8,7 @@
 
 #include "common/lightgrid/learn_cache.h"
 #include "common/lightgrid/learning_path.h"
+#include "common/util/interrupt.h"
 #include "common/util/parallel.h"
 
 namespace envgrid {
@@ -73,6 +74,7 @@ void learn_into(const LearnInputs& in, uint64_t path_begin, uint64_t path_end, i
   parallel_for(
       size_t(chunks), threads,
       [&](size_t c, int thread) {
+        if (interrupt_requested()) throw Interrupted();
         const uint64_t end = std::min(path_end, path_begin + (c + 1) * kChunk);
         const LearnPathOutput out{acc, per_thread[size_t(thread)], caching ? &outputs[size_t(thread)] : nullptr};
         for (uint64_t p = path_begin + c * kChunk; p < end; ++p) learn_path(frame, p, out);

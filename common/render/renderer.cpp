@@ -1,12 +1,14 @@
 #include "common/render/renderer.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
 
 #include "common/lightgrid/light_grid.h"
+#include "common/util/interrupt.h"
 #include "common/util/log.h"
 #include "common/util/parallel.h"
 
@@ -293,9 +295,12 @@ Image render_frame(const RenderJob& given, int bucket_size, int threads, FrameSt
   Image image(job.width, job.height);
   image.add_noise_channels();
   std::vector<BucketStats> per_thread(static_cast<size_t>(threads));
+  std::atomic<size_t> done{0};
   parallel_for(
       buckets.size(), threads,
       [&](size_t i, int thread) {
+        if (interrupt_requested()) return;
+        done.fetch_add(1, std::memory_order_relaxed);
         NoiseChannels noise;
         const std::vector<float> pixels = render_bucket(job, buckets[i], &per_thread[size_t(thread)], &noise);
         image.paste(buckets[i], pixels, &noise);  // buckets do not overlap
@@ -305,6 +310,8 @@ Image render_frame(const RenderJob& given, int bucket_size, int threads, FrameSt
   for (const auto& s : per_thread) total.add(s);
   if (stats) {
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stats->buckets_done = done.load();
+    stats->buckets_total = buckets.size();
     stats->samples = total.samples;
     stats->rays = total.rays.total();
     stats->invalid_samples = total.rays.invalid_samples;

@@ -104,10 +104,13 @@ std::vector<PixelRect> split_into_buckets(int width, int height, int bucket_size
 
 struct FrameStats {
   double seconds = 0;
+  size_t buckets_done = 0, buckets_total = 0;  // fewer done: interrupted (common/util/interrupt.h)
   uint64_t samples = 0, rays = 0, invalid_samples = 0;
   uint64_t cache_queries = 0, cache_hits = 0;
 };
 
+// Buckets not started once an interrupt is requested are skipped (left black, no samples): the image
+// is then partial, and stats says how much of it was rendered.
 // The image carries its noise channels, error included. A noise-threshold job without frame_luminance
 // has it measured here first.
 // progress(done_buckets, total_buckets) is called from the calling thread, at most ~10 times a second.

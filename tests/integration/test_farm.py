@@ -311,6 +311,35 @@ class FarmTest(unittest.TestCase):
         self.assertIn(os.path.join(blocker, "p.png"), r.stdout)
         self.assertFalse(os.path.exists(os.path.join(self.tmp, "ok.exr")))
 
+    def test_render_interrupted_writes_a_partial_image(self):
+        # Issue 25: Ctrl-C on a local render mid-frame stops it within seconds, exit 130, with what it had
+        # as OUT.partial.exr (which says so), never under the asked-for name; during learning, nothing.
+        worker = os.path.join(BIN, "envgrid-worker")
+        for phase, marker in (("render", "task=render"), ("learn", "task=learn")):
+            out = os.path.join(self.tmp, "interrupted-%s.exr" % phase)
+            log_path = out + ".log"
+            with open(log_path, "w") as log:
+                p = subprocess.Popen([worker, "render", self.scene, "--env", self.env, "-o", out, "--width", "320",
+                                      "--height", "240", "--spp", "1024", "--max-depth", "8", "--learn-paths",
+                                      "1000000"], stdout=log, stderr=subprocess.STDOUT)
+            end = time.monotonic() + 120
+            while time.monotonic() < end and marker not in open(log_path).read() and p.poll() is None:
+                time.sleep(0.05)
+            self.assertIsNone(p.poll(), open(log_path).read())
+            start = time.monotonic()
+            p.send_signal(signal.SIGINT)
+            self.assertEqual(p.wait(timeout=10), 130, open(log_path).read()[-2000:])
+            self.assertLess(time.monotonic() - start, 5)
+            self.assertFalse(os.path.exists(out))
+            partial = out.replace(".exr", ".partial.exr")
+            if phase == "render":
+                done, total = map(int, re.match(r"^(\d+) of (\d+) buckets$",
+                                                exr_string_attribute(partial, "envgrid:partial")).groups())
+                self.assertLess(done, total)
+            else:
+                self.assertFalse(os.path.exists(partial))
+                self.assertIn("interrupted before rendering", open(log_path).read())
+
     def test_second_server_on_a_state_folder_is_refused(self):
         # Issue 25: a farm manager owns its state folder. A second server on it exits non-zero within 2 s,
         # naming the owner's pid, and the first keeps serving; once the first is gone (even by SIGKILL,
