@@ -264,13 +264,23 @@ class Worker {
     }
   }
 
+  // Finished work is not lost to a server outage: retried until the server is back. Once the worker is
+  // asked to stop (SIGTERM), for kStopGiveUpSeconds more at most, also when the signal comes while it
+  // is already retrying (before, a SIGTERM then left it retrying forever against a server gone for good,
+  // issue 25); by then the lease has expired and another worker renders the task again.
+  static constexpr double kStopGiveUpSeconds = 120;
+  template <class F>
+  HttpResponse retry_finished_work(F&& call) const {
+    HttpResponse r = http_.with_retries(call, 0, &g_stop);
+    if ((r.status != 0 && r.status < 500) || r.permanent || !g_stop) return r;
+    log_warn("stopping: result upload retried for a bounded time", {{"give_up_s", std::to_string(kStopGiveUpSeconds)}});
+    return http_.with_retries(call, kStopGiveUpSeconds);
+  }
+
   void upload_and_complete(const std::string& task_id, const std::string& lease_id, const std::vector<uint8_t>& bytes,
                            double seconds, int64_t samples) {
     const std::string digest = sha256_hex(bytes.data(), bytes.size());
-    // Finished work is not lost to a server outage: retry until the server is back (bounded after SIGTERM).
-    const double give_up = g_stop ? 120 : 0;
-    auto put = http_.with_retries([&] { return http_.put_bytes("/v1/assets/" + digest, bytes.data(), bytes.size()); },
-                                  give_up);
+    auto put = retry_finished_work([&] { return http_.put_bytes("/v1/assets/" + digest, bytes.data(), bytes.size()); });
     if (put.status != 200 && put.status != 201) {
       log_error("result upload failed", {{"task", task_id}, {"status", std::to_string(put.status)}});
       return;
@@ -280,8 +290,7 @@ class Worker {
               {"result", digest},
               {"seconds", seconds},
               {"samples", samples}};
-    auto r =
-        http_.with_retries([&] { return http_.post_json("/v1/tasks/" + task_id + "/complete", c.dump()); }, give_up);
+    auto r = retry_finished_work([&] { return http_.post_json("/v1/tasks/" + task_id + "/complete", c.dump()); });
     if (r.status == 422) {
       // The server refused the result (it does not match the task): report it as this worker's failure so
       // that the job's failure policy sees it, rather than letting the lease expire and the task loop.

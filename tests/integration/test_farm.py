@@ -765,9 +765,8 @@ class FarmTest(unittest.TestCase):
         victim = farm.start_worker("victim")
         job_id, _ = self.submit(farm, os.path.join(farm.root, "k.####.exr"), ["--frames", "2-4", "--fps", "4"] + heavy,
                                 wait=False, scene=scene)
-        self.wait_for_log(farm.workers[0][1], r"task started.*-f3-tile-", "the victim never started a tile of frame 3")
+        self.kill_holding_a_lease(victim, farm.workers[0][1], r"-f3-tile-")
         farm.start_worker("survivor")
-        victim.send_signal(signal.SIGKILL)
         job = farm.wait_job(job_id)
         self.assertEqual((job["state"], job["frames_done"]), ("completed", 3), job)
         _, metrics = farm.http.call("GET", "/metrics")
@@ -784,13 +783,11 @@ class FarmTest(unittest.TestCase):
         heavy = ["--spp", "96"]
         victim = farm.start_worker("victim")
         job_id, _ = self.submit(farm, os.path.join(farm.root, "x.exr"), heavy, wait=False)
-        # Kill the victim while it holds a lease on a tile: it logs "task started" once leased (between
-        # tasks, or between learning rounds whose next parts wait, it may hold nothing). The survivor
-        # starts only then: started with the victim, it could take every tile first (seen under load in
-        # CI once learning got faster), and the victim would never hold one.
-        self.wait_for_log(farm.workers[0][1], r"task started.*-tile-", "the victim never started a tile")
+        # Kill the victim while it holds a lease on a tile (kill_holding_a_lease). The survivor starts
+        # only then: started with the victim, it could take every tile first (seen under load in CI once
+        # learning got faster), and the victim would never hold one.
+        self.kill_holding_a_lease(victim, farm.workers[0][1], r"-tile-")
         farm.start_worker("survivor")
-        victim.send_signal(signal.SIGKILL)
         job = farm.wait_job(job_id)
         self.assertEqual(job["state"], "completed", job)
         # The victim died holding a lease: it expired and the task went back to the queue.
@@ -813,6 +810,30 @@ class FarmTest(unittest.TestCase):
                 return
             time.sleep(0.05)
         self.fail("%s in %d s; its log:\n%s" % (failure, timeout, log[-4000:]))
+
+    def kill_holding_a_lease(self, victim, log_path, task_pattern, timeout=120):
+        """SIGKILLs `victim` at a moment it holds a leased task whose id matches task_pattern, never by
+        timing: frozen (SIGSTOP) as soon as its log shows such a task started, it is killed only if its log
+        shows that task not done; otherwise it resumes and the next such task is waited for. A kill that
+        landed between tasks, or after the last, once left no lease to expire (issue 25)."""
+        end = time.time() + timeout
+        tried = set()
+        while time.time() < end:
+            started = [t for t in re.findall(r'msg="task started" task=(\S+)', open(log_path).read())
+                       if re.search(task_pattern, t) and t not in tried]
+            if not started:
+                time.sleep(0.02)
+                continue
+            victim.send_signal(signal.SIGSTOP)
+            log = open(log_path).read()
+            task = started[-1]
+            tried.add(task)
+            if 'msg="task done" task=%s ' % task not in log:
+                victim.send_signal(signal.SIGKILL)
+                victim.wait(timeout=10)
+                return task
+            victim.send_signal(signal.SIGCONT)
+        self.fail("the victim never held a task matching %s; its log:\n%s" % (task_pattern, open(log_path).read()[-4000:]))
 
     def wait_for_tile_start(self, log_path, after=0, timeout=60):
         # The task id of the first tile the worker writing log_path starts (after byte `after`).
