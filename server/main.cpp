@@ -1,5 +1,6 @@
 // envgrid-server: `serve` runs the job server (optionally with local workers); `submit` sends a job;
 // `healthcheck` probes a server's /readyz; `jobs`, `job`, `workers`, `worker` list and act on them.
+#include <malloc.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -159,6 +160,12 @@ bool parse_listen(const std::string& listen, envgrid::ServerConfig& cfg) {
 
 int run_serve(const ServeOptions& o) {
   const envgrid::ServerConfig& cfg = o.cfg;
+  // glibc gives every thread that allocates its own arena (up to 8 per core), and memory freed in one
+  // is not returned while any of its pages is in use: with 32+ HTTP threads each handling a job's blobs
+  // and images, the server's RSS grew with the jobs in flight (24 concurrent small jobs: 951 MB peak,
+  // 879 MB after; with 2 arenas 321 MB and 258 MB; issue 25, docs/farm.md). The allocations are large
+  // and brief, so two arenas cost no measurable contention.
+  mallopt(M_ARENA_MAX, 2);
   try {
     envgrid::Server server(cfg);
     int port = server.bind();

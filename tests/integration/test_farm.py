@@ -340,6 +340,27 @@ class FarmTest(unittest.TestCase):
                 self.assertFalse(os.path.exists(partial))
                 self.assertIn("interrupted before rendering", open(log_path).read())
 
+    def test_server_memory_bounded_under_concurrent_jobs(self):
+        # Issue 25 item 3: the server's memory must not grow with the jobs in flight. 16 jobs submitted
+        # at once, each followed by its own submit (status polls, downloads), on two workers: the server's
+        # peak RSS stays under a generous 500 MB (measured 308 MB at 24 and 48 jobs; 951 MB at 24 before
+        # the allocator was held to two arenas, docs/farm.md).
+        farm = self.new_farm("memory")
+        farm.start_worker("a")
+        farm.start_worker("b")
+        token = os.path.join(farm.state, "admin.token")
+        subs = [subprocess.Popen([os.path.join(BIN, "envgrid-server"), "submit", "--server", farm.url, "--token-file",
+                                  token, self.scene, "--env", self.env, "-o", os.path.join(farm.root, "m%d.exr" % i),
+                                  "-q", "--width", "96", "--height", "64", "--spp", "8", "--gi", "brute", "--seed",
+                                  str(i + 1)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                for i in range(16)]
+        peak = 0
+        while any(p.poll() is None for p in subs):
+            peak = max(peak, int(proc_status(farm.server.pid)["VmRSS"].split()[0]) // 1024)
+            time.sleep(0.05)
+        self.assertEqual([p.returncode for p in subs], [0] * 16)
+        self.assertLess(peak, 500, "server peak RSS %d MB with 16 jobs in flight" % peak)
+
     def test_second_server_on_a_state_folder_is_refused(self):
         # Issue 25: a farm manager owns its state folder. A second server on it exits non-zero within 2 s,
         # naming the owner's pid, and the first keeps serving; once the first is gone (even by SIGKILL,
