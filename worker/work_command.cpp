@@ -42,7 +42,10 @@ class Worker {
     while (!g_stop) {
       auto r =
           http_.with_retries([&] { return http_.post_json("/v1/workers/" + worker_id_ + "/lease", "{}"); }, 0, &g_stop);
-      if (g_stop) break;
+      // Stopping: a task leased as the signal came is held all the same, so it is done (the loop then
+      // ends); dropping it left its lease to expire (Farm.scale_down_two_of_three_workers, once in 15
+      // runs of the farm suite).
+      if (g_stop && r.status != 200) break;
       if (r.status == 410) {  // drained (POST /v1/workers/{id}/drain): the task it held is done, so stop
         log_info("drained by the server", {{"worker", worker_id_}});
         break;
