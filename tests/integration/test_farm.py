@@ -832,6 +832,17 @@ class FarmTest(unittest.TestCase):
             time.sleep(0.05)
         self.fail("%s in %d s; its log:\n%s" % (failure, timeout, log[-4000:]))
 
+    def assert_completed_without_expiry(self, farm, job_id, out, extra):
+        """The job completes with no lease expired, and its image (written to out) equals the local render."""
+        job = farm.wait_job(job_id)
+        self.assertEqual(job["state"], "completed", job)
+        _, metrics = farm.http.call("GET", "/metrics")
+        self.assertEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 0, metrics)
+        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
+        self.assertEqual(status, 200)
+        open(out, "wb").write(exr)
+        self.assert_identical(out, self.local_render(extra))
+
     def kill_holding_a_lease(self, victim, log_path, task_pattern, timeout=120):
         """SIGKILLs `victim` at a moment it holds a leased task whose id matches task_pattern, never by
         timing: frozen (SIGSTOP) as soon as its log shows such a task started, it is killed only if its log
@@ -891,14 +902,7 @@ class FarmTest(unittest.TestCase):
         farm.server_args = []
         farm.start_server()
         farm.start_worker("after")
-        job = farm.wait_job(job_id)
-        self.assertEqual(job["state"], "completed", job)
-        _, metrics = farm.http.call("GET", "/metrics")
-        self.assertEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 0, metrics)
-        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
-        self.assertEqual(status, 200)
-        open(out, "wb").write(exr)
-        self.assert_identical(out, self.local_render(heavy))
+        self.assert_completed_without_expiry(farm, job_id, out, heavy)
 
     def test_drain_and_sigterm_lose_no_work(self):
         # A worker drained through the API, and one sent SIGTERM, each finish the tile they hold, upload
@@ -924,14 +928,7 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(b.wait(timeout=120), 0)
         self.assertRegex(open(b_log).read(), r"msg=\"task done\" task=%s status=200" % re.escape(tile_b))
         farm.start_worker("c")
-        job = farm.wait_job(job_id)
-        self.assertEqual(job["state"], "completed", job)
-        _, metrics = farm.http.call("GET", "/metrics")
-        self.assertEqual(int(re.search(rb"envgrid_lease_expiries_total (\d+)", metrics).group(1)), 0, metrics)
-        status, exr = farm.http.call("GET", "/v1/jobs/%s/image.exr" % job_id)
-        self.assertEqual(status, 200)
-        open(out, "wb").write(exr)
-        self.assert_identical(out, self.local_render(heavy))
+        self.assert_completed_without_expiry(farm, job_id, out, heavy)
         self.assertEqual(farm.http.json("POST", "/v1/workers/worker-000000/drain")[0], 404)
 
     def test_requeue_failed_tiles_completes_the_job(self):
