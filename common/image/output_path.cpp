@@ -68,13 +68,11 @@ void prepare_output_path(const std::string& path, uint64_t bytes, const std::str
 }
 
 std::string unsaved_output_path(const std::string& path, int attempt) {
-  const std::string name = "envgrid-unsaved-" + fs::path(path).filename().string();
-  if (attempt == 0) return name;
+  const std::string file = fs::path(path).filename().string();
+  if (attempt == 0) return "envgrid-unsaved-" + file;
   std::error_code ec;
   const fs::path temp = fs::temp_directory_path(ec);
-  return ((ec ? fs::path("/tmp") : temp) /
-          ("envgrid-unsaved-" + std::to_string(getpid()) + "-" + fs::path(path).filename().string()))
-      .string();
+  return ((ec ? fs::path("/tmp") : temp) / ("envgrid-unsaved-" + std::to_string(getpid()) + "-" + file)).string();
 }
 
 void write_or_keep(const std::string& path, const std::function<void(const std::string&)>& write) {

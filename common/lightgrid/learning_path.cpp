@@ -53,8 +53,9 @@ struct LearnVertex {
   PathVertex v;
   Vec3 above;  // the ray origin above its surface
   int bounce = 0;
-  bool learning;  // bounce <= max_depth: the grid learns from it
-  int cell;       // its grid cell, -1 when not learning
+  bool learning;          // bounce <= max_depth: the grid learns from it
+  int cell;               // its grid cell, -1 when not learning
+  int light_samples = 1;  // the environment samples it draws (learn_light_samples; 1 when not learning)
 };
 
 // The random numbers of a vertex's environment sample: drawn at every scattering vertex, used or not.
@@ -197,6 +198,7 @@ LearnVertex LearningPath::arrive(const RayHit& hit, int bounce) {
   v.sp = shade(in_.scene, v.surface, direction_);
   if (records_.count() > 0 && !is_black(v.sp.emission)) records_.add_found(bounce, v.sp.emission);
   lv.learning = bounce <= s_.max_depth;
+  lv.light_samples = lv.learning ? learn_light_samples(s_, bounce) : 1;
   lv.cell = -1;
   if (bounce > last_scatter_) return lv;
   v.wo = -direction_;
@@ -267,9 +269,8 @@ bool LearningPath::draw_direction(const PathVertex& v, const LightDraw& draw, En
 // the render's NEE).
 void LearningPath::sample_environment(const LearnVertex& lv, const LightDraw& draw) {
   if (lv.learning) ++out_.counters.vertices;
-  const int n = lv.learning ? learn_light_samples(s_, lv.bounce) : 1;
-  light_sample(lv, draw, n, true);
-  for (int k = 1; k < n; ++k) light_sample(lv, extra_light_draw(draw, k), n, false);
+  light_sample(lv, draw, lv.light_samples, true);
+  for (int k = 1; k < lv.light_samples; ++k) light_sample(lv, extra_light_draw(draw, k), lv.light_samples, false);
 }
 
 // The k-th extra environment sample's numbers: a counter-based function of the vertex's first draw, so
@@ -357,7 +358,7 @@ bool LearningPath::scatter(const LearnVertex& lv) {
   previous_bsdf_pdf_ = bs.pdf;
   previous_normal_ = sp.shading_normal;
   previous_cell_ = lv.learning && !bs.delta ? lv.cell : -1;
-  previous_light_samples_ = lv.learning ? learn_light_samples(s_, lv.bounce) : 1;
+  previous_light_samples_ = lv.light_samples;
   if (previous_cell_ >= 0)  // bs.weight is f cos / p_bsdf
     previous_weight_ = learn_weight(s_.contribution, bs.pdf, arriving_cosine(bs.wi, sp), luminance(bs.weight));
   if (!roulette(lv.bounce)) return false;
