@@ -1320,6 +1320,11 @@ components:
           enum: [brute, lightcache, auto]
           default: auto
           description: Secondary GI. brute traces every bounce; lightcache answers the bounces after the first from the prepass's light cache (shipped inside the light-grid blob); auto runs the light-cache prepass and keeps the cache only where it is expected to answer at least 0.4 of the render's samples (enclosed scenes; open ones stay brute), recording the choice and why in the blob, the log and the EXR (envgrid:giChosen, envgrid:giReason).
+        prepass_samples:
+          type: string
+          enum: [counted, discarded]
+          default: counted
+          description: The prepass's camera paths (learning and the light cache trace them through the image's pixels). counted puts their radiance into the image - each pixel becomes the inverse-variance weighted mean of its render samples and its prepass samples, one weight for the frame estimated from the image (EXR envgrid:prepassSamples) - in the frame whose prepass ran; a frame whose grid came from the grid cache or an earlier frame of its range has none to count. discarded renders from the render's samples alone.
         lc_sample_size:
           type: number
           minimum: 0.0001
@@ -1441,7 +1446,7 @@ components:
           description: Pixels of the frame's finished tiles. Every pixel's sample count is set from its neighbours' pilots (docs/noise_threshold.md), so a pixel has converged, taken every sample it will, once its tile is in.
         estimate_series:
           type: array
-          description: The frame's estimate as its tiles came in (at most 48 points, evenly by tile, and the last), for a plot beside the preview. Each tile's error is estimated on the tile alone (its own neighbours and mean luminance); the assembled EXR's estimated_rel_mse, computed across tiles, is the final value. Empty when a finished tile has no recorded error.
+          description: The frame's estimate as its tiles came in (at most 48 points, evenly by tile, and the last), for a plot beside the preview. Each tile's error is estimated on the tile alone (its own neighbours and mean luminance); the assembled EXR's estimated_rel_mse, computed across tiles, is the final value; with prepass_samples = counted it is lower than the series' last point, because the assembly adds the prepass's samples, which no tile has. Empty when a finished tile has no recorded error.
           items:
             type: object
             required: [seconds, pixels_converged, estimated_rel_mse]

@@ -3,6 +3,8 @@
 #include <filesystem>
 
 #include "common/lightgrid/grid_blob.h"
+#include "common/lightgrid/learn_part_blob.h"
+#include "common/render/prepass_pixels.h"
 #include "common/scene/gltf_loader.h"
 #include "common/util/log.h"
 #include "common/util/sha256.h"
@@ -74,6 +76,28 @@ ImageMetadata frame_metadata(const json& job, const json& frame_json, const JobR
   return meta;
 }
 
+// The frame's prepass samples counted in its image, as the local render counts them (prepass_pixels.h):
+// the radiance of the learning parts its grid was merged from, in path order from path 0.
+void count_prepass_of_frame(Image& img, const std::vector<std::string>& parts, const AssetStore& assets,
+                            uint64_t max_asset_bytes, ImageMetadata& meta) {
+  std::vector<float> radiance;
+  uint64_t covered = 0;
+  for (const std::string& digest : parts) {
+    const std::string name = "learning part " + digest;
+    const std::vector<uint8_t> bytes = assets.read(digest, max_asset_bytes);
+    const LearnPartInfo info = inspect_learn_part(bytes, name);
+    if (info.path_begin != covered)
+      throw std::runtime_error(name + " starts at path " + std::to_string(info.path_begin) + ", not at " +
+                               std::to_string(covered));
+    if (info.radiance_bytes == 0) return;  // learned without its paths' radiance: nothing to count
+    const std::vector<float> own = learn_part_radiance(bytes, info, name);
+    radiance.insert(radiance.end(), own.begin(), own.end());
+    covered = info.path_end;
+  }
+  if (radiance.empty()) return;
+  meta.push_back(prepass_count_entry(count_prepass(img, radiance)));
+}
+
 }  // namespace
 
 FrameAssembler::FrameAssembler(JobStore& jobs, AssetStore& assets, std::string state_dir, uint64_t max_asset_bytes)
@@ -93,6 +117,8 @@ void FrameAssembler::assemble(const std::string& job_id, int frame) {
     fs::create_directories(tmp);
     std::string path = (tmp / (job_id + "-" + std::to_string(frame) + ".exr")).string();
     ImageMetadata meta = frame_metadata(*j, *f, r, frame, assets_);
+    if (r.frame.prepass_samples == "counted")
+      count_prepass_of_frame(img, jobs_.prepass_parts(job_id, frame), assets_, max_asset_bytes_, meta);
     meta.push_back(estimated_rel_mse_entry(img));
     write_exr(path, img, meta);
     auto bytes = read_file_bytes(path);

@@ -157,6 +157,11 @@ void create_farm_schema(SqliteDb& db) {
   if (!has_column("tasks", "finished")) db.exec("ALTER TABLE tasks ADD COLUMN finished REAL");
   if (!has_column("tasks", "luminance_sum")) db.exec("ALTER TABLE tasks ADD COLUMN luminance_sum REAL");
   if (!has_column("tasks", "error_sums")) db.exec("ALTER TABLE tasks ADD COLUMN error_sums TEXT");
+  // The learning parts (their result digests, in path order, a JSON array) whose paths' radiance the
+  // frame's image counts (prepass_samples = counted): the frame's own, its learn_frame's, or those the
+  // grid cache keeps with its grid.
+  if (!has_column("frames", "prepass_parts")) db.exec("ALTER TABLE frames ADD COLUMN prepass_parts TEXT");
+  if (!has_column("grid_cache", "prepass_parts")) db.exec("ALTER TABLE grid_cache ADD COLUMN prepass_parts TEXT");
   // A state folder from before frames: each job is one frame, numbered 0.
   db.exec(R"(
     INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, image_digest,
@@ -232,13 +237,14 @@ std::string JobStore::create_job(const JobRequest& r, const std::vector<std::str
 void JobStore::insert_frame_locked(NewJob& job, size_t fi, int frame, const std::string& key) {
   std::string cached;
   double cached_learn = 0;
-  SqlValue learn_frame = nullptr;
+  SqlValue learn_frame = nullptr, prepass_parts = nullptr;
   bool learns_here = false;
   if (job.prepass) {
-    auto rows = db_.query("SELECT digest, learn_seconds FROM grid_cache WHERE key=?", {key});
+    auto rows = db_.query("SELECT digest, learn_seconds, prepass_parts FROM grid_cache WHERE key=?", {key});
     if (!rows.empty()) {
       cached = SqliteDb::as_text(rows[0][0]);
       cached_learn = SqliteDb::as_real(rows[0][1]);
+      prepass_parts = rows[0][2];
       ++job.cache_hits;
     } else if (auto it = job.learned_by.find(key); it != job.learned_by.end()) {
       learn_frame = int64_t(it->second);  // an earlier frame of this range learns the same inputs
@@ -251,10 +257,11 @@ void JobStore::insert_frame_locked(NewJob& job, size_t fi, int frame, const std:
     }
   }
   db_.query(
-      "INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, state) "
-      "VALUES(?,?,?,?,?,?,?,?,?)",
+      "INSERT INTO frames(job_id, frame, ord, learn_frame, grid_key, grid_digest, cache_hit, learn_seconds, state, "
+      "prepass_parts) VALUES(?,?,?,?,?,?,?,?,?,?)",
       {job.id, int64_t(frame), int64_t(fi), learn_frame, key, text_or_null(cached), int64_t(!cached.empty()),
-       cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn), std::string(to_text(FrameState::active))});
+       cached.empty() ? SqlValue(nullptr) : SqlValue(cached_learn), std::string(to_text(FrameState::active)),
+       prepass_parts});
   // Tasks are leased in `ord` order: frame by frame, each frame's learning before its tiles (a worker
   // with nothing of frame k left to do learns frame k + 1 meanwhile). Task ids of a still job are as
   // they always were; a range's carry the frame.
@@ -751,11 +758,19 @@ void JobStore::learning_merged_locked(const TaskRow& task, const std::string& gr
                                              "frame=? AND kind=" +
                                                  sql(TaskKind::learn_part),
                                              {job_id, task.frame}));
-  db_.query("UPDATE frames SET grid_digest=? WHERE job_id=? AND learn_frame=?", {grid, job_id, task.frame});
+  // The parts the merge added up (the rounds learning used: later ones are never handed out), whose
+  // paths' radiance the frames of this grid count in their images.
+  json parts = json::array();
+  for (const auto& r : db_.query("SELECT result FROM tasks WHERE job_id=? AND frame=? AND kind=" +
+                                     sql(TaskKind::learn_part) + " AND state=" + sql(TaskState::done) + " ORDER BY x0",
+                                 {job_id, task.frame}))
+    parts.push_back(SqliteDb::as_text(r[0]));
+  db_.query("UPDATE frames SET grid_digest=?, prepass_parts=? WHERE job_id=? AND learn_frame=?",
+            {grid, parts.dump(), job_id, task.frame});
   db_.query("UPDATE frames SET learn_seconds=? WHERE job_id=? AND frame=?", {learn_seconds, job_id, task.frame});
   const SqlValue key = db_.scalar("SELECT grid_key FROM frames WHERE job_id=? AND frame=?", {job_id, task.frame});
-  db_.query("INSERT OR REPLACE INTO grid_cache(key, digest, learn_seconds) VALUES(?,?,?)",
-            {SqliteDb::as_text(key), grid, learn_seconds});
+  db_.query("INSERT OR REPLACE INTO grid_cache(key, digest, learn_seconds, prepass_parts) VALUES(?,?,?,?)",
+            {SqliteDb::as_text(key), grid, learn_seconds, parts.dump()});
   transition::tiles_released(db_, job_id, task.frame);
   if (!task.request.contains("frames"))
     db_.query("UPDATE jobs SET grid_digest=?, learn_seconds=? WHERE id=?", {grid, learn_seconds, job_id});
@@ -862,6 +877,14 @@ std::vector<TileRecord> JobStore::finished_tiles(const std::string& job_id, int 
   return out;
 }
 
+std::vector<std::string> JobStore::prepass_parts(const std::string& job_id, int frame) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const SqlValue v =
+      db_.scalar("SELECT prepass_parts FROM frames WHERE job_id=? AND frame=?", {job_id, int64_t(frame)});
+  if (SqliteDb::is_null(v)) return {};
+  return json::parse(SqliteDb::as_text(v)).get<std::vector<std::string>>();
+}
+
 void JobStore::record_tile_errors(const std::string& task_id, const TileErrors& errors) {
   bool finite = std::isfinite(errors.luminance_sum);
   for (double e : errors.error_sums) finite = finite && std::isfinite(e);
@@ -933,14 +956,24 @@ JobStore::RetentionResult JobStore::delete_jobs_ended_before(double before) {
       add(r[2]);
     }
     for (const auto& r : db_.query("SELECT result FROM tasks WHERE result IS NOT NULL")) add(r[0]);
-    for (const auto& r : db_.query("SELECT grid_digest, image_digest FROM frames")) {
+    auto add_parts = [&](const SqlValue& v) {
+      if (SqliteDb::is_null(v)) return;
+      const json parts = json::parse(SqliteDb::as_text(v), nullptr, false);
+      if (parts.is_array())
+        for (const auto& d : parts)
+          if (d.is_string()) out.referenced.insert(d.get<std::string>());
+    };
+    for (const auto& r : db_.query("SELECT grid_digest, image_digest, prepass_parts FROM frames")) {
       add(r[0]);
       add(r[1]);
+      add_parts(r[2]);
     }
     // A cached grid lives as long as a job uses it (the cache is for jobs submitted again while their
-    // predecessors are kept).
-    for (const auto& r : db_.query("SELECT key, digest FROM grid_cache"))
+    // predecessors are kept), and the learning parts it counts with it.
+    for (const auto& r : db_.query("SELECT key, digest, prepass_parts FROM grid_cache")) {
       if (!out.referenced.count(SqliteDb::as_text(r[1]))) db_.query("DELETE FROM grid_cache WHERE key=?", {r[0]});
+      else add_parts(r[2]);
+    }
   });
   return out;
 }

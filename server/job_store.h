@@ -102,6 +102,9 @@ class JobStore {
   }
 
   std::vector<TileRecord> finished_tiles(const std::string& job_id, int frame);
+  // The learning parts (result digests, in path order) whose paths' radiance the frame counts: those
+  // its grid was merged from, in this job or, for a grid cache hit, the job that learned it.
+  std::vector<std::string> prepass_parts(const std::string& job_id, int frame);
   // A finished tile's luminance and error sums (tile_errors), for its frame's estimate series.
   void record_tile_errors(const std::string& task_id, const TileErrors& errors);
   // The frame's EXR is stored: completed, with the EXR's estimatedRelMSE (not finite: kept as null).

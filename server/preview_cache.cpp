@@ -54,6 +54,25 @@ std::string PreviewCache::png(const std::string& job_id, int frame, int width, i
   return png;
 }
 
+std::string PreviewCache::assembled_png(const std::string& job_id, const std::string& image_digest, int thumbnail,
+                                        float exposure) {
+  const std::string key = image_digest + "#" + std::to_string(thumbnail) + "#" + std::to_string(exposure);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = pngs_.find(key);
+    if (it != pngs_.end()) {
+      it->second.used = ++clock_;
+      return it->second.png;
+    }
+  }
+  const Image image = read_image(assets_.path(image_digest));
+  const std::string png = encode(job_id, thumbnail > 0 ? shrunk_to_width(image, thumbnail) : image, exposure);
+  std::lock_guard<std::mutex> lock(mutex_);
+  pngs_[key] = {0, png, ++clock_};
+  while (pngs_.size() > kPngsKept) drop_least_recently_used(pngs_);
+  return png;
+}
+
 Image PreviewCache::pixels(const std::string& job_id, int frame, int width, int height,
                            const std::vector<TileRecord>& tiles, int thumbnail) {
   const size_t bytes = size_t(width) * height * 4 * sizeof(float);

@@ -24,6 +24,9 @@ class PreviewCache {
   // `exposure` stops, as PNG bytes.
   std::string png(const std::string& job_id, int frame, int width, int height, const std::vector<TileRecord>& tiles,
                   int thumbnail, float exposure);
+  // An assembled frame's preview: its EXR (stored as `image_digest`), which also counts what the tiles
+  // do not (the prepass's samples), not the tiles.
+  std::string assembled_png(const std::string& job_id, const std::string& image_digest, int thumbnail, float exposure);
 
  private:
   struct CachedPng {

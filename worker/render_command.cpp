@@ -19,6 +19,7 @@
 #include "common/image/output_path.h"
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
+#include "common/render/prepass_pixels.h"
 #include "common/render/renderer.h"
 #include "common/scene/demo_scene.h"
 #include "common/scene/gltf_loader.h"
@@ -30,6 +31,18 @@
 namespace envgrid {
 
 namespace {
+
+// The prepass's camera paths counted in the image, when the job asks and this run traced them (or
+// reused them with the previous frame's grid; a grid loaded with --load-grid brings none); the server
+// does the same at assembly.
+void count_prepass_samples(const LoadedFrame& frame, Image& image, ImageMetadata& meta) {
+  if (frame.params.prepass_samples != "counted" || frame.light.prepass_radiance.empty()) return;
+  const PrepassCount c = count_prepass(image, frame.light.prepass_radiance);
+  log_info(
+      "prepass samples counted",
+      {{"paths", std::to_string(c.paths)}, {"pixels", std::to_string(c.pixels)}, {"weight", std::to_string(c.weight)}});
+  meta.push_back(prepass_count_entry(c));
+}
 // CLI11's Range lets "nan" through (every comparison with NaN is false).
 const CLI::Validator kFinite(
     [](std::string& text) {
@@ -182,6 +195,7 @@ namespace {
 struct ReusableGrid {
   std::vector<uint8_t> blob;
   std::string provenance;
+  std::vector<float> prepass_radiance;  // its paths' pixel estimates: the same pixels, counted again (as the farm does)
 };
 
 // With a time limit, the spp that fits the time left since `start` at the frame's measured rate
@@ -246,6 +260,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const FrameOut
         log_info("loaded light grid", {{"file", o.load_grid}, {"sha256", frame.light.blob_digest}});
       } else if (reuse && !reuse->blob.empty() && reuse->provenance == provenance) {
         frame.use_blob(reuse->blob, "the previous frame's light grid");
+        frame.light.prepass_radiance = reuse->prepass_radiance;
         log_info("reused the previous frame's light grid (nothing moved)",
                  {{"frame", params.frame ? std::to_string(*params.frame) : "-"}, {"sha256", frame.light.blob_digest}});
       } else {
@@ -279,7 +294,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const FrameOut
           std::printf("light grid: %s (%zu bytes, sha256 %s)\n", o.save_grid.c_str(), frame.light.blob.size(),
                       frame.light.blob_digest.c_str());
         }
-        if (reuse) *reuse = {frame.light.blob, provenance};
+        if (reuse) *reuse = {frame.light.blob, provenance, frame.light.prepass_radiance};
       }
     }
     if (o.time_limit > 0) fit_spp_to_time_limit(o.time_limit, t0, frame, o.threads);
@@ -291,6 +306,7 @@ int render_one(const RenderOptions& o, const FrameParams& params, const FrameOut
     bar.finish();
     ImageMetadata meta = frame.metadata(stats.seconds);
     if (o.time_limit > 0) meta.push_back({"timeLimit", std::to_string(o.time_limit)});
+    if (stats.buckets_done == stats.buckets_total) count_prepass_samples(frame, image, meta);
     meta.push_back(estimated_rel_mse_entry(image));
     if (stats.buckets_done < stats.buckets_total) return write_partial(output, image, meta, stats, o.half);
     write_or_keep(output, [&](const std::string& path) { write_exr(path, image, meta, o.half); });

@@ -39,6 +39,9 @@ struct FrameParams {
   // only where it pays: common/lightcache/gi_choice.h); learn_paths is then the prepass size of all.
   std::string gi = "auto";
   double lc_sample_size = 0.02;
+  // The prepass's camera paths: counted in the image (common/render/prepass_pixels.h) or discarded.
+  // Counted only in the frame whose prepass ran (not one that reused or cached its grid).
+  std::string prepass_samples = "counted";
   // Animation (common/scene/animation.h): a frame number (time = frame / fps) or a time in seconds;
   // neither: the scene's rest pose. A frame range is the job's (JobRequest::frames).
   std::optional<int> frame;

@@ -203,6 +203,13 @@ std::vector<RenderOption> map_work_and_animation_rows() {
                "first) or auto (the prepass keeps its cache where it is expected to answer most first bounces)",
        .learning = L::yes,
        .values = {"brute", "lightcache", "auto"}},
+      {.name = "prepass_samples",
+       .flags = "--prepass-samples",
+       .type = T::choice,
+       .field = &F::prepass_samples,
+       .help = "The prepass's camera paths: counted in the image (each pixel the inverse-variance weighted mean of "
+               "its render and prepass samples) or discarded",
+       .values = {"counted", "discarded"}},
       {.name = "lc_sample_size",
        .flags = "--lc-sample-size",
        .type = T::number,

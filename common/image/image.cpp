@@ -43,24 +43,30 @@ double mean_luminance(const Image& image) {
 
 void error_channel(Image& image) { error_channel(image, relative_variance_floor(mean_luminance(image))); }
 
+void neighbour_mean(const Image& image, int x, int y, double mean[3]) {
+  mean[0] = mean[1] = mean[2] = 0;
+  int count = 0;
+  for (int ny = std::max(0, y - 1); ny <= std::min(image.height - 1, y + 1); ++ny)
+    for (int nx = std::max(0, x - 1); nx <= std::min(image.width - 1, x + 1); ++nx) {
+      if (nx == x && ny == y && image.width * image.height > 1) continue;
+      for (int c = 0; c < 3; ++c) mean[c] += image.pixel(nx, ny)[c];
+      ++count;
+    }
+  for (int c = 0; c < 3; ++c) mean[c] /= count;
+}
+
 void error_channel(Image& image, double floor) {
   if (image.noise.variance.empty()) return;
   const size_t pixels = size_t(image.width) * image.height;
   image.noise.error.assign(pixels, 0.0f);
   for (int y = 0; y < image.height; ++y)
     for (int x = 0; x < image.width; ++x) {
-      double around[3] = {0, 0, 0};
-      int count = 0;
-      for (int ny = std::max(0, y - 1); ny <= std::min(image.height - 1, y + 1); ++ny)
-        for (int nx = std::max(0, x - 1); nx <= std::min(image.width - 1, x + 1); ++nx) {
-          if (nx == x && ny == y && image.width * image.height > 1) continue;
-          for (int c = 0; c < 3; ++c) around[c] += image.pixel(nx, ny)[c];
-          ++count;
-        }
+      double around[3];
+      neighbour_mean(image, x, y, around);
       const size_t i = size_t(y) * image.width + x;
       double e = 0;
       for (int c = 0; c < 3; ++c) {
-        const double d = around[c] / count;
+        const double d = around[c];
         e += image.noise.variance[i * 3 + size_t(c)] / (d * d + floor);
       }
       image.noise.error[i] = float(e / 3);

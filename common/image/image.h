@@ -44,6 +44,9 @@ struct Image {
 // the denominator of the variance it makes), floor (0.1 / 0.18 L)^2 with L the image's mean luminance:
 // the bench's relMSE once the image is exposed to a mean of 0.18. No-op without variances.
 void error_channel(Image& image);
+// The mean of pixel (x, y)'s up-to-8 neighbours, per RGB channel (the pixel itself in a 1x1 image):
+// the value a pixel's error is relative to, unmoved by its own samples' luck.
+void neighbour_mean(const Image& image, int x, int y, double mean[3]);
 // ... with a given floor (a part of an image scored in the whole image's units: a farm tile).
 void error_channel(Image& image, double floor);
 double mean_luminance(const Image& image);

@@ -60,6 +60,7 @@ AdaptiveLight AdaptiveLight::finish(const LearnRounds& rounds, const LearnSettin
   AdaptiveLight a;
   a.tiles = std::make_unique<EnvTiles>(env, ls.tiles_u, ls.tiles_v);
   a.grid = std::make_unique<LightGrid>(finish_learning(rounds.all(), rounds.odd(), *a.tiles, ls, &a.stats));
+  a.prepass_radiance = rounds.all().path_radiance;
   const auto tables_start = std::chrono::steady_clock::now();
   a.classic = std::make_unique<ClassicEnvSampler>(env);
   auto make_sampler = [&] {

@@ -27,7 +27,10 @@ struct AdaptiveLight {
   GridProvenance provenance;
   LearnStats stats;           // zero when loaded from a blob
   std::vector<uint8_t> blob;  // the serialised grid
-  std::string blob_digest;    // SHA-256 of blob
+  // The learning paths' estimates of their pixels (LearnPartial::path_radiance), for count_prepass;
+  // empty when loaded from a blob.
+  std::vector<float> prepass_radiance;
+  std::string blob_digest;  // SHA-256 of blob
 
   static AdaptiveLight learn(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,
                              const ClassicEnvSampler& classic, const std::string& env_digest,

@@ -1,6 +1,7 @@
 #include "common/lightgrid/learn_part_blob.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 #include <type_traits>
@@ -32,9 +33,11 @@ enum : size_t {
   kOffSeconds = 96,
   kOffProvenance = 104,
   kOffPayloadDigest = 136,
-  kOffCacheBytes = 168
+  kOffCacheBytes = 168,
+  kOffRadianceBytes = 176
 };
-constexpr size_t kEntryBytes = 12;  // u32 index, u64 value
+constexpr size_t kRadianceBytesPerPath = 12;  // float32 RGB
+constexpr size_t kEntryBytes = 12;            // u32 index, u64 value
 
 // The non-zero entries of v[begin, end), in index order.
 template <class Values>
@@ -89,6 +92,17 @@ std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridPr
   for_each_hit_row(part, [&](size_t begin, size_t end) { put_entries(b, off, part.values, begin, end); });
   b.insert(b.end(), cache.begin(), cache.end());
   put_field<uint64_t>(b, kOffCacheBytes, uint64_t(cache.size()));
+  // Each path's estimate of its pixel, when kept: the server counts them in the image (prepass_pixels.h).
+  const size_t radiance_bytes = part.path_radiance.size() * sizeof(float);
+  if (radiance_bytes != 0 && radiance_bytes != size_t(part.path_end - part.path_begin) * kRadianceBytesPerPath)
+    throw std::invalid_argument("serialize_learn_part: path radiance for " +
+                                std::to_string(part.path_radiance.size() / 3) + " paths in a part of " +
+                                std::to_string(part.path_end - part.path_begin));
+  const size_t radiance_at = b.size();
+  b.resize(b.size() + radiance_bytes);
+  for (size_t i = 0; i < part.path_radiance.size(); ++i)
+    put_field<float>(b, radiance_at + i * sizeof(float), part.path_radiance[i]);
+  put_field<uint64_t>(b, kOffRadianceBytes, uint64_t(radiance_bytes));
   put_digest_field(b, kOffPayloadDigest,
                    sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes));
   return b;
@@ -111,11 +125,14 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& b, const std::strin
     fail("grid or tile counts out of range");
   const uint64_t hit_entries = get_field<uint64_t>(b, kOffHitEntries),
                  value_entries = get_field<uint64_t>(b, kOffValueEntries);
-  const uint64_t cache_bytes = get_field<uint64_t>(b, kOffCacheBytes);
+  const uint64_t cache_bytes = get_field<uint64_t>(b, kOffCacheBytes),
+                 radiance_bytes = get_field<uint64_t>(b, kOffRadianceBytes);
   if (hit_entries > info.cells || value_entries > uint64_t(info.cells) * info.tiles || cache_bytes > b.size() ||
-      b.size() != kLearnPartHeaderBytes + (hit_entries + value_entries) * kEntryBytes + cache_bytes)
+      radiance_bytes > b.size() ||
+      b.size() != kLearnPartHeaderBytes + (hit_entries + value_entries) * kEntryBytes + cache_bytes + radiance_bytes)
     fail("truncated or padded: " + std::to_string(b.size()) + " bytes for " + std::to_string(hit_entries) + " + " +
-         std::to_string(value_entries) + " entries and " + std::to_string(cache_bytes) + " bytes of light cache");
+         std::to_string(value_entries) + " entries, " + std::to_string(cache_bytes) + " bytes of light cache and " +
+         std::to_string(radiance_bytes) + " of path radiance");
   if (sha256_hex(b.data() + kLearnPartHeaderBytes, b.size() - kLearnPartHeaderBytes) !=
       get_digest_field(b, kOffPayloadDigest))
     fail("payload checksum mismatch (corrupted)");
@@ -125,8 +142,26 @@ LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& b, const std::strin
   if (info.path_begin >= info.path_end || info.path_end > info.total_paths)
     fail("path range [" + std::to_string(info.path_begin) + ", " + std::to_string(info.path_end) +
          ") is not a part of " + std::to_string(info.total_paths) + " learning paths");
+  if (radiance_bytes != 0 && radiance_bytes != (info.path_end - info.path_begin) * kRadianceBytesPerPath)
+    fail(std::to_string(radiance_bytes) + " bytes of path radiance for " +
+         std::to_string(info.path_end - info.path_begin) + " paths (12 bytes each, or none)");
+  info.radiance_offset = b.size() - radiance_bytes;
+  info.radiance_bytes = radiance_bytes;
   info.provenance_digest = get_digest_field(b, kOffProvenance);
   return info;
+}
+
+std::vector<float> learn_part_radiance(const std::vector<uint8_t>& b, const LearnPartInfo& info,
+                                       const std::string& name) {
+  std::vector<float> radiance(size_t(info.radiance_bytes / sizeof(float)));
+  for (size_t i = 0; i < radiance.size(); ++i) {
+    radiance[i] = get_field<float>(b, size_t(info.radiance_offset) + i * sizeof(float));
+    // A path's estimate is finite and not negative (learning drops a non-finite one).
+    if (!(radiance[i] >= 0 && std::isfinite(radiance[i])))
+      throw std::runtime_error(name + ": learning part refused: path " + std::to_string(info.path_begin + i / 3) +
+                               "'s radiance " + std::to_string(radiance[i]) + " is negative or not finite");
+  }
+  return radiance;
 }
 
 LearnPartial parse_learn_part(const std::vector<uint8_t>& b, const GridProvenance& expected, const std::string& name) {
@@ -189,6 +224,7 @@ LearnPartial parse_learn_part_sums(const std::vector<uint8_t>& b, const LearnPar
       fail(e.what());
     }
   }
+  part.path_radiance = learn_part_radiance(b, info, name);
   return part;
 }
 

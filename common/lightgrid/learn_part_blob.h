@@ -12,7 +12,7 @@
 
 namespace envgrid {
 
-constexpr uint32_t kLearnPartVersion = 2;
+constexpr uint32_t kLearnPartVersion = 3;
 constexpr size_t kLearnPartHeaderBytes = 192;
 
 std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridProvenance& provenance);
@@ -22,9 +22,15 @@ std::vector<uint8_t> serialize_learn_part(const LearnPartial& part, const GridPr
 struct LearnPartInfo {
   uint32_t cells = 0, tiles = 0;
   uint64_t total_paths = 0, path_begin = 0, path_end = 0;
+  uint64_t radiance_offset = 0, radiance_bytes = 0;  // the paths' pixel estimates (0 bytes: not kept)
   std::string provenance_digest;
 };
 LearnPartInfo inspect_learn_part(const std::vector<uint8_t>& bytes, const std::string& name);
+
+// The part's paths' estimates of their pixels (RGB floats, path order; empty when not kept), what the
+// server counts in the image; throws naming `name` for a negative or non-finite value.
+std::vector<float> learn_part_radiance(const std::vector<uint8_t>& bytes, const LearnPartInfo& info,
+                                       const std::string& name);
 
 // Throws std::runtime_error naming `name` and the problem (bad magic or version, truncation, an entry out
 // of range or out of order, another frame's provenance, a path range outside the frame's).

@@ -16,6 +16,9 @@ namespace envgrid {
 void LearnPartial::add(const LearnPartial& o) {
   if (o.values.size() != values.size() || o.hits.size() != hits.size())
     throw std::invalid_argument("learning parts of different grid or tile counts cannot be added");
+  if (!o.path_radiance.empty() && path_begin + path_radiance.size() / 3 != o.path_begin)
+    throw std::invalid_argument("learning parts' path radiance does not continue at path " +
+                                std::to_string(o.path_begin));
   // Exact: every part's values were capped against the whole learning run, so no sum can wrap.
   // Cells without hits have no values: their rows stay unread (and their pages unmapped).
   const size_t T = hits.empty() ? 0 : values.size() / hits.size();
@@ -29,6 +32,8 @@ void LearnPartial::add(const LearnPartial& o) {
   saturated += o.saturated;
   seconds += o.seconds;
   cache.add(o.cache);
+  if (!o.path_radiance.empty())
+    path_radiance.insert(path_radiance.end(), o.path_radiance.begin(), o.path_radiance.end());
 }
 
 namespace {
@@ -71,13 +76,22 @@ void learn_into(const LearnInputs& in, uint64_t path_begin, uint64_t path_end, i
   std::vector<CacheRecordMap> maps(caching ? size_t(threads) : 0);
   std::vector<LearnCacheOutput> outputs;
   for (auto& m : maps) outputs.push_back({&geometry, &fixed, &m});
+  // Each path's pixel estimate, in place: the kept radiance covers [into.path_begin, path_end).
+  float* radiance = nullptr;
+  if (s.keep_path_radiance) {
+    if (into.path_begin + into.path_radiance.size() / 3 != path_begin)
+      throw std::logic_error("learn_into: kept path radiance does not continue at path " + std::to_string(path_begin));
+    into.path_radiance.resize(size_t(path_end - into.path_begin) * 3);
+    radiance = into.path_radiance.data() + size_t(path_begin - into.path_begin) * 3;
+  }
   parallel_for(
       size_t(chunks), threads,
       [&](size_t c, int thread) {
         if (interrupt_requested()) throw Interrupted();
         const uint64_t end = std::min(path_end, path_begin + (c + 1) * kChunk);
         const LearnPathOutput out{acc, per_thread[size_t(thread)], caching ? &outputs[size_t(thread)] : nullptr};
-        for (uint64_t p = path_begin + c * kChunk; p < end; ++p) learn_path(frame, p, out);
+        for (uint64_t p = path_begin + c * kChunk; p < end; ++p)
+          learn_path(frame, p, out, radiance ? radiance + size_t(p - path_begin) * 3 : nullptr);
       },
       progress);
   for (const auto& m : per_thread) {

@@ -22,9 +22,13 @@ struct LearnPartial {
   ZeroedArray<uint64_t> values;  // cells x tiles, fixed point (zero outside cells with hits)
   std::vector<uint64_t> hits;    // cells: learning samples that added something
   uint64_t vertices = 0, shadow_rays = 0, rays = 0, saturated = 0;
-  double seconds = 0;                   // compute time of the part(s)
-  LightCacheSums cache;                 // the light-cache records of these paths (gi = lightcache), sorted by key
-  void add(const LearnPartial& other);  // sizes must match; ranges are the caller's to check
+  double seconds = 0;    // compute time of the part(s)
+  LightCacheSums cache;  // the light-cache records of these paths (gi = lightcache), sorted by key
+  // Each path's estimate of its pixel (RGB, path order from path_begin; learning_path.h): the prepass
+  // counted in the image (prepass_pixels.h). Empty where not kept.
+  std::vector<float> path_radiance;
+  // Sizes must match; ranges are the caller's to check, but kept radiance must continue this part's.
+  void add(const LearnPartial& other);
 };
 
 LearnPartial learn_partial(const Scene& scene, const Camera& camera, int width, int height, const EnvironmentMap& env,

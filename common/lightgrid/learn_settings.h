@@ -51,6 +51,9 @@ struct LearnSettings {
   // (gi_choice.h); the blob records the choice.
   bool gi_auto = false;
   LightCacheSettings cache;
+  // Keep each path's estimate of its pixel (LearnPartial::path_radiance), for the prepass counted in the
+  // image. Changes no learned bit.
+  bool keep_path_radiance = true;
 };
 
 // Throws std::invalid_argument naming the first setting out of range (with tile_count tiles).

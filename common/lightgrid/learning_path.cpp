@@ -44,8 +44,7 @@ double learn_weight(LearnContribution c, float pdf, float cosine, double f_cos_o
 
 // The pixel a learning path starts from (learning_pixel_stride).
 uint64_t path_pixel(const LearnFrame& f, uint64_t path_index) {
-  const uint64_t pixels = uint64_t(f.in.width) * uint64_t(f.in.height);
-  return uint64_t((static_cast<unsigned __int128>(path_index % pixels) * f.pixel_stride) % pixels);
+  return learning_path_pixel(path_index, uint64_t(f.in.width) * uint64_t(f.in.height), f.pixel_stride);
 }
 
 // A scattering vertex of a learning path.
@@ -73,7 +72,7 @@ struct EnvDirection {
 
 class LearningPath {
  public:
-  LearningPath(const LearnFrame& frame, uint64_t path_index, const LearnPathOutput& out);
+  LearningPath(const LearnFrame& frame, uint64_t path_index, const LearnPathOutput& out, float* radiance);
   void trace();
 
  private:
@@ -94,7 +93,11 @@ class LearningPath {
   void sample_environment(const LearnVertex& lv, const LightDraw& draw);
   static LightDraw extra_light_draw(const LightDraw& first, int k);
   void light_sample(const LearnVertex& lv, const LightDraw& draw, int count, bool feeds_records);
-  void light_records_by_lamp(const LearnVertex& lv, uint64_t lamp_bits);
+  void light_by_lamp(const LearnVertex& lv, uint64_t lamp_bits);
+  // The pixel's estimate counts light sampled at vertices 0..max_depth and light found by bounces
+  // 1..max_depth + 1, as a render path does (path_tracer.h).
+  bool pixel_samples_light_at(int bounce) const { return radiance_out_ && bounce <= s_.max_depth; }
+  bool pixel_finds_light_at(int bounce) const { return radiance_out_ && bounce <= s_.max_depth + 1; }
   bool scatter(const LearnVertex& lv);
   bool roulette(int bounce);
 
@@ -109,7 +112,8 @@ class LearningPath {
   const bool caching_;
   const int last_scatter_, last_hit_;
   PathRecords records_;
-  Vec3 origin_, direction_, throughput_{1};
+  float* const radiance_out_;
+  Vec3 origin_, direction_, throughput_{1}, radiance_{0};
   // The MIS weight of an environment hit needs the previous vertex's BSDF pdf and its NEE mixture pdf.
   bool previous_delta_ = true;
   float previous_bsdf_pdf_ = 0;
@@ -124,7 +128,7 @@ class LearningPath {
   bool previous_rough_ = false, cache_read_counted_ = false;
 };
 
-LearningPath::LearningPath(const LearnFrame& f, uint64_t path_index, const LearnPathOutput& out)
+LearningPath::LearningPath(const LearnFrame& f, uint64_t path_index, const LearnPathOutput& out, float* radiance)
     : f_(f),
       in_(f.in),
       s_(f.in.settings),
@@ -134,8 +138,10 @@ LearningPath::LearningPath(const LearnFrame& f, uint64_t path_index, const Learn
            uint32_t(path_index / (uint64_t(f.in.width) * uint64_t(f.in.height)))),
       caching_(out.cache != nullptr && f.in.settings.max_depth >= 1),
       last_scatter_(caching_ ? f.in.settings.max_depth + kCachedPathVertices - 2 : f.in.settings.max_depth),
-      last_hit_(caching_ ? last_scatter_ + 1 : last_scatter_),
-      records_(f.in.settings.max_depth) {
+      // The last vertex's continuation is traced: its pixel's light found there, the grid's escape.
+      last_hit_(last_scatter_ + 1),
+      records_(f.in.settings.max_depth),
+      radiance_out_(radiance) {
   float jx = rng_.next_float(), jy = rng_.next_float();
   camera_ray(f.in.camera, f.in.width, f.in.height, float(pixel_ % f.in.width) + jx, float(pixel_ / f.in.width) + jy,
              origin_, direction_);
@@ -156,19 +162,29 @@ void LearningPath::trace() {
     open_record(lv);
     if (lv.v.bsdf.has_non_delta()) sample_environment(lv, draw);
     const uint64_t lamp_bits = draw_lamp_bits(in_.scene, rng_);
-    if (records_.count() > 0 && lv.v.bsdf.has_non_delta()) light_records_by_lamp(lv, lamp_bits);
+    if ((records_.count() > 0 || pixel_samples_light_at(bounce)) && lv.v.bsdf.has_non_delta())
+      light_by_lamp(lv, lamp_bits);
     if (!scatter(lv)) break;
   }
   if (caching_) records_.flush(*out_.cache->map, *out_.cache->fixed);
+  if (radiance_out_) {
+    if (!is_finite(radiance_)) radiance_ = Vec3(0);  // dropped, as the render drops a non-finite path
+    radiance_out_[0] = radiance_.x;
+    radiance_out_[1] = radiance_.y;
+    radiance_out_[2] = radiance_.z;
+  }
 }
 
 // The path left the scene: its previous vertex's BSDF sample learns its escape, and the records find the sky.
 void LearningPath::escape(int bounce) {
   if (previous_cell_ >= 0 && !previous_delta_) learn_escape();
-  if (records_.count() > 0) {
+  const bool pixel = pixel_finds_light_at(bounce);
+  if (records_.count() > 0 || pixel) {
     const float w =
         previous_delta_ ? 1.0f : power_heuristic(previous_bsdf_pdf_, float(mixture_pdf(direction_, previous_normal_)));
-    records_.add_found(bounce, in_.env.eval(direction_) * w);
+    const Vec3 found = in_.env.eval(direction_) * w;
+    if (records_.count() > 0) records_.add_found(bounce, found);
+    if (pixel) radiance_ += throughput_ * found;
   }
 }
 
@@ -197,6 +213,7 @@ LearnVertex LearningPath::arrive(const RayHit& hit, int bounce) {
   v.surface = in_.scene.surface(hit, direction_);
   v.sp = shade(in_.scene, v.surface, direction_);
   if (records_.count() > 0 && !is_black(v.sp.emission)) records_.add_found(bounce, v.sp.emission);
+  if (pixel_finds_light_at(bounce)) radiance_ += throughput_ * v.sp.emission;
   lv.learning = bounce <= s_.max_depth;
   lv.light_samples = lv.learning ? learn_light_samples(s_, bounce) : 1;
   lv.cell = -1;
@@ -287,50 +304,59 @@ LightDraw LearningPath::extra_light_draw(const LightDraw& first, int k) {
 }
 
 // One of a vertex's `count` environment samples. With the balance heuristic over count light samples
-// and one BSDF sample, each sample adds f cos L / (count p_mix + p_bsdf).
+// and one BSDF sample, each sample adds f cos L / (count p_mix + p_bsdf) to the grid. The first (the one
+// that feeds the records) is also the pixel's light sample, power-weighted as the render's NEE; its
+// shadow ray starts where the render's does (shadow_ray_origin), so the pixel's estimate is the render's.
 void LearningPath::light_sample(const LearnVertex& lv, const LightDraw& draw, int count, bool feeds_records) {
   const PathVertex& v = lv.v;
   EnvDirection e;
   if (!draw_direction(v, draw, e)) return;
   // A tile without sampling weight in the map can never be drawn, and the grid keeps it at 0 (its
-  // texels quantised to count 0: light below the SAT's resolution of the map's total).
+  // texels quantised to count 0: light below the SAT's resolution of the map's total). The cosine
+  // half may still draw it: its light counts for the records and the pixel.
   const int tile = in_.tiles.tile_of_texel(e.tx, e.ty);
-  if (!(in_.tiles.sum(tile) > 0)) return;
+  const bool tile_learns = in_.tiles.sum(tile) > 0;
   const float cos_s = dot(e.d, v.sp.shading_normal);
   double g = 0;
   Vec3 f(0);
   const bool want_cache = feeds_records && records_.count() > 0;
-  if (lv.learning || want_cache) f = v.bsdf.eval(v.wo, e.d);
-  if (lv.learning) g = learn_weight(s_.contribution, 1.0f, arriving_cosine(e.d, v.sp), luminance(f));
-  const bool cache_light = want_cache && !is_black(f);
-  if (!(g > 0 || cache_light)) return;
+  const bool want_pixel = feeds_records && pixel_samples_light_at(lv.bounce);
+  if (lv.learning || want_cache || want_pixel) f = v.bsdf.eval(v.wo, e.d);
+  if (lv.learning && tile_learns) g = learn_weight(s_.contribution, 1.0f, arriving_cosine(e.d, v.sp), luminance(f));
+  const bool cache_light = want_cache && !is_black(f), pixel_light = want_pixel && !is_black(f);
+  if (!(g > 0 || cache_light || pixel_light)) return;
   ++out_.counters.shadow;
   ++out_.counters.rays;
-  if (in_.scene.occluded(lv.above, e.d, kInf)) return;
+  const Vec3 from = shadow_ray_origin(v.surface, v.sp.position, v.sp.geometric_normal, v.sp.shading_normal, e.d,
+                                      in_.scene.ray_offset_near_zero);
+  if (in_.scene.occluded(from, e.d, kInf)) return;
   if (e.classic_pdf < 0) e.classic_pdf = in_.classic.texel_pdf(e.tx, e.ty);
   const double p_mix = mixture_pdf(e.classic_pdf, cos_s);
   const Vec3 le_rgb = in_.env.texel(e.tx, e.ty) * in_.env.intensity();  // radiance, as env.eval gives it
   const double le = luminance(in_.env.texel(e.tx, e.ty));               // learning's weights: intensity-free
   if (!(le > 0 && p_mix > 0)) return;
+  const float p_bsdf = v.bsdf.pdf(v.wo, e.d);
   if (g > 0) {
-    const double p_light = double(count) * p_mix, p_bsdf = v.bsdf.pdf(v.wo, e.d), w = p_light / (p_light + p_bsdf);
+    const double p_light = double(count) * p_mix, w = p_light / (p_light + p_bsdf);
     out_.acc.add(size_t(lv.cell), size_t(lv.cell) * in_.tiles.count() + tile,
                  le * g * w / p_light * f_.inv_energy * kLearnFixedPointScale);
   }
-  if (cache_light) {
-    const float w = power_heuristic(float(p_mix), v.bsdf.pdf(v.wo, e.d));
-    records_.add_scattered(lv.bounce, f * le_rgb * float(w / p_mix),
-                           le_rgb * float(arriving_cosine(e.d, v.sp) * w / p_mix));
+  if (cache_light || pixel_light) {
+    const float w = power_heuristic(float(p_mix), p_bsdf);
+    const Vec3 light = le_rgb * float(w / p_mix);
+    if (cache_light) records_.add_scattered(lv.bounce, f * light, light * arriving_cosine(e.d, v.sp));
+    if (pixel_light) radiance_ += throughput_ * f * light;
   }
 }
 
-// Lamps light the cache's records as the render's next-event estimation lights its paths (the same
-// sample_lamp; its shadow ray is wanted for the records' irradiance too). The grid learns the
-// environment only, so lamps change nothing but the records.
-void LearningPath::light_records_by_lamp(const LearnVertex& lv, uint64_t lamp_bits) {
+// Lamps light the cache's records and the pixel as the render's next-event estimation lights its paths
+// (the same sample_lamp; for the records its shadow ray is wanted for their irradiance too). The grid
+// learns the environment only, so lamps change nothing but the records and the pixel.
+void LearningPath::light_by_lamp(const LearnVertex& lv, uint64_t lamp_bits) {
   const ShadingPoint& sp = lv.v.sp;
+  const bool records = records_.count() > 0, pixel = pixel_samples_light_at(lv.bounce);
   const auto counts = [&](Vec3 f, const LampSample& lamp) {
-    return !is_black(f) || arriving_cosine(lamp.direction, sp) > 0;
+    return !is_black(f) || (records && arriving_cosine(lamp.direction, sp) > 0);
   };
   uint64_t shadow_rays = 0;
   LampSample lamp;
@@ -338,9 +364,11 @@ void LearningPath::light_records_by_lamp(const LearnVertex& lv, uint64_t lamp_bi
   const bool lit = sample_lamp(in_.scene, lv.v, lamp_bits, counts, shadow_rays, lamp, f);
   out_.counters.shadow += shadow_rays;
   out_.counters.rays += shadow_rays;
-  if (lit)
+  if (!lit) return;
+  if (records)
     records_.add_scattered(lv.bounce, f * lamp.irradiance / lamp.pick_probability,
                            lamp.irradiance * (arriving_cosine(lamp.direction, sp) / lamp.pick_probability));
+  if (pixel) radiance_ += throughput_ * f * lamp.irradiance / lamp.pick_probability;
 }
 
 // The vertex's BSDF sample continues the path (false: the path ends here).
@@ -388,8 +416,8 @@ bool LearningPath::roulette(int bounce) {
 
 }  // namespace
 
-void learn_path(const LearnFrame& frame, uint64_t path_index, const LearnPathOutput& out) {
-  LearningPath(frame, path_index, out).trace();
+void learn_path(const LearnFrame& frame, uint64_t path_index, const LearnPathOutput& out, float* radiance) {
+  LearningPath(frame, path_index, out, radiance).trace();
 }
 
 }  // namespace envgrid

@@ -67,7 +67,14 @@ struct LearnPathOutput {
 // and any budget below one path per pixel, samples the whole frame. In pixel order a round of a small
 // budget was a band of rows: rounds compared bands, and a stop after two left the rest unlearned.
 uint64_t learning_pixel_stride(uint64_t pixels);
+// The pixel (y x width + x) learning path `path_index` starts from, of `pixels` with that stride.
+inline uint64_t learning_path_pixel(uint64_t path_index, uint64_t pixels, uint64_t stride) {
+  return uint64_t((static_cast<unsigned __int128>(path_index % pixels) * stride) % pixels);
+}
 
-void learn_path(const LearnFrame& frame, uint64_t path_index, const LearnPathOutput& out);
+// radiance: where the path's own estimate of its pixel goes (3 floats; nullptr: not kept). It is the
+// render's estimator of the pixel, brute force to max_depth bounces with the learning's light samples
+// (prepass_pixels.h counts it in the image).
+void learn_path(const LearnFrame& frame, uint64_t path_index, const LearnPathOutput& out, float* radiance = nullptr);
 
 }  // namespace envgrid

@@ -190,8 +190,12 @@ void get_job_preview(ApiContext& api, const Request& req, Response& res) {
   try {
     JobRequest r = job_request_from_json((*j)["request"]);
     if (thumbnail >= r.frame.width) thumbnail = 0;
-    const std::string png = api.previews.png(id, frame, r.frame.width, r.frame.height,
-                                             api.jobs.finished_tiles(id, frame), thumbnail, exposure);
+    const json* entry = frame_entry(*j, frame);
+    const std::string png =
+        entry && (*entry)["image_digest"].is_string()
+            ? api.previews.assembled_png(id, (*entry)["image_digest"].get<std::string>(), thumbnail, exposure)
+            : api.previews.png(id, frame, r.frame.width, r.frame.height, api.jobs.finished_tiles(id, frame), thumbnail,
+                               exposure);
     api.bytes_served += png.size();
     res.set_content(png, "image/png");
   } catch (const std::exception& e) {

@@ -22,6 +22,7 @@
 #include "common/lightgrid/adaptive_light.h"
 #include "common/render/camera_choice.h"
 #include "common/render/path_tracer.h"
+#include "common/render/prepass_pixels.h"
 #include "common/render/renderer.h"
 #include "common/sampling/rng.h"
 #include "common/scene/gltf_loader.h"
@@ -237,6 +238,7 @@ int main(int argc, char** argv) {
                  "Per-pixel adaptive sampling for every configuration (the sample counts are then maxima)")
       ->check(CLI::Range(0.0, 1.0));
   app.add_option("--min-spp", min_spp, "With --noise-threshold: samples before a pixel's first check");
+  bool count_prepass_paths = false;
   int seeds = 1;
   app.add_option("--seeds", seeds,
                  "Seeds per measurement: relMSE and time are their means (the median is printed too); open scenes "
@@ -260,6 +262,8 @@ int main(int argc, char** argv) {
   app.add_option("--learn-light-samples", ls.grid_vertex_light_samples,
                  "Environment samples per learning vertex at the bounces that sample the grid")
       ->capture_default_str();
+  app.add_flag("--count-prepass", count_prepass_paths,
+               "Count the prepass's camera paths in every image that pays a prepass (prepass_pixels.h)");
   app.add_option("--learn-neighbours", ls.neighbour_weight, "Neighbour pooling weight (0 = off)")
       ->capture_default_str();
   app.add_option("--learn-pool-hits", ls.pool_full_below_hits,
@@ -477,6 +481,10 @@ int main(int argc, char** argv) {
               std::chrono::duration<double>(std::chrono::steady_clock::now() - probe_start).count();
           FrameStats st;
           img = render_frame(job, 32, threads, &st);
+          if (count_prepass_paths && c.prepass_seconds > 0) {
+            const PrepassCount counted = count_prepass(img, prepasses.at(c.gi).prepass_radiance);
+            if (k == 0) std::printf("%-20s spp %4d  %s\n", c.name.c_str(), spp, counted.summary().c_str());
+          }
           last_samples = st.samples;
           per_seed.push_back(rel_mse(img, reference));
           seconds += (st.seconds + probe_seconds) / seeds;

@@ -55,10 +55,13 @@ put("grid_blob", "auto.blob", bytes(ha) + lc_payload)
 # provenance digest is that of the blob header with the payload fields zeroed; the fuzz target expects it.
 prov = bytearray(h)
 prov[192:232] = bytes(40)
-part_payload = struct.pack("<IQ", 0, 5) + struct.pack("<IQIQ", 0, 123, 1, 456)
+# Format 3: the 13 paths' pixel estimates (float RGB, 156 bytes, their size at 176) end the payload.
+radiance = struct.pack("<39f", *[0.25 * (i % 5) for i in range(39)])
+part_payload = struct.pack("<IQ", 0, 5) + struct.pack("<IQIQ", 0, 123, 1, 456) + radiance
 lp = bytearray(192)
 lp[0:8] = b"ENVGLRNP"
-struct.pack_into("<4I", lp, 8, 2, 192, 1, 2)  # format version 2 (no light-cache bytes at 168)
+struct.pack_into("<4I", lp, 8, 3, 192, 1, 2)  # format version 3 (no light-cache bytes at 168)
+struct.pack_into("<Q", lp, 176, len(radiance))
 struct.pack_into("<9Q", lp, 24, 100, 0, 13, 7, 6, 13, 0, 1, 2)  # paths [0, 13): learning round 0 of 100 paths
 struct.pack_into("<d", lp, 96, 0.125)
 lp[104:136] = hashlib.sha256(bytes(prov)).digest()

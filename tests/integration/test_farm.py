@@ -412,7 +412,13 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(series[-1]["pixels_converged"], 64 * 48)
         self.assertGreater(series[0]["estimated_rel_mse"], 0.9 * (1 - 1 / len(series)), series)
         final = frame["estimated_rel_mse"]
-        self.assertTrue(final / 2 < series[-1]["estimated_rel_mse"] < 2 * final, (series[-1], final))
+        # The assembled frame also counts the prepass's samples (envgrid:prepassSamples), which the tiles'
+        # estimate has not seen: it falls by the samples they add, (spp + weight x paths / pixels) / spp.
+        counted = re.match(r"(\d+) prepass paths in (\d+) pixels, weight ([0-9.e+-]+)",
+                           exr_string_attribute(out, "envgrid:prepassSamples"))
+        self.assertIsNotNone(counted, "the prepass's samples are counted by default")
+        gain = (8 + float(counted[3]) * int(counted[1]) / int(counted[2])) / 8
+        self.assertTrue(final / 2 < series[-1]["estimated_rel_mse"] / gain < 2 * final, (series[-1], final, gain))
         self.assertTrue(all(a["seconds"] <= b["seconds"] for a, b in zip(series, series[1:])), series)
         # Learning stopped early (the local render's rounds): the farm learned only those rounds' parts,
         # one per round with the server's 8 parts, and dropped the rest unleased.
@@ -632,7 +638,8 @@ class FarmTest(unittest.TestCase):
             open(path, "wb").write(exr)
             local = os.path.join(farm.root, "local%d.exr" % n)
             run(os.path.join(BIN, "envgrid-worker"), "render", self.scene, "--env", self.env, "-o", local, "-q",
-                "--width", "16", "--height", "16", "--spp", "2", "--sampler", "classic", "--frame", str(n))
+                "--width", "16", "--height", "16", "--spp", "2", "--sampler", "classic", "--gi", "brute", "--frame",
+                str(n))
             self.assert_identical(path, local)
 
     def test_stalled_connections_do_not_starve_the_server(self):

@@ -3,16 +3,20 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "common/env/classic_env_sampler.h"
 #include "common/lightgrid/learning.h"
 #include "common/render/renderer.h"
+#include "common/scene/demo_scene.h"
 #include "common/scene/gltf_loader.h"
 #include "common/scene/gltf_writer.h"
+#include "common/util/sha256.h"
 
 namespace envgrid::test {
 
@@ -86,6 +90,61 @@ inline Image render(const Scene& scene, const Camera& cam, const EnvironmentMap&
   ClassicEnvSampler classic(env);
   return checked_render_frame(frame_job(scene, cam, env, classic, w, h, spp, depth, seed), bucket, threads);
 }
+
+// Adds KHR_lights_punctual lights and their nodes to a glTF file written by GltfWriter.
+inline void add_lamps(const std::string& path, const nlohmann::json& lights,
+                      const std::vector<nlohmann::json>& lamp_nodes) {
+  std::ifstream in(path);
+  nlohmann::json j = nlohmann::json::parse(in);
+  j["extensionsUsed"].push_back("KHR_lights_punctual");
+  j["extensions"]["KHR_lights_punctual"]["lights"] = lights;
+  for (const auto& n : lamp_nodes) {
+    j["nodes"].push_back(n);
+    j["scenes"][0]["nodes"].push_back(int(j["nodes"].size()) - 1);
+  }
+  std::ofstream(path) << j.dump();
+}
+
+// The furnace: a white Lambert sphere of radius 1 at the origin, the camera at z = 4 looking at it.
+// Under a uniform white map every pixel is exactly 1. Returns the loaded scene.
+inline std::unique_ptr<Scene> furnace_sphere(const std::filesystem::path& dir) {
+  GltfWriter w;
+  int m = w.add_material({.name = "white", .base_color = Vec3(1), .specular = 0.0f});
+  w.add_node({.mesh = w.add_mesh(make_sphere({0, 0, 0}, 1, 32, 64), m)});
+  w.add_camera_node(w.add_camera(0.7f), {0, 0, 4}, {0, 0, 0});
+  w.write((dir / "f.gltf").string());
+  return load_gltf_scene((dir / "f.gltf").string());
+}
+
+// The demo room (sun through a window) with a small map of the same analytic sun and sky (fast tests);
+// edit(path) may change its glTF before it is loaded (lamps, say).
+struct RoomFixture {
+  std::filesystem::path dir;
+  std::unique_ptr<Scene> scene;
+  std::unique_ptr<EnvironmentMap> env;
+  std::unique_ptr<ClassicEnvSampler> classic;
+  std::string env_digest;
+  explicit RoomFixture(const std::string& name, const std::function<void(const std::string&)>& edit = {}) {
+    dir = temp_dir(name);
+    const std::string path = write_demo_scene(dir.string());
+    if (edit) edit(path);
+    scene = load_gltf_scene(path);
+    write_env_exr((dir / "sky_small.exr").string(), 256, 128, make_sun_sky_texels(256, 128));
+    env = std::make_unique<EnvironmentMap>(EnvironmentMap::load((dir / "sky_small.exr").string()));
+    classic = std::make_unique<ClassicEnvSampler>(*env);
+    env_digest = sha256_file((dir / "sky_small.exr").string());
+  }
+  LearnSettings settings(uint64_t paths, int depth) const {
+    LearnSettings ls;
+    ls.paths = paths;
+    ls.max_depth = depth;
+    ls.grid = {20, 10};
+    return ls;
+  }
+  RenderJob job(int w, int h, int spp, int depth, uint64_t seed) const {
+    return frame_job(*scene, scene->cameras[0], *env, *classic, w, h, spp, depth, seed);
+  }
+};
 
 // Cuts of a learning budget into farm parts as the server makes them: every round (learn_round_begin)
 // split into `per_round` parts, so no part straddles a round.

@@ -44,18 +44,7 @@ TEST(Lamps, SpotConeIsBlendersSmoothstepBand) {
 }
 
 // A Lambert plane y = 0 (albedo 0.5, specular 0), lamps added to its JSON, an optional occluder.
-// Adds KHR_lights_punctual lights and their nodes to a glTF file written by GltfWriter.
-void add_lamps(const std::string& path, const json& lights, const std::vector<json>& lamp_nodes) {
-  std::ifstream in(path);
-  json j = json::parse(in);
-  j["extensionsUsed"].push_back("KHR_lights_punctual");
-  j["extensions"]["KHR_lights_punctual"]["lights"] = lights;
-  for (const auto& n : lamp_nodes) {
-    j["nodes"].push_back(n);
-    j["scenes"][0]["nodes"].push_back(int(j["nodes"].size()) - 1);
-  }
-  std::ofstream(path) << j.dump();
-}
+using test::add_lamps;
 
 std::string write_plane(const std::string& dir, const json& lights, const std::vector<json>& lamp_nodes,
                         bool occluder = false) {

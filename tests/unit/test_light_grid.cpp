@@ -90,33 +90,6 @@ double integrate_cell_pdf(const EnvironmentMap& map, const AdaptiveEnvSampler& s
   return sum;
 }
 
-struct RoomFixture {
-  std::filesystem::path dir;
-  std::unique_ptr<Scene> scene;
-  std::unique_ptr<EnvironmentMap> env;
-  std::unique_ptr<ClassicEnvSampler> classic;
-  std::string env_digest;
-  explicit RoomFixture(const std::string& name) {
-    dir = temp_dir(name);
-    scene = load_gltf_scene(write_demo_scene(dir.string()));
-    // A smaller map keeps the tests fast; same analytic sun and sky.
-    write_env_exr((dir / "sky_small.exr").string(), 256, 128, make_sun_sky_texels(256, 128));
-    env = std::make_unique<EnvironmentMap>(EnvironmentMap::load((dir / "sky_small.exr").string()));
-    classic = std::make_unique<ClassicEnvSampler>(*env);
-    env_digest = sha256_file((dir / "sky_small.exr").string());
-  }
-  LearnSettings settings(uint64_t paths, int depth) const {
-    LearnSettings ls;
-    ls.paths = paths;
-    ls.max_depth = depth;
-    ls.grid = {20, 10};
-    return ls;
-  }
-  RenderJob job(int w, int h, int spp, int depth, uint64_t seed) const {
-    return frame_job(*scene, scene->cameras[0], *env, *classic, w, h, spp, depth, seed);
-  }
-};
-
 }  // namespace
 
 // The cell of a point is its camera-frame direction's (azimuth, polar angle) cell; the mapper's fast
@@ -216,12 +189,7 @@ TEST(AdaptiveSampler, ZeroProbabilityTileHasPdfExactlyZeroAndBsdfTakesFullWeight
 
 TEST(AdaptiveSampler, FurnaceAgreesWithClassic) {
   auto dir = temp_dir("adaptive_furnace");
-  GltfWriter w;
-  int m = w.add_material({.name = "white", .base_color = Vec3(1), .specular = 0.0f});
-  w.add_node({.mesh = w.add_mesh(make_sphere({0, 0, 0}, 1, 32, 64), m)});
-  w.add_camera_node(w.add_camera(0.7f), {0, 0, 4}, {0, 0, 0});
-  w.write((dir / "f.gltf").string());
-  auto scene = load_gltf_scene((dir / "f.gltf").string());
+  auto scene = furnace_sphere(dir);
   std::vector<Vec3> t(32 * 16, Vec3(1));
   EnvironmentMap env(32, 16, t);
   ClassicEnvSampler classic(env);
@@ -441,6 +409,8 @@ TEST(Learning, FuzzSeedIsAValidPartOfTheBlobSeedsFrame) {
   EXPECT_EQ(part.path_end, 13u);  // one whole learning round (round 0 of 100 paths is [0, 13))
   EXPECT_EQ(part.hits[0], 5u);
   EXPECT_EQ(part.values[1], 456u);
+  ASSERT_EQ(part.path_radiance.size(), 39u);  // its 13 paths' pixel estimates
+  EXPECT_EQ(part.path_radiance[38], 0.75f);
 }
 
 TEST(GridBlob, SaveThenLoadRendersBitIdentically) {
