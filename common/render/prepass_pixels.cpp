@@ -28,7 +28,8 @@ std::vector<double> relative_weights(const Image& image, double floor) {
     for (int x = 0; x < image.width; ++x) {
       double around[3];
       neighbour_mean(image, x, y, around);
-      for (int c = 0; c < 3; ++c) w[(size_t(y) * image.width + x) * 3 + size_t(c)] = 1.0 / (around[c] * around[c] + floor);
+      for (int c = 0; c < 3; ++c)
+        w[(size_t(y) * image.width + x) * 3 + size_t(c)] = 1.0 / (around[c] * around[c] + floor);
     }
   return w;
 }

@@ -20,12 +20,12 @@
 namespace envgrid {
 
 struct PrepassCount {
-  uint64_t paths = 0;            // prepass samples counted
-  uint64_t pixels = 0;           // pixels that got at least one
-  double weight = 0;             // rho
-  double render_variance = 0;    // mean relative variance of a render sample, over those pixels
-  double prepass_variance = 0;   // ... of a prepass sample
-  std::string summary() const;   // for the log and the EXR
+  uint64_t paths = 0;           // prepass samples counted
+  uint64_t pixels = 0;          // pixels that got at least one
+  double weight = 0;            // rho
+  double render_variance = 0;   // mean relative variance of a render sample, over those pixels
+  double prepass_variance = 0;  // ... of a prepass sample
+  std::string summary() const;  // for the log and the EXR
 };
 
 // rho is clamped to [0, kMaxPrepassWeight]: a prepass sample never counts for more than two render samples

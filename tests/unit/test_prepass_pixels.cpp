@@ -165,7 +165,8 @@ TEST(PrepassPixels, CountedImageIsTheWeightedMeanComputedByHand) {
     const double n_r = rendered.noise.samples[size_t(i)], total = n_r + c.weight * n[size_t(i)];
     EXPECT_EQ(counted.noise.samples[size_t(i)], float(n_r + n[size_t(i)]));
     for (int ch = 0; ch < 3; ++ch) {
-      const double expected = (n_r * rendered.rgba[size_t(i) * 4 + size_t(ch)] + c.weight * sum[size_t(i) * 3 + size_t(ch)]) / total;
+      const double expected =
+          (n_r * rendered.rgba[size_t(i) * 4 + size_t(ch)] + c.weight * sum[size_t(i) * 3 + size_t(ch)]) / total;
       EXPECT_NEAR(counted.rgba[size_t(i) * 4 + size_t(ch)], expected, 1e-5 * std::max(1.0, expected)) << "pixel " << i;
       EXPECT_NEAR(counted.noise.variance[size_t(i) * 3 + size_t(ch)],
                   rendered.noise.variance[size_t(i) * 3 + size_t(ch)] * n_r / total,
@@ -225,10 +226,10 @@ TEST(PrepassPixels, EstimatesAreTheSameBitsForAnyThreadsOrSplit) {
   ASSERT_EQ(one.path_radiance.size(), size_t(ls.paths) * 3);
   EXPECT_EQ(0, std::memcmp(one.path_radiance.data(), two.path_radiance.data(), one.path_radiance.size() * 4));
   const EnvTiles tiles(*room.env, ls.tiles_u, ls.tiles_v);
-  LearnPartial first = learn_partial(*room.scene, room.scene->cameras[0], W, H, *room.env, *room.classic, tiles, ls,
-                                     0, 2500, 2);
-  const LearnPartial second = learn_partial(*room.scene, room.scene->cameras[0], W, H, *room.env, *room.classic,
-                                            tiles, ls, 2500, ls.paths, 1);
+  LearnPartial first =
+      learn_partial(*room.scene, room.scene->cameras[0], W, H, *room.env, *room.classic, tiles, ls, 0, 2500, 2);
+  const LearnPartial second =
+      learn_partial(*room.scene, room.scene->cameras[0], W, H, *room.env, *room.classic, tiles, ls, 2500, ls.paths, 1);
   first.add(second);
   ASSERT_EQ(first.path_radiance.size(), one.path_radiance.size());
   EXPECT_EQ(0, std::memcmp(first.path_radiance.data(), one.path_radiance.data(), one.path_radiance.size() * 4));
@@ -236,7 +237,8 @@ TEST(PrepassPixels, EstimatesAreTheSameBitsForAnyThreadsOrSplit) {
   LearnSettings without = ls;
   without.keep_path_radiance = false;
   const Camera& cam = room.scene->cameras[0];
-  const AdaptiveLight kept = AdaptiveLight::learn(*room.scene, cam, W, H, *room.env, *room.classic, room.env_digest, ls, 2);
+  const AdaptiveLight kept =
+      AdaptiveLight::learn(*room.scene, cam, W, H, *room.env, *room.classic, room.env_digest, ls, 2);
   const AdaptiveLight not_kept =
       AdaptiveLight::learn(*room.scene, cam, W, H, *room.env, *room.classic, room.env_digest, without, 2);
   EXPECT_TRUE(not_kept.prepass_radiance.empty());
