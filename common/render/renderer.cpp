@@ -100,7 +100,8 @@ void render_bucket_adaptive(const RenderJob& job, const EnvLight& light, const P
       for (int s = 0; s < pilot; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays));
     }
   stats.samples += uint64_t(around.pixel_count()) * uint64_t(pilot);
-  for (int y = r.y0; y < r.y1; ++y)
+  for (int y = r.y0; y < r.y1; ++y) {
+    if (interrupt_requested()) throw Interrupted();  // as render_bucket_with
     for (int x = r.x0; x < r.x1; ++x) {
       const double v = neighbour_relative_variance(pilots, around, floor, x, y);
       const int n = samples_for_threshold(v, job.noise_threshold, pilot, job.spp);
@@ -109,19 +110,24 @@ void render_bucket_adaptive(const RenderJob& job, const EnvLight& light, const P
       write_pixel(out, noise, r, x, y, m);
       stats.samples += uint64_t(n - pilot);
     }
+  }
 }
 
 template <class EnvLight>
 void render_bucket_with(const RenderJob& job, const EnvLight& light, const PixelRect& r, std::vector<float>& out,
                         NoiseChannels& noise, BucketStats& stats) {
   if (job.noise_threshold > 0) return render_bucket_adaptive(job, light, r, out, noise, stats);
-  for (int y = r.y0; y < r.y1; ++y)
+  for (int y = r.y0; y < r.y1; ++y) {
+    // A bucket of many samples is seconds of work: an interrupt abandons it row by row (render_frame
+    // leaves it out of the partial image), so that Ctrl-C ends a render in under a second on any load.
+    if (interrupt_requested()) throw Interrupted();
     for (int x = r.x0; x < r.x1; ++x) {
       PixelMoments m;
       for (int s = 0; s < job.spp; ++s) m.add(trace_pixel_sample(job, light, x, y, s, stats.rays));
       write_pixel(out, noise, r, x, y, m);
       stats.samples += uint64_t(job.spp);
     }
+  }
 }
 template <class EnvLight>
 void render_components_row(const RenderJob& job, const EnvLight& light, int y,
@@ -300,9 +306,14 @@ Image render_frame(const RenderJob& given, int bucket_size, int threads, FrameSt
       buckets.size(), threads,
       [&](size_t i, int thread) {
         if (interrupt_requested()) return;
-        done.fetch_add(1, std::memory_order_relaxed);
         NoiseChannels noise;
-        const std::vector<float> pixels = render_bucket(job, buckets[i], &per_thread[size_t(thread)], &noise);
+        std::vector<float> pixels;
+        try {
+          pixels = render_bucket(job, buckets[i], &per_thread[size_t(thread)], &noise);
+        } catch (const Interrupted&) {
+          return;  // abandoned part way: not in the image
+        }
+        done.fetch_add(1, std::memory_order_relaxed);
         image.paste(buckets[i], pixels, &noise);  // buckets do not overlap
       },
       progress);
