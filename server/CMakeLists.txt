@@ -25,3 +25,6 @@ add_executable(envgrid-server main.cpp asset_store.cpp ${api_sources} event_feed
   ${dashboard_cpp} healthcheck.cpp ${CMAKE_SOURCE_DIR}/worker/render_command.cpp)
 target_include_directories(envgrid-server PRIVATE ${CMAKE_SOURCE_DIR})
 target_link_libraries(envgrid-server PRIVATE envgrid_farm_store envgrid_common CLI11::CLI11 PkgConfig::HTTPLIB)
+# cpp-httplib's listen backlog is 5: 1,000 workers connecting at once overflowed it and had connections
+# reset (tests/bench/farm_load.py). The kernel caps it at net.core.somaxconn (4096 on Debian 12).
+target_compile_definitions(envgrid-server PRIVATE CPPHTTPLIB_LISTEN_BACKLOG=1024)

@@ -15,10 +15,25 @@ std::optional<TileErrors> tile_errors(const std::vector<uint8_t>& bytes) {
     tile.noise = std::move(t.noise);
     TileErrors out;
     out.luminance_sum = mean_luminance(tile) * double(tile.width) * double(tile.height);
+    // error_channel's sum at every rung, its neighbour means taken once (they do not depend on the
+    // floor): 41 whole error_channel passes per tile were a third of a loaded server's CPU
+    // (tests/bench/farm_load.py). The same arithmetic, so the same sums.
+    const size_t pixels = size_t(tile.width) * size_t(tile.height);
+    std::vector<double> squared(pixels * 3);
+    for (int y = 0; y < tile.height; ++y)
+      for (int x = 0; x < tile.width; ++x) {
+        double around[3];
+        neighbour_mean(tile, x, y, around);
+        for (int c = 0; c < 3; ++c) squared[(size_t(y) * tile.width + x) * 3 + size_t(c)] = around[c] * around[c];
+      }
     for (int k = kTileErrorRungMin; k <= kTileErrorRungMax; ++k) {
-      error_channel(tile, relative_variance_floor(std::ldexp(1.0, k)));
+      const double floor = relative_variance_floor(std::ldexp(1.0, k));
       double sum = 0;
-      for (float e : tile.noise.error) sum += double(e);
+      for (size_t i = 0; i < pixels; ++i) {
+        double e = 0;
+        for (size_t c = 0; c < 3; ++c) e += tile.noise.variance[i * 3 + c] / (squared[i * 3 + c] + floor);
+        sum += double(float(e / 3));
+      }
       out.error_sums.push_back(sum);
     }
     return out;

@@ -1,5 +1,6 @@
 #include "server/frame_assembly.h"
 
+#include <chrono>
 #include <filesystem>
 
 #include "common/lightgrid/grid_blob.h"
@@ -110,9 +111,10 @@ void FrameAssembler::assemble(const std::string& job_id, int frame) {
     if (!j) return;
     const json* f = frame_entry(*j, frame);
     if (!f || (*f)["state"].get<std::string>() != to_text(FrameState::assembling)) return;
+    const auto start = std::chrono::steady_clock::now();
     JobRequest r = job_request_from_json((*j)["request"]);
-    Image img = assemble_tiles(assets_, jobs_.finished_tiles(job_id, frame), r.frame.width, r.frame.height,
-                               max_asset_bytes_, true);
+    const std::vector<TileRecord> tiles = jobs_.finished_tiles(job_id, frame);
+    Image img = assemble_tiles(assets_, tiles, r.frame.width, r.frame.height, max_asset_bytes_, true);
     fs::path tmp = fs::path(state_dir_) / "tmp";
     fs::create_directories(tmp);
     std::string path = (tmp / (job_id + "-" + std::to_string(frame) + ".exr")).string();
@@ -126,6 +128,12 @@ void FrameAssembler::assemble(const std::string& job_id, int frame) {
     assets_.put_bytes(digest, bytes.data(), bytes.size());
     fs::remove(path);
     jobs_.set_assembled(job_id, frame, digest, estimated_rel_mse(img));
+    log_info(
+        "frame assembly took",
+        {{"job", job_id},
+         {"frame", std::to_string(frame)},
+         {"tiles", std::to_string(tiles.size())},
+         {"seconds", std::to_string(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count())}});
   } catch (const std::exception& e) {
     jobs_.set_frame_failed(job_id, frame, std::string("assembly failed: ") + e.what());
   }

@@ -571,8 +571,15 @@ int JobStore::expire_leases() {
 
 std::optional<LeasedTask> JobStore::lease(const std::string& worker_id) {
   std::lock_guard<std::mutex> lock(mutex_);
-  expire_leases_locked();
-  db_.query("UPDATE workers SET last_seen=? WHERE id=?", {now_seconds(), worker_id});
+  // Two writes a lease were most of an idle farm's: with 1,000 workers polling, the expiry sweep (a scan
+  // of the leased tasks) and the worker's last_seen ran hundreds of times a second. The sweep now runs
+  // at most every quarter lease (and 1 s), last_seen is written at most once a second per worker.
+  const double now = now_seconds();
+  if (now - last_expiry_sweep_ >= std::min(1.0, policy_.lease_seconds / 4)) {
+    expire_leases_locked();
+    last_expiry_sweep_ = now;
+  }
+  seen_locked(worker_id, now);
   // A task this worker already holds is handed out again (leasing is idempotent); otherwise the first
   // queued task, in (job priority, job order, task order), that this worker has not failed, of an active
   // frame of a job the worker has not failed too often. Two steps, the job and then its first task by the
@@ -642,8 +649,15 @@ StoreStatus JobStore::heartbeat(const std::string& task_id, const std::string& w
     return StoreStatus::conflict;
   double t = now_seconds();
   db_.query("UPDATE tasks SET lease_expires=?, progress=? WHERE id=?", {t + policy_.lease_seconds, progress, task_id});
-  db_.query("UPDATE workers SET last_seen=? WHERE id=?", {t, worker_id});
+  seen_locked(worker_id, t);
   return StoreStatus::ok;
+}
+
+void JobStore::seen_locked(const std::string& worker_id, double now) {
+  double& written = last_seen_written_[worker_id];
+  if (now - written < 1.0) return;
+  db_.query("UPDATE workers SET last_seen=? WHERE id=?", {now, worker_id});
+  written = now;
 }
 
 void JobStore::learning_rounds_in_locked(const std::string& job_id, int frame, const json& request) {
@@ -1073,6 +1087,7 @@ StoreStatus JobStore::remove_worker(const std::string& worker_id, int64_t* appli
   if (db_.query("SELECT 1 FROM workers WHERE id=?", {worker_id}).empty()) return StoreStatus::not_found;
   *applied = transition::worker_leases_returned(db_, worker_id);
   db_.query("DELETE FROM workers WHERE id=?", {worker_id});
+  last_seen_written_.erase(worker_id);
   log_info("worker removed", {{"worker", worker_id}, {"tasks_requeued", std::to_string(*applied)}});
   return StoreStatus::ok;
 }

@@ -14,6 +14,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "common/farm/frame_params.h"
@@ -197,6 +198,10 @@ class JobStore {
   std::function<bool(const nlohmann::json&, const std::vector<std::string>&)> learning_stops_;
   LeasePolicy policy_;
   std::mutex mutex_;
+  // A worker seen (lease, heartbeat): its last_seen written when a second old (the API's seconds are whole).
+  void seen_locked(const std::string& worker_id, double now);
+  std::unordered_map<std::string, double> last_seen_written_;
+  double last_expiry_sweep_ = 0;  // when lease() last returned expired leases to the queue
 };
 
 // The store's tables, created when missing, and the columns and rows an older state folder lacks.

@@ -5,10 +5,15 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <limits>
 
+#include "common/farm/tile_result.h"
 #include "common/image/image_error.h"
+#include "common/sampling/rng.h"
 #include "common/scene/demo_scene.h"
+#include "server/estimate_series.h"
 #include "tests/unit/fixtures.h"
 
 using namespace envgrid;
@@ -135,5 +140,36 @@ TEST(ErrorEstimate, TheExrCarriesSampleCountsAndErrors) {
     ADD_FAILURE() << "wrote the counts of an image without them";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("samples.png"), std::string::npos) << e.what();
+  }
+}
+
+// The farm's estimate series scores each tile at every floor rung (server/estimate_series.h): its sums
+// are error_channel's on the tile at that rung's floor, bit for bit, for a tile with uneven values and
+// variances (one pixel of a single sample: infinite variance, as the format allows).
+TEST(ErrorEstimate, TileErrorsAreTheErrorChannelAtEveryRung) {
+  TileResult t;
+  t.rect = {3, 5, 9, 9};
+  t.frame_width = t.frame_height = 16;
+  t.spp = 8;
+  const size_t pixels = t.rect.pixel_count();
+  PixelRng rng(3, 0, 0, 0);
+  for (size_t i = 0; i < pixels; ++i) {
+    for (int c = 0; c < 3; ++c) t.rgba.push_back(0.01f + 4 * rng.next_float());
+    t.rgba.push_back(1);
+    t.noise.samples.push_back(i == 7 ? 1.0f : 8.0f);
+    for (int c = 0; c < 3; ++c)
+      t.noise.variance.push_back(i == 7 ? std::numeric_limits<float>::infinity() : 0.1f * rng.next_float());
+  }
+  const auto errors = tile_errors(serialize_tile(t));
+  ASSERT_TRUE(errors.has_value());
+  ASSERT_EQ(errors->error_sums.size(), size_t(kTileErrorRungMax - kTileErrorRungMin + 1));
+  Image tile(t.rect.width(), t.rect.height());
+  tile.rgba = t.rgba;
+  tile.noise = t.noise;
+  for (int k = kTileErrorRungMin; k <= kTileErrorRungMax; ++k) {
+    error_channel(tile, relative_variance_floor(std::ldexp(1.0, k)));
+    double sum = 0;
+    for (float e : tile.noise.error) sum += double(e);
+    EXPECT_EQ(errors->error_sums[size_t(k - kTileErrorRungMin)], sum) << "rung " << k;
   }
 }
