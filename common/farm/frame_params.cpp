@@ -282,6 +282,10 @@ void read_scalar(const json& j, const RenderOption& o, FrameParams& f) {
           f.*member = float(number(j, key, o.range.lo, o.range.hi, f.*member));
         } else if constexpr (std::is_same_v<M, double FrameParams::*>) {
           f.*member = number(j, key, o.range.lo, o.range.hi, f.*member);
+          // A share the CLI reads as a float holds the float's value in a job too, given or not: a job
+          // that leaves it out is the CLI's render that leaves it out, bit for bit (tested through the
+          // Python client).
+          if (o.cli_float) f.*member = double(float(f.*member));
         } else if constexpr (std::is_same_v<M, std::optional<double> FrameParams::*>) {
           if (j.contains(key)) f.*member = number(j, key, o.range.lo, o.range.hi, 0);
         } else {

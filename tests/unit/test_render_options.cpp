@@ -242,11 +242,13 @@ TEST(RenderOptions, GridKeyIsTheKeyOfBeforeTheTable) {
                          {"fps", 30},
                          {"frame", 3}};
   for (const auto& [k, v] : settings.items()) full[k] = v;
-  // (gi brute: the default before gi auto)
-  EXPECT_EQ(key(with(minimal(), "gi", "brute")), "7f8e60ffafdec5578db32ff1fcbe027ca1e6fac53877b257189792ba5adc141a");
-  EXPECT_EQ(key(full), "0696db83a0431cb18122f78b08168cfa8015e179ccc529e21c0c5fac19abf8b0");
+  // (gi brute: the default before gi auto.) The digests changed once since the table, on purpose: a job's
+  // learning shares hold their float values as the CLI's do (a job that leaves them out is the CLI's
+  // render bit for bit), so a key made before that no longer matches.
+  EXPECT_EQ(key(with(minimal(), "gi", "brute")), "8a8e190e0da6d5029be44bfcff209fbb2882c9c3b40b363603bd3b79dbfb4925");
+  EXPECT_EQ(key(full), "371a99f2f19f3800fae8778c313ef618f9d0285c09214a2653f365d415778774");
   EXPECT_EQ(key(with(with(full, "gi", "brute"), "env_intensity", 2)),
-            "375c11e905712702781e44dd4228c3bbe93752e1b50f599a25b74db173257cf0");
+            "e0a6b425184af4e459b137a12850e8547d74de47741630c032e3733489e0468b");
   // The light cache's radiance scales with the map's intensity: in the key, with gi = lightcache.
   EXPECT_NE(key(with(full, "env_intensity", 2)), key(full));
 }
