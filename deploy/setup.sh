@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(
-  g++ cmake ninja-build pkg-config python3 git curl
+  g++ cmake ninja-build pkg-config python3 python3-yaml git curl
   libembree-dev libopenexr-dev libopenimageio-dev libtinygltf-dev
   nlohmann-json3-dev libcurl4-openssl-dev libcpp-httplib-dev libsqlite3-dev
   libgtest-dev libbenchmark-dev libtbb-dev libcli11-dev libstb-dev libssl-dev

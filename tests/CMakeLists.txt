@@ -49,7 +49,9 @@ if(Python3_Interpreter_FOUND)
             api_json_fuzzed_over_http api_conforms_to_openapi behind_nginx_tls_and_cache dashboard_in_a_browser
             time_limit_fits_spp_or_refuses_by_name output_paths_checked_before_any_work
             second_server_on_a_state_folder_is_refused server_sigterm_mid_job_drains_then_resumes
-            render_interrupted_writes_a_partial_image server_memory_bounded_under_concurrent_jobs)
+            render_interrupted_writes_a_partial_image server_memory_bounded_under_concurrent_jobs
+            python_client_covers_the_contract python_client_submits_waits_and_downloads
+            python_client_errors_carry_the_servers_message)
     add_test(NAME Farm.${t} COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration/test_farm.py
              ${CMAKE_BINARY_DIR}/bin FarmTest.test_${t})
     set_tests_properties(Farm.${t} PROPERTIES TIMEOUT 600 SKIP_RETURN_CODE 77)

@@ -10,6 +10,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from local_server import free_port  # noqa: E402  (the farm benchmarks' helper)
 
 BIN = None
+REPO = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 
 
 class Http:
@@ -1532,9 +1533,142 @@ class FarmTest(unittest.TestCase):
         self.assertEqual(h.call("GET", "/healthz")[0], 200)
 
 
+    # --- the Python client (proto/python) ---------------------------------------------------------
+
+    def client_module(self):
+        """envgrid_client as `pip install ./proto/python` installs it (into a folder of this test), or,
+        where no pip with setuptools is at hand, from the source tree."""
+        source = os.path.join(REPO, "proto", "python")
+        target = os.path.join(self.tmp, "client-site")
+        if not os.path.isdir(target):
+            r = subprocess.run([contract_python(), "-m", "pip", "install", "--quiet", "--no-deps", "--target",
+                                target, source], capture_output=True, text=True)
+            if r.returncode != 0:
+                print("pip install ./proto/python not possible here (%s): importing the source" % r.stderr[-300:])
+                target = source
+        if target not in sys.path:
+            sys.path.insert(0, target)
+        import envgrid_client
+        return envgrid_client
+
+    def job_options(self, extra=()):
+        """FarmTest.RENDER as JobRequest fields (the CLI's --max-depth is max_depth)."""
+        args = self.render_args(list(extra))
+        opts = dict(zip(args[::2], args[1::2]))
+        out = {}
+        for flag, value in opts.items():
+            key = flag[2:].replace("-", "_")
+            out[key] = int(value) if re.fullmatch(r"-?\d+", value) else value
+        return out
+
+    def test_python_client_covers_the_contract(self):
+        try:
+            import yaml
+        except ImportError:
+            self.skipTest("python3-yaml is not installed (deploy/setup.sh installs it)")
+        ec = self.client_module()
+        with open(os.path.join(REPO, "proto", "openapi.yaml")) as f:
+            spec = yaml.safe_load(f)
+        import inspect
+        seen = set()
+        for path, item in spec["paths"].items():
+            shared = item.get("parameters", [])
+            for method, op in item.items():
+                if method == "parameters":
+                    continue
+                oid = op["operationId"]
+                seen.add(oid)
+                self.assertIn(oid, ec.OPERATIONS, "the client has no call for " + oid)
+                self.assertEqual(ec.OPERATIONS[oid], (method.upper(), path), oid)
+                params = []
+                for p in shared + op.get("parameters", []):
+                    if "$ref" in p:
+                        p = spec["components"]["parameters"][p["$ref"].split("/")[-1]]
+                    params.append(p)
+                name = re.sub(r"(?<!^)(?=[A-Z])", "_", oid).lower()
+                call = getattr(ec.Client, name, None)
+                self.assertTrue(callable(call), "Client.%s (for %s) is missing" % (name, oid))
+                sig = list(inspect.signature(call).parameters.values())[1:]
+                positional = [a.name for a in sig if a.default is inspect.Parameter.empty]
+                keywords = [a.name for a in sig if a.default is not inspect.Parameter.empty]
+                self.assertEqual(positional[:len([p for p in params if p["in"] == "path"])],
+                                 [p["name"] for p in params if p["in"] == "path"], oid + ": path parameters")
+                for q in (p["name"] for p in params if p["in"] == "query"):
+                    self.assertIn(q, keywords, "%s: query parameter %s is not a keyword of Client.%s" % (oid, q, name))
+                if "requestBody" in op:
+                    self.assertGreater(len(positional), len([p for p in params if p["in"] == "path"]),
+                                       oid + " takes a body")
+        self.assertEqual(set(ec.OPERATIONS), seen, "the client calls operations the contract does not have")
+
+    def test_python_client_submits_waits_and_downloads(self):
+        ec = self.client_module()
+        farm = self.new_farm("pyclient")
+        farm.start_worker("a")
+        client = ec.Client(farm.url, farm.http.token)
+        self.assertTrue(client.auth_check())
+        seen = []
+        job = client.submit(self.scene, self.env, **self.job_options())
+        done = client.wait(job["id"], progress=lambda j: seen.append(ec.progress_fraction(j)), poll_seconds=0.2,
+                           timeout=300)
+        self.assertEqual(done["state"], "completed")
+        self.assertEqual(seen[-1], 1.0)
+        self.assertTrue(all(a <= b for a, b in zip(seen, seen[1:])), seen)
+        out = client.download(job["id"], os.path.join(farm.root, "made", "here", "py.exr"))
+        self.assert_identical(out, self.local_render())
+        # The second submission uploads nothing (every asset is on the server) and is the same image.
+        puts = []
+        real_put = client.put_asset
+        client.put_asset = lambda d, data: puts.append(d) or real_put(d, data)
+        again = client.submit(self.scene, self.env, **self.job_options())
+        client.wait(again["id"], timeout=300, poll_seconds=0.2)
+        self.assertEqual(puts, [])
+        # The first event of the stream is the whole state, with the jobs in it.
+        event, data = next(iter(client.events(max_seconds=1)))
+        self.assertEqual(event, "state")
+        self.assertIn(job["id"], [j["id"] for j in data["jobs"]])
+
+    def test_python_client_errors_carry_the_servers_message(self):
+        ec = self.client_module()
+        farm = self.new_farm("pyclient-errors")
+        with self.assertRaises(ec.ApiError) as bad_token:
+            ec.Client(farm.url, "not-the-token").list_jobs()
+        self.assertEqual(bad_token.exception.status, 401)
+        status, raw = farm.http.call("GET", "/v1/jobs", token="not-the-token")
+        self.assertIn(json.loads(raw)["error"], str(bad_token.exception))
+        client = ec.Client(farm.url, farm.http.token)
+        with self.assertRaises(ec.ApiError) as bad_field:
+            client.submit(self.scene, self.env, **self.job_options(["--spp", "-3"]))
+        self.assertEqual(bad_field.exception.status, 400)
+        self.assertIn("spp", bad_field.exception.message)
+        # A scene that references a file that is not there: refused before anything is uploaded.
+        broken = os.path.join(self.tmp, "broken.gltf")
+        with open(self.scene) as f:
+            doc = json.load(f)
+        doc["buffers"][0]["uri"] = "missing.bin"
+        with open(broken, "w") as f:
+            json.dump(doc, f)
+        with self.assertRaises(ec.BundleError) as missing:
+            client.submit(broken, self.env)
+        self.assertIn("missing.bin", str(missing.exception))
+        with self.assertRaises(ec.ApiError) as nobody:
+            ec.Client("http://127.0.0.1:%d" % free_port(), "t", timeout=2).healthz()
+        self.assertIn("not answering", str(nobody.exception))
+        # A failed job raises JobFailed with the workers' messages (a map the worker cannot read).
+        farm.start_worker("a")
+        bad_map = os.path.join(self.tmp, "not-a-map.exr")
+        with open(bad_map, "wb") as f:
+            f.write(b"this is not an EXR")
+        try:
+            job = client.submit(self.scene, bad_map, **self.job_options())
+        except ec.ApiError as e:  # refused at submission: the message names the map
+            self.assertIn("not-a-map.exr", e.message + str(e))
+        else:
+            with self.assertRaises(ec.JobFailed) as failed:
+                client.wait(job["id"], timeout=300, poll_seconds=0.2)
+            self.assertIn("failed", str(failed.exception))
+
 def nginx_binary():
     return shutil.which("nginx") or next((p for p in ("/usr/sbin/nginx",) if os.path.exists(p)), None)
-
 
 def contract_python():
     """A python that has schemathesis: ENVGRID_CONTRACT_PYTHON, else this one (.ci/run installs it)."""
