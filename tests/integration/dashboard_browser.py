@@ -91,10 +91,12 @@ def main():
         worker = subprocess.Popen([os.path.join(bin_dir, "envgrid-worker"), "work", "--server", url, "--token-file",
                                    worker_token_file, "--cache-dir", os.path.join(work, "cache-browser"), "--name",
                                    "browser-worker", "--threads", "1"], stdout=worker_log, stderr=subprocess.STDOUT)
-        time.sleep(4)  # the worker registers and asks for work: a paused job hands out nothing
+        # The worker registers (however long a loaded machine takes), then asks for work: a paused job
+        # hands out nothing. A fixed sleep here failed the test once under a full parallel ctest.
+        wait_for("the worker registered", lambda: len(api("GET", "/v1/workers")["workers"]) == 1)
+        time.sleep(2)
         job = api("GET", "/v1/jobs/" + job_id)
         assert job["tiles_done"] == 0 and job["learn_parts_done"] == 0, job
-        assert len(api("GET", "/v1/workers")["workers"]) == 1
 
         # On the job's own page: resume there and watch the frame come in.
         row().find_element(By.CLASS_NAME, "open").click()
