@@ -98,7 +98,7 @@ class Api:
         if body is not None:
             req.add_header("Content-Type", content_type or "application/json")
         try:
-            return urllib.request.urlopen(req, timeout=timeout or self.timeout), method, path
+            return urllib.request.urlopen(req, timeout=timeout or self.timeout)
         except urllib.error.HTTPError as e:
             raw = e.read()
             raise ApiError(e.code, _message_of(raw, e.reason), method, path, raw) from None
@@ -107,13 +107,15 @@ class Api:
             raise ApiError(0, "server %s not answering (%s)" % (self.url, reason), method, path) from None
 
     def _call(self, operation: str, *path_params, query=None, body=None, content_type=None) -> Tuple[int, bytes]:
-        response, _, _ = self._open(operation, path_params, query, body, content_type)
-        with response:
+        with self._open(operation, path_params, query, body, content_type) as response:
             return response.status, response.read()
 
-    def _json(self, operation: str, *path_params, query=None, payload: Optional[Json] = None) -> Json:
-        body = None if payload is None else json.dumps(payload).encode()
-        status, raw = self._call(operation, *path_params, query=query, body=body)
+    def _json(self, operation: str, *path_params, query=None, payload: Optional[Json] = None, body=None,
+              content_type=None) -> Json:
+        """A JSON answer ({} when empty); the request is payload as JSON, or body as it is."""
+        if payload is not None:
+            body = json.dumps(payload).encode()
+        raw = self._call(operation, *path_params, query=query, body=body, content_type=content_type)[1]
         return json.loads(raw) if raw else {}
 
     # --- service ---------------------------------------------------------------------------------
@@ -151,8 +153,7 @@ class Api:
         return self._call("getAsset", digest)[1]
 
     def put_asset(self, digest: str, data: bytes) -> Json:
-        status, raw = self._call("putAsset", digest, body=data, content_type="application/octet-stream")
-        return json.loads(raw) if raw else {}
+        return self._json("putAsset", digest, body=data, content_type="application/octet-stream")
 
     # --- jobs ------------------------------------------------------------------------------------
     def create_job(self, request: Json) -> Json:
@@ -212,9 +213,8 @@ class Api:
     def events(self, max_seconds: Optional[float] = None) -> Iterator[Tuple[str, Json]]:
         """The live state as (event, data) pairs: first ("state", whole state), then ("changes", ...)
         once a second while anything changed; ends when the server closes the stream."""
-        response, _, _ = self._open("events", (), {"max_seconds": max_seconds},
-                                    timeout=(max_seconds or 600) + self.timeout)
-        with response:
+        with self._open("events", (), {"max_seconds": max_seconds},
+                        timeout=(max_seconds or 600) + self.timeout) as response:
             event, data = "message", []
             for raw in response:
                 line = raw.decode("utf-8").rstrip("\r\n")
